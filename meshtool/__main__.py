@@ -1,0 +1,5 @@
+import sys
+
+from meshtool.cli import main
+
+sys.exit(main())

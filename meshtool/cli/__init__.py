@@ -1,0 +1,75 @@
+"""The ``meshtool`` command line: a thin shell over the Python API.
+
+Subcommands live in one module each and are imported only when invoked, so that
+``meshtool --help`` does not import numba, pymeshlab or matplotlib.
+Exit codes: 0 success, 1 some inputs failed, 2 usage error.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+#: subcommand name -> (module, attribute, one-line help shown by ``meshtool --help``)
+COMMANDS = {
+    "info": ("meshtool.cli.info", "command", "Load meshes, compute normals and criteria, print a per-face summary."),
+    "bake": ("meshtool.cli.bake", "command", "Compute per-face normalize flags and write them into PLY / glTF."),
+    "lod": ("meshtool.cli.lod", "command", "Statistics of skip rate over a chain of LOD levels (JSON)."),
+    "report": ("meshtool.cli.report", "command", "HTML + JSON report of skip rate against mesh density."),
+    "render": ("meshtool.cli.render", "command", "Software-render a mesh with a normalization method; compare errors."),
+    "bench": ("meshtool.cli.bench", "command", "Benchmarks: kernels, bake, shading (print figures, write JSON)."),
+}
+
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module, attr, _ = COMMANDS[name]
+        try:
+            return getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:  # a command not built yet
+            @click.command(name=name, help=COMMANDS[name][2])
+            def _missing():
+                raise click.UsageError(f"command {name!r} is not available: {exc}")
+            return _missing
+
+    def format_commands(self, ctx, formatter):
+        rows = [(name, COMMANDS[name][2]) for name in COMMANDS]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="meshtool")
+def cli():
+    """meshtool: per-face flags for skipping normal renormalization in Phong shading.
+
+    See README.md and docs/ for the method (Romanyuk & Obidnyk, 2012) and the file schema.
+    """
+
+
+def main(argv=None) -> int:
+    """Run the CLI; returns the exit code (0 ok, 1 some inputs failed, 2 usage error)."""
+    try:
+        rv = cli.main(args=argv, prog_name="meshtool", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        return 2 if isinstance(exc, click.UsageError) else 1
+    except click.Abort:
+        click.echo("aborted", err=True)
+        return 130
+    return int(rv or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""The per-face criteria record: :func:`face_criteria` (public API)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels import criteria as _ref
+
+__all__ = ["FaceCriteria", "face_criteria", "CRITERIA"]
+
+#: Criterion names accepted by ``bake(criterion=...)`` and the CLI, mapped to record fields.
+CRITERIA = {"eta": "eta", "eta-quadratic": "eta_quadratic", "eta-linear": "eta_linear",
+            "bound": "bound"}
+
+
+@dataclass(frozen=True, eq=False)
+class FaceCriteria:
+    """Per-face criteria, each an (F,) array in the dtype of the corner normals.
+
+    Attributes
+    ----------
+    eta : paper eq. (1), cancellation-free.
+    eta_naive : eq. (1) as printed (cancels in float32 at small angles).
+    eta_linear, eta_quadratic : the paper's Chebyshev forms, evaluated in e = 1 - d.
+    bound : exact worst relative diffuse error of skipping normalization.
+    specular : 1 - (1 - bound)^n, only when a shininess was given (else None).
+    """
+
+    eta: np.ndarray
+    eta_naive: np.ndarray
+    eta_linear: np.ndarray
+    eta_quadratic: np.ndarray
+    bound: np.ndarray
+    specular: np.ndarray | None = None
+
+    def get(self, criterion: str) -> np.ndarray:
+        """The array of a criterion by its CLI name (``eta``, ``eta-quadratic``, ...)."""
+        return getattr(self, CRITERIA.get(criterion, criterion))
+
+
+def face_criteria(corner_normals, *, shininess=None) -> FaceCriteria:
+    """All per-face criteria of the paper for corner normals (F, 3, 3).
+
+    Parameters
+    ----------
+    corner_normals : (F, 3, 3) float32 or float64
+    shininess : float, optional
+        Blinn-Phong exponent n; when given, ``specular`` is filled.
+
+    Returns
+    -------
+    FaceCriteria
+        Fields are (F,) arrays of the input dtype; undefined faces hold +inf.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n = np.array([[[0, 0, 1.0], [0, 0, 1.0], [0, 0, 1.0]]])
+    >>> float(face_criteria(n).eta[0])
+    0.0
+    """
+    cn = _ref._as_corners(corner_normals)
+    try:
+        from .kernels import criteria_fast as _fast
+    except ImportError:  # pragma: no cover - compiled path not available
+        _fast = None
+    mod = _fast if _fast is not None and hasattr(_fast, "face_eta") else _ref
+    bound = mod.face_bound(cn)
+    spec = None if shininess is None else _ref.face_specular(bound, shininess)
+    return FaceCriteria(
+        eta=mod.face_eta(cn), eta_naive=_ref.face_eta_naive(cn),
+        eta_linear=_ref.face_eta_linear(cn), eta_quadratic=_ref.face_eta_quadratic(cn),
+        bound=bound, specular=spec)

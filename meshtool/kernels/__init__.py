@@ -1,0 +1,1 @@
+"""Pure numeric kernels: arrays in, arrays out. Never import io, pipeline or cli from here."""

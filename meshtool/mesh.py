@@ -1,0 +1,149 @@
+"""The Mesh record every stage passes on.
+
+A :class:`Mesh` holds a triangle mesh in file face order (the face index is the key of every
+per-face output), the per-corner normals the criteria read, and where each face came from.
+It is validated once, at construction, and its arrays are made read-only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import BadMeshError
+
+__all__ = ["Mesh", "FaceSource"]
+
+
+def _frozen(a, dtype=None):
+    if a is None:
+        return None
+    a = np.ascontiguousarray(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class FaceSource:
+    """Where each face of a flattened (glTF) scene came from.
+
+    Attributes
+    ----------
+    face_node : (F,) int32
+        Index of the glTF node whose instance produced the face.
+    face_mesh : (F,) int32
+        Index of the glTF mesh.
+    face_primitive : (F,) int32
+        Index of the primitive inside that mesh.
+    face_local : (F,) int64
+        Index of the face inside that primitive, after strips and fans are converted to lists.
+    node_similarity : dict[int, bool]
+        Per node index: True when its world transform is a rotation times a uniform scale
+        (the baked flags only hold for those, PAPER.md weakness 4).
+    """
+
+    face_node: np.ndarray
+    face_mesh: np.ndarray
+    face_primitive: np.ndarray
+    face_local: np.ndarray
+    node_similarity: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for name, dt in (("face_node", np.int32), ("face_mesh", np.int32),
+                         ("face_primitive", np.int32), ("face_local", np.int64)):
+            object.__setattr__(self, name, _frozen(getattr(self, name), dt))
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A triangle mesh with per-corner normals, in file face order.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+        Vertex positions (world space for a flattened glTF scene).
+    faces : (F, 3) int64
+        Vertex indices of each triangle, in the order of the file.
+    corner_normals : (F, 3, 3) float64
+        ``corner_normals[f, k]`` is the unit normal at corner ``k`` of face ``f`` (the layout of
+        libigl's ``per_corner_normals``). These are what the criteria read.
+    vertex_normals : (V, 3) float64 or None
+        Unit per-vertex normals that ``corner_normals`` were gathered from
+        (``corner_normals == vertex_normals[faces]``); None when corners were split at creases.
+    normals_source : str
+        ``"file"`` (authored), ``"file+angle"`` (authored, some repaired), ``"angle"``,
+        ``"area"``, ``"uniform"``, optionally with ``"+crease"``.
+    face_degenerate : (F,) bool
+        Faces with zero area or a repeated vertex index; they stay in the mesh.
+    authored_normals : (V, 3) float64 or None
+        The normals of the file made unit length (None when the file has none); vertices whose
+        authored normal was zero or NaN hold NaN here.
+    vertex_attributes : dict[str, ndarray]
+        Other per-vertex data of the input (colours, texture coordinates), kept for writers.
+    face_source : FaceSource or None
+        For glTF inputs, the node, mesh and primitive of every face.
+    path : str or None
+        The file the mesh was read from.
+    format : str or None
+        ``"ply"``, ``"obj"``, ``"stl"``, ``"off"``, ``"gltf"`` or ``"glb"``.
+    warnings : tuple of str
+        What was wrong with the input and how it was handled (counted).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    corner_normals: np.ndarray
+    vertex_normals: np.ndarray | None = None
+    normals_source: str = "unknown"
+    face_degenerate: np.ndarray | None = None
+    authored_normals: np.ndarray | None = None
+    vertex_attributes: dict = field(default_factory=dict)
+    face_source: FaceSource | None = None
+    path: str | None = None
+    format: str | None = None
+    warnings: tuple = ()
+
+    def __post_init__(self):
+        v = np.asarray(self.vertices)
+        f = np.asarray(self.faces)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise BadMeshError(f"vertices must have shape (V, 3), got {v.shape}", self.path)
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise BadMeshError(f"faces must have shape (F, 3), got {f.shape}", self.path)
+        if f.size and (f.min() < 0 or f.max() >= len(v)):
+            bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
+            raise BadMeshError(
+                f"{bad} face vertex indices out of range [0, {len(v)})", self.path)
+        cn = np.asarray(self.corner_normals)
+        if cn.shape != (len(f), 3, 3):
+            raise BadMeshError(
+                f"corner_normals must have shape ({len(f)}, 3, 3), got {cn.shape}", self.path)
+        object.__setattr__(self, "vertices", _frozen(v, np.float64))
+        object.__setattr__(self, "faces", _frozen(f, np.int64))
+        object.__setattr__(self, "corner_normals", _frozen(cn))
+        object.__setattr__(self, "vertex_normals", _frozen(self.vertex_normals))
+        object.__setattr__(self, "authored_normals", _frozen(self.authored_normals))
+        if self.face_degenerate is None:
+            from .kernels.geometry import face_degenerate
+            object.__setattr__(self, "face_degenerate", face_degenerate(self.vertices, self.faces))
+        object.__setattr__(self, "face_degenerate", _frozen(self.face_degenerate, bool))
+        object.__setattr__(self, "warnings", tuple(self.warnings))
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    def face_areas(self) -> np.ndarray:
+        """(F,) float64 triangle areas (0 for degenerate faces)."""
+        from .kernels.geometry import face_areas
+        return face_areas(self.vertices, self.faces)
+
+    def replace(self, **changes) -> "Mesh":
+        """Return a copy with some fields replaced (validated again)."""
+        from dataclasses import replace
+        return replace(self, **changes)

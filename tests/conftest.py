@@ -1,0 +1,27 @@
+"""Shared fixtures: the public mesh set in ../shared (skipped with a reason when absent)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED_MESHES = Path(os.environ.get("MESHTOOL_SHARED_MESHES", REPO.parent / "shared" / "data" / "meshes"))
+
+
+@pytest.fixture(scope="session")
+def shared_meshes() -> Path:
+    """Path of ../shared/data/meshes; skips the test when the folder is absent."""
+    if not (SHARED_MESHES / "MANIFEST.md").is_file():
+        pytest.skip(f"shared mesh set not found at {SHARED_MESHES}")
+    return SHARED_MESHES
+
+
+def shared_mesh_files():
+    """Every mesh file (or glTF entry file) of the shared set, for parametrize (empty if absent)."""
+    if not SHARED_MESHES.is_dir():
+        return []
+    exts = {".ply", ".obj", ".stl", ".off", ".gltf", ".glb"}
+    return sorted(p for p in SHARED_MESHES.rglob("*") if p.suffix.lower() in exts)
