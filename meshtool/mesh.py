@@ -38,20 +38,33 @@ class FaceSource:
         Index of the primitive inside that mesh.
     face_local : (F,) int64
         Index of the face inside that primitive, after strips and fans are converted to lists.
+    face_material : (F,) int32
+        glTF material index of the face's primitive (-1 when it has none).
     node_similarity : dict[int, bool]
         Per node index: True when its world transform is a rotation times a uniform scale
         (the baked flags only hold for those, PAPER.md weakness 4).
+    materials : tuple of dict
+        Per glTF material index: ``{"name", "metallic", "roughness", "base_color"}`` (the
+        pbrMetallicRoughness factors, glTF defaults filled in).
+    mesh_names : tuple of str
+        Per glTF mesh index, its name ("" when unnamed).
     """
 
     face_node: np.ndarray
     face_mesh: np.ndarray
     face_primitive: np.ndarray
     face_local: np.ndarray
+    face_material: np.ndarray | None = None
     node_similarity: dict = field(default_factory=dict)
+    materials: tuple = ()
+    mesh_names: tuple = ()
 
     def __post_init__(self):
+        if self.face_material is None:
+            object.__setattr__(self, "face_material", np.full(len(self.face_mesh), -1))
         for name, dt in (("face_node", np.int32), ("face_mesh", np.int32),
-                         ("face_primitive", np.int32), ("face_local", np.int64)):
+                         ("face_primitive", np.int32), ("face_local", np.int64),
+                         ("face_material", np.int32)):
             object.__setattr__(self, name, _frozen(getattr(self, name), dt))
 
 
