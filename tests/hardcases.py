@@ -59,24 +59,27 @@ def _fmt(x) -> str:
 
 # ----------------------------------------------------------------------------- PLY
 
-def _ply_header(fmt, n_vertices, n_faces, normals, face_count_type="uchar"):
-    lines = ["ply", f"format {fmt} 1.0", "comment meshtool hard case",
-             f"element vertex {n_vertices}", "property float x", "property float y",
-             "property float z"]
+def _ply_header(fmt, n_vertices, n_faces, normals, face_count_type="uchar", scalar="float",
+                comment="meshtool hard case"):
+    lines = ["ply", f"format {fmt} 1.0", f"comment {comment}",
+             f"element vertex {n_vertices}"] + [f"property {scalar} {c}" for c in "xyz"]
     if normals:
-        lines += ["property float nx", "property float ny", "property float nz"]
+        lines += [f"property {scalar} {c}" for c in ("nx", "ny", "nz")]
     lines += [f"element face {n_faces}", f"property list {face_count_type} int vertex_indices",
               "end_header"]
     return ("\n".join(lines) + "\n").encode("ascii")
 
 
-def ply_ascii(vertices, faces, normals=None, *, header_vertices=None, header_faces=None) -> bytes:
-    """ASCII PLY; ``header_vertices`` / ``header_faces`` make the header lie about the counts."""
+def ply_ascii(vertices, faces, normals=None, *, header_vertices=None, header_faces=None,
+              scalar="double", comment=b"meshtool hard case") -> bytes:
+    """ASCII PLY; ``header_vertices`` / ``header_faces`` make the header lie about the counts;
+    ``comment`` is raw bytes for the header comment (non-UTF-8 tests)."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
     hv = len(v) if header_vertices is None else header_vertices
     hf = len(f) if header_faces is None else header_faces
-    out = [_ply_header("ascii", hv, hf, normals is not None)]
+    out = [_ply_header("ascii", hv, hf, normals is not None, scalar=scalar,
+                       comment="@@").replace(b"@@", comment)]
     rows = v if normals is None else np.hstack([v, np.asarray(normals, dtype=np.float64)])
     out.append("".join(" ".join(_fmt(x) for x in row) + "\n" for row in rows).encode())
     out.append("".join(f"{len(face)} " + " ".join(str(int(i)) for i in face) + "\n"
@@ -84,18 +87,20 @@ def ply_ascii(vertices, faces, normals=None, *, header_vertices=None, header_fac
     return b"".join(out)
 
 
-def ply_binary(vertices, faces, normals=None, *, header_vertices=None, header_faces=None) -> bytes:
-    """binary_little_endian PLY (float32 positions/normals, uchar + int32 faces)."""
+def ply_binary(vertices, faces, normals=None, *, header_vertices=None, header_faces=None,
+               scalar="float") -> bytes:
+    """binary_little_endian PLY (float32 or ``scalar="double"`` positions/normals, uchar + int32 faces)."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     hv = len(v) if header_vertices is None else header_vertices
     hf = len(f) if header_faces is None else header_faces
     rows = v if normals is None else np.hstack([v, np.asarray(normals, dtype=np.float64)])
-    vblock = rows.astype("<f4").tobytes()
+    vblock = rows.astype("<f4" if scalar == "float" else "<f8").tobytes()
     frec = np.zeros(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
     frec["n"] = 3
     frec["i"] = f
-    return _ply_header("binary_little_endian", hv, hf, normals is not None) + vblock + frec.tobytes()
+    return (_ply_header("binary_little_endian", hv, hf, normals is not None, scalar=scalar)
+            + vblock + frec.tobytes())
 
 
 def sections_ply_binary(data: bytes, n_vertices: int, n_faces: int, normals: bool) -> dict:
@@ -321,3 +326,54 @@ def _valid(ext):
 #: name -> (file extension, bytes of a valid small file of that format)
 VALID_WRITERS = {k: (".ply" if "ply" in k else ".stl" if "stl" in k else k, lambda k=k: _valid(k))
                  for k in (".ply", "ascii.ply", ".obj", ".stl", "ascii.stl", ".off", ".glb")}
+
+
+# ----------------------------------------------------------------------------- outcomes
+
+class Hang(Exception):
+    """A call ran past its time bound (raised by :func:`time_bound`)."""
+
+
+class time_bound:
+    """Context manager: raise :class:`Hang` if the block runs longer than ``seconds``.
+
+    Uses SIGALRM (main thread only; elsewhere it does not bound). The bound is a guard against
+    hangs, far above the expected time, not a timing assertion.
+    """
+
+    def __init__(self, seconds: float):
+        self.seconds = seconds
+
+    def __enter__(self):
+        import signal
+        import threading
+        self._on = threading.current_thread() is threading.main_thread()
+        if self._on:
+            def _raise(signum, frame):
+                raise Hang(f"ran longer than {self.seconds} s")
+            self._old = signal.signal(signal.SIGALRM, _raise)
+            signal.setitimer(signal.ITIMER_REAL, self.seconds)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+        if self._on:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._old)
+        return False
+
+
+def outcome(fn, path, *args, seconds: float = 30, **kwargs):
+    """Call ``fn(path, ...)``: ``("ok", value)`` or ``("error", MeshtoolError)``.
+
+    Anything else (another exception type, a hang) propagates and fails the test; a
+    MeshtoolError must name the path: ``str(err).startswith(f"{path}: ")``.
+    """
+    from meshtool.errors import MeshtoolError
+    try:
+        with time_bound(seconds):
+            return "ok", fn(path, *args, **kwargs)
+    except MeshtoolError as err:
+        assert str(err).startswith(f"{path}: "), f"error does not name the file: {err!r}"
+        assert len(str(err)) > len(f"{path}: ") + 3, f"error without a reason: {err!r}"
+        return "error", err
