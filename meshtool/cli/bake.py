@@ -1,0 +1,163 @@
+"""``meshtool bake INPUT... -o OUTDIR``: a thin shell over :func:`meshtool.pipeline.bake_files`.
+
+Exit codes: 0 every file baked (or up to date), 1 some files failed (the rest are written),
+2 usage error (bad option, missing input, unreadable scene).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..criteria import CRITERIA
+
+
+def _echo_err(msg: str) -> None:
+    click.echo(msg, err=True)
+
+
+@click.command(name="bake")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=False))
+@click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False),
+              help="Output folder; outputs mirror the inputs' relative paths.")
+@click.option("--criterion", type=click.Choice(list(CRITERIA)), default="eta", show_default=True,
+              help="Value compared with the threshold (eta = paper eq. 1; bound = exact worst error).")
+@click.option("--threshold", type=float, default=0.005, show_default=True,
+              help="A face may skip normalization where its criterion is at most this.")
+@click.option("--normals", type=click.Choice(["auto", "file", "area", "angle", "uniform"]),
+              default="auto", show_default=True,
+              help="auto: authored normals where present, else angle-weighted.")
+@click.option("--crease-angle", "crease_angle_deg", type=float, default=None,
+              help="Split computed normals at edges sharper than DEG degrees.")
+@click.option("--format", "fmt", type=click.Choice(["same", "ply", "glb", "gltf"]), default="same",
+              show_default=True, help="same: glTF in, glTF out; everything else to binary PLY.")
+@click.option("--gltf-layout", type=click.Choice(["split", "portable"]), default="split",
+              show_default=True,
+              help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE.")
+@click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
+              help="Scene file (lights, cameras, materials) for the specular guard.")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
+              help="Worker processes (default: the number of cores).")
+@click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
+@click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
+@click.option("-v", "--verbose", is_flag=True, help="Print warnings and tracebacks of failures.")
+def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
+            scene, jobs, overwrite, quiet, verbose):
+    """Compute per-face normalize flags and write them into PLY / glTF files.
+
+    INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json.
+    """
+    from ..errors import BadParameterError, MeshtoolError
+    from ..pipeline import bake_files, plan_batch
+
+    try:
+        n_total = len(plan_batch(inputs, outdir, fmt=fmt))
+    except BadParameterError as exc:
+        raise click.UsageError(str(exc)) from None
+    show_bar = not quiet and sys.stderr.isatty()
+    bar = _Progress(n_total) if show_bar else None
+
+    def on_result(r):
+        if r.status == "failed":
+            line = f"error: {r.error}"
+            if bar:
+                bar.console.print(line, markup=False, highlight=False)
+            else:
+                _echo_err(line)
+            if verbose:
+                for w in r.warnings:
+                    if w.startswith("Traceback"):
+                        _echo_err(w.rstrip())
+        elif verbose:
+            for w in r.warnings:
+                _echo_err(f"warning: {r.input}: {w}")
+        elif not quiet and r.warnings:
+            _echo_err(f"warning: {r.input}: {len(r.warnings)} warning(s), e.g. {r.warnings[0]}")
+        if bar:
+            bar.advance(r)
+
+    try:
+        if bar:
+            bar.start()
+        results = bake_files(inputs, outdir, criterion=criterion, threshold=threshold,
+                             normals=normals, crease_angle_deg=crease_angle_deg, format=fmt,
+                             gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
+                             scene=scene, progress=on_result)
+    except BadParameterError as exc:
+        raise click.UsageError(str(exc)) from None
+    except MeshtoolError as exc:
+        raise click.ClickException(str(exc)) from None
+    finally:
+        if bar:
+            bar.stop()
+    if not quiet:
+        _print_table(results, outdir)
+    failed = sum(r.status == "failed" for r in results)
+    click.get_current_context().exit(1 if failed else 0)
+
+
+class _Progress:
+    """rich progress bar on stderr: files done, faces/s, failures (terminals only)."""
+
+    def __init__(self, total: int):
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
+            TimeElapsedColumn
+        self.console = Console(stderr=True)
+        self.progress = Progress(TextColumn("bake"), BarColumn(), MofNCompleteColumn(),
+                                 TextColumn("{task.fields[rate]}"),
+                                 TextColumn("{task.fields[failed]}"), TimeElapsedColumn(),
+                                 console=self.console, transient=False)
+        self.task = self.progress.add_task("bake", total=total, rate="", failed="")
+        self.faces = 0
+        self.failed = 0
+        import time
+        self._t0 = time.perf_counter()
+
+    def start(self):
+        self.progress.start()
+
+    def stop(self):
+        self.progress.stop()
+
+    def advance(self, r):
+        import time
+        self.faces += (r.faces or 0) if r.status == "baked" else 0
+        self.failed += r.status == "failed"
+        dt = max(time.perf_counter() - self._t0, 1e-9)
+        self.progress.update(self.task, advance=1, rate=f"{self.faces / dt:,.0f} faces/s",
+                             failed=f"{self.failed} failed" if self.failed else "")
+
+
+def _print_table(results, outdir) -> None:
+    """Summary table on stdout (rich on a terminal, plain text otherwise)."""
+    from pathlib import Path
+    rows = []
+    for r in results:
+        skip = "" if r.skip_rate is None else f"{100 * r.skip_rate:.1f}%"
+        skip_a = "" if r.skip_rate_area is None else f"{100 * r.skip_rate_area:.1f}%"
+        rows.append((r.input, r.status, "" if r.faces is None else str(r.faces),
+                     "" if r.faces_normalize is None else str(r.faces_normalize), skip, skip_a,
+                     f"{r.seconds:.2f}"))
+    head = ("input", "status", "faces", "normalize", "skip", "skip(area)", "s")
+    n_fail = sum(r.status == "failed" for r in results)
+    n_skip = sum(r.status == "skipped" for r in results)
+    tail = (f"{len(results)} file(s): {len(results) - n_fail - n_skip} baked, {n_skip} up to date, "
+            f"{n_fail} failed; summary: {Path(outdir) / 'summary.json'}")
+    if sys.stdout.isatty():
+        from rich.console import Console
+        from rich.table import Table
+        t = Table(*head)
+        for row in rows:
+            t.add_row(*row)
+        c = Console()
+        c.print(t)
+        c.print(tail, markup=False, highlight=False)
+        return
+    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h)
+              for i, h in enumerate(head)]
+    click.echo("  ".join(h.ljust(w) for h, w in zip(head, widths)))
+    for row in rows:
+        click.echo("  ".join(c.ljust(w) for c, w in zip(row, widths)))
+    click.echo(tail)

@@ -1,0 +1,919 @@
+"""The bake: normals -> criteria -> flags -> files, for one mesh and for a batch of files.
+
+Stages (each a function of plain records)::
+
+    mesh = meshtool.load(path)                       # Mesh: file face order, corner normals
+    result = bake(mesh, criterion="eta")             # BakeResult: per-face eta, bound, flags
+    save(mesh, result, "out.ply")                    # PLY / glTF / GLB, atomic
+    results = bake_files(["in/"], "out/", jobs=2)    # list of FileResult -> summary.json
+
+The flags are computed from the normals exactly as they are written (float32), so a reader
+that recomputes the criteria from the file's normals gets the same flags (docs/schema.md).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from .errors import BadParameterError, MeshtoolError
+from .mesh import Mesh
+
+__all__ = ["bake", "save", "bake_files", "BakeResult", "BakeStats", "BakeParameters",
+           "FileResult", "SCHEMA_VERSION", "output_path_for", "write_summary"]
+
+#: Version tag written into every output (PLY header record, glTF extras).
+SCHEMA_VERSION = "meshtool/1"
+
+Criterion = Literal["eta", "eta-quadratic", "eta-linear", "bound"]
+NormalsMode = Literal["auto", "file", "area", "angle", "uniform"]
+OutFormat = Literal["ply", "glb", "gltf", "same"]
+
+#: Faces per chunk when gathering corner normals for the criteria (bounds peak memory).
+CHUNK_FACES = 1 << 20
+
+
+# --------------------------------------------------------------------------- records
+
+@dataclass(frozen=True)
+class BakeParameters:
+    """Everything that decides the flags; recorded in every output and compared on reruns."""
+
+    criterion: str = "eta"
+    threshold: float = 0.005
+    normals: str = "auto"
+    crease_angle_deg: float | None = None
+    scene: str | None = None          # content hash of the scene file, None without a scene
+
+    def __post_init__(self):
+        from .criteria import CRITERIA
+        if self.criterion not in CRITERIA:
+            raise BadParameterError(
+                f"unknown criterion {self.criterion!r}; choose from {', '.join(CRITERIA)}")
+        thr = float(self.threshold)
+        if not math.isfinite(thr):
+            raise BadParameterError(f"threshold must be a finite number, got {self.threshold!r}")
+        object.__setattr__(self, "threshold", thr)
+        if self.normals not in ("auto", "file", "area", "angle", "uniform"):
+            raise BadParameterError(
+                f"unknown normals mode {self.normals!r}; choose from auto, file, area, angle, uniform")
+        if self.crease_angle_deg is not None:
+            c = float(self.crease_angle_deg)
+            if not (0 <= c <= 180):
+                raise BadParameterError(f"crease angle must be in [0, 180] degrees, got {c}")
+            object.__setattr__(self, "crease_angle_deg", c)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class BakeStats:
+    """Per-mesh statistics of a bake (what summary.json and the report show).
+
+    Attributes
+    ----------
+    faces, vertices : int
+        Counts of the mesh baked (vertices before any crease split).
+    faces_normalize : int
+        Faces with normalize = 1 (the renderer must renormalize).
+    faces_skip : int
+        Faces that may skip normalization.
+    skip_rate : float
+        ``faces_skip / faces`` (0 for an empty mesh).
+    skip_rate_area : float
+        Fraction of the surface area that may skip (0 when the total area is 0).
+    faces_undefined : int
+        Faces whose criterion is undefined (+inf: zero or non-finite normal).
+    faces_degenerate : int
+        Zero-area faces or faces with a repeated vertex (always normalize = 1).
+    faces_highlight : int or None
+        Faces where a highlight is possible (None when nothing specular was evaluated).
+    eta_max, eta_mean : float or None
+        Over faces with a finite eta (None when there is none).
+    normals_source : str
+        Where the normals came from (``Mesh.normals_source``).
+    effects : dict
+        What the guard evaluated and the seconds each took.
+    seconds : dict
+        Seconds per stage of :func:`bake` (``normals``, ``criteria``, ``decide``).
+    """
+
+    faces: int
+    vertices: int
+    faces_normalize: int
+    faces_skip: int
+    skip_rate: float
+    skip_rate_area: float
+    faces_undefined: int
+    faces_degenerate: int
+    faces_highlight: int | None
+    eta_max: float | None
+    eta_mean: float | None
+    normals_source: str
+    effects: dict = field(default_factory=dict)
+    seconds: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return _json_safe(asdict(self))
+
+
+@dataclass(frozen=True, eq=False)
+class BakeResult:
+    """The per-face outcome of :func:`bake`, keyed by the mesh's face index.
+
+    Attributes
+    ----------
+    eta : (F,) float64
+        Paper eq. (1) from the stored (float32) normals; +inf where undefined.
+    bound : (F,) float64
+        Exact worst relative diffuse error; +inf where undefined.
+    value : (F,) float64
+        The chosen criterion's values (``eta`` itself for ``criterion="eta"``).
+    normalize : (F,) bool
+        True = the renderer must renormalize on this face.
+    highlight : (F,) bool or None
+        True = a highlight is possible (None when no specular material was evaluated).
+    vertex_normals : (V, 3) float32 or None
+        The normals written with the flags (None when corners were split at creases).
+    corner_normals : (F, 3, 3) float32 or None
+        The written corner normals when ``vertex_normals`` is None.
+    mesh : Mesh
+        The mesh that was baked (its normals may have been recomputed for ``normals=``).
+    params : BakeParameters
+    stats : BakeStats
+    warnings : tuple of str
+    """
+
+    eta: np.ndarray
+    bound: np.ndarray
+    value: np.ndarray
+    normalize: np.ndarray
+    highlight: np.ndarray | None
+    vertex_normals: np.ndarray | None
+    corner_normals: np.ndarray | None
+    mesh: Mesh
+    params: BakeParameters
+    stats: BakeStats
+    warnings: tuple = ()
+
+
+@dataclass(frozen=True)
+class FileResult:
+    """One file of a batch: what summary.json lists (a failed file is data, not a crash).
+
+    Attributes
+    ----------
+    input, output : str
+        Paths (output None when no output path could be made).
+    status : str
+        ``"baked"``, ``"skipped"`` (output up to date) or ``"failed"``.
+    faces, faces_normalize : int or None
+    skip_rate, skip_rate_area : float or None
+    faces_highlight : int or None
+    seconds : float
+        Wall time spent on the file in this run.
+    error : str or None
+        ``"PATH: reason"`` when the file failed.
+    warnings : tuple of str
+    effects : dict
+        What the guard evaluated (and seconds), when reported.
+    """
+
+    input: str
+    output: str | None
+    status: str
+    faces: int | None = None
+    faces_normalize: int | None = None
+    skip_rate: float | None = None
+    skip_rate_area: float | None = None
+    faces_highlight: int | None = None
+    seconds: float = 0.0
+    error: str | None = None
+    warnings: tuple = ()
+    effects: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status != "failed"
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["warnings"] = list(self.warnings)
+        return _json_safe(d)
+
+
+def _json_safe(obj):
+    """Replace non-finite floats by None and numpy scalars by Python ones (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    return obj
+
+
+# --------------------------------------------------------------------------- the bake
+
+def _criteria_module():
+    try:
+        from .kernels import criteria_fast as fast
+        if hasattr(fast, "face_eta") and hasattr(fast, "face_bound"):
+            return fast
+    except ImportError:  # pragma: no cover
+        pass
+    from .kernels import criteria as ref
+    return ref
+
+
+def stored_normals(mesh: Mesh) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The normals as they will be written: float32 per vertex, or per corner after a crease split.
+
+    Returns
+    -------
+    vertex_normals : (V, 3) float32 or None
+    corner_normals : (F, 3, 3) float32 or None (only when ``vertex_normals`` is None)
+    """
+    if mesh.vertex_normals is not None:
+        return np.ascontiguousarray(mesh.vertex_normals, dtype=np.float32), None
+    return None, np.ascontiguousarray(mesh.corner_normals, dtype=np.float32)
+
+
+def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
+                         criterion: str = "eta"):
+    """Per-face criteria from float32 normals, evaluated in float64 (chunked gather).
+
+    Parameters
+    ----------
+    faces : (F, 3) int
+    vertex_normals32 : (V, 3) float32, optional
+    corner_normals32 : (F, 3, 3) float32, optional (when ``vertex_normals32`` is None)
+    criterion : str
+        Also evaluated when it is not ``eta`` or ``bound``.
+
+    Returns
+    -------
+    FaceCriteria
+        ``eta``, ``bound`` and the chosen criterion filled (float64, +inf where undefined);
+        the other fields are None.
+    """
+    from .criteria import CRITERIA, FaceCriteria
+    from .kernels import criteria as ref
+    mod = _criteria_module()
+    field_name = CRITERIA[criterion]
+    faces = np.asarray(faces)
+    n = len(faces)
+    eta = np.empty(n)
+    bound = np.empty(n)
+    extra = None if field_name in ("eta", "bound") else np.empty(n)
+    extra_fn = None
+    if extra is not None:
+        extra_fn = getattr(mod, "face_" + field_name, None) or getattr(ref, "face_" + field_name)
+    vn64 = None if vertex_normals32 is None else vertex_normals32.astype(np.float64)
+    for s in range(0, n, CHUNK_FACES):
+        e = min(n, s + CHUNK_FACES)
+        if vn64 is not None:
+            cn = vn64[faces[s:e]]
+        else:
+            cn = corner_normals32[s:e].astype(np.float64)
+        eta[s:e] = mod.face_eta(cn)
+        bound[s:e] = mod.face_bound(cn)
+        if extra is not None:
+            extra[s:e] = extra_fn(cn)
+    kw = {"eta": eta, "bound": bound, "eta_naive": None, "eta_linear": None,
+          "eta_quadratic": None}
+    if extra is not None:
+        kw[field_name] = extra
+    return FaceCriteria(**kw)
+
+
+def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):
+    """Recompute the mesh's normals when ``normals``/``crease_angle_deg`` ask for it."""
+    if normals is None and crease_angle_deg is None:
+        return mesh
+    from .io.base import RawMesh
+    from .normals import compute_normals
+    raw = RawMesh(vertices=mesh.vertices, faces=mesh.faces, normals=mesh.authored_normals,
+                  format=mesh.format or "ply", path=mesh.path or "",
+                  vertex_attributes=dict(mesh.vertex_attributes), face_source=mesh.face_source,
+                  warnings=list(mesh.warnings))
+    return compute_normals(raw, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
+
+
+def bake(mesh, *, criterion: Criterion = "eta", threshold: float = 0.005,
+         normals: NormalsMode | None = None, crease_angle_deg: float | None = None,
+         scene=None) -> BakeResult:
+    """Compute the per-face flags of a mesh.
+
+    Parameters
+    ----------
+    mesh : Mesh or path
+        A :class:`~meshtool.mesh.Mesh` (from :func:`meshtool.load`) or a file path (loaded
+        with ``normals`` and ``crease_angle_deg``).
+    criterion : {"eta", "eta-quadratic", "eta-linear", "bound"}
+        Which value is compared with ``threshold`` (``eta`` = paper eq. 1).
+    threshold : float
+        A face may skip normalization where its value is at most this (and the guard agrees).
+    normals : {"auto", "file", "area", "angle", "uniform"}, optional
+        When given with a Mesh, its normals are recomputed that way (None keeps them).
+    crease_angle_deg : float, optional
+        Split corner normals at sharper edges (computed normals only).
+    scene : meshtool.scene.Scene, optional
+        Enables the specular guard (lights, cameras, materials).
+
+    Returns
+    -------
+    BakeResult
+
+    Raises
+    ------
+    MeshtoolError
+        Bad parameters (``BadParameterError``) or a mesh that cannot be processed.
+
+    Examples
+    --------
+    >>> import numpy as np, meshtool
+    >>> from meshtool.mesh import Mesh
+    >>> n = np.tile([0.0, 0.0, 1.0], (1, 3, 1))
+    >>> m = Mesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]],
+    ...          corner_normals=n, vertex_normals=n[0])
+    >>> r = meshtool.bake(m)
+    >>> bool(r.normalize[0]), float(r.eta[0]), r.stats.skip_rate
+    (False, 0.0, 1.0)
+    """
+    params = BakeParameters(criterion=criterion, threshold=threshold,
+                            normals=normals or "auto", crease_angle_deg=crease_angle_deg,
+                            scene=None if scene is None else _scene_tag(scene))
+    t0 = time.perf_counter()
+    if not isinstance(mesh, Mesh):
+        from .loading import load
+        mesh = load(mesh, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
+    else:
+        mesh = _renormal(mesh, normals, crease_angle_deg)
+    t1 = time.perf_counter()
+    vn32, cn32 = stored_normals(mesh)
+    crit = criteria_from_stored(mesh.faces, vn32, cn32, criterion=criterion)
+    t2 = time.perf_counter()
+    from .guard import decide_normalize
+    decision = decide_normalize(crit, criterion=criterion, threshold=params.threshold,
+                                face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh)
+    t3 = time.perf_counter()
+    normalize = np.asarray(decision.normalize, dtype=bool)
+    highlight = None if decision.highlight is None else np.asarray(decision.highlight, dtype=bool)
+    value = crit.get(criterion)
+    stats = _stats(mesh, crit.eta, value, normalize, highlight, dict(decision.effects),
+                   {"normals": t1 - t0, "criteria": t2 - t1, "decide": t3 - t2})
+    return BakeResult(eta=crit.eta, bound=crit.bound, value=value, normalize=normalize,
+                      highlight=highlight, vertex_normals=vn32, corner_normals=cn32, mesh=mesh,
+                      params=params, stats=stats, warnings=tuple(mesh.warnings))
+
+
+def _scene_tag(scene) -> str:
+    tag = getattr(scene, "source_hash", None) or getattr(scene, "path", None)
+    return str(tag) if tag else "scene"
+
+
+def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStats:
+    n = mesh.n_faces
+    n_norm = int(np.count_nonzero(normalize))
+    skip = ~normalize
+    areas = mesh.face_areas()
+    total = float(areas.sum())
+    skip_area = float(areas[skip].sum()) if n else 0.0
+    finite = np.isfinite(eta)
+    eta_f = eta[finite]
+    return BakeStats(
+        faces=n, vertices=mesh.n_vertices, faces_normalize=n_norm, faces_skip=n - n_norm,
+        skip_rate=(n - n_norm) / n if n else 0.0,
+        skip_rate_area=skip_area / total if total > 0 else 0.0,
+        faces_undefined=int(np.count_nonzero(~np.isfinite(value))),
+        faces_degenerate=int(np.count_nonzero(mesh.face_degenerate)),
+        faces_highlight=None if highlight is None else int(np.count_nonzero(highlight)),
+        eta_max=float(eta_f.max()) if eta_f.size else None,
+        eta_mean=float(eta_f.mean()) if eta_f.size else None,
+        normals_source=mesh.normals_source, effects=effects, seconds=seconds)
+
+
+# --------------------------------------------------------------------------- writing
+
+_GLTF_FORMATS = ("gltf", "glb")
+
+
+def _format_for(path, fmt) -> str:
+    ext = os.path.splitext(str(path))[1].lower()
+    if fmt in (None, "same"):
+        if ext in (".ply", ".gltf", ".glb"):
+            return ext[1:]
+        raise BadParameterError(f"cannot tell the output format from extension {ext!r}", path)
+    if fmt not in ("ply", "gltf", "glb"):
+        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf or same")
+    return fmt
+
+
+def _input_stamp(path) -> dict | None:
+    try:
+        st = os.stat(path)
+    except (OSError, TypeError):
+        return None
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def _record(result: BakeResult, source=None) -> dict:
+    rec = {"schema": SCHEMA_VERSION, "parameters": result.params.to_json(),
+           "stats": result.stats.to_json()}
+    if source is not None:
+        rec["input"] = {"name": os.path.basename(str(source)), **(_input_stamp(source) or {})}
+    return _json_safe(rec)
+
+
+def ply_vertex_properties(vertex_attributes: dict, n_vertices: int) -> dict:
+    """Flatten a Mesh's ``vertex_attributes`` into scalar PLY vertex properties.
+
+    Colours (``color``, ``colors``, ``rgba``, ``vertex_colors``; (V, 3|4)) become
+    ``red green blue [alpha]`` (uchar when integer, else float), texture coordinates
+    (``texcoord``, ``uv``, ``texcoord_0``; (V, 2)) become ``s t``; other (V, k) arrays
+    become ``NAME_0 .. NAME_k-1``; 1-D arrays keep their name. Names that would clash with
+    ``x y z nx ny nz`` are dropped.
+    """
+    out: dict = {}
+    reserved = {"x", "y", "z", "nx", "ny", "nz"}
+    for key, arr in (vertex_attributes or {}).items():
+        a = np.asarray(arr)
+        if a.ndim == 0 or len(a) != n_vertices or a.dtype.kind not in "uif" or a.ndim > 2:
+            continue
+        if a.dtype == np.int64 or a.dtype == np.uint64:
+            a = a.astype(np.int32)
+        if a.dtype == np.float16:
+            a = a.astype(np.float32)
+        lk = str(key).lower()
+        if a.ndim == 1:
+            names = [str(key)]
+            cols = [a]
+        elif lk in ("color", "colors", "rgba", "rgb", "vertex_colors", "color_0") and a.shape[1] in (3, 4):
+            names = ["red", "green", "blue", "alpha"][: a.shape[1]]
+            cols = [a[:, i] for i in range(a.shape[1])]
+        elif lk in ("texcoord", "uv", "texcoord_0", "st") and a.shape[1] == 2:
+            names = ["s", "t"]
+            cols = [a[:, 0], a[:, 1]]
+        else:
+            names = [f"{key}_{i}" for i in range(a.shape[1])]
+            cols = [a[:, i] for i in range(a.shape[1])]
+        for nm, col in zip(names, cols):
+            if nm in reserved or nm in out or not nm.isidentifier():
+                continue
+            out[nm] = np.ascontiguousarray(col)
+    return out
+
+
+def split_corners(faces, corner_normals32):
+    """Split vertices so that each corner's normal is a vertex normal (crease-split normals).
+
+    Parameters
+    ----------
+    faces : (F, 3) int
+    corner_normals32 : (F, 3, 3) float32
+
+    Returns
+    -------
+    new_faces : (F, 3) int64
+    source_vertex : (V', ) int64
+        The original vertex of every new vertex.
+    vertex_normals32 : (V', 3) float32
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    n = len(faces)
+    key = np.empty((3 * n, 4), dtype=np.uint32)
+    key[:, 0] = faces.reshape(-1).astype(np.uint32)
+    key[:, 1:] = np.ascontiguousarray(corner_normals32).reshape(-1, 3).view(np.uint32)
+    hi = (faces.reshape(-1) >> 32).astype(np.uint32)
+    k = np.concatenate([hi[:, None], key], axis=1) if hi.any() else key
+    kv = np.ascontiguousarray(k).view(np.dtype((np.void, k.dtype.itemsize * k.shape[1]))).ravel()
+    _, first, inverse = np.unique(kv, return_index=True, return_inverse=True)
+    new_faces = inverse.reshape(n, 3).astype(np.int64)
+    source_vertex = faces.reshape(-1)[first]
+    normals = np.ascontiguousarray(corner_normals32).reshape(-1, 3)[first]
+    return new_faces, source_vertex, normals
+
+
+def _ply_face_properties(result: BakeResult) -> dict:
+    eta32 = result.eta.astype(np.float32)
+    quality = np.where(np.isfinite(eta32), eta32, np.finfo(np.float32).max).astype(np.float32)
+    props = {"eta": eta32, "bound": result.bound.astype(np.float32),
+             "normalize": result.normalize.astype(np.float32), "quality": quality}
+    if result.highlight is not None:
+        props["highlight"] = result.highlight.astype(np.float32)
+    return props
+
+
+def _save_ply(mesh: Mesh, result: BakeResult, path, source=None) -> None:
+    from .io.ply_write import write_ply
+    faces, vertices = mesh.faces, mesh.vertices
+    vprops = ply_vertex_properties(mesh.vertex_attributes, mesh.n_vertices)
+    if result.vertex_normals is not None:
+        vn = result.vertex_normals
+    else:
+        faces, src, vn = split_corners(mesh.faces, result.corner_normals)
+        vertices = mesh.vertices[src]
+        vprops = {k: v[src] for k, v in vprops.items()}
+    write_ply(path, vertices, faces, vn, face_properties=_ply_face_properties(result),
+              vertex_properties=vprops, record=_record(result, source))
+
+
+def save(mesh: Mesh, result: BakeResult, path, *, format: OutFormat | None = None,
+         gltf_layout: Literal["split", "portable"] = "split", source=None) -> Path:
+    """Write a baked mesh with its flags (atomically: temporary file, then rename).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    result : BakeResult
+        From ``bake(mesh, ...)``.
+    path : str or PathLike
+        Output file; its extension gives the format unless ``format`` is given.
+    format : {"ply", "glb", "gltf"}, optional
+    gltf_layout : {"split", "portable"}
+        glTF only: two primitives per primitive (default) or unwelded with ``_ETA`` and
+        ``_NORMALIZE`` vertex attributes.
+    source : path, optional
+        The input file, recorded (name, size, mtime) so that reruns can skip up-to-date outputs.
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    MeshtoolError
+        The mesh and result do not match, or the file cannot be written.
+    """
+    path = Path(path)
+    fmt = _format_for(path, format)
+    if result.mesh is not mesh and result.mesh.n_faces != mesh.n_faces:
+        raise BadParameterError(
+            f"result is for a mesh of {result.mesh.n_faces} faces, not {mesh.n_faces}", path)
+    if source is None:
+        source = mesh.path
+    if source is not None and os.path.exists(str(source)) and _same_file(source, path):
+        raise BadParameterError(f"refusing to overwrite the input {source}", path)
+    try:
+        if fmt == "ply":
+            _save_ply(result.mesh, result, path, source)
+        else:
+            from .io import gltf_write
+            gltf_write.save_gltf(result.mesh, result, path, fmt=fmt, layout=gltf_layout,
+                                 record=_record(result, source))
+    except MeshtoolError:
+        raise
+    except OSError as exc:
+        raise MeshtoolError(f"cannot write: {exc.strerror or exc}", path) from exc
+    return path
+
+
+def _same_file(a, b) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
+# --------------------------------------------------------------------------- batch
+
+def collect_inputs(inputs) -> list[tuple[Path, Path]]:
+    """Expand files and folders into ``(file, relative output stem base)`` pairs.
+
+    Folders are searched recursively for the formats meshtool reads; a file given directly
+    maps to its name, a file found in a folder to its path relative to that folder.
+    Files are sorted within each folder; duplicates are dropped.
+
+    Raises
+    ------
+    BadParameterError
+        An input does not exist.
+    """
+    from .io import MESH_EXTENSIONS
+    out = []
+    seen = set()
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(q for q in p.rglob("*") if q.suffix.lower() in MESH_EXTENSIONS
+                           and q.is_file() and not q.name.endswith(".meshtool-tmp"))
+            pairs = [(q, q.relative_to(p)) for q in found]
+        elif p.exists():
+            pairs = [(p, Path(p.name))]
+        else:
+            raise BadParameterError("no such file or folder", p)
+        for q, rel in pairs:
+            key = os.path.realpath(q)
+            if key in seen:
+                continue
+            seen.add(key)
+            out.append((q, rel))
+    return out
+
+
+def output_path_for(rel: Path, outdir, input_format: str, fmt: str) -> Path:
+    """Output path under ``outdir`` mirroring ``rel``, with the output format's extension."""
+    if fmt in (None, "same"):
+        fmt = input_format if input_format in _GLTF_FORMATS else "ply"
+    return Path(outdir) / rel.with_suffix("." + fmt)
+
+
+def _read_output_record(path: Path) -> dict | None:
+    ext = path.suffix.lower()
+    if ext == ".ply":
+        from .io.ply_write import read_ply_record
+        return read_ply_record(path)
+    if ext in (".gltf", ".glb"):
+        from .io.gltf_write import read_gltf_record
+        return read_gltf_record(path)
+    return None
+
+
+def _up_to_date(src: Path, dst: Path, params: BakeParameters, layout: str) -> dict | None:
+    """The output's record when ``dst`` is a complete meshtool output of ``src`` with ``params``."""
+    try:
+        if dst.stat().st_mtime_ns < src.stat().st_mtime_ns:
+            return None
+    except OSError:
+        return None
+    rec = _read_output_record(dst)
+    if not rec or rec.get("schema") != SCHEMA_VERSION:
+        return None
+    want = _json_safe(params.to_json())
+    if rec.get("parameters") != want or rec.get("layout", layout) != layout:
+        return None
+    stamp = _input_stamp(src)
+    inp = rec.get("input") or {}
+    if stamp is None or inp.get("size") != stamp["size"] or inp.get("mtime_ns") != stamp["mtime_ns"]:
+        return None
+    return rec
+
+
+@dataclass(frozen=True)
+class _Job:
+    src: str
+    dst: str
+    params: BakeParameters
+    fmt: str
+    layout: str
+    overwrite: bool
+    scene_path: str | None
+
+
+def _file_result(src, dst, status, t0, stats: dict | None = None, error=None, warnings=(),
+                 ) -> FileResult:
+    stats = stats or {}
+    return FileResult(
+        input=str(src), output=None if dst is None else str(dst), status=status,
+        faces=stats.get("faces"), faces_normalize=stats.get("faces_normalize"),
+        skip_rate=stats.get("skip_rate"), skip_rate_area=stats.get("skip_rate_area"),
+        faces_highlight=stats.get("faces_highlight"), seconds=time.perf_counter() - t0,
+        error=error, warnings=tuple(warnings), effects=dict(stats.get("effects") or {}))
+
+
+_SCENE_CACHE: dict = {}
+
+
+def _load_scene(path):
+    if path is None:
+        return None
+    if path not in _SCENE_CACHE:
+        try:
+            from .scene import load_scene
+        except ImportError as exc:
+            raise BadParameterError(
+                "--scene needs meshtool.scene.load_scene, which is not available in this "
+                f"build ({exc})", path) from None
+        _SCENE_CACHE[path] = load_scene(path)
+    return _SCENE_CACHE[path]
+
+
+def _bake_one(job: _Job) -> FileResult:
+    """Bake one file into its output; never raises for a bad file (the error is data)."""
+    t0 = time.perf_counter()
+    src, dst = Path(job.src), Path(job.dst)
+    try:
+        if not job.overwrite:
+            rec = _up_to_date(src, dst, job.params, job.layout)
+            if rec is not None:
+                return _file_result(src, dst, "skipped", t0, rec.get("stats"))
+            if dst.exists() and _read_output_record(dst) is None:
+                raise BadParameterError(
+                    f"output {dst} exists and was not written by meshtool "
+                    "(use --overwrite to replace it)", src)
+        scene = _load_scene(job.scene_path)
+        from .io import format_of
+        in_fmt = format_of(src)
+        try:
+            from .resources import check_file_memory
+            check_file_memory(src)
+        except ImportError:  # pragma: no cover
+            pass
+        if in_fmt in _GLTF_FORMATS and job.fmt in _GLTF_FORMATS:
+            from .io import gltf_write
+            stats, warns = gltf_write.bake_gltf_file(
+                src, dst, job.params, fmt=job.fmt, layout=job.layout, scene=scene,
+                record_extra={"input": {"name": src.name, **(_input_stamp(src) or {})}})
+            return _file_result(src, dst, "baked", t0, stats, warnings=warns)
+        from .loading import load
+        mesh = load(src, normals=job.params.normals, crease_angle_deg=job.params.crease_angle_deg)
+        result = bake(mesh, criterion=job.params.criterion, threshold=job.params.threshold,
+                      scene=scene)
+        result = _with_params(result, job.params)
+        save(mesh, result, dst, format=job.fmt, gltf_layout=job.layout, source=src)
+        return _file_result(src, dst, "baked", t0, result.stats.to_json(),
+                            warnings=result.warnings)
+    except MeshtoolError as exc:
+        err = exc if exc.path else exc.with_path(src)
+        return _file_result(src, dst, "failed", t0, error=str(err))
+    except MemoryError:
+        return _file_result(src, dst, "failed", t0, error=f"{src}: out of memory")
+    except Exception as exc:  # a bug or an unexpected library error: still data, with its type
+        import traceback
+        return _file_result(src, dst, "failed", t0,
+                            error=f"{src}: internal error: {type(exc).__name__}: {exc}",
+                            warnings=(traceback.format_exc(),))
+
+
+def _with_params(result: BakeResult, params: BakeParameters) -> BakeResult:
+    from dataclasses import replace
+    return replace(result, params=params)
+
+
+def plan_batch(inputs, outdir, *, fmt: str = "same") -> list[tuple[Path, Path | None, str | None]]:
+    """Pair every input file with its output path, or with the reason it cannot have one.
+
+    An output path that equals an input path (e.g. ``-o`` is the input folder and the format
+    is the same) or that two inputs would share is refused for that file.
+
+    Returns
+    -------
+    list of (input, output or None, error or None)
+    """
+    from .io import format_of
+    from .errors import UnsupportedFormatError
+    pairs = collect_inputs(inputs)
+    input_keys = {os.path.normcase(os.path.realpath(p)) for p, _ in pairs}
+    taken: dict = {}
+    plan = []
+    for src, rel in pairs:
+        try:
+            in_fmt = format_of(src)
+        except UnsupportedFormatError as exc:
+            plan.append((src, None, str(exc)))
+            continue
+        dst = output_path_for(rel, outdir, in_fmt, fmt)
+        key = os.path.normcase(os.path.realpath(dst))
+        if key in input_keys:
+            plan.append((src, None, f"{src}: output path {dst} is an input; refusing to "
+                                    "overwrite inputs (choose another -o or --format)"))
+            continue
+        if key in taken:
+            plan.append((src, None, f"{src}: output path {dst} is also the output of "
+                                    f"{taken[key]} (name collision)"))
+            continue
+        taken[key] = src
+        plan.append((src, dst, None))
+    return plan
+
+
+def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float = 0.005,
+               normals: NormalsMode = "auto", crease_angle_deg: float | None = None,
+               format: OutFormat = "same", gltf_layout: Literal["split", "portable"] = "split",
+               jobs: int | None = None, overwrite: bool = False, scene=None,
+               summary: bool = True, progress=None) -> list[FileResult]:
+    """Bake files and folders into ``outdir`` (mirroring relative paths); a bad file is data.
+
+    Parameters
+    ----------
+    inputs : iterable of path
+        Files and folders (searched recursively for the formats meshtool reads).
+    outdir : path
+        Output root; created when missing.
+    criterion, threshold, normals, crease_angle_deg
+        As in :func:`bake` and :func:`meshtool.load`.
+    format : {"same", "ply", "glb", "gltf"}
+        ``same``: glTF in, glTF out (same extension); everything else to binary PLY.
+    gltf_layout : {"split", "portable"}
+    jobs : int, optional
+        Worker processes (default: the CPU count; 1 = in this process).
+    overwrite : bool
+        Rebake outputs that are up to date (same input size and mtime, same parameters).
+    scene : path, optional
+        Scene file for the specular guard (``meshtool.scene.load_scene``).
+    summary : bool
+        Write ``outdir/summary.json``.
+    progress : callable, optional
+        Called with each FileResult as it completes.
+
+    Returns
+    -------
+    list of FileResult
+        In input order.
+
+    Raises
+    ------
+    BadParameterError
+        Invalid options or an input that does not exist (nothing is written then).
+    """
+    if format not in ("same", "ply", "glb", "gltf"):
+        raise BadParameterError(f"unknown output format {format!r}; choose ply, glb, gltf or same")
+    if gltf_layout not in ("split", "portable"):
+        raise BadParameterError(f"unknown glTF layout {gltf_layout!r}; choose split or portable")
+    scene_path = None if scene is None else os.path.abspath(str(scene))
+    scene_tag = None
+    if scene_path is not None:
+        import hashlib
+        try:
+            scene_tag = hashlib.sha256(Path(scene_path).read_bytes()).hexdigest()[:16]
+        except OSError as exc:
+            raise BadParameterError(f"cannot read scene file: {exc.strerror}", scene) from None
+        _load_scene(scene_path)          # fail early, once, with the scene's own message
+    params = BakeParameters(criterion=criterion, threshold=threshold, normals=normals,
+                            crease_angle_deg=crease_angle_deg, scene=scene_tag)
+    outdir = Path(outdir)
+    plan = plan_batch(inputs, outdir, fmt=format)
+    outdir.mkdir(parents=True, exist_ok=True)
+    from .io.atomic import remove_stale_temps
+    remove_stale_temps(outdir)
+    results: list = [None] * len(plan)
+    jobs_list = []
+    for i, (src, dst, err) in enumerate(plan):
+        if err is not None:
+            results[i] = FileResult(input=str(src), output=None if dst is None else str(dst),
+                                    status="failed", error=err)
+            if progress:
+                progress(results[i])
+            continue
+        fmt = format if format != "same" else dst.suffix[1:]
+        jobs_list.append((i, _Job(str(src), str(dst), params, fmt, gltf_layout, overwrite,
+                                  scene_path)))
+    n_jobs = jobs or os.cpu_count() or 1
+    if n_jobs <= 1 or len(jobs_list) <= 1:
+        for i, job in jobs_list:
+            results[i] = _bake_one(job)
+            if progress:
+                progress(results[i])
+    else:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["meshtool.pipeline", "numpy"])
+        with cf.ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs_list)), mp_context=ctx) as ex:
+            futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}
+            for fut in cf.as_completed(futs):
+                i = futs[fut]
+                try:
+                    results[i] = fut.result()
+                except Exception as exc:  # worker died (e.g. killed by the OOM killer)
+                    src = plan[i][0]
+                    results[i] = FileResult(input=str(src), output=str(plan[i][1]),
+                                            status="failed",
+                                            error=f"{src}: worker failed: {type(exc).__name__}: {exc}")
+                if progress:
+                    progress(results[i])
+    if summary:
+        write_summary(results, outdir, params, layout=gltf_layout)
+    return results
+
+
+def write_summary(results, outdir, params: BakeParameters | None = None, *,
+                  layout: str = "split") -> Path:
+    """Write ``outdir/summary.json`` (atomically) from a batch's FileResults."""
+    from .io.atomic import atomic_write_bytes
+    from . import __version__
+    files = [r.to_json() for r in results]
+    for f in files:   # tracebacks stay out of the summary
+        f["warnings"] = [w for w in f["warnings"] if not w.startswith("Traceback")]
+    totals = {
+        "files": len(results),
+        "baked": sum(r.status == "baked" for r in results),
+        "skipped": sum(r.status == "skipped" for r in results),
+        "failed": sum(r.status == "failed" for r in results),
+        "faces": sum(r.faces or 0 for r in results if r.ok),
+        "faces_normalize": sum(r.faces_normalize or 0 for r in results if r.ok),
+    }
+    totals["skip_rate"] = (1 - totals["faces_normalize"] / totals["faces"]) if totals["faces"] else 0.0
+    doc = {"schema": SCHEMA_VERSION, "meshtool": __version__,
+           "parameters": None if params is None else params.to_json(), "gltf_layout": layout,
+           "totals": totals, "files": files}
+    path = Path(outdir) / "summary.json"
+    atomic_write_bytes(path, (json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n").encode())
+    return path
