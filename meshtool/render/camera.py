@@ -1,0 +1,125 @@
+"""Cameras: fitting a default view to a mesh, and projecting vertices to the screen."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import BadParameterError
+from ..scene import Camera
+
+__all__ = ["fit_camera", "project", "Projected"]
+
+#: Direction (from the target toward the eye) of the default camera: front, a little above
+#: and to the right, so that the default light (from the upper left front) shades the mesh.
+DEFAULT_VIEW_DIR = np.array([0.25, 0.35, 1.0]) / np.linalg.norm([0.25, 0.35, 1.0])
+
+
+def _bounding_sphere(vertices):
+    lo = vertices.min(axis=0)
+    hi = vertices.max(axis=0)
+    c = (lo + hi) / 2
+    r = float(np.sqrt(((vertices - c) ** 2).sum(axis=1)).max())
+    return c, max(r, 1e-12)
+
+
+def fit_camera(vertices, *, projection: str = "perspective", fov_deg: float = 40.0,
+               size=(512, 512)) -> Camera:
+    """A camera that frames the bounding sphere of ``vertices`` (V, 3) from the default side."""
+    v = np.asarray(vertices, dtype=np.float64)
+    c, r = _bounding_sphere(v)
+    w, h = size
+    fov = np.radians(fov_deg)
+    # the narrower of the two fields of view must hold the sphere
+    half = min(fov / 2, np.arctan(np.tan(fov / 2) * w / h))
+    dist = 1.05 * r / np.sin(half)
+    return Camera(position=c + DEFAULT_VIEW_DIR * dist, target=c, up=(0.0, 1.0, 0.0),
+                  projection=projection, fov_deg=fov_deg,
+                  ortho_height=None if projection == "perspective" else 2.1 * r)
+
+
+@dataclass(frozen=True, eq=False)
+class Projected:
+    """Vertices in screen space.
+
+    Attributes
+    ----------
+    screen : (V, 4) float64
+        ``x, y`` in pixels (x right, y down, pixel (i, j) has its centre at (j + .5, i + .5)),
+        ``z`` normalized depth in [-1, 1] (affine in screen space), ``1 / w`` (1 for an
+        orthographic camera).
+    visible : (V,) bool
+        In front of the near plane (a face with a corner behind it is not drawn).
+    eye : (3,) float64
+        Camera position; ``forward`` (3,) unit view direction; ``orthographic`` bool.
+    """
+
+    screen: np.ndarray
+    visible: np.ndarray
+    eye: np.ndarray
+    forward: np.ndarray
+    orthographic: bool
+
+
+def _basis(cam: Camera):
+    f = cam.target - cam.position
+    nf = np.linalg.norm(f)
+    if not np.isfinite(nf) or nf == 0:
+        raise BadParameterError("camera position and target coincide")
+    f = f / nf
+    s = np.cross(f, cam.up)
+    ns = np.linalg.norm(s)
+    if ns < 1e-12:
+        raise BadParameterError("camera up vector is parallel to the view direction")
+    s = s / ns
+    u = np.cross(s, f)
+    return f, s, u
+
+
+def project(vertices, cam: Camera, size, *, bounds_radius: float | None = None) -> Projected:
+    """Project (V, 3) vertices with ``cam`` onto a (W, H) image.
+
+    Near and far planes enclose the mesh's bounding sphere (near at least 1e-4 of the
+    distance to its centre); a face with a corner behind the near plane is not drawn
+    (no clipping), a fragment beyond the far plane is dropped.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    w, h = size
+    f, s, u = _basis(cam)
+    rel = v - cam.position
+    xe = rel @ s
+    ye = rel @ u
+    ze = rel @ f                      # distance along the view direction
+    c, r = _bounding_sphere(v) if len(v) else (cam.target, 1.0)
+    dc = float((c - cam.position) @ f)
+    far = dc + 1.01 * r
+    if cam.projection == "orthographic":
+        oh = cam.ortho_height if cam.ortho_height else 2.1 * r
+        near = dc - 1.01 * r
+        sx = (xe / (oh * w / h / 2) + 1) * (w / 2)
+        sy = (1 - ye / (oh / 2)) * (h / 2)
+        sz = 2 * (ze - near) / max(far - near, 1e-300) - 1
+        inv_w = np.ones_like(ze)
+        visible = np.ones(len(v), dtype=bool)
+        ortho = True
+    elif cam.projection == "perspective":
+        near = max(dc - 1.01 * r, 1e-4 * max(dc, r))
+        t = np.tan(np.radians(cam.fov_deg) / 2)
+        aspect = w / h
+        visible = ze > near
+        zs = np.where(visible, ze, 1.0)
+        sx = (xe / (zs * t * aspect) + 1) * (w / 2)
+        sy = (1 - ye / (zs * t)) * (h / 2)
+        # standard depth: affine in 1/z, maps near -> -1, far -> 1
+        a = (far + near) / (far - near)
+        b = -2 * far * near / (far - near)
+        sz = a + b / zs
+        inv_w = 1.0 / zs
+        ortho = False
+    else:
+        raise BadParameterError(f"unknown camera projection {cam.projection!r}")
+    screen = np.stack([sx, sy, sz, inv_w], axis=1)
+    return Projected(screen=np.ascontiguousarray(screen), visible=visible,
+                     eye=np.asarray(cam.position, dtype=np.float64), forward=f,
+                     orthographic=ortho)

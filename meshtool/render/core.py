@@ -1,0 +1,316 @@
+"""``render_views``: rasterize once, shade the same coverage with each method, compare."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import BadParameterError
+from ..kernels.shading import METHODS
+from ..scene import DEFAULT_SCENE, Camera, DirectionalLight, PointLight, Scene
+from .metrics import BoundCheck, check_bound, image_metrics, relative_error, to_uint8
+
+__all__ = ["render_views", "RenderResult", "ShadingParams", "shading_params", "rasterize_mesh",
+           "face_flags"]
+
+
+@dataclass(frozen=True, eq=False)
+class ShadingParams:
+    """Everything the shading kernel reads besides the coverage, in the working dtype.
+
+    Attributes
+    ----------
+    kd, ks, shininess : (F,) per-face material
+    ambient : float
+    dir_l : (D, 3) unit vectors toward each directional light (``-direction``); dir_i (D,)
+    pt_pos : (P, 3) point light positions; pt_i (P,)
+    eye : (3,) camera position; view : (3,) unit vector toward the viewer (orthographic)
+    orthographic : bool
+    has_specular : bool, some face has ks > 0 and some light exists
+    """
+
+    kd: np.ndarray
+    ks: np.ndarray
+    shininess: np.ndarray
+    ambient: float
+    dir_l: np.ndarray
+    dir_i: np.ndarray
+    pt_pos: np.ndarray
+    pt_i: np.ndarray
+    eye: np.ndarray
+    view: np.ndarray
+    orthographic: bool
+    has_specular: bool
+
+    @property
+    def terms(self) -> dict:
+        """Which terms the kernel evaluates (for reports)."""
+        return {"ambient": self.ambient != 0, "diffuse": bool(len(self.dir_i) + len(self.pt_i)),
+                "specular": self.has_specular, "point_lights": int(len(self.pt_i)),
+                "directional_lights": int(len(self.dir_i))}
+
+
+def face_materials(mesh, scene: Scene):
+    """Per-face (kd, ks, shininess) float64 from the scene's materials.
+
+    A face takes the material named by its glTF mesh name, else by its glTF material name
+    (``mesh.face_source``), else the scene's default material.
+    """
+    n = mesh.n_faces
+    m0 = scene.default_material
+    kd = np.full(n, float(m0.kd))
+    ks = np.full(n, float(m0.ks))
+    sh = np.full(n, float(m0.shininess))
+    src = getattr(mesh, "face_source", None)
+    if src is not None and scene.materials:
+        fm = np.asarray(src.face_mesh)
+        fmat = np.asarray(src.face_material)
+        for key in np.unique(np.stack([fm, fmat], axis=1), axis=0):
+            mi, mati = int(key[0]), int(key[1])
+            mat = None
+            if 0 <= mi < len(src.mesh_names) and src.mesh_names[mi] in scene.materials:
+                mat = scene.materials[src.mesh_names[mi]]
+            elif 0 <= mati < len(src.materials):
+                name = src.materials[mati].get("name")
+                mat = scene.materials.get(name)
+            if mat is not None:
+                sel = (fm == mi) & (fmat == mati)
+                kd[sel], ks[sel], sh[sel] = mat.kd, mat.ks, mat.shininess
+    return kd, ks, sh
+
+
+def shading_params(mesh, scene: Scene, proj, dtype) -> ShadingParams:
+    """Collect the scene's lights and materials for the kernel (working dtype)."""
+    dt = np.dtype(dtype)
+    kd, ks, sh = face_materials(mesh, scene)
+    dirs = [l for l in scene.lights if isinstance(l, DirectionalLight)]
+    pts = [l for l in scene.lights if isinstance(l, PointLight)]
+    other = [l for l in scene.lights if not isinstance(l, (DirectionalLight, PointLight))]
+    if other:
+        raise BadParameterError(f"unsupported light type {type(other[0]).__name__}")
+    dir_l = np.zeros((len(dirs), 3))
+    for i, l in enumerate(dirs):
+        d = np.asarray(l.direction, dtype=np.float64)
+        nd = np.linalg.norm(d)
+        if not np.isfinite(nd) or nd == 0:
+            raise BadParameterError("directional light has a zero or non-finite direction")
+        dir_l[i] = -d / nd
+    dir_i = np.array([float(l.intensity) for l in dirs])
+    pt_pos = np.array([np.asarray(l.position, np.float64) for l in pts]).reshape(-1, 3)
+    pt_i = np.array([float(l.intensity) for l in pts])
+    has_spec = bool((ks > 0).any()) and len(scene.lights) > 0
+    return ShadingParams(
+        kd=kd.astype(dt), ks=ks.astype(dt), shininess=sh.astype(dt), ambient=float(scene.ambient),
+        dir_l=dir_l.astype(dt), dir_i=dir_i.astype(dt), pt_pos=pt_pos.astype(dt),
+        pt_i=pt_i.astype(dt), eye=proj.eye.astype(dt), view=(-proj.forward).astype(dt),
+        orthographic=bool(proj.orthographic), has_specular=has_spec)
+
+
+def face_flags(mesh, *, scene=None, criterion: str = "eta", threshold: float = 0.005):
+    """normalize flags (F,) bool computed as the bake would (guard.decide_normalize)."""
+    from ..criteria import face_criteria
+    from ..guard import decide_normalize
+
+    crit = face_criteria(mesh.corner_normals)
+    kw = {} if scene is None else {"scene": scene}
+    dec = decide_normalize(crit, criterion=criterion, threshold=threshold,
+                           face_degenerate=mesh.face_degenerate, **kw)
+    return np.asarray(dec.normalize, dtype=bool)
+
+
+def _parse_size(size):
+    try:
+        w, h = int(size[0]), int(size[1])
+    except (TypeError, ValueError, IndexError):
+        raise BadParameterError(f"size must be (width, height), got {size!r}") from None
+    if w < 1 or h < 1 or w * h > 16384 * 16384:
+        raise BadParameterError(f"image size must be positive (and at most 16384^2), got {w}x{h}")
+    return w, h
+
+
+def rasterize_mesh(mesh, *, camera: Camera | None = None, size=(512, 512), dtype=np.float32):
+    """Project and rasterize a mesh; returns (face_id, bary, depth, projected, camera)."""
+    from .camera import fit_camera, project
+    from .raster import rasterize
+
+    w, h = _parse_size(size)
+    if mesh.n_faces == 0:
+        raise BadParameterError("mesh has no faces to render", mesh.path)
+    if camera is None:
+        camera = fit_camera(mesh.vertices, size=(w, h))
+    proj = project(mesh.vertices, camera, (w, h))
+    face_id, bary, depth = rasterize(proj.screen, proj.visible, mesh.faces, (w, h), dtype=dtype)
+    return face_id, bary, depth, proj, camera
+
+
+@dataclass(frozen=True, eq=False)
+class RenderResult:
+    """One view of a mesh shaded with several methods over the same coverage.
+
+    Attributes
+    ----------
+    images : dict[str, (H, W, 3) uint8]
+        One per method; ``"error"``: heat map of the relative error of the last non-exact
+        method (``adaptive`` when rendered) against ``exact`` (linear scale 0 .. its max,
+        ``metrics[m]["max_rel_error"]``); ``"flags"``: faces coloured by their normalize flag
+        (orange = 1, blue = 0), lit by the exact shading.
+    intensity : dict[str, (H, W) float]
+        The shaded intensities (1 = white) before quantization, working dtype.
+    metrics : dict[str, dict]
+        Per method, against ``exact``: see :func:`~meshtool.render.metrics.image_metrics`,
+        plus ``bound_violations`` (pixels whose diffuse error of skipping exceeds the face's
+        bound; for ``none`` every face is checked, for ``adaptive`` the faces that skip; None
+        for methods that do not skip) and ``ms`` (shading time).
+    face_id : (H, W) int32; bary : (H, W, 3); covered : (H, W) bool
+    normalize : (F,) bool, the flags ``adaptive`` used
+    bound_check : BoundCheck or None (when ``check_bound=False``)
+    camera : Camera; terms : dict of the evaluated shading terms
+    timings : dict, seconds of ``raster`` and of each method
+    error_method : str or None, the method shown in ``images["error"]``
+    """
+
+    images: dict
+    intensity: dict
+    metrics: dict
+    face_id: np.ndarray
+    bary: np.ndarray
+    covered: np.ndarray
+    normalize: np.ndarray
+    bound_check: BoundCheck | None
+    camera: Camera
+    terms: dict
+    timings: dict = field(default_factory=dict)
+    error_method: str | None = None
+
+
+FLAG_COLOURS = np.array([[0.30, 0.55, 1.00],    # normalize = 0 (skips)
+                         [1.00, 0.55, 0.20]])   # normalize = 1
+
+
+def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512, 512),
+                 methods=("exact", "adaptive"), camera: Camera | int | None = None,
+                 criterion: str = "eta", threshold: float = 0.005, dtype=np.float32,
+                 check: bool = True) -> RenderResult:
+    """Render one view of ``mesh`` with each shading method over one shared coverage.
+
+    Parameters
+    ----------
+    mesh : meshtool.mesh.Mesh
+    normalize : (F,) bool, optional
+        Flags for ``adaptive`` (e.g. read from a baked file); computed with
+        ``guard.decide_normalize(criterion, threshold)`` when None.
+    scene : Scene, optional
+        Lights, cameras, materials; :data:`meshtool.scene.DEFAULT_SCENE` when None.
+    size : (W, H)
+    methods : sequence of str
+        Any of :data:`meshtool.kernels.shading.METHODS`; ``exact`` is always rendered (it
+        is the reference).
+    camera : Camera or int, optional
+        A camera, or the index of one of the scene's cameras; default: the scene's first
+        camera, else a perspective camera fitted to the mesh bounds.
+    dtype : float32 (default, as a GPU) or float64
+        Working precision of the shading.
+    check : bool
+        Run the bound check (diffuse error of skipping vs ``face_criteria(...).bound``).
+
+    Returns
+    -------
+    RenderResult
+
+    Raises
+    ------
+    BadParameterError
+        Unknown method, bad size, flags of the wrong length, no faces.
+    """
+    from .images import gray_rgb, heat_map
+    from .shade import diffuse_pair, shade
+
+    scene = DEFAULT_SCENE if scene is None else scene
+    dt = np.dtype(dtype)
+    if dt not in (np.float32, np.float64):
+        raise BadParameterError(f"dtype must be float32 or float64, got {dt}")
+    methods = tuple(methods)
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise BadParameterError(f"unknown shading method {bad[0]!r}; choose from {', '.join(METHODS)}")
+    order = ("exact",) + tuple(m for m in dict.fromkeys(methods) if m != "exact")
+    if isinstance(camera, (int, np.integer)):
+        if not 0 <= camera < len(scene.cameras):
+            raise BadParameterError(f"scene has {len(scene.cameras)} cameras, no camera {camera}")
+        camera = scene.cameras[camera]
+    elif camera is None and scene.cameras:
+        camera = scene.cameras[0]
+
+    t0 = time.perf_counter()
+    face_id, bary, _depth, proj, camera = rasterize_mesh(mesh, camera=camera, size=size, dtype=dt)
+    timings = {"raster": time.perf_counter() - t0}
+    covered = face_id >= 0
+    cn = np.ascontiguousarray(mesh.corner_normals, dtype=dt)
+    verts = np.ascontiguousarray(mesh.vertices, dtype=dt)
+    faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    params = shading_params(mesh, scene, proj, dt)
+
+    if normalize is None:
+        flags = face_flags(mesh, scene=None if scene is DEFAULT_SCENE else scene,
+                           criterion=criterion, threshold=threshold)
+    else:
+        flags = np.asarray(normalize)
+        if flags.shape != (mesh.n_faces,):
+            raise BadParameterError(
+                f"normalize flags must have shape ({mesh.n_faces},), got {flags.shape}", mesh.path)
+        flags = flags.astype(bool)
+    flags = np.ascontiguousarray(flags)
+
+    intensity = {}
+    for m in order:
+        t1 = time.perf_counter()
+        intensity[m] = shade((face_id, bary), cn, verts, faces, m, flags, params)
+        timings[m] = time.perf_counter() - t1
+    ref = intensity["exact"]
+
+    bcheck = None
+    if check:
+        from ..criteria import face_criteria
+        d_exact, d_none, d_abs = diffuse_pair((face_id, bary), cn, verts, faces, params)
+        bound = face_criteria(np.asarray(mesh.corner_normals, dtype=np.float64)).bound
+        bcheck = check_bound(face_id, d_exact, d_none, d_abs, bound, eps=float(np.finfo(dt).eps))
+        skip = ~flags
+        adaptive_check = check_bound(face_id, d_exact, d_none, d_abs, bound,
+                                     eps=float(np.finfo(dt).eps), faces_mask=skip)
+
+    images = {}
+    metrics = {}
+    for m in order:
+        images[m] = gray_rgb(to_uint8(intensity[m]))
+        met = image_metrics(intensity[m], ref, covered)
+        met["ms"] = 1e3 * timings[m]
+        if check and m == "none":
+            met["bound_violations"] = int(len(bcheck.violations))
+        elif check and m == "adaptive":
+            met["bound_violations"] = int(len(adaptive_check.violations))
+        else:
+            met["bound_violations"] = None
+        if m == "adaptive":
+            met["skip_rate"] = float(np.mean(~flags)) if len(flags) else 0.0
+            lit_faces = np.unique(face_id[covered])
+            met["skip_rate_visible"] = float(np.mean(~flags[lit_faces])) if len(lit_faces) else 0.0
+        metrics[m] = met
+
+    others = [m for m in order if m != "exact"]
+    error_method = "adaptive" if "adaptive" in others else (others[-1] if others else None)
+    if error_method is not None:
+        err, _ = relative_error(intensity[error_method], ref, covered)
+        images["error"], _ = heat_map(err, covered)
+    else:
+        images["error"] = np.zeros(ref.shape + (3,), np.uint8)
+    shade_u8 = np.clip(np.asarray(ref, np.float64), 0, 1)
+    col = FLAG_COLOURS[flags[np.where(covered, face_id, 0)].astype(int)] * shade_u8[..., None]
+    col[~covered] = 0
+    images["flags"] = np.rint(col * 255).astype(np.uint8)
+
+    return RenderResult(images=images, intensity=intensity, metrics=metrics, face_id=face_id,
+                        bary=bary, covered=covered, normalize=flags, bound_check=bcheck,
+                        camera=camera, terms=params.terms, timings=timings,
+                        error_method=error_method)

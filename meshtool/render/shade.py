@@ -1,0 +1,249 @@
+"""Compiled per-pixel shading of a rasterized coverage with one normalization method.
+
+Blinn-Phong as in :mod:`meshtool.scene`::
+
+    I = ambient kd + sum_lights intensity (kd max(N.L, 0) + ks max(N.H, 0)^n)
+
+evaluated in the dtype of the corner normals (float32 like a GPU, or float64). Only the
+terms the scene has are evaluated: without a specular material no half vector and no power
+is computed; without point lights (and without specular under a perspective camera) the
+fragment's world position is never interpolated and the light vectors are the constant
+``L = -direction``. Method codes follow :data:`meshtool.kernels.shading.METHODS`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = ["shade", "diffuse_pair", "METHOD_CODE"]
+
+EXACT, RSQRT, TAYLOR, NEWTON, SLERP, NONE, ADAPTIVE = range(7)
+METHOD_CODE = {"exact": EXACT, "rsqrt": RSQRT, "taylor": TAYLOR, "newton": NEWTON,
+               "slerp": SLERP, "none": NONE, "adaptive": ADAPTIVE}
+
+
+@njit(cache=True, inline="always")
+def _slerp(ax, ay, az, bx, by, bz, t, one, tiny, two):
+    dx = ax - bx
+    dy = ay - by
+    dz = az - bz
+    sx = ax + bx
+    sy = ay + by
+    sz = az + bz
+    lm = np.sqrt(dx * dx + dy * dy + dz * dz)
+    lp = np.sqrt(sx * sx + sy * sy + sz * sz)
+    theta = two * np.arctan2(lm, lp)
+    s = np.sin(theta)
+    if s < tiny:
+        wa = one - t
+        wb = t
+    else:
+        wa = np.sin((one - t) * theta) / s
+        wb = np.sin(t * theta) / s
+    return wa * ax + wb * bx, wa * ay + wb * by, wa * az + wb * bz
+
+
+@njit(cache=True, inline="always")
+def normal_at(method, cn, f, l0, l1, l2, flag, k):
+    """Shading normal of a fragment: interpolate corner normals of face f, apply the method.
+
+    ``k`` holds constants in the working dtype: [0.5, 0.375, 1, 3, 1e-6, 2, 0].
+    """
+    if method == SLERP:
+        s01 = l0 + l1
+        if s01 <= k[6]:
+            return cn[f, 2, 0], cn[f, 2, 1], cn[f, 2, 2]
+        t = l1 / s01
+        ax, ay, az = _slerp(cn[f, 0, 0], cn[f, 0, 1], cn[f, 0, 2],
+                            cn[f, 1, 0], cn[f, 1, 1], cn[f, 1, 2], t, k[2], k[4], k[5])
+        return _slerp(ax, ay, az, cn[f, 2, 0], cn[f, 2, 1], cn[f, 2, 2], l2, k[2], k[4], k[5])
+    nx = l0 * cn[f, 0, 0] + l1 * cn[f, 1, 0] + l2 * cn[f, 2, 0]
+    ny = l0 * cn[f, 0, 1] + l1 * cn[f, 1, 1] + l2 * cn[f, 2, 1]
+    nz = l0 * cn[f, 0, 2] + l1 * cn[f, 1, 2] + l2 * cn[f, 2, 2]
+    if method == NONE or (method == ADAPTIVE and not flag):
+        return nx, ny, nz
+    x = nx * nx + ny * ny + nz * nz
+    if method == EXACT or method == ADAPTIVE:
+        s = np.sqrt(x)
+        if s > k[6]:
+            return nx / s, ny / s, nz / s
+        return nx, ny, nz
+    if method == RSQRT:
+        r = k[2] / np.sqrt(x)
+    elif method == TAYLOR:
+        d = x - k[2]
+        r = k[2] - d * k[0] + k[1] * (d * d)
+    else:  # NEWTON
+        r = (k[3] - x) * k[0]
+    return nx * r, ny * r, nz * r
+
+
+@njit(cache=True, parallel=True)
+def _shade(face_id, bary, cn, vertices, faces, method, flags, kd, ks, shin, ambient,
+           dir_l, dir_i, pt_pos, pt_i, eye, view, ortho, has_spec, k, out):
+    h, w = face_id.shape
+    n_dir = dir_l.shape[0]
+    n_pt = pt_pos.shape[0]
+    need_pos = n_pt > 0 or (has_spec and not ortho)
+    zero = k[6]
+    for r in prange(h):
+        for c in range(w):
+            f = face_id[r, c]
+            if f < 0:
+                continue
+            l0 = bary[r, c, 0]
+            l1 = bary[r, c, 1]
+            l2 = bary[r, c, 2]
+            nx, ny, nz = normal_at(method, cn, f, l0, l1, l2, flags[f], k)
+            kdf = kd[f]
+            ksf = ks[f]
+            acc = ambient * kdf
+            px = zero
+            py = zero
+            pz = zero
+            if need_pos:
+                a = faces[f, 0]
+                b = faces[f, 1]
+                e = faces[f, 2]
+                px = l0 * vertices[a, 0] + l1 * vertices[b, 0] + l2 * vertices[e, 0]
+                py = l0 * vertices[a, 1] + l1 * vertices[b, 1] + l2 * vertices[e, 1]
+                pz = l0 * vertices[a, 2] + l1 * vertices[b, 2] + l2 * vertices[e, 2]
+            vx = view[0]
+            vy = view[1]
+            vz = view[2]
+            if has_spec and not ortho:
+                vx = eye[0] - px
+                vy = eye[1] - py
+                vz = eye[2] - pz
+                vl = np.sqrt(vx * vx + vy * vy + vz * vz)
+                vx /= vl
+                vy /= vl
+                vz /= vl
+            for j in range(n_dir + n_pt):
+                if j < n_dir:
+                    lx = dir_l[j, 0]
+                    ly = dir_l[j, 1]
+                    lz = dir_l[j, 2]
+                    li = dir_i[j]
+                else:
+                    q = j - n_dir
+                    lx = pt_pos[q, 0] - px
+                    ly = pt_pos[q, 1] - py
+                    lz = pt_pos[q, 2] - pz
+                    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
+                    lx /= ll
+                    ly /= ll
+                    lz /= ll
+                    li = pt_i[q]
+                d = nx * lx + ny * ly + nz * lz
+                if d > zero:
+                    acc += li * (kdf * d)
+                if has_spec and ksf > zero:
+                    hx = lx + vx
+                    hy = ly + vy
+                    hz = lz + vz
+                    hl = np.sqrt(hx * hx + hy * hy + hz * hz)
+                    if hl > zero:
+                        sp = (nx * hx + ny * hy + nz * hz) / hl
+                        if sp > zero:
+                            acc += li * (ksf * sp ** shin[f])
+            out[r, c] = acc
+
+
+@njit(cache=True, parallel=True)
+def _diffuse_pair(face_id, bary, cn, vertices, faces, kd, dir_l, dir_i, pt_pos, pt_i, k,
+                  d_exact, d_none, d_abs):
+    h, w = face_id.shape
+    n_dir = dir_l.shape[0]
+    n_pt = pt_pos.shape[0]
+    zero = k[6]
+    for r in prange(h):
+        for c in range(w):
+            f = face_id[r, c]
+            if f < 0:
+                continue
+            l0 = bary[r, c, 0]
+            l1 = bary[r, c, 1]
+            l2 = bary[r, c, 2]
+            mx, my, mz = normal_at(NONE, cn, f, l0, l1, l2, False, k)
+            ex, ey, ez = normal_at(EXACT, cn, f, l0, l1, l2, True, k)
+            px = zero
+            py = zero
+            pz = zero
+            if n_pt > 0:
+                a = faces[f, 0]
+                b = faces[f, 1]
+                e = faces[f, 2]
+                px = l0 * vertices[a, 0] + l1 * vertices[b, 0] + l2 * vertices[e, 0]
+                py = l0 * vertices[a, 1] + l1 * vertices[b, 1] + l2 * vertices[e, 1]
+                pz = l0 * vertices[a, 2] + l1 * vertices[b, 2] + l2 * vertices[e, 2]
+            se = zero
+            sn = zero
+            sa = zero
+            for j in range(n_dir + n_pt):
+                if j < n_dir:
+                    lx = dir_l[j, 0]
+                    ly = dir_l[j, 1]
+                    lz = dir_l[j, 2]
+                    li = dir_i[j]
+                else:
+                    q = j - n_dir
+                    lx = pt_pos[q, 0] - px
+                    ly = pt_pos[q, 1] - py
+                    lz = pt_pos[q, 2] - pz
+                    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
+                    lx /= ll
+                    ly /= ll
+                    lz /= ll
+                    li = pt_i[q]
+                de = ex * lx + ey * ly + ez * lz
+                if de > zero:
+                    se += li * (kd[f] * de)
+                    sa += li * (kd[f] * (abs(ex * lx) + abs(ey * ly) + abs(ez * lz)))
+                dn = mx * lx + my * ly + mz * lz
+                if dn > zero:
+                    sn += li * (kd[f] * dn)
+            d_exact[r, c] = se
+            d_none[r, c] = sn
+            d_abs[r, c] = sa
+
+
+def constants(dtype):
+    """The constants of the kernels, rounded once to the working dtype."""
+    return np.array([0.5, 0.375, 1.0, 3.0, 1e-6, 2.0, 0.0], dtype=dtype)
+
+
+def shade(coverage, cn, vertices, faces, method: str, flags, params, out=None):
+    """Shade a coverage with one method; returns (H, W) intensities in the working dtype.
+
+    ``params`` is a :class:`meshtool.render.core.ShadingParams`; ``cn`` (F, 3, 3) in the
+    working dtype; ``flags`` (F,) bool (read by ``adaptive`` only).
+    """
+    face_id, bary = coverage
+    dt = cn.dtype
+    if out is None:
+        out = np.zeros(face_id.shape, dtype=dt)
+    p = params
+    _shade(face_id, bary, cn, vertices, faces, METHOD_CODE[method], flags, p.kd, p.ks,
+           p.shininess, dt.type(p.ambient), p.dir_l, p.dir_i, p.pt_pos, p.pt_i, p.eye, p.view,
+           p.orthographic, p.has_specular, constants(dt), out)
+    return out
+
+
+def diffuse_pair(coverage, cn, vertices, faces, params):
+    """Diffuse term only, exact and unnormalized, plus the magnitude sum_k |n_k L_k| kd I.
+
+    Returns three (H, W) arrays in the working dtype; the third bounds the rounding of the
+    dot products (relative error of the diffuse term at most ~4 eps * d_abs / d_exact).
+    """
+    face_id, bary = coverage
+    dt = cn.dtype
+    shape = face_id.shape
+    d_exact = np.zeros(shape, dt)
+    d_none = np.zeros(shape, dt)
+    d_abs = np.zeros(shape, dt)
+    p = params
+    _diffuse_pair(face_id, bary, cn, vertices, faces, p.kd, p.dir_l, p.dir_i, p.pt_pos, p.pt_i,
+                  constants(dt), d_exact, d_none, d_abs)
+    return d_exact, d_none, d_abs
