@@ -1,11 +1,25 @@
 """Deciding the flag per face: the diffuse criterion, then (with a scene) the specular guard.
 
-This module is the one place where ``normalize`` is decided. The bake pipeline calls
-:func:`decide_normalize`; the specular guard (scene, highlight test) extends it.
+This module is the one place where ``normalize`` is decided. The bake pipeline and the renderer
+call :func:`decide_normalize`. Per face:
+
+1. diffuse: the chosen criterion is at most the diffuse threshold (:func:`skip_allowed`);
+   degenerate or undefined faces never skip;
+2. no specular material on the face (ks = 0): nothing specular is evaluated, step 1 decides;
+3. specular, view-independent (no scene, ``any_view``, no camera or no light): a highlight is
+   assumed possible; the face also needs ``1 - (1 - bound)^n <= specular_budget``;
+4. specular with lights and cameras: the highlight test. For each camera, the sum over lights
+   of ``ks * intensity * max(0, max H.n)^n`` (a conservative bound of the face's specular
+   term, :mod:`meshtool.kernels.highlight`) below ``specular_abs_level`` for every camera means
+   no highlight (step 1 decides); otherwise the specular error decides as in step 3.
+
+Only what the scene calls for is simulated, and :attr:`Decision.effects` says what ran and how
+long it took (docs/scene.md).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +41,12 @@ class Decision:
         True = a highlight is possible on the face (None when nothing specular was evaluated).
     effects : dict
         Which effects were evaluated and the seconds each took, e.g.
-        ``{"diffuse": 0.01}``; a report shows what a scene costs.
+        ``{"diffuse": 0.01}``; a report shows what a scene costs. Float values are seconds
+        (``diffuse``, ``materials``, ``specular_error``, ``specular_view_independent``,
+        ``highlight_constant_h``, ``highlight_varying_h``); keys starting with ``n_`` are counts
+        (``n_specular_faces``, ``n_highlight_faces``, ``n_lights``, ``n_cameras``,
+        ``n_constant_h`` / ``n_varying_h`` light-camera pairs evaluated); ``rule`` names the
+        specular rule applied (``"none"``, ``"view_independent"``, ``"highlight_test"``).
     """
 
     normalize: np.ndarray
@@ -47,16 +66,168 @@ def skip_allowed(value: np.ndarray, threshold: float) -> np.ndarray:
         return np.isfinite(v) & (v <= t)
 
 
-def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta", threshold: float = 0.005,
-                     face_degenerate: np.ndarray | None = None, **_unused) -> Decision:
-    """Diffuse-only decision: normalize unless the criterion value is at most the threshold.
+def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
+                     threshold: float | None = None, face_degenerate: np.ndarray | None = None,
+                     scene=None, mesh=None, **_unused) -> Decision:
+    """The normalize flag per face: the diffuse criterion and, where needed, the specular guard.
 
-    Degenerate faces and undefined criteria always get normalize = True.
+    Parameters
+    ----------
+    criteria : FaceCriteria
+        Per-face criteria of the mesh (its ``bound`` drives the specular error).
+    criterion : str
+        Diffuse criterion name (``eta``, ``eta-quadratic``, ``eta-linear``, ``bound``).
+    threshold : float, optional
+        Diffuse threshold; default ``scene.diffuse_budget`` with a scene, else 0.005.
+    face_degenerate : (F,) bool, optional
+        Faces that always normalize; default ``mesh.face_degenerate`` when a mesh is given.
+    scene : Scene, optional
+        Lights, cameras, materials and budgets. None: view-independent rules with the materials
+        of the file (glTF metallic-roughness, derived; other formats: no specular material).
+    mesh : Mesh, optional
+        Needed for materials per face and for the highlight test (positions, corner normals).
+        Without it the scene's default material is used and the view-independent rule applies.
+
+    Returns
+    -------
+    Decision
+        ``normalize`` (F,) bool; ``highlight`` (F,) bool, or None when no face has a specular
+        material (or neither scene nor mesh was given); ``effects``.
+
+    Notes
+    -----
+    Undefined cases (non-finite criteria, degenerate faces, zero or NaN normals) always get
+    normalize = True, and highlight = True where the material is specular.
     """
-    import time
+    from .kernels.criteria import face_specular
+
     t0 = time.perf_counter()
-    ok = skip_allowed(criteria.get(criterion), threshold)
+    if threshold is None:
+        threshold = 0.005 if scene is None else float(scene.diffuse_budget)
+    value = criteria.get(criterion)
+    n_faces = int(np.asarray(value).shape[0])
+    ok = skip_allowed(value, threshold)
+    if face_degenerate is None and mesh is not None:
+        face_degenerate = mesh.face_degenerate
     if face_degenerate is not None:
         ok &= ~np.asarray(face_degenerate, dtype=bool)
-    return Decision(normalize=~ok, highlight=None,
-                    effects={"diffuse": time.perf_counter() - t0})
+    effects = {"diffuse": time.perf_counter() - t0}
+    if scene is None and mesh is None:
+        effects["rule"] = "none"
+        return Decision(normalize=~ok, highlight=None, effects=effects)
+
+    # --- materials --------------------------------------------------------------------
+    from .scene import Scene, face_materials
+    t0 = time.perf_counter()
+    if mesh is not None:
+        fm = face_materials(mesh, scene)
+        ks, shininess = fm.ks, fm.shininess
+    else:
+        m = scene.default_material
+        ks = np.full(n_faces, float(m.ks))
+        shininess = np.full(n_faces, float(m.shininess))
+    spec = ks > 0
+    n_spec = int(np.count_nonzero(spec))
+    effects["materials"] = time.perf_counter() - t0
+    effects["n_specular_faces"] = n_spec
+    if n_spec == 0:                       # no specular material: nothing specular at all
+        effects["rule"] = "none"
+        return Decision(normalize=~ok, highlight=None, effects=effects)
+
+    sc = scene if scene is not None else Scene()
+    idx = np.flatnonzero(spec)
+    # --- specular error where a highlight may be (only the specular faces) -------------
+    t0 = time.perf_counter()
+    bound = np.asarray(criteria.bound)[idx]
+    spec_err = face_specular(bound.astype(np.float64), shininess[idx])
+    spec_ok = skip_allowed(spec_err, sc.specular_budget)
+    effects["specular_error"] = time.perf_counter() - t0
+
+    view_independent = scene is None or mesh is None or sc.view_independent
+    if view_independent:
+        t0 = time.perf_counter()
+        possible = np.ones(len(idx), dtype=bool)
+        if scene is not None and sc.lights:
+            # H . n <= 1 everywhere: the term is at most ks * sum of intensities
+            total = ks[idx] * float(sum(li.intensity for li in sc.lights))
+            possible = (total > 0) & (total >= sc.specular_abs_level)
+        effects["specular_view_independent"] = time.perf_counter() - t0
+        effects["rule"] = "view_independent"
+        effects["n_lights"] = len(sc.lights) if scene is not None else 0
+        effects["n_cameras"] = 0
+    else:
+        possible = _highlight_test(mesh, sc, idx, ks[idx], shininess[idx], effects)
+        effects["rule"] = "highlight_test"
+
+    # undefined faces: a highlight is possible (and they normalize anyway)
+    undefined = ~np.isfinite(bound)
+    if face_degenerate is not None:
+        undefined |= np.asarray(face_degenerate, dtype=bool)[idx]
+    possible |= undefined
+    highlight = np.zeros(n_faces, dtype=bool)
+    highlight[idx] = possible
+    effects["n_highlight_faces"] = int(np.count_nonzero(possible))
+    skip = ok.copy()
+    skip[idx] &= ~possible | spec_ok
+    return Decision(normalize=~skip, highlight=highlight, effects=effects)
+
+
+def _highlight_test(mesh, scene, idx, ks, shininess, effects):
+    """(len(idx),) bool: a highlight is possible on the specular faces ``idx``."""
+    from .kernels import highlight as hk
+
+    cn = np.asarray(mesh.corner_normals)[idx]
+    n_sel = len(idx)
+    centers = radii = None
+    level = float(scene.specular_abs_level)
+    possible = np.zeros(n_sel, dtype=bool)
+    t_const = t_var = 0.0
+    n_const = n_var = 0
+    for cam in scene.cameras:
+        ortho = cam.projection == "orthographic"
+        total = np.zeros(n_sel)
+        for light in scene.lights:
+            directional = hasattr(light, "direction")
+            if directional and ortho:              # one H for the light and camera
+                t1 = time.perf_counter()
+                l_axis = -np.asarray(light.direction, dtype=np.float64)
+                l_axis = l_axis / np.linalg.norm(l_axis)
+                v_axis = -cam.view_direction
+                h_axis, h_half = hk.face_half_vector_cone(l_axis, 0.0, v_axis, 0.0)
+                if float(h_half) > 0:              # L = -V: H undefined
+                    hn = np.ones(n_sel)
+                else:
+                    hn = hk.face_max_hn(cn, h_axis)
+                t_const += time.perf_counter() - t1
+                n_const += 1
+            else:                                  # H varies over the face
+                t1 = time.perf_counter()
+                if centers is None:
+                    centers, radii = hk.face_bounding_spheres(mesh.vertices,
+                                                              np.asarray(mesh.faces)[idx])
+                if directional:
+                    l_axis = -np.asarray(light.direction, dtype=np.float64)
+                    l_axis, l_half = l_axis / np.linalg.norm(l_axis), 0.0
+                else:
+                    l_axis, l_half = hk.face_point_cone(centers, radii, light.position)
+                if ortho:
+                    v_axis, v_half = -cam.view_direction, 0.0
+                else:
+                    v_axis, v_half = hk.face_point_cone(centers, radii, cam.position)
+                h_axis, h_half = hk.face_half_vector_cone(l_axis, l_half, v_axis, v_half)
+                hn = hk.face_max_hn_cone(cn, h_axis, h_half)
+                t_var += time.perf_counter() - t1
+                n_var += 1
+            with np.errstate(all="ignore"):
+                term = ks * float(light.intensity) * np.power(np.maximum(hn, 0.0), shininess)
+            total += np.where(np.isfinite(term), term, np.inf)
+        possible |= (total > 0) & (total >= level)
+    if n_const:
+        effects["highlight_constant_h"] = t_const
+    if n_var:
+        effects["highlight_varying_h"] = t_var
+    effects["n_constant_h"] = n_const
+    effects["n_varying_h"] = n_var
+    effects["n_lights"] = len(scene.lights)
+    effects["n_cameras"] = len(scene.cameras)
+    return possible
