@@ -1,0 +1,59 @@
+"""``meshtool report``: HTML + JSON report of skip rate against mesh density."""
+
+from __future__ import annotations
+
+import click
+
+from .lod import float_list, int_list, str_list
+
+__all__ = ["command"]
+
+
+@click.command(name="report")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path())
+@click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), required=True,
+              help="Output folder: index.html and report.json are written there.")
+@click.option("--ratios", default="1/2,1/4,1/8,1/16,1/32", show_default=True,
+              help="Face ratios of the simplified levels, comma separated ('' for none).")
+@click.option("--refine", default="1,2", show_default=True,
+              help="Loop subdivision steps of the refined levels, comma separated ('' for none).")
+@click.option("--thresholds", default="0.001,0.0025,0.005,0.01,0.02", show_default=True,
+              help="Error budgets (relative diffuse error), comma separated.")
+@click.option("--reference-threshold", type=float, default=None,
+              help="Threshold of the plots and main tables (default: the middle one).")
+@click.option("--criteria", default="eta,eta-quadratic,eta-linear,bound", show_default=True,
+              help="Criteria to measure, comma separated.")
+@click.option("--normals", type=click.Choice(["angle", "area", "uniform", "auto"]),
+              default="angle", show_default=True, help="Normal method, the same for every level.")
+@click.option("--crease-angle-deg", type=float, default=None,
+              help="Split corner normals at edges sharper than this (degrees).")
+@click.option("--max-refined-faces", type=int, default=4_000_000, show_default=True,
+              help="Refined levels predicted above this face count are not made.")
+@click.option("--no-pictures", is_flag=True, help="Leave out the faces-by-flag pictures.")
+@click.option("--no-render", is_flag=True, help="Leave out the shading simulator's images.")
+def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, criteria, normals,
+            crease_angle_deg, max_refined_faces, no_pictures, no_render):
+    """HTML + JSON report of skip rate against mesh density.
+
+    INPUT... are mesh files or folders (searched recursively). Writes OUT/index.html (one
+    self-contained page) and OUT/report.json (every number of the page). Exit code 1 when
+    some inputs failed (the page lists them with their reason).
+    """
+    from ..errors import BadParameterError
+    from ..report import write_report
+
+    try:
+        res = write_report(
+            inputs, out_dir, ratios=float_list(ratios, "--ratios"),
+            refine=int_list(refine, "--refine"), thresholds=float_list(thresholds, "--thresholds"),
+            criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
+            reference_threshold=reference_threshold, pictures=not no_pictures,
+            render=not no_render, max_refined_faces=max_refined_faces)
+    except BadParameterError as exc:
+        raise click.BadParameter(str(exc)) from exc
+    for path, reason in res.failures:
+        click.echo(f"FAILED {reason}", err=True)
+    n = len(res.document["meshes"])
+    click.echo(f"wrote {res.html_path} and {res.json_path} ({n} meshes, "
+               f"{len(res.failures)} failed, {res.seconds['total_before_write']:.1f} s)")
+    return 1 if res.failures else 0

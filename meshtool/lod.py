@@ -1,0 +1,756 @@
+"""LOD chains and their statistics: how many faces may skip normalization as density changes.
+
+The paper's claim is that the denser the mesh, the smaller the angles between the corner normals
+of a face, and the more faces can skip renormalization. This module builds, for one mesh, a
+chain of levels of detail and measures that per level::
+
+    chain = lod_chain(mesh)                   # original, simplified, refined levels
+    stats = lod_statistics(chain)             # MeshStatistics: one LevelStatistics per level
+    stats.to_dict()                           # what ``meshtool lod --json`` writes
+
+Levels
+------
+- ``original``: the input geometry.
+- simplified: fast-simplification (quadric decimation) at face ratios (default 1/2 ... 1/32),
+  ``target_count = round(ratio * F_original)``; each level is decimated from the previous one
+  (a chain, as LOD tools do; faster than starting from the original every time).
+- refined: pymeshlab Loop subdivision (``meshing_surface_subdivision_loop``, edge-length
+  threshold 0 % so that every edge splits: 4x faces per step), 1 and 2 steps by default.
+
+Every level, the original included, gets its normals from :func:`meshtool.normals.compute_normals`
+with the same method (default angle-weighted), on the geometry welded by exact position (so that
+seams split in the file do not tear the simplifier or the subdivision; face order is kept).
+
+Statistics per level: faces, vertices, the median and 95th percentile of the largest angle
+between two corner normals of a face (degrees), and for each criterion and threshold the skip
+rate by count and by area and the false-skip rate (faces the criterion lets skip whose exact
+worst error ``bound`` is above the threshold). Skips are decided with
+:func:`meshtool.guard.skip_allowed` (``value <= threshold``, finite), degenerate faces never skip
+(the rule of :func:`meshtool.guard.decide_normalize`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Iterable, Literal, Sequence
+
+import numpy as np
+
+from .errors import BadFileError, BadMeshError, BadParameterError, MeshtoolError
+from .mesh import Mesh
+
+__all__ = [
+    "LodLevel", "LodChain", "SkipRate", "Distribution", "LevelStatistics", "MeshStatistics",
+    "lod_chain", "lod_statistics", "lod_statistics_files", "expand_inputs",
+    "face_max_corner_angle_deg", "DEFAULT_RATIOS", "DEFAULT_REFINE", "DEFAULT_THRESHOLDS",
+    "DEFAULT_CRITERIA",
+]
+
+#: Face-count ratios of the simplified levels.
+DEFAULT_RATIOS = (1 / 2, 1 / 4, 1 / 8, 1 / 16, 1 / 32)
+#: Loop subdivision step counts of the refined levels.
+DEFAULT_REFINE = (1, 2)
+#: Error budgets (relative diffuse error) at which skip rates are measured.
+DEFAULT_THRESHOLDS = (0.001, 0.0025, 0.005, 0.01, 0.02)
+#: Criteria measured (names of :data:`meshtool.criteria.CRITERIA`).
+DEFAULT_CRITERIA = ("eta", "eta-quadratic", "eta-linear", "bound")
+#: Levels with fewer faces than this are not made (noted in the chain).
+MIN_LEVEL_FACES = 4
+#: Refined levels above this many faces are not made by default (noted in the chain).
+DEFAULT_MAX_REFINED_FACES = 4_000_000
+
+#: Quantiles stored for each distribution (percent).
+QUANTILES_PCT = (1, 5, 25, 50, 75, 95, 99)
+#: Histogram edges for eta and bound: log-spaced, 4 bins per decade from 1e-8 to 10.
+LOG_HIST_EDGES = tuple(float(10.0 ** (k / 4)) for k in range(-32, 5))
+#: Histogram edges for bound / eta: 0 to 1.2 in steps of 0.025 (bound <= eta for unit normals).
+RATIO_HIST_EDGES = tuple(round(0.025 * k, 3) for k in range(0, 49))
+
+
+# --------------------------------------------------------------------------------------------
+# records
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class LodLevel:
+    """One level of a chain.
+
+    Attributes
+    ----------
+    name : str
+        ``"original"``, ``"1/2"``, ... (simplified, by nominal ratio), ``"loop x1"``, ... (refined).
+    kind : {"original", "simplified", "refined"}
+    ratio : float
+        Nominal face-count ratio to the original (0.5 for ``"1/2"``, 4.0 for ``"loop x1"``).
+    mesh : Mesh
+        The level, with corner normals from the chain's normal method.
+    seconds : dict[str, float]
+        Time spent making it, by stage (``"simplify"``, ``"subdivide"``, ``"normals"``).
+    """
+
+    name: str
+    kind: str
+    ratio: float
+    mesh: Mesh
+    seconds: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class LodChain:
+    """The levels of one mesh, ordered by face count (ascending).
+
+    Attributes
+    ----------
+    path : str or None
+    levels : tuple of LodLevel
+    normals : str
+        Normal method used for every level.
+    notes : tuple of str
+        Levels that were not made, and why.
+    seconds : dict[str, float]
+        Total seconds by stage (``"weld"``, ``"simplify"``, ``"subdivide"``, ``"normals"``).
+    """
+
+    path: str | None
+    levels: tuple
+    normals: str
+    notes: tuple = ()
+    seconds: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SkipRate:
+    """Skip statistics of one criterion at one threshold on one level.
+
+    Attributes
+    ----------
+    criterion : str
+    threshold : float
+    skip_count : int
+        Faces that may skip normalization (``skip_allowed(value, threshold)``, not degenerate).
+    skip_rate : float
+        ``skip_count / faces``.
+    skip_area_rate : float or None
+        Area of the skipping faces over the total area (None when the total area is 0).
+    false_skip_count : int
+        Skipping faces whose ``bound`` does not allow skipping (true worst error above the
+        threshold).
+    false_skip_rate : float
+        ``false_skip_count / faces``.
+    """
+
+    criterion: str
+    threshold: float
+    skip_count: int
+    skip_rate: float
+    skip_area_rate: float | None
+    false_skip_count: int
+    false_skip_rate: float
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """Distribution of a per-face quantity over the faces of a level.
+
+    Attributes
+    ----------
+    n : int
+        Faces with a finite value (the others are counted in ``n_undefined``).
+    n_undefined : int
+    n_zero : int
+        Finite values ``<= 0`` (below the first histogram edge of a log histogram).
+    quantiles : dict[str, float or None]
+        ``{"p1": ..., "p50": ..., "p99": ...}`` over the finite values (None when there are none).
+    mean : float or None
+    edges : tuple of float
+        Histogram bin edges (``len(counts) + 1``).
+    counts : tuple of int
+        Finite values per bin; values below the first edge are in ``below``, above the last in
+        ``above``.
+    below, above : int
+    """
+
+    n: int
+    n_undefined: int
+    n_zero: int
+    quantiles: dict
+    mean: float | None
+    edges: tuple
+    counts: tuple
+    below: int
+    above: int
+
+
+@dataclass(frozen=True)
+class LevelStatistics:
+    """Statistics of one level.
+
+    Attributes
+    ----------
+    name, kind, ratio : as in :class:`LodLevel`
+    faces, vertices : int
+    degenerate_faces : int
+    area : float
+        Total surface area (units of the file, squared).
+    angle_median_deg, angle_p95_deg : float or None
+        Median and 95th percentile over faces of the largest angle between two corner normals
+        of the face (degrees); None when no face has defined normals.
+    rates : tuple of SkipRate
+        One per (criterion, threshold), criteria outer, thresholds inner.
+    distributions : dict[str, Distribution]
+        ``"eta"``, ``"bound"`` and ``"bound_over_eta"`` (faces with eta > 0).
+    seconds : dict[str, float]
+    """
+
+    name: str
+    kind: str
+    ratio: float
+    faces: int
+    vertices: int
+    degenerate_faces: int
+    area: float
+    angle_median_deg: float | None
+    angle_p95_deg: float | None
+    rates: tuple
+    distributions: dict
+    seconds: dict = field(default_factory=dict)
+
+    def rate(self, criterion: str, threshold: float) -> SkipRate:
+        """The :class:`SkipRate` of a criterion at a threshold (KeyError when not measured)."""
+        for r in self.rates:
+            if r.criterion == criterion and r.threshold == threshold:
+                return r
+        raise KeyError((criterion, threshold))
+
+
+@dataclass(frozen=True)
+class MeshStatistics:
+    """Statistics of every level of one mesh, or the reason it failed.
+
+    Attributes
+    ----------
+    path : str or None
+    levels : tuple of LevelStatistics
+        Ordered by face count (empty when ``error`` is set).
+    error : str or None
+        ``"PATH: reason"`` when the mesh could not be read or processed.
+    normals : str
+    thresholds : tuple of float
+    criteria : tuple of str
+    notes : tuple of str
+    seconds : dict[str, float]
+        Total seconds by stage (``"load"``, ``"weld"``, ``"simplify"``, ``"subdivide"``,
+        ``"normals"``, ``"criteria"``, ``"statistics"``).
+    """
+
+    path: str | None
+    levels: tuple
+    error: str | None = None
+    normals: str = "angle"
+    thresholds: tuple = DEFAULT_THRESHOLDS
+    criteria: tuple = DEFAULT_CRITERIA
+    notes: tuple = ()
+    seconds: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready dict (what ``meshtool lod --json`` writes for this mesh)."""
+        return _jsonable(asdict(self))
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        x = float(obj)
+        return x if np.isfinite(x) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+def _check_options(ratios, refine, thresholds, criteria):
+    from .criteria import CRITERIA
+    ratios = tuple(float(r) for r in ratios)
+    for r in ratios:
+        if not (0 < r < 1):
+            raise BadParameterError(f"ratios must be in (0, 1), got {r}")
+    refine = tuple(int(s) for s in refine)
+    for s in refine:
+        if s < 1:
+            raise BadParameterError(f"refine steps must be >= 1, got {s}")
+    thresholds = tuple(float(t) for t in thresholds)
+    for t in thresholds:
+        if not (np.isfinite(t) and t >= 0):
+            raise BadParameterError(f"thresholds must be finite and >= 0, got {t}")
+    criteria = tuple(criteria)
+    for c in criteria:
+        if c not in CRITERIA:
+            raise BadParameterError(
+                f"unknown criterion {c!r}; choose from {', '.join(CRITERIA)}")
+    return (tuple(sorted(set(ratios), reverse=True)), tuple(sorted(set(refine))),
+            tuple(sorted(set(thresholds))), criteria)
+
+
+def ratio_name(ratio: float) -> str:
+    """``0.5 -> "1/2"``, ``0.03125 -> "1/32"``, ``0.3 -> "0.3"``."""
+    inv = 1.0 / ratio
+    if abs(inv - round(inv)) < 1e-9:
+        return f"1/{int(round(inv))}"
+    return f"{ratio:g}"
+
+
+def _weld(vertices: np.ndarray, faces: np.ndarray):
+    """Merge vertices with exactly equal positions; faces keep their order.
+
+    Returns
+    -------
+    vertices : (V', 3) float64, faces : (F, 3) int64
+    """
+    v = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64) + 0.0)  # -0.0 -> 0.0
+    f = np.asarray(faces, dtype=np.int64)
+    used = np.unique(f)
+    key = v[used].view(np.dtype((np.void, 24))).ravel()
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    if len(first) == len(v):
+        return v, f
+    remap = np.empty(len(v), dtype=np.int64)
+    remap[used] = inv.ravel()
+    return v[used[first]], remap[f]
+
+
+def _compute_normals(vertices, faces, *, method: str, crease_angle_deg, path, fmt,
+                     authored=None) -> Mesh:
+    """A Mesh for a level, normals from :func:`meshtool.normals.compute_normals`."""
+    from .io.base import RawMesh
+    raw = RawMesh(vertices=np.asarray(vertices, dtype=np.float64),
+                  faces=np.asarray(faces, dtype=np.int64), normals=authored,
+                  format=fmt or "ply", path=str(path) if path is not None else "<lod>")
+    try:
+        from .normals import compute_normals
+    except ImportError:  # pragma: no cover - normals module not built yet
+        return _fallback_normals(raw, method, crease_angle_deg)
+    return compute_normals(raw, normals=method, crease_angle_deg=crease_angle_deg)
+
+
+def _fallback_normals(raw, method, crease_angle_deg) -> Mesh:  # pragma: no cover
+    """Angle/area/uniform-weighted vertex normals with libigl (until meshtool.normals exists)."""
+    import igl
+    w = {"area": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA,
+         "uniform": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_UNIFORM}.get(
+        method, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+    v = np.ascontiguousarray(raw.vertices)
+    f = np.ascontiguousarray(raw.faces)
+    with np.errstate(all="ignore"):
+        n = igl.per_vertex_normals(v, f, w)
+    return Mesh(vertices=v, faces=f, corner_normals=n[f], vertex_normals=n,
+                normals_source=method if method in ("area", "uniform") else "angle",
+                path=raw.path, format=raw.format)
+
+
+def _load(path) -> Mesh:
+    """``meshtool.load``, with any non-meshtool exception turned into BadFileError."""
+    try:
+        from .loading import load
+        return load(path)
+    except MeshtoolError:
+        raise
+    except (ImportError, NotImplementedError):  # pragma: no cover - readers not built yet
+        return _fallback_load(path)
+    except Exception as exc:  # noqa: BLE001 - a reader bug must not crash a batch
+        raise BadFileError(f"cannot read: {type(exc).__name__}: {exc}", path) from exc
+
+
+def _fallback_load(path) -> Mesh:  # pragma: no cover - only until meshtool.io readers land
+    import trimesh
+    p = Path(path)
+    if not p.is_file():
+        raise BadFileError("file not found", path)
+    try:
+        m = trimesh.load(str(p), force="mesh", process=False)
+        v, f = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    except Exception as exc:  # noqa: BLE001
+        raise BadFileError(f"cannot read: {exc}", path) from exc
+    if len(f) == 0:
+        raise BadMeshError("no faces", path)
+    return _compute_normals(v, f, method="angle", crease_angle_deg=None, path=p,
+                            fmt=p.suffix[1:].lower())
+
+
+def expand_inputs(inputs: Iterable) -> tuple[list[str], list[tuple[str, str]]]:
+    """Mesh files from files and folders (folders recursively, :data:`MESH_EXTENSIONS`).
+
+    Returns
+    -------
+    files : list of str
+        In the order given; a folder's files sorted by path; duplicates dropped.
+    missing : list of (path, reason)
+        Inputs that do not exist.
+    """
+    from .io import MESH_EXTENSIONS
+    files, missing, seen = [], [], set()
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(str(q) for q in p.rglob("*")
+                           if q.is_file() and q.suffix.lower() in MESH_EXTENSIONS)
+        elif p.exists():
+            found = [str(p)]
+        else:
+            missing.append((str(p), f"{p}: no such file or directory"))
+            continue
+        for q in found:
+            if q not in seen:
+                seen.add(q)
+                files.append(q)
+    return files, missing
+
+
+def face_max_corner_angle_deg(corner_normals: np.ndarray) -> np.ndarray:
+    """Largest angle between two corner normals of each face, in degrees.
+
+    Parameters
+    ----------
+    corner_normals : (F, 3, 3) float
+
+    Returns
+    -------
+    (F,) float64
+        ``max over corner pairs of atan2(|Na x Nb|, Na . Nb)`` (accurate at small angles, no
+        unit-length assumption); NaN where a corner normal is not finite or zero.
+    """
+    cn = np.asarray(corner_normals, dtype=np.float64)
+    out = np.zeros(len(cn))
+    with np.errstate(all="ignore"):
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            a, b = cn[:, i], cn[:, j]
+            s = np.linalg.norm(np.cross(a, b), axis=1)
+            c = np.einsum("fk,fk->f", a, b)
+            out = np.maximum(out, np.arctan2(s, c))
+        from .kernels.criteria import undefined_faces
+        out[undefined_faces(cn)] = np.nan
+    return np.degrees(out)
+
+
+def _distribution(values: np.ndarray, edges, *, log: bool) -> Distribution:
+    v = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(v)
+    x = v[finite]
+    n = int(x.size)
+    if n:
+        q = np.percentile(x, QUANTILES_PCT)
+        quantiles = {f"p{p}": float(val) for p, val in zip(QUANTILES_PCT, q)}
+        mean = float(x.mean())
+    else:
+        quantiles = {f"p{p}": None for p in QUANTILES_PCT}
+        mean = None
+    e = np.asarray(edges, dtype=np.float64)
+    counts, _ = np.histogram(x, bins=e)
+    return Distribution(
+        n=n, n_undefined=int(v.size - n), n_zero=int(np.count_nonzero(x <= 0)),
+        quantiles=quantiles, mean=mean, edges=tuple(float(t) for t in e),
+        counts=tuple(int(c) for c in counts), below=int(np.count_nonzero(x < e[0])),
+        above=int(np.count_nonzero(x > e[-1])))
+
+
+# --------------------------------------------------------------------------------------------
+# the chain
+# --------------------------------------------------------------------------------------------
+
+def _simplify(vertices, faces, target_count):
+    import fast_simplification
+    # fresh writable copies: the extension rejects read-only arrays
+    v, f = fast_simplification.simplify(
+        np.array(vertices, dtype=np.float64, order="C"),
+        np.array(faces, dtype=np.int32, order="C"), target_count=int(target_count))
+    return np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+
+
+def _subdivide(vertices, faces, steps):
+    """Loop subdivision with pymeshlab, every edge split (threshold 0 %)."""
+    import pymeshlab
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.ascontiguousarray(vertices, dtype=np.float64),
+                               face_matrix=np.ascontiguousarray(faces, dtype=np.int32)))
+    ms.meshing_surface_subdivision_loop(loopweight="Loop", iterations=int(steps),
+                                        threshold=pymeshlab.PercentageValue(0.0),
+                                        selected=False)
+    m = ms.current_mesh()
+    return (np.asarray(m.vertex_matrix(), dtype=np.float64),
+            np.asarray(m.face_matrix(), dtype=np.int64))
+
+
+def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAULT_RATIOS,
+              refine: Sequence[int] = DEFAULT_REFINE,
+              normals: Literal["angle", "area", "uniform", "auto"] = "angle",
+              crease_angle_deg: float | None = None,
+              max_refined_faces: int = DEFAULT_MAX_REFINED_FACES) -> LodChain:
+    """Build the LOD chain of a mesh: simplified levels, the original, refined levels.
+
+    Parameters
+    ----------
+    mesh : Mesh or path
+        A path is read with :func:`meshtool.load`.
+    ratios : sequence of float in (0, 1)
+        Face-count ratios of the simplified levels (fast-simplification,
+        ``target_reduction = 1 - ratio``).
+    refine : sequence of int >= 1
+        Loop subdivision step counts of the refined levels (each step: 4x faces).
+    normals : {"angle", "area", "uniform", "auto"}
+        Normal method, the same for every level (``auto`` keeps the file's normals on the
+        original level only, see :func:`meshtool.load`).
+    crease_angle_deg : float, optional
+        Passed to :func:`meshtool.normals.compute_normals` for every level.
+    max_refined_faces : int
+        Refined levels predicted above this face count are not made (noted).
+
+    Returns
+    -------
+    LodChain
+        Levels ordered by face count; levels that could not be made are in ``notes``.
+
+    Raises
+    ------
+    MeshtoolError
+        The mesh cannot be read, or an option is invalid.
+    """
+    ratios, refine, _, _ = _check_options(ratios, refine, (), ())
+    seconds = {"load": 0.0, "weld": 0.0, "simplify": 0.0, "subdivide": 0.0, "normals": 0.0}
+    if not isinstance(mesh, Mesh):
+        t0 = time.perf_counter()
+        mesh = _load(mesh)
+        seconds["load"] = time.perf_counter() - t0
+    path = mesh.path
+    if mesh.n_faces == 0:
+        raise BadMeshError("mesh has no faces", path)
+    t0 = time.perf_counter()
+    v0, f0 = _weld(mesh.vertices, mesh.faces)
+    seconds["weld"] = time.perf_counter() - t0
+    fmt = mesh.format
+    notes = []
+    levels = []
+
+    def make_level(name, kind, ratio, v, f, stage, stage_s, authored=None):
+        t = time.perf_counter()
+        m = _compute_normals(v, f, method=normals, crease_angle_deg=crease_angle_deg,
+                             path=path, fmt=fmt, authored=authored)
+        dt = time.perf_counter() - t
+        seconds["normals"] += dt
+        sec = {"normals": dt}
+        if stage:
+            sec[stage] = stage_s
+        levels.append(LodLevel(name=name, kind=kind, ratio=float(ratio), mesh=m, seconds=sec))
+
+    authored = None
+    if normals == "auto" and mesh.authored_normals is not None and len(v0) == mesh.n_vertices:
+        authored = np.asarray(mesh.authored_normals)
+    make_level("original", "original", 1.0, v0, f0, None, 0.0, authored)
+
+    n0 = len(f0)
+    v, f = v0, f0
+    for r in ratios:
+        target = int(round(r * n0))
+        name = ratio_name(r)
+        if target < MIN_LEVEL_FACES or target >= len(f):
+            notes.append(f"level {name}: not made ({target} target faces from {len(f)})")
+            continue
+        t = time.perf_counter()
+        try:
+            v, f = _simplify(v, f, target)
+        except Exception as exc:  # noqa: BLE001 - a library failure is a note, not a crash
+            notes.append(f"level {name}: simplification failed: {type(exc).__name__}: {exc}")
+            break
+        dt = time.perf_counter() - t
+        seconds["simplify"] += dt
+        if len(f) < MIN_LEVEL_FACES:
+            notes.append(f"level {name}: not made (simplification left {len(f)} faces)")
+            break
+        make_level(name, "simplified", r, v, f, "simplify", dt)
+
+    v, f, done = v0, f0, 0
+    for steps in refine:
+        name = f"loop x{steps}"
+        predicted = n0 * 4 ** steps
+        if predicted > max_refined_faces:
+            notes.append(f"level {name}: not made ({predicted} faces predicted > "
+                         f"max_refined_faces {max_refined_faces})")
+            continue
+        t = time.perf_counter()
+        try:
+            v, f = _subdivide(v, f, steps - done)
+        except Exception as exc:  # noqa: BLE001 - e.g. non-manifold input
+            notes.append(f"level {name}: subdivision failed: {type(exc).__name__}: {exc}")
+            break
+        done = steps
+        dt = time.perf_counter() - t
+        seconds["subdivide"] += dt
+        make_level(name, "refined", 4.0 ** steps, v, f, "subdivide", dt)
+
+    levels.sort(key=lambda lv: (lv.mesh.n_faces, lv.ratio))
+    return LodChain(path=path, levels=tuple(levels), normals=normals, notes=tuple(notes),
+                    seconds=seconds)
+
+
+# --------------------------------------------------------------------------------------------
+# statistics
+# --------------------------------------------------------------------------------------------
+
+def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
+                     criteria=DEFAULT_CRITERIA) -> tuple[LevelStatistics, dict]:
+    """Statistics of one level; also returns the per-face criteria arrays used (by name)."""
+    from .criteria import face_criteria
+    from .guard import skip_allowed
+    m = level.mesh
+    t0 = time.perf_counter()
+    crit = face_criteria(m.corner_normals)
+    t1 = time.perf_counter()
+    area = m.face_areas()
+    total_area = float(area.sum())
+    ok = ~np.asarray(m.face_degenerate, dtype=bool)
+    nf = m.n_faces
+    bound = crit.get("bound")
+    rates = []
+    values = {c: crit.get(c) for c in criteria}
+    for t in thresholds:
+        bound_ok = skip_allowed(bound, t)
+        for c in criteria:
+            skip = skip_allowed(values[c], t) & ok
+            n_skip = int(np.count_nonzero(skip))
+            n_false = int(np.count_nonzero(skip & ~bound_ok))
+            rates.append(SkipRate(
+                criterion=c, threshold=float(t), skip_count=n_skip,
+                skip_rate=n_skip / nf if nf else 0.0,
+                skip_area_rate=float(area[skip].sum()) / total_area if total_area > 0 else None,
+                false_skip_count=n_false, false_skip_rate=n_false / nf if nf else 0.0))
+    order = {c: i for i, c in enumerate(criteria)}
+    rates.sort(key=lambda r: (order[r.criterion], r.threshold))
+    ang = face_max_corner_angle_deg(m.corner_normals)
+    ang = ang[np.isfinite(ang)]
+    eta = np.asarray(crit.eta, dtype=np.float64)
+    b64 = np.asarray(bound, dtype=np.float64)
+    with np.errstate(all="ignore"):
+        pos = np.isfinite(eta) & np.isfinite(b64) & (eta > 0)
+        ratio = b64[pos] / eta[pos]
+    dists = {"eta": _distribution(eta, LOG_HIST_EDGES, log=True),
+             "bound": _distribution(b64, LOG_HIST_EDGES, log=True),
+             "bound_over_eta": _distribution(ratio, RATIO_HIST_EDGES, log=False)}
+    t2 = time.perf_counter()
+    sec = dict(level.seconds)
+    sec.update(criteria=t1 - t0, statistics=t2 - t1)
+    stats = LevelStatistics(
+        name=level.name, kind=level.kind, ratio=level.ratio, faces=nf, vertices=m.n_vertices,
+        degenerate_faces=int(nf - np.count_nonzero(ok)), area=total_area,
+        angle_median_deg=float(np.median(ang)) if ang.size else None,
+        angle_p95_deg=float(np.percentile(ang, 95)) if ang.size else None,
+        rates=tuple(rates), distributions=dists, seconds=sec)
+    return stats, {"criteria": crit, "face_degenerate": m.face_degenerate}
+
+
+def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
+                   thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+                   criteria: Sequence[str] = DEFAULT_CRITERIA,
+                   ratios: Sequence[float] = DEFAULT_RATIOS,
+                   refine: Sequence[int] = DEFAULT_REFINE,
+                   normals: str = "angle", crease_angle_deg: float | None = None,
+                   max_refined_faces: int = DEFAULT_MAX_REFINED_FACES,
+                   keep=None) -> MeshStatistics:
+    """Per-level statistics of a chain (built from a Mesh or path when not given).
+
+    Parameters
+    ----------
+    source : LodChain, Mesh or path
+    thresholds : sequence of float >= 0
+    criteria : sequence of str
+        Names from :data:`meshtool.criteria.CRITERIA`.
+    ratios, refine, normals, crease_angle_deg, max_refined_faces
+        Chain options (see :func:`lod_chain`), used when ``source`` is not a chain.
+    keep : callable, optional
+        ``keep(level, arrays)`` is called per level with its :class:`LodLevel` and a dict of
+        its per-face criteria (the report uses it for pictures); its result is ignored.
+
+    Returns
+    -------
+    MeshStatistics
+
+    Raises
+    ------
+    MeshtoolError
+        The mesh cannot be read or processed, or an option is invalid.
+
+    Examples
+    --------
+    >>> import numpy as np, meshtool
+    >>> from meshtool.mesh import Mesh
+    >>> v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
+    >>> n = np.tile([0, 0, 1.0], (1, 3, 1))
+    >>> s = meshtool.lod_statistics(Mesh(v, [[0, 1, 2]], n), ratios=(), refine=(),
+    ...                             thresholds=(0.0,), criteria=("eta",))
+    >>> s.levels[0].rate("eta", 0.0).skip_rate
+    1.0
+    """
+    ratios, refine, thresholds, criteria = _check_options(ratios, refine, thresholds, criteria)
+    if isinstance(source, LodChain):
+        chain = source
+    else:
+        chain = lod_chain(source, ratios=ratios, refine=refine, normals=normals,
+                          crease_angle_deg=crease_angle_deg,
+                          max_refined_faces=max_refined_faces)
+    seconds = dict(chain.seconds)
+    seconds.setdefault("criteria", 0.0)
+    seconds.setdefault("statistics", 0.0)
+    seconds["criteria"] = seconds["statistics"] = 0.0
+    out = []
+    for level in chain.levels:
+        st, arrays = level_statistics(level, thresholds=thresholds, criteria=criteria)
+        seconds["criteria"] += st.seconds["criteria"]
+        seconds["statistics"] += st.seconds["statistics"]
+        if keep is not None:
+            keep(level, arrays)
+        out.append(st)
+    return MeshStatistics(path=chain.path, levels=tuple(out), error=None, normals=chain.normals,
+                          thresholds=thresholds, criteria=criteria, notes=chain.notes,
+                          seconds=seconds)
+
+
+def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, ...]:
+    """:func:`lod_statistics` for files and folders; a file that fails is a record with ``error``.
+
+    Parameters
+    ----------
+    inputs : iterable of paths (files or folders, searched recursively)
+    **options
+        As for :func:`lod_statistics` (``keep`` is called with a third argument, the path).
+
+    Raises
+    ------
+    BadParameterError
+        An option is invalid (checked before any file is read).
+    """
+    keep = options.pop("keep", None)
+    _check_options(options.get("ratios", DEFAULT_RATIOS), options.get("refine", DEFAULT_REFINE),
+                   options.get("thresholds", DEFAULT_THRESHOLDS),
+                   options.get("criteria", DEFAULT_CRITERIA))
+    files, missing = expand_inputs(inputs)
+    out = [MeshStatistics(path=p, levels=(), error=reason) for p, reason in missing]
+    for p in files:
+        k = None if keep is None else (lambda lv, arr, _p=p: keep(lv, arr, _p))
+        try:
+            rec = lod_statistics(p, keep=k, **options)
+            out.append(replace(rec, path=p))
+        except BadParameterError:
+            raise
+        except MeshtoolError as exc:
+            out.append(MeshStatistics(path=p, levels=(), error=str(exc)))
+        except MemoryError:
+            out.append(MeshStatistics(path=p, levels=(), error=f"{p}: out of memory"))
+    return tuple(out)

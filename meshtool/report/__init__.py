@@ -1,0 +1,174 @@
+"""The report: skip rate against mesh density, as one HTML page and the JSON of its numbers.
+
+    result = write_report(["meshes/"], "out/")     # out/index.html, out/report.json
+
+Stages: LOD chain and statistics per mesh (:mod:`meshtool.lod`), pictures of the original
+level (:mod:`.pictures`), the document (:mod:`.data`), plots drawn from the document
+(:mod:`.plots`), the page (:mod:`.html`), atomic writes (:mod:`.atomic`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+__all__ = ["write_report", "ReportResult"]
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """What :func:`write_report` wrote.
+
+    Attributes
+    ----------
+    html_path, json_path : Path
+    document : dict
+        The content of ``report.json``.
+    failures : tuple of (path, reason)
+    seconds : dict[str, float]
+        Seconds by stage (also in ``document["timings"]``).
+    """
+
+    html_path: Path
+    json_path: Path
+    document: dict = field(repr=False)
+    failures: tuple = ()
+    seconds: dict = field(default_factory=dict)
+
+
+def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
+                 ratios: Sequence[float] | None = None, refine: Sequence[int] | None = None,
+                 thresholds: Sequence[float] | None = None,
+                 criteria: Sequence[str] | None = None, normals: str = "angle",
+                 crease_angle_deg: float | None = None,
+                 reference_threshold: float | None = None, pictures: bool = True,
+                 render: bool = True, picture_size: tuple[int, int] = (360, 360),
+                 max_refined_faces: int | None = None) -> ReportResult:
+    """Write ``out_dir/index.html`` and ``out_dir/report.json`` for meshes (files or folders).
+
+    Parameters
+    ----------
+    inputs : path or iterable of paths
+        Mesh files and folders (searched recursively for :data:`meshtool.io.MESH_EXTENSIONS`).
+    out_dir : path
+        Created when missing; both files are written atomically.
+    ratios, refine, thresholds, criteria, normals, crease_angle_deg, max_refined_faces
+        LOD chain and statistics options (:func:`meshtool.lod.lod_statistics`); None = default.
+    reference_threshold : float, optional
+        The threshold of the plots, pictures and main tables (default: the middle threshold).
+    pictures : bool
+        Draw the faces-by-flag picture of each mesh (original level).
+    render : bool
+        Also add the shading simulator's images when :mod:`meshtool.render` is available.
+    picture_size : (W, H) pixels
+
+    Returns
+    -------
+    ReportResult
+
+    Raises
+    ------
+    BadParameterError
+        An option is invalid. Files that cannot be read do not raise: they are listed as
+        failures in the page and the JSON.
+    """
+    from .. import lod
+    from ..errors import BadParameterError
+    from . import data, html, plots
+    from .atomic import write_json_atomic, write_text_atomic
+    from .pictures import flag_classes, flag_picture, render_pictures
+
+    t_start = time.perf_counter()
+    if isinstance(inputs, (str, os.PathLike)):
+        inputs = [inputs]
+    inputs = list(inputs)
+    opts = dict(ratios=lod.DEFAULT_RATIOS if ratios is None else tuple(ratios),
+                refine=lod.DEFAULT_REFINE if refine is None else tuple(refine),
+                thresholds=lod.DEFAULT_THRESHOLDS if thresholds is None else tuple(thresholds),
+                criteria=lod.DEFAULT_CRITERIA if criteria is None else tuple(criteria),
+                normals=normals, crease_angle_deg=crease_angle_deg,
+                max_refined_faces=(lod.DEFAULT_MAX_REFINED_FACES if max_refined_faces is None
+                                   else int(max_refined_faces)))
+    _, _, ts, crits = lod._check_options(opts["ratios"], opts["refine"], opts["thresholds"],
+                                         opts["criteria"])
+    if not ts:
+        raise BadParameterError("at least one threshold is needed")
+    if not crits:
+        raise BadParameterError("at least one criterion is needed")
+    ref_t = float(ts[len(ts) // 2]) if reference_threshold is None else float(reference_threshold)
+    if ref_t not in ts:
+        raise BadParameterError(
+            f"reference_threshold {ref_t:g} is not one of the thresholds "
+            + ", ".join(f"{t:g}" for t in ts))
+
+    timings = {"chains_and_statistics": 0.0, "pictures": 0.0, "render": 0.0}
+    pics_meta, pics_png = {}, {}
+    renderer = {"available": False, "note": "renderer pictures disabled"} if not render else None
+
+    def keep(level, arrays, path):
+        nonlocal renderer
+        if level.kind != "original" or not pictures:
+            return
+        t0 = time.perf_counter()
+        c = arrays["criteria"]
+        m = level.mesh
+        cls, counts = flag_classes(c.eta, c.bound, m.face_degenerate, ref_t)
+        png, method = flag_picture(m.vertices, m.faces, cls, size=picture_size)
+        meta = {"flags": {"level": level.name, "faces": m.n_faces, "threshold": ref_t,
+                          "criteria": ["eta", "bound"], "counts": counts, "method": method}}
+        imgs = {"flags": png}
+        t1 = time.perf_counter()
+        timings["pictures"] += t1 - t0
+        if render:
+            from ..guard import skip_allowed
+            normalize = ~(skip_allowed(c.eta, ref_t) & ~m.face_degenerate)
+            rimgs, info = render_pictures(m, normalize, size=picture_size)
+            imgs.update({f"render_{k}": v for k, v in rimgs.items()})
+            meta["render"] = {"available": info["available"], "note": info["note"],
+                              "criterion": "eta", "threshold": ref_t,
+                              "metrics": info.get("metrics", {})}
+            if renderer is None or info["available"]:
+                renderer = {"available": info["available"], "note": info["note"]}
+            timings["render"] += time.perf_counter() - t1
+        pics_meta[path] = meta
+        pics_png[path] = imgs
+
+    t0 = time.perf_counter()
+    records = lod.lod_statistics_files(inputs, keep=keep, **opts)
+    timings["chains_and_statistics"] = (time.perf_counter() - t0 - timings["pictures"]
+                                        - timings["render"])
+    for stage in ("load", "weld", "simplify", "subdivide", "normals", "criteria", "statistics"):
+        timings[f"meshes_{stage}"] = float(sum(r.seconds.get(stage, 0.0) for r in records))
+
+    params = dict(opts, thresholds=ts, criteria=crits, reference_threshold=ref_t,
+                  reference_criterion="eta", inputs=[str(p) for p in inputs])
+    t0 = time.perf_counter()
+    doc = data.report_document(records, params, pictures=pics_meta,
+                               renderer=renderer or {"available": False, "note": "no mesh"},
+                               timings=timings)
+    figures = {"skip": plots.library_skip_figure(doc),
+               "false_skip": plots.library_false_skip_figure(doc),
+               "conservative": plots.library_conservative_figure(doc)}
+    images = {}
+    for m in doc["meshes"]:
+        imgs = dict(pics_png.get(m["path"], {}))
+        imgs["skip"] = plots.mesh_skip_figure(doc, m)
+        imgs["dist"] = plots.mesh_distribution_figure(doc, m)
+        images[m["id"]] = imgs
+    timings["plots"] = time.perf_counter() - t0
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    # the page shows the timings table, so the document's timings are final before rendering
+    timings["total_before_write"] = time.perf_counter() - t_start
+    doc["timings"] = dict(timings)
+    page = html.render_page(doc, figures, images)
+    json_path = write_json_atomic(out_dir / "report.json", doc)
+    html_path = write_text_atomic(out_dir / "index.html", page)
+    seconds = dict(timings, write=time.perf_counter() - t0)
+    failures = tuple((f["path"], f["reason"]) for f in doc["failures"])
+    return ReportResult(html_path=html_path, json_path=json_path, document=doc,
+                        failures=failures, seconds=seconds)

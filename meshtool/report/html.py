@@ -1,0 +1,328 @@
+"""The report page: one self-contained HTML file (inline CSS, a few lines of inline JS for
+sorting, PNGs as base64 data URIs; no network access needed).
+
+Every table cell is written from the report document and names where its value lives in
+``report.json``: ``<td data-path="/meshes/0/levels/2/faces" data-value="20480">20,480</td>``
+(``data-path`` is a JSON pointer, RFC 6901; ``data-scale="100"`` marks percentages).
+"""
+
+from __future__ import annotations
+
+import base64
+import html as _html
+
+__all__ = ["render_page", "img_tag"]
+
+CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px auto;max-width:1180px;
+color:#222;line-height:1.4;padding:0 12px}
+h1{font-size:1.5em;margin-bottom:0.2em} h2{margin-top:2em;border-bottom:1px solid #ccc}
+h3{margin-top:1.4em;font-size:1.05em}
+table{border-collapse:collapse;margin:0.6em 0;font-size:0.82em}
+th,td{border:1px solid #ddd;padding:2px 6px;text-align:right;white-space:nowrap}
+th{background:#f3f3f3;position:sticky;top:0} td.t,th.t{text-align:left}
+table.sortable th{cursor:pointer} table.sortable th:hover{background:#e4e4f4}
+tr:nth-child(even) td{background:#fafafa}
+img{max-width:100%;border:1px solid #eee} figure{display:inline-block;margin:6px;vertical-align:top}
+figcaption{font-size:0.8em;color:#555;max-width:420px} .note{color:#8a5a00} .fail{color:#b00}
+.wrap{overflow-x:auto} details{margin:0.6em 0} code{background:#f4f4f4;padding:0 3px}
+"""
+
+JS = """
+document.querySelectorAll('table.sortable').forEach(function(table){
+  table.querySelectorAll('th').forEach(function(th, col){
+    th.addEventListener('click', function(){
+      var body = table.tBodies[0], rows = Array.prototype.slice.call(body.rows);
+      var asc = th.getAttribute('data-sort') !== 'asc';
+      table.querySelectorAll('th').forEach(function(h){h.removeAttribute('data-sort');});
+      th.setAttribute('data-sort', asc ? 'asc' : 'desc');
+      function key(r){var c = r.cells[col]; var v = c.getAttribute('data-value');
+        var x = parseFloat(v); return isNaN(x) ? (v || c.textContent) : x;}
+      rows.sort(function(a, b){var x = key(a), y = key(b);
+        var d = (typeof x === 'number' && typeof y === 'number') ? x - y : String(x).localeCompare(String(y));
+        return asc ? d : -d;});
+      rows.forEach(function(r){body.appendChild(r);});
+    });
+  });
+});
+"""
+
+CRIT_SHORT = {"eta": "eta", "eta-quadratic": "eta-quad", "eta-linear": "eta-lin", "bound": "bound"}
+
+
+def esc(s) -> str:
+    return _html.escape(str(s), quote=True)
+
+
+def img_tag(png: bytes, alt: str) -> str:
+    """An <img> with the PNG embedded as a base64 data URI."""
+    b64 = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{esc(alt)}" src="data:image/png;base64,{b64}">'
+
+
+def _ptr(*parts) -> str:
+    return "/" + "/".join(str(p).replace("~", "~0").replace("/", "~1") for p in parts)
+
+
+def cell(value, path, kind: str = "float") -> str:
+    """A <td> for ``value`` at JSON pointer ``path``; ``kind`` picks the display format.
+
+    kinds: ``int`` (thousands separators), ``pct`` (fraction shown as percent, 1 decimal),
+    ``deg`` / ``sec`` (2 decimals), ``float`` (4 significant digits), ``text``.
+    """
+    attrs = f' data-path="{esc(path)}"'
+    if value is None:
+        return f'<td{attrs} data-value="">&ndash;</td>'
+    if kind == "text":
+        return f'<td class="t"{attrs} data-value="{esc(value)}">{esc(value)}</td>'
+    if kind == "int":
+        txt = f"{int(value):,}"
+    elif kind == "pct":
+        attrs += ' data-scale="100"'
+        txt = f"{100 * value:.1f} %"
+    elif kind in ("deg", "sec"):
+        txt = f"{value:.2f}"
+    else:
+        txt = f"{value:.4g}"
+    return f'<td{attrs} data-value="{esc(repr(value))}">{esc(txt)}</td>'
+
+
+def _th(labels, title=None) -> str:
+    out = []
+    for lab in labels:
+        cls = ' class="t"' if lab.startswith("~") else ""
+        out.append(f"<th{cls}>{esc(lab.lstrip('~'))}</th>")
+    return "<thead><tr>" + "".join(out) + "</tr></thead>"
+
+
+def _rate_index(level, criterion, threshold):
+    for i, r in enumerate(level["rates"]):
+        if r["criterion"] == criterion and r["threshold"] == threshold:
+            return i
+    raise KeyError((criterion, threshold))
+
+
+def _library_table(doc) -> str:
+    p = doc["parameters"]
+    t = p["reference_threshold"]
+    crits = p["criteria"]
+    head = (["~mesh", "faces", "vertices", "levels", "angle median (deg)", "eta median",
+             "bound/eta median"] + [f"skip {CRIT_SHORT.get(c, c)} (%)" for c in crits]
+            + [f"false skip {CRIT_SHORT.get(c, c)} (%)" for c in crits if c != "bound"]
+            + ["densest level faces", "densest skip eta (%)" if "eta" in crits else
+               f"densest skip {crits[0]} (%)", "seconds"])
+    rows = []
+    dense_c = "eta" if "eta" in crits else crits[0]
+    for i, m in enumerate(doc["meshes"]):
+        s = m["summary"]
+        b = ("meshes", i, "summary")
+        cells = [f'<td class="t" data-path="{esc(_ptr("meshes", i, "name"))}" '
+                 f'data-value="{esc(m["name"])}"><a href="#{m["id"]}">{esc(m["name"])}</a></td>',
+                 cell(s["faces"], _ptr(*b, "faces"), "int"),
+                 cell(s["vertices"], _ptr(*b, "vertices"), "int"),
+                 cell(s["levels"], _ptr(*b, "levels"), "int"),
+                 cell(s["angle_median_deg"], _ptr(*b, "angle_median_deg"), "deg"),
+                 cell(s["eta_median"], _ptr(*b, "eta_median")),
+                 cell(s["bound_over_eta_median"], _ptr(*b, "bound_over_eta_median"))]
+        cells += [cell(s["skip_rate"][c], _ptr(*b, "skip_rate", c), "pct") for c in crits]
+        cells += [cell(s["false_skip_rate"][c], _ptr(*b, "false_skip_rate", c), "pct")
+                  for c in crits if c != "bound"]
+        cells += [cell(s["densest_faces"], _ptr(*b, "densest_faces"), "int"),
+                  cell(s["densest_skip_rate"][dense_c], _ptr(*b, "densest_skip_rate", dense_c),
+                       "pct"),
+                  cell(s["seconds"], _ptr(*b, "seconds"), "sec")]
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    return (f'<p>Original level of each mesh at threshold {t:g} (click a column to sort).</p>'
+            f'<div class="wrap"><table id="library" class="sortable">{_th(head)}<tbody>'
+            + "".join(rows) + "</tbody></table></div>")
+
+
+def _aggregate_table(doc) -> str:
+    p = doc["parameters"]
+    t = p["reference_threshold"]
+    crits = p["criteria"]
+    tk = repr(float(t))
+    head = ["faces from", "faces to", "geometric mean faces", "levels", "faces total"] + \
+        [f"skip {CRIT_SHORT.get(c, c)} (%)" for c in crits] + \
+        [f"false skip {CRIT_SHORT.get(c, c)} (%)" for c in crits if c != "bound"]
+    rows = []
+    for i, b in enumerate(doc["library"]["aggregate"]):
+        base = ("library", "aggregate", i)
+        cells = [cell(b["faces_lo"], _ptr(*base, "faces_lo"), "int"),
+                 cell(b["faces_hi"], _ptr(*base, "faces_hi"), "int"),
+                 cell(b["faces_geomean"], _ptr(*base, "faces_geomean")),
+                 cell(b["levels"], _ptr(*base, "levels"), "int"),
+                 cell(b["faces_total"], _ptr(*base, "faces_total"), "int")]
+        cells += [cell(b["rates"][c][tk]["skip_rate"], _ptr(*base, "rates", c, tk, "skip_rate"),
+                       "pct") for c in crits]
+        cells += [cell(b["rates"][c][tk]["false_skip_rate"],
+                       _ptr(*base, "rates", c, tk, "false_skip_rate"), "pct")
+                  for c in crits if c != "bound"]
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    return (f'<p>Every level of every mesh pooled by face count (half decades), threshold '
+            f'{t:g}: skipping faces over all faces of the bin.</p>'
+            f'<div class="wrap"><table id="aggregate">{_th(head)}<tbody>' + "".join(rows)
+            + "</tbody></table></div>")
+
+
+def _levels_table(doc, i, m) -> str:
+    p = doc["parameters"]
+    t = p["reference_threshold"]
+    crits = p["criteria"]
+    head = (["~level", "~kind", "faces", "vertices", "degenerate", "angle median (deg)",
+             "angle p95 (deg)", "eta median", "bound median", "bound/eta median"]
+            + [f"skip {CRIT_SHORT.get(c, c)} (%)" for c in crits]
+            + [f"skip area {CRIT_SHORT.get(c, c)} (%)" for c in crits]
+            + [f"false skip {CRIT_SHORT.get(c, c)} (%)" for c in crits if c != "bound"])
+    rows = []
+    for j, lv in enumerate(m["levels"]):
+        b = ("meshes", i, "levels", j)
+        d = ("meshes", i, "levels", j, "distributions")
+        cells = [cell(lv["name"], _ptr(*b, "name"), "text"),
+                 cell(lv["kind"], _ptr(*b, "kind"), "text"),
+                 cell(lv["faces"], _ptr(*b, "faces"), "int"),
+                 cell(lv["vertices"], _ptr(*b, "vertices"), "int"),
+                 cell(lv["degenerate_faces"], _ptr(*b, "degenerate_faces"), "int"),
+                 cell(lv["angle_median_deg"], _ptr(*b, "angle_median_deg"), "deg"),
+                 cell(lv["angle_p95_deg"], _ptr(*b, "angle_p95_deg"), "deg")]
+        for key in ("eta", "bound", "bound_over_eta"):
+            cells.append(cell(lv["distributions"][key]["quantiles"]["p50"],
+                              _ptr(*d, key, "quantiles", "p50")))
+        for field in ("skip_rate", "skip_area_rate"):
+            for c in crits:
+                k = _rate_index(lv, c, t)
+                cells.append(cell(lv["rates"][k][field], _ptr(*b, "rates", k, field), "pct"))
+        for c in crits:
+            if c != "bound":
+                k = _rate_index(lv, c, t)
+                cells.append(cell(lv["rates"][k]["false_skip_rate"],
+                                  _ptr(*b, "rates", k, "false_skip_rate"), "pct"))
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    return (f'<div class="wrap"><table id="levels-{m["id"]}" class="sortable levels">'
+            f'{_th(head)}<tbody>' + "".join(rows) + "</tbody></table></div>")
+
+
+def _rates_table(doc, i, m) -> str:
+    head = ["~level", "~criterion", "threshold", "skipping faces", "skip (%)", "skip area (%)",
+            "false skips", "false skip (%)"]
+    rows = []
+    for j, lv in enumerate(m["levels"]):
+        for k, r in enumerate(lv["rates"]):
+            b = ("meshes", i, "levels", j, "rates", k)
+            rows.append("<tr>" + "".join([
+                cell(lv["name"], _ptr("meshes", i, "levels", j, "name"), "text"),
+                cell(r["criterion"], _ptr(*b, "criterion"), "text"),
+                cell(r["threshold"], _ptr(*b, "threshold")),
+                cell(r["skip_count"], _ptr(*b, "skip_count"), "int"),
+                cell(r["skip_rate"], _ptr(*b, "skip_rate"), "pct"),
+                cell(r["skip_area_rate"], _ptr(*b, "skip_area_rate"), "pct"),
+                cell(r["false_skip_count"], _ptr(*b, "false_skip_count"), "int"),
+                cell(r["false_skip_rate"], _ptr(*b, "false_skip_rate"), "pct")]) + "</tr>")
+    return (f'<details><summary>Every criterion at every threshold ({len(rows)} rows)</summary>'
+            f'<div class="wrap"><table id="rates-{m["id"]}" class="sortable rates">{_th(head)}'
+            "<tbody>" + "".join(rows) + "</tbody></table></div></details>")
+
+
+def _timings_table(doc) -> str:
+    rows = "".join(f'<tr><td class="t">{esc(k)}</td>{cell(v, _ptr("timings", k), "sec")}</tr>'
+                   for k, v in doc["timings"].items())
+    return (f'<table id="timings"><thead><tr><th class="t">stage</th><th>seconds</th></tr>'
+            f"</thead><tbody>{rows}</tbody></table>")
+
+
+def _failures(doc) -> str:
+    if not doc["failures"]:
+        return "<p>No input failed.</p>"
+    rows = "".join("<tr>" + cell(f["path"], _ptr("failures", i, "path"), "text")
+                   + cell(f["reason"], _ptr("failures", i, "reason"), "text") + "</tr>"
+                   for i, f in enumerate(doc["failures"]))
+    return (f'<p class="fail">{len(doc["failures"])} input(s) could not be processed:</p>'
+            f'<table id="failures"><thead><tr><th class="t">file</th><th class="t">reason</th>'
+            f"</tr></thead><tbody>{rows}</tbody></table>")
+
+
+def _pictures(m, images) -> str:
+    out = []
+    pics = m.get("pictures") or {}
+    fl = pics.get("flags")
+    if fl and "flags" in images:
+        c = fl["counts"]
+        cap = (f'Level {esc(fl["level"])}, {fl["faces"]:,} faces, threshold {fl["threshold"]:g} '
+               f'({esc(fl["method"])}): {c["skip_both"]:,} skip with eta and bound, '
+               f'{c["skip_bound_only"]:,} with bound only, {c["normalize"]:,} must normalize, '
+               f'{c["undefined"]:,} degenerate or undefined.')
+        out.append(f'<figure>{img_tag(images["flags"], "faces coloured by flag")}'
+                   f"<figcaption>{cap}</figcaption></figure>")
+    names = {"exact": "reference (exact normalization)", "adaptive": "adaptive (baked flags)",
+             "error": "error heat map", "flags": "renderer: faces by flag"}
+    rend = pics.get("render") or {}
+    for key, label in names.items():
+        if f"render_{key}" in images:
+            out.append(f'<figure>{img_tag(images[f"render_{key}"], label)}'
+                       f"<figcaption>{esc(label)}</figcaption></figure>")
+    if not rend.get("available", False):
+        note = rend.get("note") or "renderer pictures not made"
+        out.append(f'<p class="note">Shading simulator: {esc(note)}.</p>')
+    return "".join(out)
+
+
+def render_page(doc: dict, figures: dict, images: dict) -> str:
+    """The whole page.
+
+    Parameters
+    ----------
+    doc : dict
+        The report document (``report.json``).
+    figures : dict[str, bytes]
+        Library plots: ``"skip"``, ``"false_skip"``, ``"conservative"``.
+    images : dict[str, dict[str, bytes]]
+        Per mesh id: ``"skip"``, ``"dist"`` plots and pictures (``"flags"``, ``"render_*"``).
+    """
+    p = doc["parameters"]
+    t = p["reference_threshold"]
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+             '<meta name="viewport" content="width=device-width, initial-scale=1">',
+             "<title>meshtool report: skip rate against mesh density</title>",
+             f"<style>{CSS}</style></head><body>",
+             "<h1>Skip rate against mesh density</h1>",
+             f'<p>meshtool {esc(doc["meshtool_version"])}, {esc(doc["created_utc"])}: '
+             f'{len(doc["meshes"])} mesh(es), {len(doc["failures"])} failure(s). '
+             "A face may skip renormalizing its interpolated normal when its criterion is at "
+             "most the threshold (relative diffuse error budget). <code>bound</code> is the "
+             "exact worst error of a face; a false skip is a face a criterion lets skip whose "
+             "bound is above the threshold. Normals: "
+             f'{esc(p.get("normals", ""))}, recomputed per level. All numbers are in '
+             "<code>report.json</code>.</p>",
+             f'<p>Thresholds: {esc(", ".join(f"{x:g}" for x in p["thresholds"]))}; '
+             f"plots and tables use {t:g} unless they say otherwise.</p>",
+             "<h2 id=\"library-section\">Library</h2>",
+             f'<figure>{img_tag(figures["skip"], "skip rate against face count")}'
+             "<figcaption>Skip rate against face count per criterion: one line per mesh "
+             "(its levels), black: the library pooled by face count.</figcaption></figure>",
+             _aggregate_table(doc), _library_table(doc),
+             "<h3>Failures</h3>", _failures(doc),
+             f'<figure>{img_tag(figures["false_skip"], "false-skip rates")}'
+             "<figcaption>False skips of the approximations (the linear form is expected to "
+             "show many).</figcaption></figure>",
+             f'<figure>{img_tag(figures["conservative"], "bound over eta")}'
+             "<figcaption>How conservative eq. (1) is against the exact bound.</figcaption>"
+             "</figure>"]
+    for i, m in enumerate(doc["meshes"]):
+        imgs = images.get(m["id"], {})
+        parts.append(f'<h2 id="{m["id"]}">{esc(m["name"])}</h2>')
+        parts.append(f'<p><code>{esc(m["path"])}</code></p>')
+        for note in m.get("notes", []):
+            parts.append(f'<p class="note">{esc(note)}</p>')
+        parts.append(_pictures(m, imgs))
+        parts.append(_levels_table(doc, i, m))
+        parts.append(_rates_table(doc, i, m))
+        if "skip" in imgs:
+            parts.append(f'<figure>{img_tag(imgs["skip"], "skip rate per threshold")}'
+                         "<figcaption>Skip rate against face count, a line per threshold."
+                         "</figcaption></figure>")
+        if "dist" in imgs:
+            parts.append(f'<figure>{img_tag(imgs["dist"], "distributions per level")}'
+                         "<figcaption>Distribution of eta, bound and bound / eta per level."
+                         "</figcaption></figure>")
+    parts += ["<h2>Time</h2>", _timings_table(doc), f"<script>{JS}</script>", "</body></html>"]
+    return "\n".join(parts)

@@ -1,0 +1,181 @@
+"""Pictures of a mesh for the report: faces coloured by flag (matplotlib), renderer images.
+
+The flag picture is drawn with matplotlib from an orthographic view: polygons sorted back to
+front (painter's algorithm) for meshes up to :data:`MAX_POLYGONS` faces; above that, faces are
+smaller than a pixel anyway and each face is drawn as the pixel of its centroid, the nearest
+face winning (a z-buffer of centroids), which takes a fraction of the time.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+__all__ = ["flag_classes", "flag_picture", "render_pictures", "png_bytes", "FLAG_CLASSES"]
+
+#: Faces drawn as polygons up to this count; above it as centroid pixels.
+MAX_POLYGONS = 150_000
+
+#: (key, label, RGB) of the classes in the flag picture.
+FLAG_CLASSES = (
+    ("skip_both", "skips with eta and bound", (0.17, 0.63, 0.17)),
+    ("skip_bound_only", "skips with bound only", (0.12, 0.47, 0.71)),
+    ("normalize", "must normalize", (0.84, 0.15, 0.16)),
+    ("undefined", "degenerate / undefined", (0.55, 0.55, 0.55)),
+)
+
+
+def flag_classes(eta, bound, face_degenerate, threshold):
+    """Class index per face (0..3 as in :data:`FLAG_CLASSES`) and the count per class.
+
+    Decisions use :func:`meshtool.guard.skip_allowed`; degenerate faces and undefined values
+    (+inf) are class 3.
+    """
+    from ..guard import skip_allowed
+    eta = np.asarray(eta)
+    bound = np.asarray(bound)
+    undefined = np.asarray(face_degenerate, dtype=bool) | ~np.isfinite(bound) | ~np.isfinite(eta)
+    se = skip_allowed(eta, threshold)
+    sb = skip_allowed(bound, threshold)
+    cls = np.full(len(eta), 2, dtype=np.int8)
+    cls[sb] = 1
+    cls[se & sb] = 0
+    cls[undefined] = 3
+    counts = {key: int(np.count_nonzero(cls == i)) for i, (key, _, _) in enumerate(FLAG_CLASSES)}
+    return cls, counts
+
+
+def _view(vertices):
+    """Centre, scale to the unit ball and rotate to a three-quarter view (y up)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    finite = np.isfinite(v).all(axis=1)
+    if not finite.any():
+        return np.zeros_like(v)
+    lo, hi = v[finite].min(axis=0), v[finite].max(axis=0)
+    c = (lo + hi) / 2
+    r = np.linalg.norm(v[finite] - c, axis=1).max()
+    r = r if r > 0 else 1.0
+    yaw, pitch = np.radians(35.0), np.radians(25.0)
+    ry = np.array([[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]])
+    rx = np.array([[1, 0, 0], [0, np.cos(pitch), -np.sin(pitch)], [0, np.sin(pitch), np.cos(pitch)]])
+    return ((v - c) / r) @ (rx @ ry).T
+
+
+def png_bytes(fig) -> bytes:
+    """Save a matplotlib figure as PNG bytes and close it."""
+    import matplotlib.pyplot as plt
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def flag_picture(vertices, faces, classes, *, size=(360, 360), title=None) -> tuple[bytes, str]:
+    """PNG of the faces coloured by class, shaded by the facing ratio.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+    classes : (F,) int8, from :func:`flag_classes`
+    size : (W, H) pixels
+
+    Returns
+    -------
+    png : bytes
+    method : {"polygons", "centroids"}
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    from matplotlib.patches import Patch
+
+    w, h = size
+    v = _view(vertices)
+    f = np.asarray(faces, dtype=np.int64)
+    tri = v[f]                                            # (F, 3, 3)
+    with np.errstate(all="ignore"):
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        nz = np.abs(n[:, 2]) / np.linalg.norm(n, axis=1)
+    shade = 0.3 + 0.7 * np.nan_to_num(nz, nan=0.5)
+    palette = np.array([c for _, _, c in FLAG_CLASSES])
+    rgb = np.clip(palette[np.asarray(classes, dtype=np.int64)] * shade[:, None], 0, 1)
+    depth = tri[:, :, 2].mean(axis=1)
+    good = np.isfinite(tri).all(axis=(1, 2))
+
+    fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
+    ax = fig.add_axes([0, 0.0, 1, 0.92] if title else [0, 0, 1, 1])
+    ax.set_axis_off()
+    ax.set_xlim(-1.05, 1.05)
+    ax.set_ylim(-1.05, 1.05)
+    ax.set_aspect("equal")
+    idx = np.flatnonzero(good)
+    if len(idx) <= MAX_POLYGONS:
+        method = "polygons"
+        order = idx[np.argsort(depth[idx], kind="stable")]      # far (small z) first
+        ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=rgb[order],
+                                         edgecolors="none", antialiaseds=False))
+    else:
+        method = "centroids"
+        res = max(w, h)
+        c = tri[idx].mean(axis=1)
+        px = np.clip(((c[:, 0] + 1.05) / 2.1 * res).astype(np.int64), 0, res - 1)
+        py = np.clip(((c[:, 1] + 1.05) / 2.1 * res).astype(np.int64), 0, res - 1)
+        pix = py * res + px
+        order = np.lexsort((-c[:, 2], pix))                     # per pixel, nearest first
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = pix[order][1:] != pix[order][:-1]
+        win = order[first]
+        img = np.ones((res * res, 4))
+        img[:, 3] = 0
+        img[pix[win], :3] = rgb[idx[win]]
+        img[pix[win], 3] = 1
+        ax.imshow(img.reshape(res, res, 4), origin="lower", extent=(-1.05, 1.05, -1.05, 1.05),
+                  interpolation="nearest")
+    if title:
+        fig.suptitle(title, fontsize=8)
+    handles = [Patch(color=c, label=lab) for _, lab, c in FLAG_CLASSES]
+    ax.legend(handles=handles, loc="lower left", fontsize=6, frameon=False)
+    return png_bytes(fig), method
+
+
+def render_pictures(mesh, normalize, *, size=(320, 320)):
+    """Renderer images (reference, adaptive, error heat map, flags) when meshtool.render exists.
+
+    Returns
+    -------
+    images : dict[str, bytes]
+        PNG bytes by image name (empty when the renderer is not available).
+    info : dict
+        ``{"available": bool, "note": str, "metrics": dict}``.
+    """
+    try:
+        from ..render import render_views
+    except ImportError as exc:
+        return {}, {"available": False,
+                    "note": f"renderer not available ({exc}); pictures of the shading "
+                            "simulator will appear once meshtool.render exists"}
+    try:
+        rr = render_views(mesh, normalize=np.asarray(normalize, dtype=bool), scene=None,
+                          size=tuple(size), methods=("exact", "adaptive"))
+        images = {}
+        for name, arr in dict(rr.images).items():
+            images[name] = _rgb_png(np.asarray(arr))
+        return images, {"available": True, "note": "", "metrics": dict(rr.metrics)}
+    except Exception as exc:  # noqa: BLE001 - a renderer failure is a note in the page
+        return {}, {"available": False, "note": f"renderer failed: {type(exc).__name__}: {exc}"}
+
+
+def _rgb_png(arr: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W, 3) uint8 image (matplotlib's writer, no extra dependency)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.image as mimg
+    buf = io.BytesIO()
+    a = np.asarray(arr)
+    if a.dtype != np.uint8:
+        a = np.clip(a, 0, 255).astype(np.uint8)
+    mimg.imsave(buf, a, format="png")
+    return buf.getvalue()

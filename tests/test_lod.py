@@ -1,0 +1,239 @@
+"""LOD chains and their statistics (meshtool.lod): analytic cases, brute force, errors, CLI."""
+
+from __future__ import annotations
+
+import doctest
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+import meshtool
+from meshtool import lod as L
+from meshtool.criteria import face_criteria
+from meshtool.errors import BadParameterError
+from meshtool.guard import decide_normalize
+from meshtool.mesh import Mesh
+
+
+def _mesh(tm, path=None) -> Mesh:
+    """A Mesh from trimesh arrays (corner normals are recomputed by the chain anyway)."""
+    v = np.asarray(tm.vertices, dtype=np.float64)
+    f = np.asarray(tm.faces, dtype=np.int64)
+    return Mesh(v, f, np.zeros((len(f), 3, 3)), path=path, format="ply")
+
+
+def _bumpy_sphere(sub=2):
+    s = trimesh.creation.icosphere(subdivisions=sub)
+    v = np.asarray(s.vertices)
+    r = 1 + 0.1 * np.sin(3 * v[:, 0]) * np.cos(2 * v[:, 1])
+    return trimesh.Trimesh(v * r[:, None], s.faces, process=False)
+
+
+def _grid(n=8):
+    """An n x n flat grid in z = 0, two triangles per cell: every normal is (0, 0, 1)."""
+    x, y = np.meshgrid(np.arange(n + 1.0), np.arange(n + 1.0))
+    v = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
+    f = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+    return trimesh.Trimesh(v, f, process=False)
+
+
+@pytest.fixture(scope="module")
+def sphere_stats():
+    mesh = _mesh(_bumpy_sphere(2))
+    chain = L.lod_chain(mesh, ratios=(1 / 2, 1 / 4), refine=(1,))
+    return chain, L.lod_statistics(chain, thresholds=(0.001, 0.005, 0.02))
+
+
+def test_flat_grid_every_level_skips_everything():
+    # Flat: every corner normal is +z, so eta = bound = eta_quad = 0 and eta_lin = -0.018 on
+    # every face of every level (simplification and Loop subdivision keep the plane flat).
+    st = L.lod_statistics(_mesh(_grid(8)), ratios=(1 / 2,), refine=(1,), thresholds=(0.0, 0.001))
+    assert [lv.kind for lv in st.levels] == ["simplified", "original", "refined"]
+    for lv in st.levels:
+        assert lv.angle_median_deg == 0.0 and lv.angle_p95_deg == 0.0
+        assert lv.distributions["eta"].quantiles["p99"] == 0.0
+        for r in lv.rates:
+            assert r.skip_count == lv.faces, (lv.name, r)
+            assert r.skip_rate == 1.0 and r.skip_area_rate == pytest.approx(1.0, abs=1e-12)
+            assert r.false_skip_count == 0
+    assert st.levels[1].faces == 128 and st.levels[1].area == pytest.approx(64.0)
+    assert st.levels[2].faces == 4 * 128
+
+
+def test_loop_refinement_counts_on_closed_sphere():
+    # Loop subdivision of a closed triangle mesh: F' = 4F, V' = V + E = V + 3F/2.
+    st = L.lod_statistics(_mesh(trimesh.creation.icosphere(1)), ratios=(), refine=(1, 2),
+                          thresholds=(0.005,))
+    assert [(lv.name, lv.faces, lv.vertices) for lv in st.levels] == [
+        ("original", 80, 42), ("loop x1", 320, 162), ("loop x2", 1280, 642)]
+    # refining halves the angles between neighbouring normals (about)
+    a = [lv.angle_median_deg for lv in st.levels]
+    assert a[0] > 1.8 * a[1] > 1.8 * 1.8 * a[2]
+
+
+def test_simplified_levels_near_target(sphere_stats):
+    chain, st = sphere_stats
+    f0 = next(lv.faces for lv in st.levels if lv.kind == "original")
+    assert f0 == 320
+    for lv in st.levels:
+        if lv.kind == "simplified":
+            target = round(lv.ratio * f0)
+            assert abs(lv.faces - target) <= max(2, 0.05 * target), (lv.name, lv.faces)
+    assert [lv.faces for lv in st.levels] == sorted(lv.faces for lv in st.levels)
+    assert [lv.name for lv in st.levels] == ["1/4", "1/2", "original", "loop x1"]
+
+
+def test_normals_recomputed_per_level_with_the_same_method(sphere_stats):
+    import igl
+    chain, _ = sphere_stats
+    for lv in chain.levels:
+        m = lv.mesh
+        n = igl.per_vertex_normals(np.ascontiguousarray(m.vertices), np.ascontiguousarray(m.faces),
+                                   igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+        np.testing.assert_allclose(m.corner_normals, n[m.faces], atol=1e-9, err_msg=lv.name)
+
+
+def test_rates_match_brute_force(sphere_stats):
+    chain, st = sphere_stats
+    for level, s in zip(chain.levels, st.levels):
+        m = level.mesh
+        crit = face_criteria(m.corner_normals)
+        area = trimesh.Trimesh(m.vertices, m.faces, process=False).area_faces
+        assert s.faces == m.n_faces and s.vertices == m.n_vertices
+        for r in s.rates:
+            dec = decide_normalize(crit, criterion=r.criterion, threshold=r.threshold,
+                                   face_degenerate=m.face_degenerate)
+            skip = ~dec.normalize
+            assert r.skip_count == int(skip.sum())
+            assert r.skip_rate == skip.sum() / m.n_faces
+            assert r.skip_area_rate == pytest.approx(area[skip].sum() / area.sum(), rel=1e-12)
+            false = [k for k in range(m.n_faces) if skip[k] and not crit.bound[k] <= r.threshold]
+            assert r.false_skip_count == len(false)
+
+
+def test_eta_and_bound_never_false_skip_linear_does(sphere_stats):
+    _, st = sphere_stats
+    lin_false = 0
+    for lv in st.levels:
+        for r in lv.rates:
+            if r.criterion in ("eta", "bound"):
+                assert r.false_skip_count == 0       # eta >= bound (the sum is conservative)
+            if r.criterion == "eta-linear":
+                lin_false += r.false_skip_count
+        # eta is conservative: bound / eta is below 1 on every face
+        d = lv.distributions["bound_over_eta"]
+        assert d.n == lv.faces and d.quantiles["p99"] <= 1.0 and d.above == 0
+    assert lin_false > 0                              # PAPER.md weakness 1, exposed
+
+
+def test_boundary_value_equal_to_threshold_skips(sphere_stats):
+    chain, _ = sphere_stats
+    m = chain.levels[-1].mesh
+    eta = face_criteria(m.corner_normals).eta
+    t = float(np.sort(eta)[len(eta) // 3])               # a value that a face has exactly
+    lv, _ = L.level_statistics(chain.levels[-1], thresholds=(t,), criteria=("eta",))
+    assert lv.rates[0].skip_count == int(np.count_nonzero(eta <= t))
+    assert np.count_nonzero(eta == t) >= 1
+
+
+def test_max_corner_angle_against_arccos():
+    rx = lambda a: np.array([0, -np.sin(a), np.cos(a)])   # +z tilted about x
+    ry = lambda a: np.array([np.sin(a), 0, np.cos(a)])    # +z tilted about y
+    cn = np.array([[[0, 0, 1.0], rx(0.2), ry(-0.1)], [[0, 0, 1.0]] * 3,
+                   [[0, 0, 1.0], [0, 0, 2.0], [1.0, 0, 0]]])
+    got = L.face_max_corner_angle_deg(cn)
+    pairs = lambda n: [np.arccos(np.clip(np.dot(n[i], n[j]) / np.linalg.norm(n[i]) /
+                                         np.linalg.norm(n[j]), -1, 1)) for i, j in ((0, 1), (0, 2), (1, 2))]
+    np.testing.assert_allclose(got, [np.degrees(max(pairs(n))) for n in cn], atol=1e-9)
+    assert got[1] == 0.0 and got[2] == pytest.approx(90.0)
+    bad = L.face_max_corner_angle_deg(np.array([[[0, 0, 0.0], [0, 0, 1], [0, 0, 1]]]))
+    assert np.isnan(bad[0])
+
+
+def test_degenerate_face_never_skips():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0.0]])
+    f = np.array([[0, 1, 2], [0, 1, 3]])                 # second face: collinear, zero area
+    st = L.lod_statistics(Mesh(v, f, np.zeros((2, 3, 3))), ratios=(), refine=(),
+                          thresholds=(0.01,), criteria=("eta", "bound"))
+    lv = st.levels[0]
+    assert lv.degenerate_faces == 1
+    assert [r.skip_count for r in lv.rates] == [1, 1]
+
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(ratios=(1.5,)), "ratios must be in (0, 1), got 1.5"),
+    (dict(ratios=(0.0,)), "ratios must be in (0, 1), got 0.0"),
+    (dict(refine=(0,)), "refine steps must be >= 1, got 0"),
+    (dict(thresholds=(-0.1,)), "thresholds must be finite and >= 0, got -0.1"),
+    (dict(thresholds=(float("nan"),)), "thresholds must be finite and >= 0, got nan"),
+    (dict(criteria=("eta", "nope")), "unknown criterion 'nope'; choose from eta, eta-quadratic, "
+                                     "eta-linear, bound"),
+])
+def test_bad_options(kw, msg):
+    with pytest.raises(BadParameterError) as err:
+        L.lod_statistics(_mesh(_grid(2)), **kw)
+    assert str(err.value) == msg
+
+
+def _write_ply(path, tm):
+    path.write_bytes(trimesh.exchange.ply.export_ply(tm, encoding="binary"))
+    return path
+
+
+def test_files_with_failures_are_records(tmp_path):
+    _write_ply(tmp_path / "a.ply", trimesh.creation.icosphere(1))
+    (tmp_path / "sub").mkdir()
+    _write_ply(tmp_path / "sub" / "b.ply", _grid(3))
+    (tmp_path / "bad.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\n"
+                                       b"element vertex 10\nproperty float x\nend_header\n\x01")
+    (tmp_path / "notes.txt").write_text("not a mesh")
+    recs = L.lod_statistics_files([tmp_path, tmp_path / "missing.obj"], ratios=(),
+                                  refine=(), thresholds=(0.005,))
+    by = {r.path: r for r in recs}
+    assert set(by) == {str(tmp_path / p) for p in ("a.ply", "sub/b.ply", "bad.ply", "missing.obj")}
+    assert by[str(tmp_path / "a.ply")].levels[0].faces == 80
+    assert by[str(tmp_path / "sub/b.ply")].levels[0].faces == 18
+    for name in ("bad.ply", "missing.obj"):
+        r = by[str(tmp_path / name)]
+        assert r.levels == () and r.error.startswith(str(tmp_path / name) + ": ")
+
+
+def test_cli_lod_json_is_the_api_record(tmp_path):
+    from meshtool.cli import main
+    p = _write_ply(tmp_path / "s.ply", _bumpy_sphere(1))
+    out = tmp_path / "out" / "lod.json"
+    rc = main(["lod", str(p), "--ratios", "1/2", "--refine", "1", "--thresholds", "0.005,0.02",
+               "--json", str(out)])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "meshtool-lod/1"
+    api = L.lod_statistics_files([p], ratios=(0.5,), refine=(1,), thresholds=(0.005, 0.02))[0]
+    got, want = doc["meshes"][0], api.to_dict()
+    got.pop("seconds"), want.pop("seconds")
+    for g, w in zip(got["levels"], want["levels"]):
+        g.pop("seconds"), w.pop("seconds")
+    assert got == want
+    assert [lv["name"] for lv in got["levels"]] == ["1/2", "original", "loop x1"]
+
+
+def test_cli_lod_exit_codes(tmp_path):
+    from meshtool.cli import main
+    p = _write_ply(tmp_path / "s.ply", _grid(2))
+    (tmp_path / "bad.obj").write_text("v 0 0 0\nf 1 2 3\n")
+    out = tmp_path / "lod.json"
+    assert main(["lod", str(p), str(tmp_path / "bad.obj"), "--ratios", "", "--refine", "",
+                 "--json", str(out)]) == 1
+    doc = json.loads(out.read_text())
+    assert [m["error"] is None for m in doc["meshes"]] == [True, False]
+    assert main(["lod", str(p), "--ratios", "abc", "--json", str(out)]) == 2
+    assert main(["lod", str(p), "--ratios", "2", "--json", str(out)]) == 2
+
+
+def test_public_api_and_doctests():
+    assert meshtool.lod_chain is L.lod_chain and meshtool.lod_statistics is L.lod_statistics
+    res = doctest.testmod(L, optionflags=doctest.ELLIPSIS)
+    assert res.attempted >= 1 and res.failed == 0
