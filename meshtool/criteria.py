@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import BadParameterError
 from .kernels import criteria as _ref
 
 __all__ = ["FaceCriteria", "face_criteria", "CRITERIA"]
@@ -46,13 +47,19 @@ def face_criteria(corner_normals, *, shininess=None) -> FaceCriteria:
     Parameters
     ----------
     corner_normals : (F, 3, 3) float32 or float64
-    shininess : float, optional
-        Blinn-Phong exponent n; when given, ``specular`` is filled.
+    shininess : float or (F,) float array, optional
+        Blinn-Phong exponent n >= 0; when given, ``specular`` is filled.
 
     Returns
     -------
     FaceCriteria
-        Fields are (F,) arrays of the input dtype; undefined faces hold +inf.
+        Fields are (F,) arrays of the input dtype (other dtypes are computed in float64);
+        undefined faces (a non-finite or zero-length corner normal) hold +inf.
+
+    Raises
+    ------
+    BadParameterError
+        Corner normals not of shape (F, 3, 3), or a negative / non-finite shininess.
 
     Examples
     --------
@@ -62,14 +69,22 @@ def face_criteria(corner_normals, *, shininess=None) -> FaceCriteria:
     0.0
     """
     cn = _ref._as_corners(corner_normals)
+    if shininess is not None:
+        n = np.asarray(shininess, dtype=np.float64)
+        if not (np.all(np.isfinite(n)) and np.all(n >= 0)) or n.ndim > 1 or (
+                n.ndim == 1 and len(n) != len(cn)):
+            raise BadParameterError(
+                f"shininess must be a finite number >= 0 (or one per face), got {shininess!r}")
     try:
         from .kernels import criteria_fast as _fast
     except ImportError:  # pragma: no cover - compiled path not available
         _fast = None
-    mod = _fast if _fast is not None and hasattr(_fast, "face_eta") else _ref
-    bound = mod.face_bound(cn)
+    if _fast is not None and hasattr(_fast, "face_all"):
+        eta, naive, lin, quad, bound = _fast.face_all(cn)
+    else:  # pragma: no cover - numpy reference
+        eta, naive = _ref.face_eta(cn), _ref.face_eta_naive(cn)
+        lin, quad = _ref.face_eta_linear(cn), _ref.face_eta_quadratic(cn)
+        bound = _ref.face_bound(cn)
     spec = None if shininess is None else _ref.face_specular(bound, shininess)
-    return FaceCriteria(
-        eta=mod.face_eta(cn), eta_naive=_ref.face_eta_naive(cn),
-        eta_linear=_ref.face_eta_linear(cn), eta_quadratic=_ref.face_eta_quadratic(cn),
-        bound=bound, specular=spec)
+    return FaceCriteria(eta=eta, eta_naive=naive, eta_linear=lin, eta_quadratic=quad,
+                        bound=bound, specular=spec)

@@ -1,9 +1,10 @@
 """Per-face criteria of the paper, plain numpy reference (arrays in, arrays out).
 
 Every function takes corner normals of shape (F, 3, 3) (``[face, corner, xyz]``) in float32 or
-float64 and returns (F,) arrays in the same dtype. A face whose corner normals are not finite
-or have zero length gets ``+inf`` in every criterion, so that any threshold forces
-normalize = 1 (an undefined case is never allowed to skip).
+float64 and returns (F,) arrays in the same dtype. A face with an undefined corner normal
+(a NaN or infinite component, zero length, or a length outside ``[2**-60, 2**60]``, where the
+squares would underflow or overflow) gets ``+inf`` in every criterion, so that any threshold
+forces normalize = 1 (an undefined case is never allowed to skip, and no criterion is NaN).
 
 The compiled hot path lives in :mod:`meshtool.kernels.criteria_fast`; these functions are the
 reference the tests hold it to.
@@ -12,6 +13,8 @@ reference the tests hold it to.
 from __future__ import annotations
 
 import numpy as np
+
+from ..errors import BadParameterError
 
 __all__ = [
     "edge_error", "face_eta", "face_eta_naive", "face_eta_linear", "face_eta_quadratic",
@@ -29,24 +32,29 @@ QUAD_C1, QUAD_C2 = 0.243, 0.049               # eta_quad = 0.876 - 0.341 sum(d) 
 def _as_corners(corner_normals):
     cn = np.asarray(corner_normals)
     if cn.ndim != 3 or cn.shape[1:] != (3, 3):
-        raise ValueError(f"corner normals must have shape (F, 3, 3), got {cn.shape}")
+        raise BadParameterError(f"corner normals must have shape (F, 3, 3), got {cn.shape}")
     if cn.dtype not in (np.float32, np.float64):
         cn = cn.astype(np.float64)
     return cn
 
 
+#: Squared corner-normal lengths (float64) outside this range make a face undefined.
+NSQ_MIN, NSQ_MAX = 2.0 ** -120, 2.0 ** 120
+
+
 def undefined_faces(corner_normals) -> np.ndarray:
-    """Faces whose criteria are undefined: a non-finite or zero-length corner normal.
+    """Faces whose criteria are undefined: a corner normal that is NaN, infinite, zero, or
+    of a length outside ``[2**-60, 2**60]`` (``|N|^2`` taken in float64).
 
     Returns
     -------
     (F,) bool
     """
     cn = _as_corners(corner_normals)
-    finite = np.isfinite(cn).all(axis=(1, 2))
-    with np.errstate(invalid="ignore"):
-        zero = (np.abs(cn).max(axis=2) == 0).any(axis=1)
-    return ~finite | zero
+    with np.errstate(all="ignore"):
+        nsq = _corner_sq64(cn)
+        ok = (nsq >= NSQ_MIN) & (nsq <= NSQ_MAX)       # False for NaN
+    return ~ok.all(axis=1)
 
 
 def _undefined_to_inf(value, corner_normals):
@@ -57,9 +65,25 @@ def _undefined_to_inf(value, corner_normals):
     return value
 
 
+def _sq3(d):
+    """Squared length of (..., 3) vectors as ``(x*x + y*y) + z*z`` (the compiled kernels' order)."""
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    return (x * x + y * y) + z * z
+
+
 def _pair_sq(cn, i, j, sign=-1.0):
-    d = cn[:, i] + sign * cn[:, j]
-    return np.einsum("fk,fk->f", d, d)
+    d = cn[:, i] - cn[:, j] if sign < 0 else cn[:, i] + cn[:, j]
+    return _sq3(d)
+
+
+def _corner_sq64(cn):
+    """(F, 3) float64 squared lengths of the corner normals.
+
+    Products of float32 numbers are exact in float64, so ``1 - |N|^2`` computed from these is
+    correctly rounded for float32 inputs (in float32 it would carry an absolute error of about
+    6e-8, larger than the bound of a face at angles under 1e-3 rad).
+    """
+    return _sq3(cn.astype(np.float64, copy=False))
 
 
 def edge_error(na, nb) -> np.ndarray:
@@ -76,12 +100,9 @@ def edge_error(na, nb) -> np.ndarray:
     """
     na = np.asarray(na)
     nb = np.asarray(nb)
-    diff = na - nb
-    summ = na + nb
-    dsq = np.sum(diff * diff, axis=-1)
-    ssum = np.sqrt(np.sum(summ * summ, axis=-1))
-    one = np.asarray(1, dtype=dsq.dtype)
-    return (dsq / 4) / (one + ssum / 2)
+    dsq = _sq3(na - nb)
+    ssum = np.sqrt(_sq3(na + nb))
+    return (dsq * 0.25) / (1 + ssum * 0.5)
 
 
 def face_eta(corner_normals) -> np.ndarray:
@@ -97,7 +118,8 @@ def face_eta(corner_normals) -> np.ndarray:
     """
     cn = _as_corners(corner_normals)
     with np.errstate(all="ignore"):
-        eta = sum(edge_error(cn[:, i], cn[:, j]) for i, j in EDGES)
+        e01, e02, e12 = (edge_error(cn[:, i], cn[:, j]) for i, j in EDGES)
+        eta = (e01 + e02) + e12
     return _undefined_to_inf(eta.astype(cn.dtype, copy=False), cn)
 
 
@@ -109,17 +131,20 @@ def face_eta_naive(corner_normals) -> np.ndarray:
     (F,) same dtype; +inf for undefined faces.
     """
     cn = _as_corners(corner_normals)
-    one = cn.dtype.type(1)
-    half = cn.dtype.type(0.5)
     with np.errstate(all="ignore"):
-        eta = sum(one - np.sqrt(np.maximum((one + np.einsum("fk,fk->f", cn[:, i], cn[:, j])) * half, 0))
-                  for i, j in EDGES)
+        e01, e02, e12 = (1 - np.sqrt(np.maximum((1 + _dot3(cn[:, i], cn[:, j])) * 0.5, 0))
+                         for i, j in EDGES)
+        eta = (e01 + e02) + e12
     return _undefined_to_inf(eta.astype(cn.dtype, copy=False), cn)
+
+
+def _dot3(a, b):
+    return (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]) + a[..., 2] * b[..., 2]
 
 
 def _edge_e(cn):
     """Per-edge e = |Na - Nb|^2 / 2 (= 1 - Na.Nb for unit normals), shape (F, 3)."""
-    return np.stack([_pair_sq(cn, i, j) for i, j in EDGES], axis=1) / 2
+    return np.stack([_pair_sq(cn, i, j) for i, j in EDGES], axis=1) * 0.5
 
 
 def face_eta_linear(corner_normals) -> np.ndarray:
@@ -135,7 +160,8 @@ def face_eta_linear(corner_normals) -> np.ndarray:
     dt = cn.dtype.type
     with np.errstate(all="ignore"):
         e = _edge_e(cn)
-        val = (dt(LINEAR_C0) + dt(LINEAR_C1) * e).sum(axis=1)
+        t = dt(LINEAR_C0) + dt(LINEAR_C1) * e
+        val = (t[:, 0] + t[:, 1]) + t[:, 2]
     return _undefined_to_inf(val.astype(cn.dtype, copy=False), cn)
 
 
@@ -150,16 +176,17 @@ def face_eta_quadratic(corner_normals) -> np.ndarray:
     dt = cn.dtype.type
     with np.errstate(all="ignore"):
         e = _edge_e(cn)
-        val = (e * (dt(QUAD_C1) + dt(QUAD_C2) * e)).sum(axis=1)
+        t = e * (dt(QUAD_C1) + dt(QUAD_C2) * e)
+        val = (t[:, 0] + t[:, 1]) + t[:, 2]
     return _undefined_to_inf(val.astype(cn.dtype, copy=False), cn)
 
 
 def _f_edge(dij, ui, uj):
-    """max over w in [0, 1] of (1-w) w D + (1-w) ui + w uj (concave in w)."""
+    """max over w in [0, 1] of (1-w) w D + (1-w) ui + w uj (concave in w): (value, w), (F,)."""
     with np.errstate(all="ignore"):
-        w = (dij + uj - ui) / (2 * dij)
+        w = ((dij + uj) - ui) / (2 * dij)
     w = np.where(dij > 0, np.clip(w, 0, 1), np.where(uj > ui, 1, 0)).astype(dij.dtype)
-    return (1 - w) * w * dij + (1 - w) * ui + w * uj
+    return ((1 - w) * w) * dij + (1 - w) * ui + w * uj, w
 
 
 def face_bound(corner_normals) -> np.ndarray:
@@ -178,38 +205,79 @@ def face_bound(corner_normals) -> np.ndarray:
 
     Notes
     -----
-    PAPER.md weakness 3. ``1 - |p|^2`` is maximised over the barycentric simplex in the
-    cancellation-free form ``sum_{i<j} l_i l_j |N_i - N_j|^2 + sum_i l_i (1 - |N_i|^2)`` (a
-    concave quadratic): the interior stationary point when it lies inside, otherwise the best
-    point of the three edges. The maximum over all candidates is taken, so equal or collinear
-    normals (where the textbook closest-point routine divides by zero) are safe.
+    PAPER.md weakness 3. ``f = 1 - |p|^2`` is maximised over the barycentric simplex in the
+    cancellation-free form ``sum_{i<j} l_i l_j |N_i - N_j|^2 + sum_i l_i u_i`` with
+    ``u_i = 1 - |N_i|^2`` (a concave quadratic): the interior stationary point when it lies
+    inside, and the best point of each of the three edges. The maximum over all candidates is
+    taken, so equal or collinear normals (where the textbook closest-point routine divides by
+    zero) are safe: every candidate is a point of the simplex, none can overestimate.
+    Then ``1 - min|p| = f / (1 + sqrt(1 - f))`` while ``|p|^2 > 1/4``; closer to the origin
+    (``sqrt(1 - f)`` would lose half the digits) ``|p|`` is taken directly from the closest
+    point's barycentric coordinates. ``|N_i|^2`` is accumulated in float64 (exact for float32
+    inputs) and ``u_i`` rounded once to the input dtype; the rest runs in the input dtype, in
+    the operation order of :mod:`meshtool.kernels.criteria_fast`.
     """
     cn = _as_corners(corner_normals)
     dt = cn.dtype
     with np.errstate(all="ignore"):
-        D = np.stack([_pair_sq(cn, i, j) for i, j in EDGES], axis=1)  # ab, ac, bc
-        nsq = np.einsum("fck,fck->fc", cn, cn)
+        dab, dac, dbc = (_pair_sq(cn, i, j) for i, j in EDGES)
+        nsq = _corner_sq64(cn)                              # (F, 3) float64
         u = (1 - nsq).astype(dt)
-        dab, dac, dbc = D[:, 0], D[:, 1], D[:, 2]
         ua, ub, uc = u[:, 0], u[:, 1], u[:, 2]
-        cands = [_f_edge(dab, ua, ub), _f_edge(dac, ua, uc), _f_edge(dbc, ub, uc)]
-        # interior: p = A + s (B - A) + t (C - A); normal equations in D and u only
-        g11, g22 = dab, dac
-        g12 = (dab + dac - dbc) / 2
-        r1 = (ua - ub - dab) / 2          # A . (B - A)
-        r2 = (ua - uc - dac) / 2          # A . (C - A)
-        det = g11 * g22 - g12 * g12
-        s = (-r1 * g22 + r2 * g12) / det
-        t = (-r2 * g11 + r1 * g12) / det
-        la = 1 - s - t
-        inside = (det > 0) & (s >= 0) & (t >= 0) & (la >= 0) & np.isfinite(s) & np.isfinite(t)
-        f_in = la * s * dab + la * t * dac + s * t * dbc + la * ua + s * ub + t * uc
-        cands.append(np.where(inside, f_in, -np.inf).astype(dt))
-        f = np.max(np.stack(cands, axis=1), axis=1)       # 1 - min |p|^2
+        zero = np.zeros_like(dab)
+        f, w = _f_edge(dab, ua, ub)
+        la, lb, lc = 1 - w, w, zero
+        for fe, we, pair in (_f_edge(dac, ua, uc) + ("ac",), _f_edge(dbc, ub, uc) + ("bc",)):
+            better = fe > f
+            f = np.where(better, fe, f)
+            if pair == "ac":
+                la, lb, lc = (np.where(better, 1 - we, la), np.where(better, zero, lb),
+                              np.where(better, we, lc))
+            else:
+                la, lb, lc = (np.where(better, zero, la), np.where(better, 1 - we, lb),
+                              np.where(better, we, lc))
+        # interior: p = X + s (Y - X) + t (Z - X), X the corner opposite the longest edge
+        # (so E1 = Y - X, E2 = Z - X are the two shortest edges and their cross product,
+        # taken directly, does not cancel); normal equations in D, u and E1 . E2
+        d3 = np.stack([dab, dac, dbc], axis=1)
+        m = np.argmax(d3, axis=1)
+        order = np.array([[2, 0, 1], [1, 0, 2], [0, 1, 2]])[m]           # X, Y, Z per face
+        dsel = np.array([[1, 2, 0], [0, 2, 1], [0, 1, 2]])[m]            # DXY, DXZ, DYZ
+        rows = np.arange(len(cn))
+        X, Y, Z = (cn[rows, order[:, k]] for k in range(3))
+        uX, uY, uZ = (u[rows, order[:, k]] for k in range(3))
+        dxy, dxz, dyz = (d3[rows, dsel[:, k]] for k in range(3))
+        e1, e2 = Y - X, Z - X
+        g12 = (e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1]) + e1[:, 2] * e2[:, 2]
+        cx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+        cy = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+        cz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        det = (cx * cx + cy * cy) + cz * cz                 # = dxy dxz - g12^2
+        r1 = ((uX - uY) - dxy) * 0.5                        # X . (Y - X)
+        r2 = ((uX - uZ) - dxz) * 0.5                        # X . (Z - X)
+        s = (-r1 * dxz + r2 * g12) / det
+        t = (-r2 * dxy + r1 * g12) / det
+        l0 = (1 - s) - t
+        inside = (det > 0) & (s >= 0) & (t >= 0) & (l0 >= 0) & np.isfinite(s) & np.isfinite(t)
+        f_in = ((((l0 * s) * dxy + (l0 * t) * dxz) + (s * t) * dyz)
+                + l0 * uX) + s * uY + t * uZ
+        better = inside & (f_in > f)
+        f = np.where(better, f_in, f)                       # f = 1 - min |p|^2
+        lam = np.stack([la, lb, lc], axis=1)
+        lam_in = np.empty_like(lam)
+        lam_in[rows, order[:, 0]] = l0
+        lam_in[rows, order[:, 1]] = s
+        lam_in[rows, order[:, 2]] = t
+        lam = np.where(better[:, None], lam_in, lam)
+        la, lb, lc = lam[:, 0], lam[:, 1], lam[:, 2]
         f = np.minimum(f, 1)
         pmin = np.sqrt(np.maximum(1 - f, 0))
-        under = f / (1 + pmin)                             # 1 - min |p|, no cancellation
-        over = np.sqrt(nsq).max(axis=1) - 1
+        under = f / (1 + pmin)                              # 1 - min |p|, no cancellation
+        near = f > 0.75                                     # |p| < 1/2: take p directly
+        if near.any():
+            p = (la[:, None] * cn[:, 0] + lb[:, None] * cn[:, 1]) + lc[:, None] * cn[:, 2]
+            under = np.where(near, 1 - np.sqrt(_sq3(p)), under)
+        over = ((nsq - 1) / (1 + np.sqrt(nsq))).max(axis=1).astype(dt)   # max |N_i| - 1
         bound = np.maximum(under, over).astype(dt, copy=False)
     return _undefined_to_inf(bound, cn)
 
