@@ -34,6 +34,15 @@ class RawMesh:
     warnings : list of str
         Problems found and how they were handled, each counted ("3 faces ... dropped" is not
         allowed: faces are never dropped).
+    face_polygon : (F,) int64 or None
+        For polygon formats (OBJ, PLY, OFF): index of the polygon of the file each triangle
+        came from (triangles of one polygon are consecutive; ``arange(F)`` when all are
+        triangles). None for STL and glTF (see ``face_source``).
+    vertex_file_index : (V,) int64 or None
+        Index of the file's position record each vertex came from, where the reader split
+        or welded vertices: OBJ corners with different ``vt``/``vn`` give extra vertices after
+        the file's own (vertex ``i < n_file`` is the file's vertex ``i``); STL facet corners
+        are welded by exact position. None when vertices are the file's, one to one.
     """
 
     vertices: np.ndarray
@@ -44,3 +53,38 @@ class RawMesh:
     vertex_attributes: dict = field(default_factory=dict)
     face_source: FaceSource | None = None
     warnings: list = field(default_factory=list)
+    face_polygon: np.ndarray | None = None
+    vertex_file_index: np.ndarray | None = None
+
+
+def read_bytes(path) -> bytes:
+    """The whole content of ``path``; BadFileError when missing, a folder, unreadable or empty."""
+    import os
+
+    from ..errors import BadFileError
+
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise BadFileError("file not found", p)
+    if os.path.isdir(p):
+        raise BadFileError("is a directory, not a mesh file", p)
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read()
+    except OSError as err:
+        raise BadFileError(f"cannot read file ({err.strerror or err})", p) from err
+    if not data:
+        raise BadFileError("empty file (0 bytes)", p)
+    return data
+
+
+def decode_text(data: bytes, path, warnings: list) -> str:
+    """Decode a text format: UTF-8, else Latin-1 (every byte maps to one character) with a
+    warning; numbers and keywords are ASCII either way."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        bad = sum(1 for b in data if b >= 0x80)
+        warnings.append(f"file is not valid UTF-8 (first bad byte 0x{data[err.start]:02X} at "
+                        f"offset {err.start}; {bad} non-ASCII bytes); decoded as Latin-1")
+        return data.decode("latin-1")

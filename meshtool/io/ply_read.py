@@ -1,0 +1,399 @@
+"""PLY reader (ascii, binary_little_endian, binary_big_endian) with numpy.
+
+Why not trimesh's reader: it puts the triangles of a mixed triangle/quad file before the
+quads (``trimesh.geometry.triangulate_quads``), which breaks face order, and its binary reader
+rejects lists of varying length (mixed polygons). plyfile rejects headers with stray text lines
+(ply/assimp/Wuson.ply). This reader:
+
+* parses the header leniently (stray lines are skipped with a warning; ``float32``/``uint8``
+  style type names are accepted; trailing spaces ignored);
+* reads binary elements with one ``np.frombuffer`` of a structured dtype when every list of
+  an element has the same length as in its first row (the usual all-triangle case), else
+  walks the rows (mixed polygons);
+* reads ascii bodies as one token stream (the same fixed-length fast path);
+* checks the header's counts against the data (truncated data is an error, extra data a
+  warning).
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import BadFileError
+from .base import RawMesh, read_bytes
+from .polygons import triangulate_polygons
+
+__all__ = ["read_ply"]
+
+_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
+    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}
+_NORMAL_NAMES = (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))
+
+
+@dataclass
+class _Prop:
+    name: str
+    dtype: str                     # numpy type code without byte order, e.g. "f4"
+    count_dtype: str | None = None  # list length type for list properties
+
+
+@dataclass
+class _Element:
+    name: str
+    count: int
+    props: list = field(default_factory=list)
+
+    @property
+    def has_list(self) -> bool:
+        return any(p.count_dtype for p in self.props)
+
+
+def _parse_header(data: bytes, path, warnings):
+    m = re.search(rb"(?:^|\n)end_header[ \t]*(\r?\n|$)", data[:1 << 20])
+    if m is None:
+        raise BadFileError("PLY header has no end_header line (truncated or not a PLY file)", path)
+    header = data[:m.start() + 1].decode("latin-1").splitlines()
+    body_start = m.end()
+    if not header or header[0].strip() != "ply":
+        raise BadFileError("not a PLY file (first line is not 'ply')", path)
+    fmt = None
+    elements: list[_Element] = []
+    for lineno, raw in enumerate(header[1:], start=2):
+        tok = raw.split()
+        if not tok or tok[0] in ("comment", "obj_info"):
+            continue
+        if tok[0] == "format":
+            if len(tok) < 2 or tok[1] not in ("ascii", "binary_little_endian", "binary_big_endian"):
+                raise BadFileError(f"PLY header line {lineno}: unknown format {raw.strip()!r}", path)
+            fmt = tok[1]
+        elif tok[0] == "element":
+            if len(tok) != 3 or not tok[2].isdigit():
+                raise BadFileError(f"PLY header line {lineno}: bad element line {raw.strip()!r}",
+                                   path)
+            elements.append(_Element(tok[1], int(tok[2])))
+        elif tok[0] == "property":
+            if not elements:
+                raise BadFileError(f"PLY header line {lineno}: property before any element", path)
+            try:
+                if tok[1] == "list":
+                    _, _, ct, it, name = tok
+                    prop = _Prop(name, _TYPES[it], _TYPES[ct])
+                    if prop.count_dtype[0] == "f":
+                        raise KeyError(ct)
+                else:
+                    _, t, name = tok
+                    prop = _Prop(name, _TYPES[t])
+            except (ValueError, KeyError):
+                raise BadFileError(f"PLY header line {lineno}: bad property {raw.strip()!r}",
+                                   path) from None
+            if any(p.name == prop.name for p in elements[-1].props):
+                raise BadFileError(f"PLY header line {lineno}: duplicate property "
+                                   f"{prop.name!r} in element {elements[-1].name!r}", path)
+            elements[-1].props.append(prop)
+        else:
+            warnings.append(f"PLY header line {lineno} ignored (not a PLY keyword): "
+                            f"{raw.strip()[:60]!r}")
+    if fmt is None:
+        raise BadFileError("PLY header has no format line", path)
+    return fmt, elements, body_start
+
+
+# ----------------------------------------------------------------------------- binary
+def _read_binary(data: bytes, offset: int, elements, endian: str, path, warnings):
+    out = {}
+    for el in elements:
+        if not el.has_list:
+            dt = np.dtype([(p.name, endian + p.dtype) for p in el.props])
+            need = el.count * dt.itemsize
+            if offset + need > len(data):
+                raise _truncated(el, path, (len(data) - offset) // max(dt.itemsize, 1))
+            arr = np.frombuffer(data, dt, el.count, offset)
+            out[el.name] = {p.name: arr[p.name] for p in el.props}
+            offset += need
+            continue
+        got = _binary_fixed_lists(data, offset, el, endian)
+        if got is None:
+            got = _binary_walk(data, offset, el, endian, path)
+        out[el.name], offset = got
+    if offset < len(data):
+        warnings.append(f"{len(data) - offset} bytes after the last PLY element ignored")
+    return out
+
+
+def _binary_fixed_lists(data, offset, el, endian):
+    """Whole element with one frombuffer when each list has its first row's length, else None."""
+    if el.count == 0:
+        return {p.name: (np.zeros(0, np.int64), np.zeros(0, p.dtype)) if p.count_dtype
+                else np.zeros(0, p.dtype) for p in el.props}, offset
+    fields = []
+    pos = offset
+    for p in el.props:
+        if p.count_dtype:
+            cdt = np.dtype(endian + p.count_dtype)
+            if pos + cdt.itemsize > len(data):
+                return None
+            k = int(np.frombuffer(data, cdt, 1, pos)[0])
+            fields.append(("\0n" + p.name, cdt))
+            if k:
+                fields.append((p.name, np.dtype(endian + p.dtype), (k,)))
+            pos += cdt.itemsize + k * np.dtype(p.dtype).itemsize
+        else:
+            fields.append((p.name, np.dtype(endian + p.dtype)))
+            pos += np.dtype(p.dtype).itemsize
+    dt = np.dtype(fields)
+    if offset + el.count * dt.itemsize > len(data):
+        return None
+    arr = np.frombuffer(data, dt, el.count, offset)
+    res = {}
+    for p in el.props:
+        if p.count_dtype:
+            n = arr["\0n" + p.name]
+            k = int(n[0])
+            if not bool(np.all(n == k)):
+                return None
+            vals = arr[p.name].reshape(-1) if k else np.zeros(0, p.dtype)
+            res[p.name] = (np.full(el.count, k, dtype=np.int64), vals)
+        else:
+            res[p.name] = arr[p.name]
+    return res, offset + el.count * dt.itemsize
+
+
+def _binary_walk(data, offset, el, endian, path):
+    """Row by row (lists of varying length, e.g. mixed triangles and quads)."""
+    scal = {p.name: [] for p in el.props if not p.count_dtype}
+    lists = {p.name: ([], []) for p in el.props if p.count_dtype}
+    n_data = len(data)
+    for row in range(el.count):
+        for p in el.props:
+            if p.count_dtype:
+                cfmt = endian + _struct_code(p.count_dtype)
+                cs = struct.calcsize(cfmt)
+                if offset + cs > n_data:
+                    raise _truncated(el, path, row)
+                (k,) = struct.unpack_from(cfmt, data, offset)
+                offset += cs
+                vfmt = f"{endian}{k}{_struct_code(p.dtype)}"
+                vs = struct.calcsize(vfmt)
+                if k < 0 or offset + vs > n_data:
+                    raise _truncated(el, path, row)
+                lists[p.name][0].append(k)
+                lists[p.name][1].extend(struct.unpack_from(vfmt, data, offset))
+                offset += vs
+            else:
+                fmt = endian + _struct_code(p.dtype)
+                s = struct.calcsize(fmt)
+                if offset + s > n_data:
+                    raise _truncated(el, path, row)
+                scal[p.name].append(struct.unpack_from(fmt, data, offset)[0])
+                offset += s
+    res = {}
+    for p in el.props:
+        if p.count_dtype:
+            c, v = lists[p.name]
+            res[p.name] = (np.asarray(c, dtype=np.int64), np.asarray(v, dtype=p.dtype))
+        else:
+            res[p.name] = np.asarray(scal[p.name], dtype=p.dtype)
+    return res, offset
+
+
+def _struct_code(t: str) -> str:
+    return {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I",
+            "f4": "f", "f8": "d"}[t]
+
+
+def _truncated(el, path, got_rows):
+    return BadFileError(f"PLY data truncated: header declares {el.count} {el.name!r} rows, "
+                        f"the data ends after row {max(int(got_rows), 0)}", path)
+
+
+# ----------------------------------------------------------------------------- ascii
+def _to_numbers(tokens, path, what):
+    try:
+        return np.array(tokens, dtype=np.bytes_).astype(np.float64)
+    except ValueError:
+        bad = next((t for t in tokens if not _is_number(t)), b"?")
+        raise BadFileError(f"PLY {what}: not a number: {bad[:40]!r}", path) from None
+
+
+def _is_number(t: bytes) -> bool:
+    try:
+        float(t)
+        return True
+    except ValueError:
+        return False
+
+
+def _read_ascii(data: bytes, offset: int, elements, path, warnings):
+    tokens = data[offset:].split()
+    pos = 0
+    out = {}
+    for el in elements:
+        if not el.has_list or el.count == 0:
+            nprop = len(el.props)
+            need = el.count * nprop
+            if pos + need > len(tokens):
+                raise _truncated(el, path, (len(tokens) - pos) // max(nprop, 1))
+            vals = _to_numbers(tokens[pos:pos + need], path, f"element {el.name!r}")
+            vals = vals.reshape(el.count, nprop)
+            res = {}
+            for j, p in enumerate(el.props):
+                if p.count_dtype:
+                    res[p.name] = (np.zeros(0, np.int64), np.zeros(0, p.dtype))
+                else:
+                    res[p.name] = vals[:, j].astype(p.dtype)
+            out[el.name] = res
+            pos += need
+            continue
+        got = _ascii_fixed_lists(tokens, pos, el, path)
+        if got is None:
+            got = _ascii_walk(tokens, pos, el, path)
+        out[el.name], pos = got
+    if pos < len(tokens):
+        warnings.append(f"{len(tokens) - pos} values after the last PLY element ignored")
+    return out
+
+
+def _ascii_fixed_lists(tokens, pos, el, path):
+    layout = []   # (prop, column, k)
+    col = 0
+    for p in el.props:
+        if p.count_dtype:
+            if pos + col >= len(tokens):
+                return None
+            try:
+                k = int(tokens[pos + col])
+            except ValueError:
+                return None
+            layout.append((p, col, k))
+            col += 1 + k
+        else:
+            layout.append((p, col, None))
+            col += 1
+    need = el.count * col
+    if pos + need > len(tokens):
+        return None
+    vals = _to_numbers(tokens[pos:pos + need], path, f"element {el.name!r}").reshape(el.count, col)
+    res = {}
+    for p, c, k in layout:
+        if k is None:
+            res[p.name] = vals[:, c].astype(p.dtype)
+        else:
+            if not bool(np.all(vals[:, c] == k)):
+                return None
+            res[p.name] = (np.full(el.count, k, dtype=np.int64),
+                           vals[:, c + 1:c + 1 + k].reshape(-1).astype(p.dtype))
+    return res, pos + need
+
+
+def _ascii_walk(tokens, pos, el, path):
+    n_tok = len(tokens)
+    scal = {p.name: [] for p in el.props if not p.count_dtype}
+    lists = {p.name: ([], []) for p in el.props if p.count_dtype}
+    try:
+        for row in range(el.count):
+            for p in el.props:
+                if pos >= n_tok:
+                    raise _truncated(el, path, row)
+                if p.count_dtype:
+                    k = int(tokens[pos])
+                    if k < 0 or pos + 1 + k > n_tok:
+                        raise _truncated(el, path, row)
+                    lists[p.name][0].append(k)
+                    lists[p.name][1].extend(tokens[pos + 1:pos + 1 + k])
+                    pos += 1 + k
+                else:
+                    scal[p.name].append(tokens[pos])
+                    pos += 1
+    except ValueError:
+        raise BadFileError(f"PLY element {el.name!r}: bad list length {tokens[pos][:40]!r}",
+                           path) from None
+    res = {}
+    for p in el.props:
+        if p.count_dtype:
+            c, v = lists[p.name]
+            res[p.name] = (np.asarray(c, dtype=np.int64),
+                           _to_numbers(v, path, f"element {el.name!r}").astype(p.dtype))
+        else:
+            res[p.name] = _to_numbers(scal[p.name], path, f"element {el.name!r}").astype(p.dtype)
+    return res, pos
+
+
+# ----------------------------------------------------------------------------- mesh
+def read_ply(path) -> RawMesh:
+    """Read a PLY file (any encoding) into a :class:`RawMesh` in file face order.
+
+    Vertex ``x y z`` are the positions, ``nx ny nz`` (or ``normal_x ...``) the authored normals;
+    every other scalar vertex property is kept in ``vertex_attributes`` under its own name and
+    type (``red``, ``green``, ``blue``, ``alpha``, ``s``, ``t``, ``quality`` ...). The face list
+    property ``vertex_indices`` (or ``vertex_index``, or the face element's only list) gives
+    the polygons, triangulated in place (:func:`~meshtool.io.polygons.triangulate_polygons`).
+
+    Raises
+    ------
+    BadFileError
+        Not PLY, bad header, data shorter than the header's counts, no vertex/face element,
+        a face with fewer than 3 corners or an index outside ``[0, V)``.
+    """
+    data = read_bytes(path)
+    warnings: list[str] = []
+    fmt, elements, body_start = _parse_header(data, path, warnings)
+    if fmt == "ascii":
+        els = _read_ascii(data, body_start, elements, path, warnings)
+    else:
+        els = _read_binary(data, body_start, elements, "<" if "little" in fmt else ">",
+                           path, warnings)
+    vert = els.get("vertex")
+    if vert is None:
+        raise BadFileError("PLY file has no 'vertex' element", path)
+    for c in "xyz":
+        if c not in vert or isinstance(vert[c], tuple):
+            raise BadFileError(f"PLY vertex element has no scalar property {c!r}", path)
+    vertices = np.column_stack([vert[c].astype(np.float64) for c in "xyz"])
+    normals = None
+    used = {"x", "y", "z"}
+    for names in _NORMAL_NAMES:
+        if all(n in vert and not isinstance(vert[n], tuple) for n in names):
+            normals = np.column_stack([vert[n].astype(np.float64) for n in names])
+            used.update(names)
+            break
+    attrs = {k: np.array(v) for k, v in vert.items() if k not in used and not isinstance(v, tuple)}
+
+    face = els.get("face")
+    if face is None:
+        raise BadFileError(f"PLY file has no 'face' element ({len(vertices)} vertices only)", path)
+    lists = [k for k, v in face.items() if isinstance(v, tuple)]
+    key = next((k for k in ("vertex_indices", "vertex_index") if k in lists),
+               lists[0] if len(lists) == 1 else None)
+    if key is None:
+        raise BadFileError("PLY face element has no 'vertex_indices' list property", path)
+    counts, flat = face[key]
+    flat = flat.astype(np.int64)
+    faces, face_polygon = _polygons_to_triangles(vertices, counts, flat, path, "PLY face")
+    for el in elements:
+        if el.name not in ("vertex", "face"):
+            warnings.append(f"PLY element {el.name!r} ({el.count} rows) ignored")
+    return RawMesh(vertices=vertices, faces=faces, normals=normals, format="ply", path=str(path),
+                   vertex_attributes=attrs, warnings=warnings, face_polygon=face_polygon)
+
+
+def _polygons_to_triangles(vertices, counts, flat, path, what):
+    """Validate polygon corners and triangulate them in place (shared by PLY and OFF)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    small = np.flatnonzero(counts < 3)
+    if len(small):
+        raise BadFileError(f"{len(small)} {what}s with fewer than 3 corners (first: {what} "
+                           f"{small[0]} has {counts[small[0]]})", path)
+    bad = np.flatnonzero((flat < 0) | (flat >= len(vertices)))
+    if len(bad):
+        poly = int(np.searchsorted(np.cumsum(counts), bad[0], side="right"))
+        raise BadFileError(f"{len(bad)} {what} vertex indices outside [0, {len(vertices)}) "
+                           f"(first: {what} {poly} uses {flat[bad[0]]})", path)
+    return triangulate_polygons(vertices, counts, flat)

@@ -1,0 +1,83 @@
+"""STL reader: binary (numpy, also when the 80-byte header starts with "solid") and ascii
+(trimesh's ``load_stl_ascii``, every ``solid ... endsolid`` block in file order).
+
+A file is binary when its size is exactly ``84 + 50 * n`` for the facet count ``n`` in its
+header (this is how torus.STL, a binary file whose header starts with "solid", is told from
+ascii); otherwise it must be ascii. Facet corners are welded where their positions are
+bitwise equal (no tolerance), so normals can be computed across faces; face order and
+corner order stay those of the file. STL facet normals are not vertex normals:
+``normals`` is None.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from ..errors import BadFileError
+from .base import RawMesh, read_bytes
+
+__all__ = ["read_stl"]
+
+_FACET = np.dtype([("normal", "<f4", (3,)), ("vertices", "<f4", (3, 3)), ("attr", "<u2")])
+
+
+def read_stl(path) -> RawMesh:
+    """Read a binary or ascii STL file into a :class:`RawMesh` (welded by exact position).
+
+    Raises
+    ------
+    BadFileError
+        Neither a binary STL whose size matches its facet count nor a parsable ascii STL.
+    """
+    data = read_bytes(path)
+    warnings: list[str] = []
+    corners = None
+    if len(data) >= 84:
+        n = int(np.frombuffer(data, "<u4", 1, 80)[0])
+        if len(data) == 84 + 50 * n:
+            corners = np.frombuffer(data, _FACET, n, 84)["vertices"].reshape(-1, 3)
+            corners = corners.astype(np.float64)
+    if corners is None:
+        if not data.lstrip()[:5].lower() == b"solid":
+            size = "shorter than the 84-byte header" if len(data) < 84 else (
+                f"{len(data)} bytes, but its header's {n} facets need {84 + 50 * n}")
+            raise BadFileError(f"not a valid STL file: as binary STL it is {size} (truncated or "
+                               "corrupt), and it does not start with 'solid' (ascii STL)", path)
+        corners = _ascii_corners(data, path, warnings)
+    if len(corners) == 0:
+        raise BadFileError("STL file has no facets", path)
+    uniq, first, inverse = np.unique(corners, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")           # vertices in order of first use
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    faces = rank[inverse.reshape(-1)].reshape(-1, 3)
+    return RawMesh(vertices=np.ascontiguousarray(uniq[order]), faces=faces, normals=None,
+                   format="stl", path=str(path), warnings=warnings,
+                   vertex_file_index=first[order].astype(np.int64))
+
+
+def _ascii_corners(data: bytes, path, warnings) -> np.ndarray:
+    import warnings as _w
+
+    from trimesh.exchange.stl import load_stl_ascii
+
+    if b"endsolid" not in data.lower():
+        raise BadFileError("ascii STL has no 'endsolid' line (truncated)", path)
+    try:
+        with _w.catch_warnings():
+            _w.simplefilter("error")        # numpy's "could not be read to its end"
+            got = load_stl_ascii(io.BytesIO(data))
+    except (ValueError, DeprecationWarning, UnicodeDecodeError) as err:
+        raise BadFileError(f"ascii STL could not be parsed ({err})", path) from err
+    solids = list(got["geometry"].values()) if "geometry" in got else [got]
+    if len(solids) > 1:
+        warnings.append(f"{len(solids)} solid blocks concatenated in file order")
+    parts = [np.asarray(s["vertices"], dtype=np.float64).reshape(-1, 3) for s in solids]
+    n_facet = data.lower().count(b"endfacet")
+    corners = np.concatenate(parts) if parts else np.zeros((0, 3))
+    if 3 * n_facet != len(corners):
+        raise BadFileError(f"ascii STL has {n_facet} facets but {len(corners)} vertex lines "
+                           "(need 3 per facet)", path)
+    return corners

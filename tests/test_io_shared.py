@@ -1,0 +1,93 @@
+"""Every file of the shared mesh set loads with the face count of its MANIFEST.md row.
+
+MANIFEST counts come from ``trimesh.load(path, force='mesh')``; where meshtool reads more or
+fewer faces for a reason, ``DIFFERENT`` below gives the exact number and why.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import SHARED_MESHES, shared_mesh_files
+from meshtool.io import read_mesh
+
+#: path (relative to the mesh folder) -> (faces meshtool reads, why it differs from MANIFEST)
+DIFFERENT = {
+}
+
+
+def _manifest_faces(root: Path) -> dict:
+    """{relative path or folder/: face count} from the MANIFEST table (parentheses removed)."""
+    out = {}
+    for line in (root / "MANIFEST.md").read_text(encoding="utf-8").splitlines():
+        if not re.match(r"\| \d+ \| `", line):
+            continue
+        cells = [c.strip() for c in line.split("|")]
+        path = re.match(r"`([^`]+)`", cells[2]).group(1)
+        out[path] = int(cells[7].strip("()").replace(",", ""))
+    return out
+
+
+def _key(rel: str, table: dict) -> str:
+    if rel in table:
+        return rel
+    folder = rel.rsplit("/", 1)[0] + "/"
+    assert folder in table, f"{rel} has no MANIFEST row"
+    return folder
+
+
+FILES = [p for p in shared_mesh_files() if p.suffix.lower() not in (".gltf", ".glb")]
+
+
+@pytest.fixture(scope="module")
+def manifest(shared_meshes):
+    return _manifest_faces(shared_meshes)
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(SHARED_MESHES)))
+def test_shared_file_loads_with_manifest_face_count(path, manifest):
+    rel = str(path.relative_to(SHARED_MESHES)).replace("\\", "/")
+    raw = read_mesh(path)
+    expected = DIFFERENT[rel][0] if rel in DIFFERENT else manifest[_key(rel, manifest)]
+    assert len(raw.faces) == expected
+    assert raw.faces.min() >= 0 and raw.faces.max() < len(raw.vertices)
+    assert raw.path == str(path)
+    assert raw.format == path.suffix.lower()[1:]
+    if raw.normals is not None:
+        assert raw.normals.shape == raw.vertices.shape
+
+
+def test_binary_off_beetle_counts_from_header(shared_meshes):
+    path = shared_meshes / "off" / "pmp" / "beetle.off"
+    data = path.read_bytes()
+    assert data.startswith(b"OFF BINARY\n")
+    nv, nf, _ = np.frombuffer(data, "<i4", 3, len(b"OFF BINARY\n"))
+    raw = read_mesh(path)
+    assert (len(raw.vertices), len(raw.faces)) == (nv, nf) == (5105, 9664)
+    # every vertex is used and the coordinates are the float32 values after the counts
+    assert len(np.unique(raw.faces)) == nv
+    np.testing.assert_array_equal(
+        raw.vertices, np.frombuffer(data, "<f4", 3 * nv, len(b"OFF BINARY\n") + 12).reshape(-1, 3))
+
+
+def test_same_model_in_four_formats_has_same_faces(shared_meshes):
+    """Wuson in OBJ, PLY, STL and OFF: the same 3,732 triangles in the same order (the exporters
+    start faces at different corners, so corners are matched within each face)."""
+    meshes = [read_mesh(shared_meshes / p) for p in
+              ("obj/assimp/WusonOBJ.obj", "ply/assimp/Wuson.ply", "stl/assimp/Wuson.stl",
+               "off/assimp/Wuson.off")]
+    corners = [m.vertices[m.faces] for m in meshes]
+    for c in corners[1:]:
+        dist = np.linalg.norm(c[:, :, None, :] - corners[0][:, None, :, :], axis=-1)  # (F, 3, 3)
+        assert dist.min(axis=2).max() < 1e-5
+        assert dist.min(axis=1).max() < 1e-5
+
+
+def test_regr01_non_utf8_obj_loads(shared_meshes):
+    raw = read_mesh(shared_meshes / "obj" / "assimp" / "regr01" / "regr01.obj")
+    assert len(raw.faces) == 2710
+    assert any("0xE6" in w for w in raw.warnings)
