@@ -39,14 +39,11 @@ def base_mesh(n: int = 4, curvature: float = 0.3):
     x, y = np.meshgrid(t, t, indexing="xy")
     z = curvature * (x ** 2 + y ** 2)
     vertices = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
-    faces = []
-    for j in range(n - 1):
-        for i in range(n - 1):
-            a = j * n + i
-            b, c, d = a + 1, a + n, a + n + 1
-            faces.append((a, b, d))
-            faces.append((a, d, c))
-    faces = np.asarray(faces, dtype=np.int64)
+    j, i = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+    a = (j * n + i).ravel()
+    b, c, d = a + 1, a + n, a + n + 1
+    faces = np.stack([np.stack([a, b, d], 1), np.stack([a, d, c], 1)], 1).reshape(-1, 3)
+    faces = faces.astype(np.int64)
     g = np.stack([-2 * curvature * vertices[:, 0], -2 * curvature * vertices[:, 1],
                   np.ones(len(vertices))], axis=1)
     normals = g / np.linalg.norm(g, axis=1, keepdims=True)
@@ -377,3 +374,96 @@ def outcome(fn, path, *args, seconds: float = 30, **kwargs):
         assert str(err).startswith(f"{path}: "), f"error does not name the file: {err!r}"
         assert len(str(err)) > len(f"{path}: ") + 3, f"error without a reason: {err!r}"
         return "error", err
+
+
+# ----------------------------------------------------------------------------- mutations
+
+def mutate(data: bytes, ops) -> bytes:
+    """Apply mutation ops to bytes, in order; positions are taken modulo the current length.
+
+    ops : iterable of tuples
+        ``("flip", pos, bit)``, ``("truncate", pos)``, ``("dup", start, length, at)``
+        (a copy of a chunk inserted at ``at``), ``("drop", start, length)``,
+        ``("set", pos, byte)``, ``("insert", pos, bytes)``.
+    """
+    b = bytearray(data)
+    for op in ops:
+        kind = op[0]
+        n = len(b)
+        if kind == "flip" and n:
+            b[op[1] % n] ^= 1 << (op[2] % 8)
+        elif kind == "set" and n:
+            b[op[1] % n] = op[2] % 256
+        elif kind == "truncate":
+            del b[op[1] % (n + 1):]
+        elif kind == "dup" and n:
+            s = op[1] % n
+            chunk = bytes(b[s:s + op[2]])
+            at = op[3] % (n + 1)
+            b[at:at] = chunk
+        elif kind == "drop" and n:
+            s = op[1] % n
+            del b[s:s + op[2]]
+        elif kind == "insert":
+            at = op[1] % (n + 1)
+            b[at:at] = op[2]
+    return bytes(b)
+
+
+def fuzz_seeds():
+    """name -> (file name, valid bytes, {other file: bytes}): the files the fuzzers mutate."""
+    v, f, n = base_mesh()
+    doc, binary = _gltf_doc(v, f, n, "float32", (), 0, None, "seed.bin")
+    return {
+        "ply-binary": ("seed.ply", ply_binary(v, f, n), {}),
+        "ply-ascii": ("seed.ply", ply_ascii(v, f, n), {}),
+        "obj": ("seed.obj", obj_text(v, f, n), {}),
+        "stl-binary": ("seed.stl", stl_binary(v, f), {}),
+        "stl-ascii": ("seed.stl", stl_ascii(v, f), {}),
+        "off": ("seed.off", off_ascii(v, f), {}),
+        "glb": ("seed.glb", glb_bytes(v, f, n), {}),
+        "glb-quantized": ("seed.glb", glb_bytes(v, f, n, normal_type="int16"), {}),
+        "gltf-json": ("seed.gltf", json.dumps(doc).encode(), {"seed.bin": binary}),
+    }
+
+
+def run_case(path, *, seconds: float = 10.0, bake_dir=None):
+    """One fuzz case: read, load (normals), criteria and flags, and (when ``bake_dir`` is given
+    and the bake API exists) bake and save. Returns "ok" or the MeshtoolError class name.
+
+    Raises anything else (the fuzzers' failure) and :class:`Hang` past ``seconds``.
+    """
+    from meshtool.errors import MeshtoolError
+    from meshtool.criteria import face_criteria
+    from meshtool.guard import decide_normalize
+    try:
+        with time_bound(seconds):
+            from meshtool.loading import load
+            mesh = load(path)
+            crit = face_criteria(mesh.corner_normals)
+            d = decide_normalize(crit, face_degenerate=mesh.face_degenerate)
+            norm = np.asarray(d.normalize)
+            assert norm.dtype == bool and norm.shape == (mesh.n_faces,)
+            assert norm[mesh.face_degenerate].all()
+            assert norm[~np.isfinite(crit.eta)].all()
+            if bake_dir is not None:
+                _bake_and_check(mesh, path, bake_dir)
+            return "ok"
+    except MeshtoolError as err:
+        assert str(err).startswith(f"{path}: "), f"error does not name the file: {err!r}"
+        return type(err).__name__
+
+
+def _bake_and_check(mesh, path, bake_dir):
+    try:
+        from meshtool.pipeline import bake, save
+    except ImportError:
+        return
+    result = bake(mesh)
+    norm = np.asarray(result.normalize)
+    assert norm.dtype == bool and norm.shape == (mesh.n_faces,)
+    out = Path(bake_dir) / (Path(path).stem + ".ply")
+    save(mesh, result, out)
+    from meshtool.io import read_mesh
+    back = read_mesh(out)
+    assert len(back.faces) >= mesh.n_faces

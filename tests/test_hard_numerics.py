@@ -48,15 +48,7 @@ def _rel_ok(v32, v64, floor=1e-7, rtol=1e-4):
     return rel, small_ok
 
 
-BOUND_FLOAT32_NEAR_ORIGIN = pytest.mark.xfail(strict=True, reason=(
-    "face_bound in float32 takes 1 - min|p| from sqrt(1 - f) with f = 1 - min|p|^2 near 1: when "
-    "the triangle of normals (nearly) contains the origin, pmin = sqrt(~6e-8) = 2.4e-4 instead "
-    "of 0, so bound = 0.99976 where float64 gives 1.0 (relative 2.4e-4 > 1e-4); both the numpy "
-    "reference and criteria_fast. Fix: compute |p| at the minimiser explicitly when f > 1/2."))
-
-
-@pytest.mark.parametrize("name", ["eta", "eta_quadratic",
-                                  pytest.param("bound", marks=BOUND_FLOAT32_NEAR_ORIGIN)])
+@pytest.mark.parametrize("name", ["eta", "eta_quadratic", "bound"])
 def test_float32_matches_float64_at_every_angle(name):
     cn64 = _corner_sets()
     # float32 inputs are the float64 normals rounded; compare against float64 of those same

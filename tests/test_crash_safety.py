@@ -1,0 +1,234 @@
+"""Crash safety (issue 7): a batch killed with SIGKILL leaves only complete outputs and the
+rerun finishes the rest; two runs into one folder do not corrupt files; paths with spaces,
+non-ASCII names, symlinks and read-only output folders behave as a user expects."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hardcases as hc
+
+TEMP_SUFFIX = ".meshtool-tmp"
+
+
+@pytest.fixture(scope="module")
+def baker():
+    """The bake CLI, skipped until the pipeline and its dependencies have landed."""
+    try:
+        import meshtool.normals  # noqa: F401
+        from meshtool.pipeline import bake_files  # noqa: F401
+    except ImportError as exc:   # pragma: no cover - until landed
+        pytest.skip(f"bake not available yet: {exc!r}")
+    return [sys.executable, "-m", "meshtool", "bake"]
+
+
+def _library(folder: Path, n_files: int, grid: int = 120) -> dict:
+    """Binary PLY inputs of ~2 (grid-1)^2 faces each; returns {file name: face count}."""
+    folder.mkdir(parents=True, exist_ok=True)
+    counts = {}
+    for k in range(n_files):
+        v, f, n = hc.base_mesh(grid + k, curvature=0.2 + 0.05 * k)
+        name = f"mesh{k:02d}.ply"
+        hc.write(folder, name, hc.ply_binary(v, f, n if k % 2 else None))
+        counts[name] = len(f)
+    return counts
+
+
+def _outputs(outdir: Path):
+    """(complete outputs, temporary files) under outdir (summary.json excluded)."""
+    outs, temps = [], []
+    for p in outdir.rglob("*"):
+        if not p.is_file() or p.name == "summary.json":
+            continue
+        (temps if p.name.endswith(TEMP_SUFFIX) else outs).append(p)
+    return outs, temps
+
+
+def _check_complete(outdir: Path, counts: dict):
+    """Every visible output parses with plyfile and has the input's face count and flags."""
+    from plyfile import PlyData
+    outs, temps = _outputs(outdir)
+    for t in temps:                       # leftovers of a killed run are hidden temp files
+        assert t.name.startswith("."), t
+    for p in outs:
+        assert p.name in counts, f"unexpected output {p}"
+        ply = PlyData.read(str(p))
+        face = ply["face"]
+        assert face.count == counts[p.name], p
+        flags = np.asarray(face["normalize"])
+        assert set(np.unique(flags)) <= {0.0, 1.0}
+        assert len(np.asarray(face["eta"])) == counts[p.name]
+        assert ply["vertex"].count > 0
+    return outs, temps
+
+
+def _run(cmd, **kw):
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300, **kw)
+
+
+def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(baker, tmp_path):
+    counts = _library(tmp_path / "in", 10)
+    out = tmp_path / "out"
+    cmd = baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1", "--quiet"]
+    rng = np.random.default_rng(2024)
+    kills = 0
+    for attempt in range(4):
+        done_before = len(_outputs(out)[0]) if out.exists() else 0
+        if done_before >= len(counts) - 1:
+            break
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        # wait until this run has written at least one new output, then kill it at a random
+        # moment shortly after (inside a later file's load, bake or write)
+        t_end = time.monotonic() + 120
+        while time.monotonic() < t_end and proc.poll() is None:
+            if out.exists() and len(_outputs(out)[0]) > done_before:
+                break
+            time.sleep(0.005)
+        time.sleep(float(rng.uniform(0.0, 0.25)))
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+            kills += 1
+        proc.wait(timeout=60)
+        _check_complete(out, counts)
+    assert kills >= 2, "the batch finished before it could be killed (inputs too small?)"
+    before = {p.name: p.stat().st_mtime_ns for p in _outputs(out)[0]}
+    res = _run(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1"])
+    assert res.returncode == 0, res.stderr
+    outs, temps = _check_complete(out, counts)
+    assert sorted(p.name for p in outs) == sorted(counts)
+    assert temps == []                        # the rerun cleaned the killed runs' temp files
+    for name, mtime in before.items():        # complete outputs were not rebaked
+        assert (out / name).stat().st_mtime_ns == mtime, name
+    summary = json.loads((out / "summary.json").read_text())
+    status = {Path(f["input"]).name: f["status"] for f in summary["files"]}
+    assert all(status[n] == "skipped" for n in before)
+    assert all(status[n] == "baked" for n in counts if n not in before)
+
+
+def test_two_runs_into_the_same_folder_at_once(baker, tmp_path):
+    counts = _library(tmp_path / "in", 6, grid=90)
+    out = tmp_path / "out"
+    cmd = baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1", "--quiet", "--overwrite"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    errs = [p.communicate(timeout=300)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], errs
+    outs, temps = _check_complete(out, counts)
+    assert sorted(p.name for p in outs) == sorted(counts)
+    assert temps == []
+    json.loads((out / "summary.json").read_text())      # complete JSON from one of them
+
+
+def _cli(args):
+    from meshtool.cli import main
+    return main(list(map(str, args)))
+
+
+def test_paths_with_spaces_and_non_ascii_names(baker, tmp_path, capsys):
+    src = tmp_path / "my meshes" / "ünïcødé € dir"
+    v, f, n = hc.base_mesh(6)
+    names = ["a mesh.ply", "naïve–東京.obj", "ça va.stl", "x y.off"]
+    writers = [hc.ply_binary(v, f, n), hc.obj_text(v, f, n), hc.stl_binary(v, f), hc.off_ascii(v, f)]
+    for name, data in zip(names, writers):
+        hc.write(src, name, data)
+    out = tmp_path / "out dir ✓"
+    rc = _cli([tmp_path / "my meshes", "-o", out, "--jobs", "1", "--quiet"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    from plyfile import PlyData
+    for name in names:
+        p = out / "ünïcødé € dir" / (Path(name).stem + ".ply")
+        assert PlyData.read(str(p))["face"].count == len(f), p
+
+
+def test_symlinks_in_input_folders(baker, tmp_path, capsys):
+    v, f, n = hc.base_mesh(6)
+    elsewhere = tmp_path / "elsewhere"
+    real = hc.write(elsewhere, "real.ply", hc.ply_binary(v, f, n))
+    src = tmp_path / "in"
+    src.mkdir()
+    hc.write(src, "own.ply", hc.ply_binary(v, f))
+    (src / "link.ply").symlink_to(real)                 # a symlinked file is baked
+    (src / "dangling.ply").symlink_to(tmp_path / "gone.ply")
+    (src / "loop").symlink_to(src, target_is_directory=True)   # a cycle must not hang
+    before = real.read_bytes()
+    out = tmp_path / "out"
+    rc = _cli([src, "-o", out, "--jobs", "1", "--quiet"])
+    cap = capsys.readouterr()
+    from plyfile import PlyData
+    assert PlyData.read(str(out / "link.ply"))["face"].count == len(f)
+    assert PlyData.read(str(out / "own.ply"))["face"].count == len(f)
+    assert real.read_bytes() == before and not (out / "link.ply").is_symlink()
+    # the dangling link is one clear error line, the rest is baked
+    assert rc == 1
+    errors = [ln for ln in cap.err.splitlines() if ln.startswith("error: ")]
+    assert len(errors) == 1 and "dangling.ply" in errors[0], cap.err
+    assert "Traceback" not in cap.err
+
+
+def test_output_symlink_to_an_input_never_overwrites_it(baker, tmp_path, capsys):
+    v, f, n = hc.base_mesh(6)
+    src = tmp_path / "in"
+    inp = hc.write(src, "m.ply", hc.ply_binary(v, f, n))
+    before = inp.read_bytes()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "m.ply").symlink_to(inp)
+    rc = _cli([src, "-o", out, "--jobs", "1", "--quiet"])
+    cap = capsys.readouterr()
+    assert inp.read_bytes() == before
+    assert rc in (0, 1)
+    assert "Traceback" not in cap.err
+    if rc == 1:
+        assert cap.err.startswith("error: ") and str(inp) in cap.err
+
+
+def _drop_root_write():
+    """A command prefix under which permission bits are enforced even for root."""
+    if os.geteuid() != 0:
+        return []
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        pytest.skip("running as root (chmod does not block writes) and setpriv is missing")
+    return [setpriv, "--bounding-set=-dac_override,-dac_read_search"]
+
+
+def test_read_only_output_folder_is_a_clear_error(baker, tmp_path):
+    v, f, n = hc.base_mesh(6)
+    src = tmp_path / "in"
+    hc.write(src, "m.ply", hc.ply_binary(v, f, n))
+    hc.write(src, "k.obj", hc.obj_text(v, f))
+    out = tmp_path / "ro"
+    out.mkdir()
+    out.chmod(0o555)
+    try:
+        res = _run(_drop_root_write() + baker + [str(src), "-o", str(out), "--jobs", "1"])
+    finally:
+        out.chmod(0o755)
+    assert res.returncode == 1, (res.returncode, res.stderr)
+    assert "Traceback" not in res.stderr
+    errors = [ln for ln in res.stderr.splitlines() if ln.startswith("error: ")]
+    assert errors, res.stderr
+    assert any(str(out) in ln or "ermission" in ln for ln in errors), res.stderr
+    assert list(out.iterdir()) == []
+
+
+def test_output_folder_is_a_file(baker, tmp_path):
+    v, f, n = hc.base_mesh(6)
+    src = tmp_path / "in"
+    hc.write(src, "m.ply", hc.ply_binary(v, f, n))
+    out = hc.write(tmp_path, "not_a_dir", b"x")
+    res = _run(baker + [str(src), "-o", str(out), "--jobs", "1"])
+    assert res.returncode in (1, 2), res.stderr
+    assert "Traceback" not in res.stderr
+    assert "not_a_dir" in res.stderr

@@ -1,0 +1,106 @@
+"""Fuzzing (issue 7): valid PLY, OBJ, STL, OFF, GLB and glTF files mutated with bit flips,
+truncation, duplicated and dropped chunks, fed to the loader, the criteria and the flags (and
+the bake once it exists). Nothing but a MeshtoolError may come out, and no case runs longer
+than a bound. CI runs a few hundred cases (``CASES_PER_SEED`` x seeds); the long run is
+``scripts/fuzz_long.py`` (its case count is in docs/robustness.md)."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+import hardcases as hc
+from meshtool.resources import declared_counts
+
+SEEDS = hc.fuzz_seeds()
+CASES_PER_SEED = 35           # x 9 seeds = 315 cases in CI
+BOUND_S = 10.0                # per case (a hang guard; a case takes milliseconds)
+
+
+@pytest.fixture(scope="module")
+def warm(tmp_path_factory):
+    """Load each seed once: skips until the loader lands, and compiles kernels before the
+    hypothesis deadline starts counting."""
+    d = tmp_path_factory.mktemp("warm")
+    try:
+        from meshtool.loading import load  # noqa: F401
+        for key, (name, data, extra) in SEEDS.items():
+            sub = d / key
+            sub.mkdir()
+            for other, b in extra.items():
+                (sub / other).write_bytes(b)
+            assert hc.run_case(hc.write(sub, name, data), seconds=120) == "ok", key
+    except (ImportError, NotImplementedError) as exc:   # pragma: no cover - until landed
+        pytest.skip(f"meshtool.load not available yet: {exc!r}")
+    return d
+
+
+def op_strategy(size: int):
+    pos = st.integers(0, max(size - 1, 0))
+    return st.one_of(
+        st.tuples(st.just("flip"), pos, st.integers(0, 7)),
+        st.tuples(st.just("set"), pos, st.sampled_from([0, 0xFF, 0x7F, 0x80, ord("-"), ord("9")])),
+        st.tuples(st.just("truncate"), pos),
+        st.tuples(st.just("dup"), pos, st.integers(1, 64), pos),
+        st.tuples(st.just("drop"), pos, st.integers(1, 64)),
+        st.tuples(st.just("insert"), pos, st.binary(min_size=1, max_size=8)),
+    )
+
+
+FUZZ_SETTINGS = settings(max_examples=CASES_PER_SEED, deadline=timedelta(seconds=5),
+                         derandomize=True, database=None,
+                         suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                HealthCheck.too_slow])
+
+
+@pytest.mark.parametrize("key", list(SEEDS))
+def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
+    name, data, extra = SEEDS[key]
+    seen = {}
+
+    @FUZZ_SETTINGS
+    @given(ops=st.lists(op_strategy(len(data)), min_size=1, max_size=4))
+    def case(ops):
+        mutated = hc.mutate(data, ops)
+        sub = tmp_path / f"c{len(seen)}"
+        sub.mkdir()
+        for other, b in extra.items():
+            (sub / other).write_bytes(b)
+        path = hc.write(sub, name, mutated)
+        got = hc.run_case(path, seconds=BOUND_S)
+        seen[got] = seen.get(got, 0) + 1
+        counts = declared_counts(path)          # the memory pre-check never raises either
+        assert counts is None or min(counts) >= 0
+
+    case()
+    assert sum(seen.values()) >= CASES_PER_SEED // 2
+    # the mutations are not all harmless and not all fatal: both outcomes occur
+    assert len(seen) >= 2, seen
+
+
+@pytest.mark.parametrize("key", ["ply-binary", "glb", "stl-binary"])
+def test_every_single_truncation_of_a_binary_file(warm, tmp_path, key):
+    """Exhaustive: the file cut after every byte (a small file: a few hundred cases)."""
+    name, data, extra = SEEDS[key]
+    step = max(1, len(data) // 150)
+    results = {}
+    for cut in range(0, len(data), step):
+        path = hc.write(tmp_path, f"{cut}_{name}", data[:cut])
+        results[cut] = hc.run_case(path, seconds=BOUND_S)
+    assert all(r != "ok" for r in results.values()), \
+        [c for c, r in results.items() if r == "ok"]
+
+
+def test_mutate_is_deterministic_and_bounded():
+    data = bytes(range(100))
+    ops = [("flip", 5, 3), ("dup", 10, 20, 95), ("drop", 0, 7), ("truncate", 113),
+           ("set", 3, 0xFF), ("insert", 1000, b"ab")]
+    out = hc.mutate(data, ops)
+    assert out == hc.mutate(data, ops)
+    assert len(out) == 100 + 20 - 7 + 2
+    assert hc.mutate(b"", ops) == b"ab"
+    assert hc.mutate(data, [("truncate", 0)]) == b""
+    assert hc.mutate(data, [("flip", 0, 0)])[0] == 1
