@@ -290,3 +290,20 @@ def test_far_light_and_eye_approach_the_constant_case():
     const = face_max_hn(cn, _unit(ld + vd))
     assert np.all(far >= const - 1e-6)
     np.testing.assert_allclose(far, const, atol=1e-5)
+
+
+def test_tiny_faces_with_h_inside_reach_one():
+    # |det(Na, Nb, Nc)| ~ size^2 is below INSIDE_TOL here: the arc maximum plus the solid-angle
+    # term must still reach 1 (the cap around H inside the face has area <= the face's)
+    rng = np.random.default_rng(17)
+    cn = _normal_triangles(rng, 2000, lo=-8.0, hi=-7.0)
+    det = np.abs(np.einsum("fk,fk->f", cn[:, 0], np.cross(cn[:, 1], cn[:, 2])))
+    assert np.mean(det <= 1e-13) > 0.9
+    lam = rng.dirichlet([1, 1, 1], size=len(cn))
+    h = _unit(np.einsum("fc,fck->fk", lam, cn))
+    val = face_max_hn(cn, h)
+    assert np.all(val >= 1 - 1e-15)
+    # and H outside stays below 1: the corner value, not a spurious 1
+    far = _unit(rng.normal(size=(len(cn), 3)))
+    corners = np.einsum("fck,fk->fc", cn, far).max(axis=1)
+    np.testing.assert_allclose(face_max_hn(cn, far), corners, atol=1e-9)
