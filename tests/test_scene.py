@@ -218,3 +218,36 @@ def test_face_materials_by_file_stem_for_non_gltf():
     np.testing.assert_array_equal(fm.source, [1, 1])
     assert not face_materials(mesh, None).has_specular
     assert not face_materials(_tri_mesh(2), s).has_specular
+
+
+# --- the JSON Schema in meshtool/schema/scene.schema.json ---------------------------------
+# Checks the schema cannot express; every other invalid case must be rejected by it as well.
+BEYOND_SCHEMA = {"zero direction", "camera at target", "up parallel", "nan position"}
+
+
+def _schema():
+    from importlib.resources import files
+    return json.loads((files("meshtool") / "schema" / "scene.schema.json").read_text())
+
+
+def test_schema_agrees_with_the_parser(tmp_path):
+    jsonschema = pytest.importorskip("jsonschema")
+    validator = jsonschema.Draft202012Validator(_schema())
+    good = load_scene(_write(tmp_path, SCENE_TOML)).to_dict()
+    assert list(validator.iter_errors(good)) == []
+    assert list(validator.iter_errors({})) == []
+    for what, d, _ in BAD:
+        errors = list(validator.iter_errors(d))
+        assert bool(errors) != (what in BEYOND_SCHEMA), what
+
+
+def test_schema_lists_exactly_the_parsed_keys():
+    from meshtool import scene as sc
+    s = _schema()
+    assert tuple(s["properties"]) == sc._TOP_KEYS
+    assert tuple(s["properties"]["budgets"]["properties"]) == sc._BUDGET_KEYS
+    assert tuple(s["$defs"]["material"]["properties"]) == sc._MATERIAL_KEYS
+    assert set(s["$defs"]["camera"]["properties"]) == set(sc._CAMERA_KEYS)
+    for alt in s["$defs"]["light"]["oneOf"]:
+        kind = alt["properties"]["type"]["const"]
+        assert set(alt["properties"]) == set(sc._LIGHT_KEYS[kind])
