@@ -21,6 +21,9 @@ __all__ = ["ply_bytes", "write_ply", "read_ply_record", "RECORD_PREFIX", "FACE_P
 #: Header comment carrying the bake record (parameters, input stamp, statistics) as JSON.
 RECORD_PREFIX = "comment meshtool "
 
+#: Characters of the record per comment line (vcglib/MeshLab fail on header lines of ~1000).
+RECORD_LINE = 200
+
 #: Face properties written after ``vertex_indices``, all float32 (libigl aborts on mixed types).
 FACE_PROPERTIES = ("eta", "bound", "normalize", "quality")
 
@@ -55,7 +58,8 @@ def ply_bytes(vertices, faces, vertex_normals, *, face_properties: dict,
     vertex_properties : dict[str, (V,) array], optional
         Extra scalar vertex properties in order, written in their own dtype.
     record : dict, optional
-        JSON-serialisable bake record, written as one ``comment meshtool {...}`` header line.
+        JSON-serialisable bake record, written as ``comment meshtool ...`` header lines (the JSON
+        text cut into pieces of :data:`RECORD_LINE` characters, concatenated on reading).
 
     Returns
     -------
@@ -71,7 +75,9 @@ def ply_bytes(vertices, faces, vertex_normals, *, face_properties: dict,
         text = json.dumps(record, separators=(",", ":"), sort_keys=True, allow_nan=False)
         if "\n" in text or "\r" in text:  # pragma: no cover - json.dumps escapes them
             raise ValueError("record must serialise to one line")
-        header.append(RECORD_PREFIX + text + "\n")
+        # one JSON document cut into comment lines: MeshLab's header parser rejects long lines
+        header += [RECORD_PREFIX + text[i:i + RECORD_LINE] + "\n"
+                   for i in range(0, len(text), RECORD_LINE)]
     header += [f"element vertex {n_v}\n", "property float x\n", "property float y\n",
                "property float z\n", "property float nx\n", "property float ny\n",
                "property float nz\n"]
@@ -130,11 +136,12 @@ def read_ply_record(path) -> dict | None:
     end = head.find(b"end_header")
     if not head.startswith(b"ply") or end < 0:
         return None
-    for line in head[:end].decode("ascii", "replace").splitlines():
-        if line.startswith(RECORD_PREFIX):
-            try:
-                rec = json.loads(line[len(RECORD_PREFIX):])
-            except ValueError:
-                return None
-            return rec if isinstance(rec, dict) else None
-    return None
+    parts = [line[len(RECORD_PREFIX):] for line in head[:end].decode("ascii", "replace").split("\n")
+             if line.startswith(RECORD_PREFIX)]
+    if not parts:
+        return None
+    try:
+        rec = json.loads("".join(parts))
+    except ValueError:
+        return None
+    return rec if isinstance(rec, dict) else None

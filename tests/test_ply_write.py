@@ -1,0 +1,172 @@
+"""PLY output: same bytes as trimesh's export_ply, read back by plyfile, trimesh and pymeshlab."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import meshtool
+from meshtool.criteria import face_criteria
+from meshtool.guard import skip_allowed
+from meshtool.io.ply_write import ply_bytes, read_ply_record
+from meshtool.mesh import Mesh
+from meshtool.pipeline import bake, ply_vertex_properties
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+@pytest.fixture(scope="module")
+def baked():
+    import trimesh
+    s = trimesh.creation.icosphere(3)
+    rng = np.random.default_rng(5)
+    vn = _unit(s.vertices + rng.normal(scale=0.02, size=s.vertices.shape))
+    n = len(s.vertices)
+    colors = rng.integers(0, 256, size=(n, 4), dtype=np.uint8)
+    uv = rng.random((n, 2)).astype(np.float32)
+    m = Mesh(vertices=s.vertices, faces=s.faces, corner_normals=vn[s.faces], vertex_normals=vn,
+             vertex_attributes={"color": colors, "texcoord": uv}, normals_source="file")
+    return m, bake(m, threshold=0.01)
+
+
+def _write(tmp_path, m, r, name="o.ply"):
+    out = tmp_path / name
+    meshtool.save(m, r, out)
+    return out
+
+
+def test_bytes_equal_trimesh_export_ply(baked):
+    import trimesh
+    m, r = baked
+    props = {"eta": r.eta.astype(np.float32), "bound": r.bound.astype(np.float32),
+             "normalize": r.normalize.astype(np.float32), "quality": r.eta.astype(np.float32)}
+    ours = b"".join(bytes(c) for c in ply_bytes(m.vertices, m.faces, r.vertex_normals,
+                                                 face_properties=props))
+    t = trimesh.Trimesh(m.vertices, m.faces, vertex_normals=r.vertex_normals, process=False)
+    t.face_attributes = props
+    theirs = trimesh.exchange.ply.export_ply(t, encoding="binary", vertex_normal=True,
+                                             include_attributes=True)
+    theirs = theirs.replace(b"comment https://github.com/mikedh/trimesh\n", b"")
+    assert ours == theirs
+
+
+def test_plyfile_reads_schema_and_values(tmp_path, baked):
+    import plyfile
+    m, r = baked
+    ply = plyfile.PlyData.read(str(_write(tmp_path, m, r)),
+                               known_list_len={"face": {"vertex_indices": 3}})
+    face = ply["face"]
+    names = [p.name for p in face.properties]
+    assert names == ["vertex_indices", "eta", "bound", "normalize", "quality"]
+    assert {face[n].dtype for n in names[1:]} == {np.dtype("<f4")}      # one type (libigl)
+    np.testing.assert_array_equal(face["eta"], r.eta.astype(np.float32))
+    np.testing.assert_array_equal(face["quality"], r.eta.astype(np.float32))
+    np.testing.assert_array_equal(face["bound"], r.bound.astype(np.float32))
+    np.testing.assert_array_equal(face["normalize"], r.normalize.astype(np.float32))
+    np.testing.assert_array_equal(np.stack(face["vertex_indices"]), m.faces)
+    v = ply["vertex"]
+    assert [p.name for p in v.properties] == ["x", "y", "z", "nx", "ny", "nz", "red", "green",
+                                              "blue", "alpha", "s", "t"]
+    assert v["red"].dtype == np.uint8 and v["s"].dtype == np.float32
+    np.testing.assert_array_equal(v["alpha"], m.vertex_attributes["color"][:, 3])
+    np.testing.assert_array_equal(np.c_[v["nx"], v["ny"], v["nz"]], r.vertex_normals)
+
+
+def test_flags_equal_recomputation_from_stored_normals(tmp_path, baked):
+    import plyfile
+    m, r = baked
+    ply = plyfile.PlyData.read(str(_write(tmp_path, m, r)))
+    v, f = ply["vertex"], ply["face"]
+    vn = np.c_[v["nx"], v["ny"], v["nz"]].astype(np.float64)
+    faces = np.stack(f["vertex_indices"]).astype(np.int64)
+    crit = face_criteria(vn[faces])
+    expected = ~skip_allowed(crit.eta, 0.01)
+    np.testing.assert_array_equal(f["normalize"] == 1.0, expected)
+    assert 0 < expected.sum() < len(expected)                 # both groups are exercised
+
+
+def test_trimesh_reads_back(tmp_path, baked):
+    import trimesh
+    m, r = baked
+    t = trimesh.load(str(_write(tmp_path, m, r)), process=False)
+    np.testing.assert_array_equal(t.faces, m.faces)
+    np.testing.assert_allclose(t.vertices, m.vertices, rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(np.asarray(t.vertex_normals, np.float32), r.vertex_normals)
+    raw = t.metadata["_ply_raw"]["face"]["data"]
+    np.testing.assert_array_equal(raw["normalize"], r.normalize.astype(np.float32))
+
+
+def test_pymeshlab_keeps_quality_and_normals(tmp_path, baked):
+    pymeshlab = pytest.importorskip("pymeshlab")
+    m, r = baked
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(_write(tmp_path, m, r)))
+    cm = ms.current_mesh()
+    assert cm.face_number() == m.n_faces and cm.vertex_number() == m.n_vertices
+    assert cm.has_face_scalar()                                   # PLY "quality" -> face scalar
+    np.testing.assert_array_equal(cm.face_scalar_array().astype(np.float32),
+                                  r.eta.astype(np.float32))
+    np.testing.assert_allclose(cm.vertex_normal_matrix(), r.vertex_normals, rtol=0, atol=1e-7)
+
+
+def test_record_round_trip_and_strict_json(tmp_path, baked):
+    m, r = baked
+    out = _write(tmp_path, m, r)
+    rec = read_ply_record(out)
+    assert rec["schema"] == "meshtool/1"
+    assert rec["parameters"]["threshold"] == 0.01
+    assert rec["stats"]["faces_normalize"] == int(r.normalize.sum())
+
+
+def test_infinite_criteria_are_stored_as_inf_and_quality_finite(tmp_path):
+    import plyfile
+    n = _unit([[0, 0, 1]] * 3)
+    n[2] = np.nan
+    m = Mesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]],
+             corner_normals=n[None], vertex_normals=n)
+    r = bake(m)
+    out = _write(tmp_path, m, r)
+    f = plyfile.PlyData.read(str(out))["face"]
+    assert np.isposinf(f["eta"][0]) and np.isposinf(f["bound"][0])
+    assert f["quality"][0] == np.finfo(np.float32).max
+    assert f["normalize"][0] == 1.0
+    assert read_ply_record(out)["stats"]["eta_max"] is None       # strict JSON, no Infinity
+
+
+def test_crease_split_written_per_corner(tmp_path):
+    import plyfile
+    # two triangles folded along the shared edge (1, 2) with per-face (flat) corner normals
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 1]], float)
+    f = np.array([[0, 1, 2], [1, 3, 2]])
+    fn = _unit(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]))
+    cn = np.repeat(fn[:, None, :], 3, axis=1)
+    m = Mesh(vertices=v, faces=f, corner_normals=cn, vertex_normals=None)
+    r = bake(m)
+    ply = plyfile.PlyData.read(str(_write(tmp_path, m, r)))
+    pv, pf = ply["vertex"], ply["face"]
+    assert pv.count == 6
+    faces = np.stack(pf["vertex_indices"])
+    vn = np.c_[pv["nx"], pv["ny"], pv["nz"]]
+    np.testing.assert_array_equal(vn[faces], cn.astype(np.float32))
+    np.testing.assert_array_equal(np.c_[pv["x"], pv["y"], pv["z"]][faces],
+                                  v[f].astype(np.float32))
+    assert list(pf["eta"]) == [0.0, 0.0]
+
+
+def test_vertex_property_flattening():
+    n = 3
+    props = ply_vertex_properties({"color": np.zeros((n, 3), np.uint8), "uv": np.zeros((n, 2)),
+                                   "weird": np.zeros((n, 2), np.float32), "x": np.zeros(n),
+                                   "bad": np.zeros(n + 1)}, n)
+    assert list(props) == ["red", "green", "blue", "s", "t", "weird_0", "weird_1"]
+
+
+def test_save_refuses_to_overwrite_its_input(tmp_path, baked):
+    m, r = baked
+    src = _write(tmp_path, m, r, "in.ply")
+    m2 = m.replace(path=str(src))
+    with pytest.raises(meshtool.MeshtoolError, match="refusing to overwrite the input"):
+        meshtool.save(m2, r, src)
