@@ -251,3 +251,12 @@ def test_schema_lists_exactly_the_parsed_keys():
     for alt in s["$defs"]["light"]["oneOf"]:
         kind = alt["properties"]["type"]["const"]
         assert set(alt["properties"]) == set(sc._LIGHT_KEYS[kind])
+
+
+def test_the_example_in_docs_parses(tmp_path):
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "scene.md").read_text()
+    block = doc.split("```toml\n", 1)[1].split("```", 1)[0]
+    s = load_scene(_write(tmp_path, block))
+    assert len(s.lights) == 2 and len(s.cameras) == 1
+    assert s.default_material.ks == 0.3 and "Steel" in s.materials
