@@ -68,7 +68,7 @@ def skip_allowed(value: np.ndarray, threshold: float) -> np.ndarray:
 
 def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
                      threshold: float | None = None, face_degenerate: np.ndarray | None = None,
-                     scene=None, mesh=None, **_unused) -> Decision:
+                     scene=None, mesh=None, corner_normals=None, **_unused) -> Decision:
     """The normalize flag per face: the diffuse criterion and, where needed, the specular guard.
 
     Parameters
@@ -87,6 +87,9 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
     mesh : Mesh, optional
         Needed for materials per face and for the highlight test (positions, corner normals).
         Without it the scene's default material is used and the view-independent rule applies.
+    corner_normals : (F, 3, 3) float array, optional
+        The normals the flags are for, when they differ from ``mesh.corner_normals`` (e.g. the
+        float32 normals that are written); default ``mesh.corner_normals``.
 
     Returns
     -------
@@ -156,7 +159,8 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
         effects["n_lights"] = len(sc.lights) if scene is not None else 0
         effects["n_cameras"] = 0
     else:
-        possible = _highlight_test(mesh, sc, idx, ks[idx], shininess[idx], effects)
+        cn = mesh.corner_normals if corner_normals is None else corner_normals
+        possible = _highlight_test(mesh, cn, sc, idx, ks[idx], shininess[idx], effects)
         effects["rule"] = "highlight_test"
 
     # undefined faces: a highlight is possible (and they normalize anyway)
@@ -172,11 +176,11 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
     return Decision(normalize=~skip, highlight=highlight, effects=effects)
 
 
-def _highlight_test(mesh, scene, idx, ks, shininess, effects):
+def _highlight_test(mesh, corner_normals, scene, idx, ks, shininess, effects):
     """(len(idx),) bool: a highlight is possible on the specular faces ``idx``."""
     from .kernels import highlight as hk
 
-    cn = np.asarray(mesh.corner_normals)[idx]
+    cn = np.asarray(corner_normals)[idx]
     n_sel = len(idx)
     centers = radii = None
     level = float(scene.specular_abs_level)

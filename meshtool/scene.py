@@ -155,6 +155,14 @@ class Scene:
     def point_lights(self) -> tuple:
         return tuple(li for li in self.lights if isinstance(li, PointLight))
 
+    @property
+    def source_hash(self) -> str:
+        """Short content hash (sha256 of the canonical JSON of :meth:`to_dict`), for records."""
+        import hashlib
+        import json
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
     # --- parsing ------------------------------------------------------------------------
     @classmethod
     def from_dict(cls, d, source=None) -> "Scene":

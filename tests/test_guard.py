@@ -256,3 +256,16 @@ def test_faces_without_highlight_really_have_none():
             total += mat.ks * li.intensity * np.maximum(hn, 0) ** mat.shininess
         worst = np.maximum(worst, total.max(axis=1))
     assert np.all(worst[~d.highlight] < scene.specular_abs_level)
+
+
+def test_corner_normals_override_is_what_the_highlight_test_reads():
+    mesh = _mesh(np.tile([0, 0, 1.0], (1, 3, 1)))          # flat, H.n = 1 overhead
+    scene = Scene(lights=(DirectionalLight(direction=[-1, 0, 1]),), cameras=(OVERHEAD_ORTHO,),
+                  default_material=SHINY)
+    crit = face_criteria(TILTED[None])
+    assert not decide_normalize(crit, scene=scene, mesh=mesh).highlight[0]
+    # normals tipped toward H = normalize((1,0,-1)/sqrt2 + (0,0,1)): H is inside their cone
+    h = _unit(np.array([1 / np.sqrt(2), 0, 1 - 1 / np.sqrt(2)]))
+    tipped = _unit(TILTED - [0, 0, 1] + h)
+    d = decide_normalize(face_criteria(tipped[None]), scene=scene, mesh=mesh, corner_normals=tipped[None])
+    assert d.highlight.tolist() == [True] and d.normalize.tolist() == [True]

@@ -260,3 +260,11 @@ def test_the_example_in_docs_parses(tmp_path):
     s = load_scene(_write(tmp_path, block))
     assert len(s.lights) == 2 and len(s.cameras) == 1
     assert s.default_material.ks == 0.3 and "Steel" in s.materials
+
+
+def test_source_hash_follows_the_content(tmp_path):
+    a = load_scene(_write(tmp_path, SCENE_TOML))
+    b = Scene.from_dict(a.to_dict())
+    assert a.source_hash == b.source_hash and len(a.source_hash) == 16
+    c = Scene.from_dict({**a.to_dict(), "ambient": 0.2})
+    assert c.source_hash != a.source_hash
