@@ -1,0 +1,205 @@
+"""Normals kernels: unit vectors, face / vertex / corner normals (arrays in, arrays out).
+
+Positions are only used for directions, so every function here first centres and rescales the
+vertices (:func:`normalized_positions`): a mesh at 1e-30 or 1e30, or translated by 1e6, gives
+the same normals as the original (to rounding). Weighted vertex normals and crease-aware
+corner normals come from libigl (``igl.per_vertex_normals``, ``igl.per_corner_normals``),
+imported inside the functions; only valid faces (finite, non-zero area, no repeated index)
+are passed to it.
+
+Degenerate-face policy: a degenerate face contributes to no vertex normal; its corners get
+the normals of their vertices. A vertex with no valid incident face (isolated, only
+degenerate faces, a non-finite position, or incident face normals that cancel exactly) has a
+NaN normal, so a face using it has NaN corners and undefined (+inf) criteria: it normalizes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import face_degenerate
+
+__all__ = [
+    "WEIGHTINGS", "unit_rows", "normalized_positions", "face_normals", "vertex_normals",
+    "corner_normals_from_vertices", "crease_corner_normals",
+]
+
+#: Vertex-normal weightings (libigl names).
+WEIGHTINGS = ("area", "angle", "uniform")
+
+
+def unit_rows(vectors) -> tuple[np.ndarray, np.ndarray]:
+    """Rows made unit length without overflow or underflow.
+
+    Parameters
+    ----------
+    vectors : (N, 3) float array
+
+    Returns
+    -------
+    unit : (N, 3) float64
+        ``v / |v|`` (scaled by ``max|v_k|`` first, so 1e-200 or 1e200 long rows are fine);
+        NaN rows where the input row is zero or not finite.
+    ok : (N,) bool
+        Rows that could be made unit.
+    """
+    v = np.asarray(vectors, dtype=np.float64).reshape(-1, 3)
+    with np.errstate(all="ignore"):
+        m = np.abs(v).max(axis=1) if len(v) else np.zeros(0)
+        ok = np.isfinite(v).all(axis=1) & (m > 0)
+        w = v / np.where(ok, m, 1.0)[:, None]
+        n = np.sqrt((w * w).sum(axis=1))
+        unit = w / n[:, None]
+    unit[~ok] = np.nan
+    return unit, ok
+
+
+def normalized_positions(vertices) -> np.ndarray:
+    """Vertices centred on the bounding box of the finite ones and scaled to about unit size.
+
+    The scale is a power of two (exact), so uniformly scaled copies give bit-identical
+    results. Non-finite vertices are kept as they are (NaN / inf).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+
+    Returns
+    -------
+    (V, 3) float64
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    finite = np.isfinite(v).all(axis=1)
+    if not finite.any():
+        return v.copy()
+    lo = v[finite].min(axis=0)
+    hi = v[finite].max(axis=0)
+    center = lo * 0.5 + hi * 0.5                      # no overflow at 1e308
+    out = v - center
+    extent = float(np.abs(out[finite]).max())
+    if extent > 0 and np.isfinite(extent):
+        out = np.ldexp(out, -int(np.frexp(extent)[1]))   # |out| < 1, exact power of two
+    return out
+
+
+def face_normals(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """Unit face normals (right-hand rule over the corner order) and which faces are valid.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+    faces : (F, 3) int array
+
+    Returns
+    -------
+    normals : (F, 3) float64
+        NaN rows for invalid faces.
+    valid : (F,) bool
+        Not degenerate: finite corners, no repeated index, non-zero area (after
+        :func:`normalized_positions`).
+    """
+    return _face_normals(normalized_positions(vertices), faces)
+
+
+def _face_normals(v, faces):
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(f) == 0:
+        return np.zeros((0, 3)), np.zeros(0, dtype=bool)
+    valid = ~face_degenerate(v, f)
+    with np.errstate(all="ignore"):
+        a = v[f[:, 0]]
+        c = np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a)
+    n, ok = unit_rows(c)
+    valid &= ok
+    n[~valid] = np.nan
+    return n, valid
+
+
+def _igl_weighting(weighting):
+    import igl
+    return {"area": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA,
+            "angle": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE,
+            "uniform": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_UNIFORM}[weighting]
+
+
+def _igl_inputs(vertices, faces):
+    v = normalized_positions(vertices)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    _, valid = _face_normals(v, f)
+    v = np.where(np.isfinite(v).all(axis=1)[:, None], v, 0.0)   # never referenced by valid faces
+    return np.ascontiguousarray(v), f, valid
+
+
+def vertex_normals(vertices, faces, weighting: str = "angle") -> np.ndarray:
+    """Unit per-vertex normals, weighted over the valid incident faces (libigl).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+    faces : (F, 3) int array
+    weighting : {"area", "angle", "uniform"}
+        ``area``: face normals weighted by area; ``angle``: by the corner angle at the vertex
+        (Thuermer & Wuethrich); ``uniform``: unweighted.
+
+    Returns
+    -------
+    (V, 3) float64
+        NaN for vertices with no valid incident face (see the module's degenerate policy).
+    """
+    import igl
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+    v, f, valid = _igl_inputs(vertices, faces)
+    out = np.full(v.shape, np.nan)
+    fv = np.ascontiguousarray(f[valid])
+    if len(fv) == 0:
+        return out
+    with np.errstate(all="ignore"):
+        n = igl.per_vertex_normals(v, fv, _igl_weighting(weighting))
+    used = np.zeros(len(v), dtype=bool)
+    used[fv.ravel()] = True
+    unit, ok = unit_rows(n)
+    keep = used & ok
+    out[keep] = unit[keep]
+    return out
+
+
+def corner_normals_from_vertices(vertex_normals, faces) -> np.ndarray:
+    """Corner normals gathered from vertex normals: ``vertex_normals[faces]``, (F, 3, 3)."""
+    return np.asarray(vertex_normals, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]
+
+
+def crease_corner_normals(vertices, faces, crease_angle_deg: float,
+                          fallback_vertex_normals=None) -> np.ndarray:
+    """Crease-aware corner normals (libigl ``per_corner_normals``).
+
+    At corner ``k`` of face ``f`` the normal is the area-weighted average of the normals of
+    the faces around that vertex whose normal is within ``crease_angle_deg`` of face ``f``'s
+    normal, so normals split at edges sharper than the crease angle.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+    faces : (F, 3) int array
+    crease_angle_deg : float in (0, 180]
+    fallback_vertex_normals : (V, 3) float array, optional
+        Normals for the corners of degenerate faces (else NaN).
+
+    Returns
+    -------
+    (F, 3, 3) float64
+        ``[face, corner, xyz]`` unit normals (libigl's ``CN.row(3 f + k)``).
+    """
+    import igl
+    v, f, valid = _igl_inputs(vertices, faces)
+    out = np.full((len(f), 3, 3), np.nan)
+    if fallback_vertex_normals is not None and len(f):
+        out[~valid] = corner_normals_from_vertices(fallback_vertex_normals, f[~valid])
+    fv = np.ascontiguousarray(f[valid])
+    if len(fv) == 0:
+        return out
+    with np.errstate(all="ignore"):
+        cn = igl.per_corner_normals(v, fv, float(crease_angle_deg))
+    unit, _ = unit_rows(cn)
+    out[valid] = unit.reshape(-1, 3, 3)
+    return out

@@ -1,0 +1,316 @@
+"""compute_normals: analytic normals, weightings, creases, authored normals, hard geometry."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import meshtool
+from meshtool.errors import BadMeshError, BadParameterError
+from meshtool.io.base import RawMesh
+from meshtool.kernels import normals as kn
+from meshtool.normals import compute_normals
+
+PHI = (1 + 5 ** 0.5) / 2
+
+
+def icosahedron():
+    v = np.array([[-1, PHI, 0], [1, PHI, 0], [-1, -PHI, 0], [1, -PHI, 0],
+                  [0, -1, PHI], [0, 1, PHI], [0, -1, -PHI], [0, 1, -PHI],
+                  [PHI, 0, -1], [PHI, 0, 1], [-PHI, 0, -1], [-PHI, 0, 1]], float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
+                  [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
+                  [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
+                  [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    return v, f
+
+
+def box():
+    """Unit cube, 12 triangles; at each corner one side has 2 triangles, others 1 or 2."""
+    v = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    f = []
+    for a, b, c, d in quads:
+        f += [[a, b, c], [a, c, d]]
+    return v, np.array(f)
+
+
+def raw(v, f, normals=None, path="mem.ply", **kw):
+    return RawMesh(vertices=np.asarray(v, float), faces=np.asarray(f), normals=normals,
+                   format="ply", path=path, **kw)
+
+
+def flags(mesh, threshold=0.005):
+    crit = meshtool.face_criteria(mesh.corner_normals)
+    from meshtool.guard import decide_normalize
+    return decide_normalize(crit, threshold=threshold,
+                            face_degenerate=mesh.face_degenerate).normalize, crit
+
+
+# ----------------------------------------------------------------------------- analytic
+
+@pytest.mark.parametrize("weighting", ["area", "angle", "uniform"])
+def test_icosahedron_normals_are_unit_positions(weighting):
+    v, f = icosahedron()
+    mesh = compute_normals(raw(v, f), normals=weighting)
+    expect = v / np.linalg.norm(v, axis=1, keepdims=True)
+    np.testing.assert_allclose(mesh.vertex_normals, expect, atol=1e-14)
+    np.testing.assert_array_equal(mesh.corner_normals, mesh.vertex_normals[f])
+    assert mesh.normals_source == weighting
+    assert mesh.corner_normals.dtype == np.float64 and mesh.corner_normals.shape == (20, 3, 3)
+    assert mesh.warnings == ()
+
+
+def test_sphere_normals_approach_positions():
+    trimesh = pytest.importorskip("trimesh")
+    s = trimesh.creation.icosphere(subdivisions=3)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces)
+    mesh = compute_normals(raw(v, f))
+    assert mesh.normals_source == "angle"
+    cosang = np.einsum("vk,vk->v", mesh.vertex_normals, v / np.linalg.norm(v, axis=1)[:, None])
+    assert np.arccos(np.clip(cosang, -1, 1)).max() < 1e-2
+
+
+def test_box_only_angle_weighting_is_symmetric():
+    v, f = box()
+    diag = (v - 0.5) / np.linalg.norm(v - 0.5, axis=1, keepdims=True)
+    angle = compute_normals(raw(v, f), normals="angle").vertex_normals
+    np.testing.assert_allclose(angle, diag, atol=1e-14)
+    for w in ("area", "uniform"):
+        vn = compute_normals(raw(v, f), normals=w).vertex_normals
+        err = np.linalg.norm(vn - diag, axis=1)
+        assert err.max() > 0.1, w                 # a corner with 2 triangles on one side
+        np.testing.assert_allclose(np.linalg.norm(vn, axis=1), 1, atol=1e-14)
+
+
+def test_crease_split_on_cube_gives_face_normals():
+    v, f = box()
+    mesh = compute_normals(raw(v, f), crease_angle_deg=30)
+    assert mesh.vertex_normals is None and mesh.normals_source == "area+crease"
+    e1 = v[f[:, 1]] - v[f[:, 0]]
+    e2 = v[f[:, 2]] - v[f[:, 0]]
+    fn = np.cross(e1, e2)
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    np.testing.assert_allclose(mesh.corner_normals, np.repeat(fn[:, None], 3, axis=1), atol=1e-14)
+    crit = meshtool.face_criteria(mesh.corner_normals)
+    assert np.all(crit.eta == 0) and np.all(crit.bound <= 1e-15)
+    # above 90 degrees nothing is split: the area-weighted vertex normals
+    smooth = compute_normals(raw(v, f), crease_angle_deg=100)
+    area = compute_normals(raw(v, f), normals="area")
+    np.testing.assert_allclose(smooth.corner_normals, area.corner_normals, atol=1e-14)
+
+
+def test_crease_on_a_smooth_sphere_changes_nothing_much():
+    trimesh = pytest.importorskip("trimesh")
+    s = trimesh.creation.icosphere(subdivisions=2)
+    r = raw(s.vertices, s.faces)
+    a = compute_normals(r, normals="area").corner_normals
+    c = compute_normals(r, crease_angle_deg=60).corner_normals
+    np.testing.assert_allclose(c, a, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- authored
+
+BUNNY = Path(__file__).resolve().parent.parent / ".venv/lib/python3.11/site-packages/pymeshlab/tests/sample_meshes/bunny.obj"
+
+
+def test_bunny_authored_normals_are_made_unit():
+    pymeshlab_dir = None
+    try:
+        import pymeshlab
+        pymeshlab_dir = Path(pymeshlab.__file__).parent
+    except ImportError:
+        pass
+    path = pymeshlab_dir / "tests/sample_meshes/bunny.obj" if pymeshlab_dir else BUNNY
+    if not path.is_file():
+        pytest.skip(f"{path} not found")
+    from meshtool.io import read_mesh
+    try:
+        r = read_mesh(path)
+    except NotImplementedError:      # pragma: no cover - before the OBJ reader landed
+        pytest.skip("read_mesh not available")
+    lengths = np.linalg.norm(r.normals, axis=1)
+    assert lengths.min() > 3.5 and lengths.max() < 6.5          # 4-6 long in the file
+    mesh = compute_normals(r)
+    assert mesh.normals_source == "file"
+    np.testing.assert_allclose(np.linalg.norm(mesh.corner_normals, axis=2), 1, atol=1e-14)
+    np.testing.assert_allclose(mesh.authored_normals, r.normals / lengths[:, None], atol=1e-15)
+    np.testing.assert_allclose(mesh.corner_normals, mesh.authored_normals[r.faces], atol=0)
+    crit = meshtool.face_criteria(mesh.corner_normals)
+    assert np.isfinite(crit.eta).all()
+    # with the raw 4-6 long normals the bound would say nonsense (over 3)
+    assert meshtool.face_criteria(r.normals[r.faces]).bound.min() > 2
+
+
+def test_zero_and_nan_authored_normals_repaired_with_count():
+    v, f = icosahedron()
+    n = v * 3.0
+    n[2] = 0
+    n[5] = [np.nan, 1, 0]
+    n[7] = [0, np.inf, 0]
+    mesh = compute_normals(raw(v, f, n, warnings=["from the reader"]))
+    assert mesh.normals_source == "file+angle"
+    assert "3 authored normals were zero or NaN; computed with angle weighting" in mesh.warnings
+    assert mesh.warnings[0] == "from the reader"
+    expect = v / np.linalg.norm(v, axis=1, keepdims=True)
+    np.testing.assert_allclose(mesh.vertex_normals, expect, atol=1e-14)
+    assert np.isnan(mesh.authored_normals[[2, 5, 7]]).all()
+    good = np.setdiff1d(np.arange(12), [2, 5, 7])
+    np.testing.assert_allclose(mesh.authored_normals[good], expect[good], atol=1e-15)
+
+
+def test_authored_normals_tiny_and_huge():
+    v, f = icosahedron()
+    unit = v / np.linalg.norm(v, axis=1, keepdims=True)
+    for s in (1e-300, 1e300):
+        mesh = compute_normals(raw(v, f, unit * s))
+        np.testing.assert_allclose(mesh.vertex_normals, unit, atol=1e-15)
+        assert mesh.normals_source == "file"
+
+
+def test_normals_choice_file_without_normals_is_an_error():
+    v, f = icosahedron()
+    with pytest.raises(BadMeshError) as err:
+        compute_normals(raw(v, f, path="some/dir/x.stl"), normals="file")
+    assert str(err.value).startswith("some/dir/x.stl: ")
+    assert "normals" in str(err.value)
+
+
+def test_computed_weighting_overrides_file_and_crease_ignored_with_file():
+    v, f = icosahedron()
+    n = v + np.array([0.3, 0, 0])               # authored but not radial
+    m = compute_normals(raw(v, f, n), normals="angle")
+    assert m.normals_source == "angle"
+    np.testing.assert_allclose(m.vertex_normals, v / np.linalg.norm(v, axis=1)[:, None], atol=1e-14)
+    assert m.authored_normals is not None
+    m = compute_normals(raw(v, f, n), crease_angle_deg=10)
+    assert m.normals_source == "file"
+    assert any("ignored" in w for w in m.warnings)
+    np.testing.assert_allclose(m.vertex_normals, n / np.linalg.norm(n, axis=1)[:, None], atol=1e-15)
+
+
+@pytest.mark.parametrize("kw, words", [({"normals": "smooth"}, "normals must be one of"),
+                                       ({"crease_angle_deg": 0}, "crease angle"),
+                                       ({"crease_angle_deg": 181}, "crease angle"),
+                                       ({"crease_angle_deg": float("nan")}, "crease angle"),
+                                       ({"crease_angle_deg": "x"}, "crease angle")])
+def test_bad_parameters(kw, words):
+    v, f = icosahedron()
+    with pytest.raises(BadParameterError, match=words) as err:
+        compute_normals(raw(v, f, path="p.ply"), **kw)
+    assert str(err.value).startswith("p.ply: ")
+
+
+@pytest.mark.parametrize("bad", [-1, 12])
+def test_face_index_out_of_range(bad):
+    v, f = icosahedron()
+    f = f.copy()
+    f[3, 1] = bad
+    with pytest.raises(BadMeshError, match=r"1 face vertex indices out of range \[0, 12\)"):
+        compute_normals(raw(v, f))
+
+
+def test_authored_normals_wrong_shape():
+    v, f = icosahedron()
+    with pytest.raises(BadMeshError, match="normals must have shape"):
+        compute_normals(raw(v, f, np.zeros((5, 3))))
+
+
+# ----------------------------------------------------------------------------- hard geometry
+
+def bumpy_patch(n=12):
+    t = np.linspace(-1, 1, n)
+    x, y = np.meshgrid(t, t)
+    rng = np.random.default_rng(4)
+    z = 0.3 * (x ** 2 - y ** 2) + 0.02 * rng.normal(size=x.shape)
+    v = np.stack([x.ravel(), y.ravel(), z.ravel()], 1)
+    f = []
+    for j in range(n - 1):
+        for i in range(n - 1):
+            a = j * n + i
+            f += [[a, a + 1, a + n + 1], [a, a + n + 1, a + n]]
+    return v, np.array(f)
+
+
+@pytest.mark.parametrize("weighting", ["angle", "area", "uniform"])
+def test_normals_and_flags_identical_on_scaled_and_translated_copies(weighting):
+    v, f = bumpy_patch()
+    ref = compute_normals(raw(v, f), normals=weighting)
+    ref_flags, ref_crit = flags(ref)
+    assert 0 < ref_flags.sum() < len(f)
+    # exact powers of two: bit-identical
+    for s in (2.0 ** -100, 2.0 ** 100):
+        m = compute_normals(raw(v * s, f), normals=weighting)
+        np.testing.assert_array_equal(m.corner_normals, ref.corner_normals)
+    for s, shift, atol in ((1e-30, 0, 1e-14), (1e30, 0, 1e-14), (1.0, 1e6, 1e-8),
+                           (1e-6, 1e6 * 1e-6, 1e-8)):
+        m = compute_normals(raw(v * s + shift, f), normals=weighting)
+        np.testing.assert_allclose(m.corner_normals, ref.corner_normals, atol=atol)
+        assert not m.face_degenerate.any()
+        assert np.array_equal(flags(m)[0], ref_flags)
+
+
+def test_degenerate_faces_take_vertex_normals():
+    v, f = bumpy_patch(6)
+    v = np.vstack([v, v[0]])                     # a second vertex at v0's position
+    extra = np.array([[0, 0, 1], [0, 1, len(v) - 1], [2, 3, 3]])
+    mesh = compute_normals(raw(v, np.vstack([f, extra])))
+    ref = compute_normals(raw(v[:-1], f))
+    nf = len(f)
+    assert mesh.face_degenerate[nf:].all() and not mesh.face_degenerate[:nf].any()
+    np.testing.assert_allclose(mesh.corner_normals[:nf], ref.corner_normals, atol=1e-14)
+    # the repeated-index faces use the vertices' normals; the duplicate vertex 36 has no
+    # valid face, so its corner is NaN and that face's criteria are +inf
+    np.testing.assert_array_equal(mesh.corner_normals[nf], ref.vertex_normals[[0, 0, 1]])
+    assert np.isnan(mesh.corner_normals[nf + 1, 2]).all()
+    crit = meshtool.face_criteria(mesh.corner_normals)
+    assert crit.eta[nf + 1] == np.inf and np.isfinite(crit.eta[nf])
+    assert any(w.startswith("3 degenerate faces") for w in mesh.warnings)
+    assert any(w.startswith("1 vertices have no defined normal") for w in mesh.warnings)
+    assert flags(mesh, threshold=10)[0][nf:].all()
+
+
+def test_isolated_and_nan_vertices():
+    v, f = bumpy_patch(6)
+    ref = compute_normals(raw(v, f))
+    v2 = np.vstack([v, [[7.0, 7, 7], [np.nan, 0, 0]]])
+    mesh = compute_normals(raw(v2, f))
+    np.testing.assert_allclose(mesh.corner_normals, ref.corner_normals, atol=1e-14)
+    assert np.isnan(mesh.vertex_normals[-2:]).all()
+    assert not any("no defined normal" in w for w in mesh.warnings)
+    # a NaN coordinate on a used vertex: faces touching it are undefined, the others fine
+    v3 = v.copy()
+    v3[14, 2] = np.nan
+    mesh = compute_normals(raw(v3, f))
+    touch = (f == 14).any(axis=1)
+    crit = meshtool.face_criteria(mesh.corner_normals)
+    assert np.all(crit.eta[touch] == np.inf) and np.isfinite(crit.eta[~touch]).all()
+    assert mesh.face_degenerate[touch].all()
+    assert f"1 vertices have non-finite coordinates; the {touch.sum()} faces" in " ".join(mesh.warnings)
+
+
+def test_mesh_fields_are_filled():
+    v, f = icosahedron()
+    attrs = {"red": np.arange(12, dtype=np.uint8)}
+    r = RawMesh(vertices=v, faces=f, normals=None, format="obj", path="a/b.obj",
+                vertex_attributes=attrs, warnings=["w1"])
+    mesh = compute_normals(r)
+    assert mesh.path == "a/b.obj" and mesh.format == "obj"
+    assert mesh.warnings == ("w1",) and mesh.authored_normals is None
+    np.testing.assert_array_equal(mesh.vertex_attributes["red"], attrs["red"])
+    np.testing.assert_array_equal(mesh.vertices, v)
+    assert not mesh.corner_normals.flags.writeable
+
+
+def test_empty_mesh():
+    mesh = compute_normals(raw(np.zeros((3, 3)), np.zeros((0, 3), int)))
+    assert mesh.corner_normals.shape == (0, 3, 3)
+
+
+def test_unit_rows_kernel():
+    u, ok = kn.unit_rows(np.array([[3e-310, 4e-310, 0], [0, 0, 0], [np.nan, 1, 1], [1e308, 1e308, 0]]))
+    np.testing.assert_allclose(u[0], [0.6, 0.8, 0], atol=1e-15)
+    np.testing.assert_allclose(u[3], [2 ** -0.5, 2 ** -0.5, 0], atol=1e-15)
+    assert ok.tolist() == [True, False, False, True] and np.isnan(u[1:3]).all()
