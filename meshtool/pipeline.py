@@ -612,8 +612,10 @@ def collect_inputs(inputs) -> list[tuple[Path, Path]]:
     for item in inputs:
         p = Path(item)
         if p.is_dir():
+            # a dangling symlink is kept so that it is reported (error), not silently skipped
             found = sorted(q for q in p.rglob("*") if q.suffix.lower() in MESH_EXTENSIONS
-                           and q.is_file() and not q.name.endswith(".meshtool-tmp"))
+                           and (q.is_file() or (q.is_symlink() and not q.exists()))
+                           and not q.name.endswith(".meshtool-tmp"))
             pairs = [(q, q.relative_to(p)) for q in found]
         elif p.exists():
             pairs = [(p, Path(p.name))]
@@ -915,5 +917,8 @@ def write_summary(results, outdir, params: BakeParameters | None = None, *,
            "parameters": None if params is None else params.to_json(), "gltf_layout": layout,
            "totals": totals, "files": files}
     path = Path(outdir) / "summary.json"
-    atomic_write_bytes(path, (json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n").encode())
+    try:
+        atomic_write_bytes(path, (json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n").encode())
+    except OSError as exc:   # e.g. a read-only output folder: a clear error, not a traceback
+        raise MeshtoolError(f"cannot write summary: {exc.strerror or exc}", path) from exc
     return path
