@@ -17,6 +17,9 @@ from meshtool.io import read_mesh
 
 #: path (relative to the mesh folder) -> (faces meshtool reads, why it differs from MANIFEST)
 DIFFERENT = {
+    # 6 (TRIANGLES, 18 indices) + 4 (TRIANGLE_STRIP, 6) + 6 (TRIANGLE_FAN, 8): the MANIFEST's
+    # trimesh load (10) silently skips the fan primitive.
+    "gltf/MeshPrimitiveModes-glTF/MeshPrimitiveModes.gltf": (16, "fan primitive counted"),
 }
 
 
@@ -40,7 +43,7 @@ def _key(rel: str, table: dict) -> str:
     return folder
 
 
-FILES = [p for p in shared_mesh_files() if p.suffix.lower() not in (".gltf", ".glb")]
+FILES = shared_mesh_files()
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +62,11 @@ def test_shared_file_loads_with_manifest_face_count(path, manifest):
     assert raw.format == path.suffix.lower()[1:]
     if raw.normals is not None:
         assert raw.normals.shape == raw.vertices.shape
+    if raw.format in ("gltf", "glb"):
+        fs = raw.face_source
+        assert len(fs.face_node) == len(fs.face_local) == len(raw.faces)
+        assert set(fs.node_similarity) >= set(fs.face_node.tolist())
+        assert len(fs.mesh_names) > int(fs.face_mesh.max())
 
 
 def test_binary_off_beetle_counts_from_header(shared_meshes):

@@ -1,0 +1,375 @@
+"""glTF / GLB reader: accessors (stride, sparse, normalized), modes, node transforms, errors.
+
+Tiny assets are written in tmp_path as plain JSON + binary (independent of pygltflib); the
+expected values are worked out by hand in the comments.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from meshtool.errors import BadFileError, UnsupportedFormatError
+from meshtool.io import read_mesh
+from meshtool.io.gltf_read import (node_world_matrices, open_gltf, primitive_triangles,
+                                   read_accessor)
+
+TRI = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float32)
+
+
+class Asset:
+    """Builds a glTF document with one buffer; ``add`` appends an accessor and returns its index."""
+
+    def __init__(self):
+        self.blob = bytearray()
+        self.doc = {"asset": {"version": "2.0"}, "buffers": [], "bufferViews": [],
+                    "accessors": [], "meshes": [], "nodes": [], "scenes": [{"nodes": []}],
+                    "scene": 0}
+
+    def view(self, data: bytes, stride=None):
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        bv = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
+        if stride:
+            bv["byteStride"] = stride
+        self.blob += data
+        self.doc["bufferViews"].append(bv)
+        return len(self.doc["bufferViews"]) - 1
+
+    def add(self, array, ctype, kind, normalized=False, **extra):
+        a = np.ascontiguousarray(array)
+        acc = {"bufferView": self.view(a.tobytes()), "componentType": ctype,
+               "count": len(a), "type": kind, **extra}
+        if normalized:
+            acc["normalized"] = True
+        self.doc["accessors"].append(acc)
+        return len(self.doc["accessors"]) - 1
+
+    def mesh(self, *prims, name=""):
+        self.doc["meshes"].append({"primitives": list(prims), "name": name})
+        return len(self.doc["meshes"]) - 1
+
+    def node(self, root=True, **fields):
+        self.doc["nodes"].append(fields)
+        if root:
+            self.doc["scenes"][0]["nodes"].append(len(self.doc["nodes"]) - 1)
+        return len(self.doc["nodes"]) - 1
+
+    def write(self, path, uri="data.bin", glb=False):
+        doc = json.loads(json.dumps(self.doc))
+        blob = bytes(self.blob)
+        if glb:
+            doc["buffers"] = [{"byteLength": len(blob)}]
+            js = json.dumps(doc).encode()
+            js += b" " * (-len(js) % 4)
+            bb = blob + b"\0" * (-len(blob) % 4)
+            out = struct.pack("<4sII", b"glTF", 2, 28 + len(js) + len(bb))
+            out += struct.pack("<II", len(js), 0x4E4F534A) + js
+            out += struct.pack("<II", len(bb), 0x004E4942) + bb
+            path.write_bytes(out)
+            return path
+        if uri is None:
+            doc["buffers"] = [{"byteLength": len(blob),
+                               "uri": "data:application/octet-stream;base64,"
+                                      + base64.b64encode(blob).decode()}]
+        else:
+            doc["buffers"] = [{"byteLength": len(blob), "uri": uri}]
+            (path.parent / uri).write_bytes(blob)
+        path.write_text(json.dumps(doc))
+        return path
+
+
+def _triangle_asset(**node):
+    a = Asset()
+    pos = a.add(TRI, 5126, "VEC3")
+    nrm = a.add(np.array([[0, 0, 1]] * 3, np.float32), 5126, "VEC3")
+    a.mesh({"attributes": {"POSITION": pos, "NORMAL": nrm}})
+    a.node(mesh=0, **node)
+    return a
+
+
+# ----------------------------------------------------------------------------- transforms
+def test_node_trs_hierarchy_and_instances(tmp_path):
+    """Parent: translation (10, 0, 0). Child A: rotation 90 deg about z, scale 2 -> (x, y, z)
+    maps to (10 - 2y, 2x, 2z). Child B (same mesh again): translation (0, 0, 5)."""
+    a = Asset()
+    pos = a.add(TRI, 5126, "VEC3")
+    a.mesh({"attributes": {"POSITION": pos}}, name="tri")
+    s = np.sqrt(0.5)
+    a.node(root=False, mesh=0, rotation=[0, 0, s, s], scale=[2, 2, 2])
+    a.node(root=False, mesh=0, translation=[0, 0, 5])
+    a.node(translation=[10, 0, 0], children=[0, 1])
+    raw = read_mesh(a.write(tmp_path / "h.gltf"))
+    np.testing.assert_allclose(raw.vertices[:3], [[10, 0, 0], [10, 2, 0], [8, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(raw.vertices[3:], [[10, 0, 5], [11, 0, 5], [10, 1, 5]], atol=1e-12)
+    assert raw.faces.tolist() == [[0, 1, 2], [3, 4, 5]]
+    fs = raw.face_source
+    assert fs.face_node.tolist() == [0, 1] and fs.face_mesh.tolist() == [0, 0]
+    assert fs.face_local.tolist() == [0, 0] and fs.mesh_names == ("tri",)
+    assert fs.node_similarity == {2: True, 0: True, 1: True}
+    world = node_world_matrices(open_gltf(tmp_path / "h.gltf"))
+    assert list(world) == [2, 0, 1]                       # depth first, children in order
+
+
+def test_non_uniform_scale_normals_inverse_transpose(tmp_path):
+    """scale (1, 2, 0.5): normal (0, 0, 1) -> inv(S).T n = (0, 0, 2) (not normalized); the
+    face normal of the scaled triangle is along z, so the direction is right."""
+    a = _triangle_asset(scale=[1, 2, 0.5])
+    raw = read_mesh(a.write(tmp_path / "s.gltf"))
+    np.testing.assert_allclose(raw.normals, [[0, 0, 2]] * 3)
+    np.testing.assert_allclose(raw.vertices, [[0, 0, 0], [1, 0, 0], [0, 2, 0]])
+    assert raw.face_source.node_similarity == {0: False}
+    assert any("not a rotation times a uniform scale" in w for w in raw.warnings)
+
+
+def test_matrix_node_and_mirror(tmp_path):
+    """matrix (column-major) = diag(-1, 1, 1) + translation (0, 0, 3): x is mirrored, the
+    triangle's corners 1 and 2 are swapped so the world winding is counter-clockwise again."""
+    m = np.diag([-1.0, 1, 1, 1])
+    m[:3, 3] = [0, 0, 3]
+    a = _triangle_asset(matrix=m.T.reshape(-1).tolist())
+    raw = read_mesh(a.write(tmp_path / "m.gltf"))
+    np.testing.assert_allclose(raw.vertices, [[0, 0, 3], [-1, 0, 3], [0, 1, 3]])
+    assert raw.faces.tolist() == [[0, 2, 1]]
+    np.testing.assert_allclose(raw.normals, [[0, 0, 1]] * 3)     # inv(M).T keeps +z
+    n = np.cross(*(raw.vertices[raw.faces[0, 1:]] - raw.vertices[raw.faces[0, 0]]))
+    assert n[2] > 0
+    assert raw.face_source.node_similarity == {0: True}          # orthogonal times scale 1
+
+
+def test_orientation_test_world_positions(shared_meshes):
+    path = shared_meshes / "gltf" / "OrientationTest-glTF-Binary" / "OrientationTest.glb"
+    raw = read_mesh(path)
+    gltf = open_gltf(path)
+    world = node_world_matrices(gltf)
+    fs = raw.face_source
+    assert len(set(fs.face_node.tolist())) == 13
+    for node in np.unique(fs.face_node):
+        m = world[int(node)]
+        prim = gltf.meshes[gltf.nodes[node].mesh].primitives[0]
+        local = read_accessor(gltf, prim.attributes.POSITION)
+        tri = primitive_triangles(gltf, prim)
+        sel = np.flatnonzero(fs.face_node == node)
+        expect = local[tri[fs.face_local[sel]]] @ m[:3, :3].T + m[:3, 3]
+        got = raw.vertices[raw.faces[sel]]
+        if np.linalg.det(m[:3, :3]) < 0:
+            got = got[:, [0, 2, 1]]
+        np.testing.assert_allclose(got, expect, atol=1e-9)
+    assert not np.allclose(raw.vertices.min(axis=0), raw.vertices.max(axis=0))
+
+
+# ----------------------------------------------------------------------------- modes
+def test_strip_fan_and_non_indexed(tmp_path):
+    """Strip 0..4, glTF p_i = (v_i, v_{i+1+i%2}, v_{i+2-i%2}): (0 1 2) (1 3 2) (2 3 4). Fan 0..4: p_i = (v_{i+1}, v_{i+2}, v_0): (1 2 0) (2 3 0) (3 4 0).
+    Non-indexed list of 6 vertices: (0 1 2) (3 4 5). Points are skipped."""
+    a = Asset()
+    pos = a.add(np.arange(18, dtype=np.float32).reshape(6, 3), 5126, "VEC3")
+    idx = a.add(np.arange(5, dtype=np.uint16), 5123, "SCALAR")
+    a.mesh({"attributes": {"POSITION": pos}, "indices": idx, "mode": 5},
+           {"attributes": {"POSITION": pos}, "indices": idx, "mode": 6},
+           {"attributes": {"POSITION": pos}, "mode": 0},
+           {"attributes": {"POSITION": pos}, "mode": 4, "material": 0})
+    a.doc["materials"] = [{"name": "m", "pbrMetallicRoughness": {"metallicFactor": 0.25}}, {}]
+    a.node(mesh=0)
+    raw = read_mesh(a.write(tmp_path / "modes.gltf"))
+    fs = raw.face_source
+    assert fs.face_primitive.tolist() == [0, 0, 0, 1, 1, 1, 3, 3]
+    assert fs.face_local.tolist() == [0, 1, 2, 0, 1, 2, 0, 1]
+    local = raw.faces - np.repeat([0, 6, 12], [3, 3, 2])[:, None]
+    assert local.tolist() == [[0, 1, 2], [1, 3, 2], [2, 3, 4], [1, 2, 0], [2, 3, 0], [3, 4, 0],
+                              [0, 1, 2], [3, 4, 5]]
+    assert fs.face_material.tolist() == [-1] * 6 + [0, 0]
+    assert fs.materials == ({"name": "m", "metallic": 0.25, "roughness": 1.0,
+                             "base_color": [1.0, 1.0, 1.0, 1.0]},
+                            {"name": "", "metallic": 1.0, "roughness": 1.0,
+                             "base_color": [1.0, 1.0, 1.0, 1.0]})
+    assert any("1 POINTS" in w for w in raw.warnings)
+
+
+def test_mesh_primitive_modes_counts_fans(shared_meshes):
+    raw = read_mesh(shared_meshes / "gltf" / "MeshPrimitiveModes-glTF" / "MeshPrimitiveModes.gltf")
+    names = [raw.face_source.mesh_names[m] for m in raw.face_source.face_mesh]
+    counts = {n: names.count(n) for n in set(names)}
+    # 18 list indices -> 6; strip of 6 -> 4; fan of 8 -> 6 (MANIFEST's trimesh count, 10, skips it)
+    assert counts == {"mesh with TRIANGLES": 6, "mesh with GL_TRIANGLE_STRIP": 4,
+                      "mesh with GL_TRIANGLE_FAN": 6}
+
+
+def test_triangle_without_indices(shared_meshes):
+    raw = read_mesh(shared_meshes / "gltf" / "TriangleWithoutIndices-glTF" /
+                    "TriangleWithoutIndices.gltf")
+    assert raw.faces.tolist() == [[0, 1, 2]] and raw.normals is None
+
+
+# ----------------------------------------------------------------------------- accessors
+def test_normalized_integer_formulas(tmp_path):
+    """glTF 3.11: int8 max(c/127, -1), uint8 c/255, int16 max(c/32767, -1), uint16 c/65535."""
+    a = Asset()
+    vals = {
+        5120: (np.array([-128, -127, 0, 64, 127], np.int8), 127.0, True),
+        5121: (np.array([0, 1, 128, 254, 255], np.uint8), 255.0, False),
+        5122: (np.array([-32768, -32767, 0, 1000, 32767], np.int16), 32767.0, True),
+        5123: (np.array([0, 1, 32768, 65534, 65535], np.uint16), 65535.0, False),
+    }
+    idx = {ct: a.add(v, ct, "SCALAR", normalized=True) for ct, (v, _, _) in vals.items()}
+    raw_i = a.add(np.array([3, 65535], np.uint16), 5123, "SCALAR")
+    gltf = open_gltf(a.write(tmp_path / "n.gltf"))
+    for ct, (v, d, signed) in vals.items():
+        got = read_accessor(gltf, idx[ct]).reshape(-1)
+        want = np.maximum(v / d, -1.0) if signed else v / d
+        np.testing.assert_array_equal(got, want)
+        assert got.dtype == np.float64 and got.max() == 1.0
+    assert read_accessor(gltf, raw_i).reshape(-1).tolist() == [3, 65535]      # not normalized
+
+
+@pytest.mark.parametrize("name", ["Lantern-glTF-Quantized/Lantern.gltf",
+                                  "AnimatedMorphCube-glTF-Quantized/AnimatedMorphCube.gltf"])
+def test_quantized_normals_decode_near_unit(shared_meshes, name):
+    path = shared_meshes / "gltf" / name
+    gltf = open_gltf(path)
+    doc = json.loads(path.read_text())
+    prim = gltf.meshes[0].primitives[0]
+    acc = doc["accessors"][prim.attributes.NORMAL]
+    assert acc["normalized"] and acc["componentType"] in (5120, 5122)
+    n = read_accessor(gltf, prim.attributes.NORMAL)
+    # independent decode from the .bin bytes
+    bv = doc["bufferViews"][acc["bufferView"]]
+    blob = (path.parent / doc["buffers"][bv["buffer"]]["uri"]).read_bytes()
+    code, d = {5120: ("<i1", 127.0), 5122: ("<i2", 32767.0)}[acc["componentType"]]
+    stride = bv.get("byteStride", 3 * np.dtype(code).itemsize)
+    start = bv.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    raw = np.array([np.frombuffer(blob, code, 3, start + k * stride) for k in range(acc["count"])])
+    np.testing.assert_array_equal(n, np.maximum(raw / d, -1.0))
+    length = np.linalg.norm(n, axis=1)
+    # each component is off by at most 0.5/127, so |n| is within sqrt(3) * 0.5 / 127 of 1
+    assert np.all(np.abs(length - 1) < np.sqrt(3) * 0.5 / d + 1e-12)
+    # world-space normals of the loaded mesh point the same way (node scale may change length)
+    out = read_mesh(path)
+    m3 = node_world_matrices(gltf)[int(out.face_source.face_node[0])][:3, :3]
+    np.testing.assert_allclose(out.normals[:len(n)], n @ np.linalg.inv(m3), rtol=1e-12, atol=1e-15)
+
+
+def test_sparse_accessor_differs_where_indices_say(shared_meshes):
+    path = shared_meshes / "gltf" / "SimpleSparseAccessor-glTF" / "SimpleSparseAccessor.gltf"
+    doc = json.loads(path.read_text())
+    gltf = open_gltf(path)
+    prim = gltf.meshes[0].primitives[0]
+    ai = prim.attributes.POSITION
+    acc = doc["accessors"][ai]
+    blob = (path.parent / doc["buffers"][0]["uri"]).read_bytes()
+
+    def view(bv_index, offset, code, n):
+        bv = doc["bufferViews"][bv_index]
+        return np.frombuffer(blob, code, n, bv.get("byteOffset", 0) + offset)
+
+    dense = view(acc["bufferView"], acc.get("byteOffset", 0), "<f4", 3 * acc["count"]).reshape(-1, 3)
+    sp = acc["sparse"]
+    sidx = view(sp["indices"]["bufferView"], sp["indices"].get("byteOffset", 0),
+                {5121: "<u1", 5123: "<u2", 5125: "<u4"}[sp["indices"]["componentType"]], sp["count"])
+    svals = view(sp["values"]["bufferView"], sp["values"].get("byteOffset", 0), "<f4",
+                 3 * sp["count"]).reshape(-1, 3)
+    got = read_accessor(gltf, ai)
+    changed = np.flatnonzero(np.any(got != dense, axis=1))
+    assert changed.tolist() == sorted(sidx.tolist()) and len(changed) == 3
+    np.testing.assert_array_equal(got[sidx], svals)
+    np.testing.assert_array_equal(read_mesh(path).vertices, got)
+
+
+def test_interleaved_equals_plain_box(shared_meshes):
+    box = read_mesh(shared_meshes / "gltf" / "Box-glTF-Binary" / "Box.glb")
+    inter = read_mesh(shared_meshes / "gltf" / "BoxInterleaved-glTF" / "BoxInterleaved.gltf")
+    key = lambda r: sorted(map(tuple, np.round(np.hstack([r.vertices, r.normals]), 6)))  # noqa: E731
+    assert key(box) == key(inter)
+
+
+def test_glb_and_data_uri_and_stride(tmp_path):
+    """Positions and normals interleaved (stride 24) in one view; GLB and data: URI agree."""
+    a = Asset()
+    inter = np.hstack([TRI, np.tile([0, 0, 1], (3, 1)).astype(np.float32)])
+    bv = a.view(inter.tobytes(), stride=24)
+    a.doc["accessors"] += [{"bufferView": bv, "componentType": 5126, "count": 3, "type": "VEC3"},
+                           {"bufferView": bv, "byteOffset": 12, "componentType": 5126,
+                            "count": 3, "type": "VEC3"}]
+    a.mesh({"attributes": {"POSITION": 0, "NORMAL": 1}})
+    a.node(mesh=0)
+    for path in (a.write(tmp_path / "a.glb", glb=True), a.write(tmp_path / "b.gltf", uri=None)):
+        raw = read_mesh(path)
+        np.testing.assert_array_equal(raw.vertices, TRI)
+        np.testing.assert_array_equal(raw.normals, [[0, 0, 1]] * 3)
+        assert raw.format == path.suffix[1:]
+
+
+# ----------------------------------------------------------------------------- errors
+@pytest.mark.parametrize("ext", ["KHR_draco_mesh_compression", "EXT_meshopt_compression"])
+def test_required_undecodable_extension(tmp_path, ext):
+    a = _triangle_asset()
+    a.doc["extensionsUsed"] = a.doc["extensionsRequired"] = [ext]
+    path = a.write(tmp_path / "c.gltf")
+    with pytest.raises(UnsupportedFormatError) as exc:
+        read_mesh(path)
+    assert str(exc.value).startswith(f"{path}: ") and ext in str(exc.value)
+
+
+def test_quantization_required_is_fine(tmp_path):
+    a = _triangle_asset()
+    a.doc["extensionsUsed"] = a.doc["extensionsRequired"] = ["KHR_mesh_quantization"]
+    assert len(read_mesh(a.write(tmp_path / "q.gltf")).faces) == 1
+
+
+def test_missing_and_short_bin(tmp_path):
+    path = _triangle_asset().write(tmp_path / "m.gltf", uri="gone.bin")
+    (tmp_path / "gone.bin").unlink()
+    with pytest.raises(BadFileError, match=r"m\.gltf: buffer 0 file 'gone\.bin' not found"):
+        read_mesh(path)
+    path = _triangle_asset().write(tmp_path / "s.gltf", uri="short.bin")
+    data = (tmp_path / "short.bin").read_bytes()
+    (tmp_path / "short.bin").write_bytes(data[:-4])
+    with pytest.raises(BadFileError, match=rf"buffer 0 file 'short\.bin' holds {len(data) - 4} "
+                                           rf"bytes, its byteLength is {len(data)}"):
+        read_mesh(path)
+
+
+def test_accessor_past_buffer_view(tmp_path):
+    a = _triangle_asset()
+    a.doc["accessors"][0]["count"] = 6                   # 72 bytes from a 36-byte view
+    with pytest.raises(BadFileError, match=r"accessor 0 needs bytes 0\.\.72 but bufferView 0 "
+                                           r"ends at 36"):
+        read_mesh(a.write(tmp_path / "p.gltf"))
+
+
+def test_index_out_of_range(tmp_path):
+    a = _triangle_asset()
+    a.doc["meshes"][0]["primitives"][0]["indices"] = a.add(np.array([0, 1, 3], np.uint16),
+                                                           5123, "SCALAR")
+    with pytest.raises(BadFileError, match=r"1 indices of accessor 2 are outside the "
+                                           r"primitive's 3 vertices"):
+        read_mesh(a.write(tmp_path / "i.gltf"))
+
+
+@pytest.mark.parametrize("cut", [5, 12, 16, 30, -30, -1])
+def test_truncated_glb(tmp_path, cut):
+    full = _triangle_asset().write(tmp_path / "full.glb", glb=True).read_bytes()
+    path = tmp_path / "cut.glb"
+    path.write_bytes(full[:cut])
+    with pytest.raises(BadFileError) as exc:
+        read_mesh(path)
+    assert str(exc.value).startswith(f"{path}: GLB truncated")
+
+
+def test_cycle_in_nodes(tmp_path):
+    a = _triangle_asset(children=[1])
+    a.node(root=False, children=[0])
+    with pytest.raises(BadFileError, match="node 0 is reached twice"):
+        read_mesh(a.write(tmp_path / "cyc.gltf"))
+
+
+def test_no_triangles(tmp_path):
+    a = Asset()
+    a.mesh({"attributes": {"POSITION": a.add(TRI, 5126, "VEC3")}, "mode": 1})
+    a.node(mesh=0)
+    with pytest.raises(BadFileError, match="no triangle primitives.*LINES"):
+        read_mesh(a.write(tmp_path / "lines.gltf"))
