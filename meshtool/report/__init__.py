@@ -106,7 +106,11 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
 
     timings = {"chains_and_statistics": 0.0, "pictures": 0.0, "render": 0.0}
     pics_meta, pics_png = {}, {}
-    renderer = {"available": False, "note": "renderer pictures disabled"} if not render else None
+    renderer = None
+    if not render:
+        renderer = {"available": False, "note": "renderer pictures disabled"}
+    elif not pictures:
+        renderer = {"available": False, "note": "pictures disabled"}
 
     def keep(level, arrays, path):
         nonlocal renderer
@@ -130,7 +134,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
             meta["render"] = {"available": info["available"], "note": info["note"],
                               "criterion": "eta", "threshold": ref_t,
                               "metrics": info.get("metrics", {})}
-            if renderer is None or info["available"]:
+            if renderer is None or (info["available"] and not renderer["available"]):
                 renderer = {"available": info["available"], "note": info["note"]}
             timings["render"] += time.perf_counter() - t1
         pics_meta[path] = meta
@@ -147,7 +151,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                   reference_criterion="eta", inputs=[str(p) for p in inputs])
     t0 = time.perf_counter()
     doc = data.report_document(records, params, pictures=pics_meta,
-                               renderer=renderer or {"available": False, "note": "no mesh"},
+                               renderer=renderer or {"available": False, "note": "no mesh was read"},
                                timings=timings)
     figures = {"skip": plots.library_skip_figure(doc),
                "false_skip": plots.library_false_skip_figure(doc),

@@ -45,6 +45,12 @@ document.querySelectorAll('table.sortable').forEach(function(table){
     });
   });
 });
+window.addEventListener('load', function(){
+  var ok = Array.prototype.filter.call(document.images, function(i){
+    return i.complete && i.naturalWidth > 0;}).length;
+  document.body.setAttribute('data-images-shown', ok + '/' + document.images.length);
+});
+document.body.setAttribute('data-js', 'ok');
 """
 
 CRIT_SHORT = {"eta": "eta", "eta-quadratic": "eta-quad", "eta-linear": "eta-lin", "bound": "bound"}
@@ -148,8 +154,8 @@ def _aggregate_table(doc) -> str:
     rows = []
     for i, b in enumerate(doc["library"]["aggregate"]):
         base = ("library", "aggregate", i)
-        cells = [cell(b["faces_lo"], _ptr(*base, "faces_lo"), "int"),
-                 cell(b["faces_hi"], _ptr(*base, "faces_hi"), "int"),
+        cells = [cell(b["faces_lo"], _ptr(*base, "faces_lo")),
+                 cell(b["faces_hi"], _ptr(*base, "faces_hi")),
                  cell(b["faces_geomean"], _ptr(*base, "faces_geomean")),
                  cell(b["levels"], _ptr(*base, "levels"), "int"),
                  cell(b["faces_total"], _ptr(*base, "faces_total"), "int")]
@@ -224,7 +230,7 @@ def _rates_table(doc, i, m) -> str:
 
 
 def _timings_table(doc) -> str:
-    rows = "".join(f'<tr><td class="t">{esc(k)}</td>{cell(v, _ptr("timings", k), "sec")}</tr>'
+    rows = "".join(f'<tr><th class="t" scope="row">{esc(k)}</th>{cell(v, _ptr("timings", k), "sec")}</tr>'
                    for k, v in doc["timings"].items())
     return (f'<table id="timings"><thead><tr><th class="t">stage</th><th>seconds</th></tr>'
             f"</thead><tbody>{rows}</tbody></table>")
@@ -260,9 +266,8 @@ def _pictures(m, images) -> str:
         if f"render_{key}" in images:
             out.append(f'<figure>{img_tag(images[f"render_{key}"], label)}'
                        f"<figcaption>{esc(label)}</figcaption></figure>")
-    if not rend.get("available", False):
-        note = rend.get("note") or "renderer pictures not made"
-        out.append(f'<p class="note">Shading simulator: {esc(note)}.</p>')
+    if rend and not rend.get("available", False):
+        out.append(f'<p class="note">Shading simulator: {esc(rend.get("note", ""))}.</p>')
     return "".join(out)
 
 
@@ -293,6 +298,8 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
              "bound is above the threshold. Normals: "
              f'{esc(p.get("normals", ""))}, recomputed per level. All numbers are in '
              "<code>report.json</code>.</p>",
+             ("" if doc["renderer"].get("available") else
+              f'<p class="note">Shading simulator: {esc(doc["renderer"].get("note", ""))}.</p>'),
              f'<p>Thresholds: {esc(", ".join(f"{x:g}" for x in p["thresholds"]))}; '
              f"plots and tables use {t:g} unless they say otherwise.</p>",
              "<h2 id=\"library-section\">Library</h2>",

@@ -62,9 +62,11 @@ def _view(vertices):
     return ((v - c) / r) @ (rx @ ry).T
 
 
-def png_bytes(fig) -> bytes:
-    """Save a matplotlib figure as PNG bytes and close it."""
+def png_bytes(fig, *, tight: bool = False) -> bytes:
+    """Save a matplotlib figure as PNG bytes and close it (``tight``: tight_layout first)."""
     import matplotlib.pyplot as plt
+    if tight:
+        fig.tight_layout(pad=0.6)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     plt.close(fig)

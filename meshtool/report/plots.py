@@ -41,10 +41,24 @@ def _grid(plt, n, *, width=9.0, height_per_row=2.8):
     cols = 2 if n > 1 else 1
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(width, height_per_row * rows + 0.4), dpi=DPI,
-                             squeeze=False, constrained_layout=True)
+                             squeeze=False)
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
     return fig, axes.ravel()[:n]
+
+
+def _legend(ax, **kw):
+    """A legend only when something is labelled (no warning on an empty library)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
+def _ratio_xlim(ax, edges, counts):
+    """Zoom a bound / eta histogram on its non-empty bins (with a margin)."""
+    c = np.flatnonzero(np.asarray(counts) > 0)
+    if c.size:
+        e = np.asarray(edges)
+        ax.set_xlim(max(e[c[0]] - 0.05, 0.0), e[c[-1] + 1] + 0.05)
 
 
 def library_skip_figure(doc: dict, *, key: str = "skip_rate") -> bytes:
@@ -74,8 +88,8 @@ def library_skip_figure(doc: dict, *, key: str = "skip_rate") -> bytes:
                 "false_skip_rate": "false skips (% of faces)"}[key]
         ax.set_ylabel(ylab)
         ax.set_title(f"{CRITERION_LABEL.get(c, c)} <= {t:g}")
-    axes[0].legend(loc="best")
-    return png_bytes(fig)
+    _legend(axes[0], loc="best")
+    return png_bytes(fig, tight=True)
 
 
 def library_false_skip_figure(doc: dict) -> bytes:
@@ -104,15 +118,15 @@ def library_false_skip_figure(doc: dict) -> bytes:
         ax.set_xlabel("faces per level (count, log scale)")
         ax.set_ylabel("false skips (% of faces)")
         ax.set_title(f"{CRITERION_LABEL.get(c, c)} <= {t:g}, bound > {t:g}")
-    axes[0].legend(loc="best")
-    return png_bytes(fig)
+    _legend(axes[0], loc="best")
+    return png_bytes(fig, tight=True)
 
 
 def library_conservative_figure(doc: dict) -> bytes:
     """How conservative eta is: median (and 5-95 % band) of bound / eta per level against face
     count, and the pooled histogram of bound / eta over every level of the library."""
     plt = _plt()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.0), dpi=DPI, constrained_layout=True)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.0), dpi=DPI)
     edges = None
     pooled = None
     for m in doc["meshes"]:
@@ -135,14 +149,14 @@ def library_conservative_figure(doc: dict) -> bytes:
     a1.set_xlabel("faces per level (count, log scale)")
     a1.set_ylabel("bound / eta (ratio, median; band 5-95 %)")
     a1.set_title("exact worst error over eq. (1), per face")
-    if len(doc["meshes"]) <= 8 and doc["meshes"]:
-        a1.legend(loc="best")
+    _legend(a1, loc="best")
     if pooled is not None and pooled.sum() > 0:
         a2.stairs(100 * pooled / pooled.sum(), edges, fill=True, alpha=0.6)
+        _ratio_xlim(a2, edges, pooled)
     a2.set_xlabel("bound / eta (ratio)")
     a2.set_ylabel("faces (% of all levels)")
     a2.set_title("all levels of the library")
-    return png_bytes(fig)
+    return png_bytes(fig, tight=True)
 
 
 def mesh_skip_figure(doc: dict, mesh: dict) -> bytes:
@@ -163,19 +177,21 @@ def mesh_skip_figure(doc: dict, mesh: dict) -> bytes:
         ax.set_xlabel("faces per level (count, log scale)")
         ax.set_ylabel("skip rate (% of faces)")
         ax.set_title(CRITERION_LABEL.get(c, c))
-    axes[0].legend(loc="best", title="threshold")
-    return png_bytes(fig)
+    _legend(axes[0], loc="best", title="threshold")
+    return png_bytes(fig, tight=True)
 
 
 def mesh_distribution_figure(doc: dict, mesh: dict) -> bytes:
     """Histograms per level of eta, bound (log x, relative diffuse error) and bound / eta."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(10, 2.9), dpi=DPI, constrained_layout=True)
+    fig, axes = plt.subplots(1, 3, figsize=(10, 2.9), dpi=DPI)
     cmap = plt.get_cmap("plasma")
     n = len(mesh["levels"])
     t = doc["parameters"]["reference_threshold"]
+    ratio_counts = 0
     for i, lv in enumerate(mesh["levels"]):
         col = cmap(0.9 * i / max(n - 1, 1))
+        ratio_counts = ratio_counts + np.asarray(lv["distributions"]["bound_over_eta"]["counts"])
         for ax, key in zip(axes, ("eta", "bound", "bound_over_eta")):
             d = lv["distributions"][key]
             cnt = np.asarray(d["counts"], dtype=np.float64)
@@ -188,8 +204,11 @@ def mesh_distribution_figure(doc: dict, mesh: dict) -> bytes:
         ax.set_xlabel(f"{key} (relative diffuse error, log scale)")
         ax.set_ylabel("faces (% of level)")
         ax.set_title(f"{key} per level (dashed: threshold {t:g})")
+    if mesh["levels"]:
+        _ratio_xlim(axes[2], mesh["levels"][0]["distributions"]["bound_over_eta"]["edges"],
+                    ratio_counts)
     axes[2].set_xlabel("bound / eta (ratio)")
     axes[2].set_ylabel("faces (% of level)")
     axes[2].set_title("how conservative eta is")
-    axes[0].legend(loc="upper left", fontsize=6, title="level (faces)")
-    return png_bytes(fig)
+    _legend(axes[0], loc="upper left", fontsize=6, title="level (faces)")
+    return png_bytes(fig, tight=True)

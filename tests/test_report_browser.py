@@ -1,0 +1,67 @@
+"""The report page in a real headless browser (Debian's chromium): no script error, images shown.
+
+Skipped with a reason where no chromium is installed (scripts/setup.sh --test installs it).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+import trimesh
+
+CHROMIUM = next((p for p in (shutil.which("chromium"), "/usr/bin/chromium",
+                             shutil.which("chromium-browser")) if p and shutil.which(p)), None)
+pytestmark = pytest.mark.skipif(CHROMIUM is None,
+                                reason="no chromium installed (apt-get install chromium)")
+
+
+def _chromium(tmp_path, *args, timeout=90):
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    from meshtool.report import write_report
+    root = tmp_path_factory.mktemp("browser")
+    for s in (1, 3):
+        (root / f"sphere{s}.ply").write_bytes(trimesh.exchange.ply.export_ply(
+            trimesh.creation.icosphere(subdivisions=s), encoding="binary"))
+    res = write_report([root], root / "out", ratios=(1 / 2,), refine=(1,),
+                       thresholds=(0.0025, 0.005, 0.01))
+    return root, res.html_path
+
+
+def test_page_runs_without_script_errors(page, tmp_path):
+    _, html = page
+    out = _chromium(tmp_path, "--enable-logging=stderr", "--v=0", "--dump-dom",
+                    html.resolve().as_uri())
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert 'data-js="ok"' in out.stdout                  # the inline script ran to its end
+    console = [ln for ln in out.stderr.splitlines() if "CONSOLE" in ln]
+    assert not [ln for ln in console if "Uncaught" in ln or "Error" in ln], console
+    n = out.stdout.count("<img")
+    assert n >= 3 + 2 * 3
+    assert f'data-images-shown="{n}/{n}"' in out.stdout      # every image decoded
+
+
+def test_screenshot_shows_the_images(page, tmp_path):
+    import matplotlib.image as mimg
+    _, html = page
+    shot = tmp_path / "shot.png"
+    out = _chromium(tmp_path, f"--screenshot={shot}", "--window-size=1200,2000",
+                    "--hide-scrollbars", html.resolve().as_uri())
+    assert out.returncode == 0 and shot.is_file(), out.stderr[-2000:]
+    img = np.round(mimg.imread(shot)[:, :, :3] * 255).astype(np.uint8)
+    assert img.shape == (2000, 1200, 3)
+    non_white = np.any(img < 245, axis=2).mean()
+    colours = len(np.unique(img.reshape(-1, 3) // 8, axis=0))
+    # a page of text and tables alone has about a hundred colours (in 8-level steps); the plots
+    # and pictures bring hundreds more
+    assert non_white > 0.03, non_white
+    assert colours > 200, colours
