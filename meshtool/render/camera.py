@@ -17,11 +17,13 @@ DEFAULT_VIEW_DIR = np.array([0.25, 0.35, 1.0]) / np.linalg.norm([0.25, 0.35, 1.0
 
 
 def _bounding_sphere(vertices):
-    lo = vertices.min(axis=0)
-    hi = vertices.max(axis=0)
-    c = (lo + hi) / 2
-    r = float(np.sqrt(((vertices - c) ** 2).sum(axis=1)).max())
-    return c, max(r, 1e-12)
+    from .raster import bounding_sphere
+    if len(vertices) == 0:
+        return np.zeros(3), 1.0
+    c, r = bounding_sphere(np.ascontiguousarray(vertices, dtype=np.float64))
+    if not (np.isfinite(r) and np.isfinite(c).all()):
+        raise BadParameterError("mesh has non-finite vertex coordinates")
+    return c, max(float(r), 1e-12)
 
 
 def fit_camera(vertices, *, projection: str = "perspective", fov_deg: float = 40.0,
@@ -84,42 +86,34 @@ def project(vertices, cam: Camera, size, *, bounds_radius: float | None = None) 
     distance to its centre); a face with a corner behind the near plane is not drawn
     (no clipping), a fragment beyond the far plane is dropped.
     """
-    v = np.asarray(vertices, dtype=np.float64)
+    from .raster import project_vertices
+
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
     w, h = size
     f, s, u = _basis(cam)
-    rel = v - cam.position
-    xe = rel @ s
-    ye = rel @ u
-    ze = rel @ f                      # distance along the view direction
-    c, r = _bounding_sphere(v) if len(v) else (cam.target, 1.0)
+    c, r = _bounding_sphere(v)
     dc = float((c - cam.position) @ f)
     far = dc + 1.01 * r
+    screen = np.empty((len(v), 4))
+    visible = np.empty(len(v), dtype=bool)
     if cam.projection == "orthographic":
         oh = cam.ortho_height if cam.ortho_height else 2.1 * r
         near = dc - 1.01 * r
-        sx = (xe / (oh * w / h / 2) + 1) * (w / 2)
-        sy = (1 - ye / (oh / 2)) * (h / 2)
-        sz = 2 * (ze - near) / max(far - near, 1e-300) - 1
-        inv_w = np.ones_like(ze)
-        visible = np.ones(len(v), dtype=bool)
+        z_b = 2 / max(far - near, 1e-300)
+        project_vertices(v, cam.position, s, u, f, True, 1 / (oh * w / h / 2), 1 / (oh / 2),
+                         -1 - near * z_b, z_b, near, w, h, screen, visible)
         ortho = True
     elif cam.projection == "perspective":
         near = max(dc - 1.01 * r, 1e-4 * max(dc, r))
         t = np.tan(np.radians(cam.fov_deg) / 2)
-        aspect = w / h
-        visible = ze > near
-        zs = np.where(visible, ze, 1.0)
-        sx = (xe / (zs * t * aspect) + 1) * (w / 2)
-        sy = (1 - ye / (zs * t)) * (h / 2)
         # standard depth: affine in 1/z, maps near -> -1, far -> 1
-        a = (far + near) / (far - near)
-        b = -2 * far * near / (far - near)
-        sz = a + b / zs
-        inv_w = 1.0 / zs
+        z_a = (far + near) / (far - near)
+        z_b = -2 * far * near / (far - near)
+        project_vertices(v, cam.position, s, u, f, False, 1 / (t * w / h), 1 / t, z_a, z_b,
+                         near, w, h, screen, visible)
         ortho = False
     else:
         raise BadParameterError(f"unknown camera projection {cam.projection!r}")
-    screen = np.stack([sx, sy, sz, inv_w], axis=1)
-    return Projected(screen=np.ascontiguousarray(screen), visible=visible,
+    return Projected(screen=screen, visible=visible,
                      eye=np.asarray(cam.position, dtype=np.float64), forward=f,
                      orthographic=ortho)

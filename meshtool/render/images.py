@@ -101,8 +101,7 @@ def write_compare(path, reference, image, err, covered, *, method: str, vmax=Non
     axes[0].set_title("exact (reference)")
     axes[1].imshow(image, interpolation="nearest")
     axes[1].set_title(method)
-    cmap = matplotlib.colormaps["inferno"].copy()
-    cmap.set_bad("black")
+    cmap = matplotlib.colormaps["inferno"].with_extremes(bad="black")
     im = axes[2].imshow(e, cmap=cmap, vmin=0, vmax=vmax if vmax > 0 else 1e-12,
                         interpolation="nearest")
     axes[2].set_title("relative error |I - I_ref| / I_ref")

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange, get_num_threads
 
-__all__ = ["rasterize"]
+__all__ = ["rasterize", "project_vertices", "bounding_sphere"]
 
 
 @njit(cache=True, inline="always")
@@ -132,6 +132,56 @@ def _raster(screen, visible, faces, width, height, n_bands, face_id, bary, depth
                     bary[r, col, kc] = pc / q
 
 
+@njit(cache=True, parallel=True)
+def project_vertices(v, eye, right, up, fwd, ortho, sx_scale, sy_scale, z_a, z_b, near, width,
+                     height, screen, visible):
+    """Fill screen (V, 4) = (x px, y px, z ndc, 1/w) and visible (V,) for one camera.
+
+    Eye coordinates ``xe = (v - eye).right``, ``ye = .up``, ``ze = .fwd``. Orthographic:
+    ``x = (xe sx_scale + 1) W / 2``, ``y = (1 - ye sy_scale) H / 2``, ``z = z_a + z_b ze``.
+    Perspective: the same with ``xe / ze``, ``ye / ze`` and ``z = z_a + z_b / ze``, ``1/w = 1/ze``.
+    """
+    for i in prange(v.shape[0]):
+        rx = v[i, 0] - eye[0]
+        ry = v[i, 1] - eye[1]
+        rz = v[i, 2] - eye[2]
+        xe = rx * right[0] + ry * right[1] + rz * right[2]
+        ye = rx * up[0] + ry * up[1] + rz * up[2]
+        ze = rx * fwd[0] + ry * fwd[1] + rz * fwd[2]
+        if ortho:
+            screen[i, 0] = (xe * sx_scale + 1.0) * (width / 2)
+            screen[i, 1] = (1.0 - ye * sy_scale) * (height / 2)
+            screen[i, 2] = z_a + z_b * ze
+            screen[i, 3] = 1.0
+            visible[i] = True
+        else:
+            vis = ze > near
+            visible[i] = vis
+            if not vis:
+                ze = 1.0
+            screen[i, 0] = (xe / ze * sx_scale + 1.0) * (width / 2)
+            screen[i, 1] = (1.0 - ye / ze * sy_scale) * (height / 2)
+            screen[i, 2] = z_a + z_b / ze
+            screen[i, 3] = 1.0 / ze
+
+
+@njit(cache=True)
+def bounding_sphere(v):
+    """Centre of the bounding box and the largest distance of a vertex from it."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for i in range(v.shape[0]):
+        for k in range(3):
+            lo[k] = min(lo[k], v[i, k])
+            hi[k] = max(hi[k], v[i, k])
+    c = (lo + hi) / 2
+    r2 = 0.0
+    for i in range(v.shape[0]):
+        d = (v[i, 0] - c[0]) ** 2 + (v[i, 1] - c[1]) ** 2 + (v[i, 2] - c[2]) ** 2
+        r2 = max(r2, d)
+    return c, np.sqrt(r2)
+
+
 def rasterize(screen, visible, faces, size, *, dtype=np.float32):
     """Rasterize once: which face covers each pixel centre, with its barycentric weights.
 
@@ -154,9 +204,9 @@ def rasterize(screen, visible, faces, size, *, dtype=np.float32):
     """
     w, h = int(size[0]), int(size[1])
     face_id = np.full((h, w), -1, dtype=np.int32)
-    bary64 = np.zeros((h, w, 3), dtype=np.float64)
+    bary = np.zeros((h, w, 3), dtype=dtype)
     depth = np.full((h, w), np.inf)
     n_bands = max(1, min(get_num_threads(), h))
     _raster(np.ascontiguousarray(screen, dtype=np.float64), np.ascontiguousarray(visible),
-            np.ascontiguousarray(faces, dtype=np.int64), w, h, n_bands, face_id, bary64, depth)
-    return face_id, bary64.astype(dtype, copy=False), depth
+            np.ascontiguousarray(faces, dtype=np.int64), w, h, n_bands, face_id, bary, depth)
+    return face_id, bary, depth

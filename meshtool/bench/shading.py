@@ -1,0 +1,348 @@
+"""Accuracy against time of each per-fragment normalization method (``meshtool bench shading``).
+
+For each mesh (generated unit spheres at several subdivision levels and real meshes of the
+shared set) the renderer rasterizes one view; every covered pixel becomes a fragment with
+its face's corner normals and perspective-correct barycentrics. On those fragments:
+
+- time: ns per fragment of interpolate + normalize (method) + diffuse ``max(N.L, 0)``,
+  single-threaded, all methods timed in interleaved rounds (each round runs every method once,
+  in a rotated order), so drifts of the machine hit every method alike; median and the
+  spread (min, max, interquartile range) over the rounds; ``overhead`` is the paired median of
+  (method - none) per round, the cost of the normalization itself;
+- error: relative intensity error against ``exact`` of the diffuse term and of the specular
+  term ``max(N.H, 0)^n`` for n = 8, 32, 128 (one fixed half vector between the light and the
+  default view direction), over the fragments where the exact term is visible (at least half
+  an 8-bit level, 0.5 / 255): max and mean;
+- adaptive (exact on faces with normalize = 1, none elsewhere) at each threshold, with its
+  skip rate (fraction of fragments and of faces that skip).
+
+Writes ``shading.json``, ``shading.md`` (the table) and ``shading.png`` (error against time,
+log axes, Pareto front) into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "measure", "format_table", "plot", "sphere_mesh", "DEFAULT_SHARED"]
+
+TIMED = ("exact", "rsqrt", "taylor", "newton", "slerp", "none")
+SHININESS = (8, 32, 128)
+VISIBLE = 0.5 / 255
+DEFAULT_SHARED = ("obj/common-3d-test-models/spot.obj", "obj/odedstein/nefertiti-lowres.obj",
+                  "obj/odedstein/koala.obj")
+SHARED_DIR = Path(os.environ.get("MESHTOOL_SHARED_MESHES",
+                                 Path(__file__).resolve().parents[2].parent / "shared" / "data" / "meshes"))
+
+
+def sphere_mesh(level: int):
+    """Icosphere (trimesh) of a subdivision level with exact unit normals (= positions)."""
+    import trimesh
+    from ..mesh import Mesh
+
+    s = trimesh.creation.icosphere(subdivisions=int(level))
+    v = np.asarray(s.vertices, dtype=np.float64)
+    f = np.asarray(s.faces, dtype=np.int64)
+    vn = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return Mesh(vertices=v, faces=f, corner_normals=vn[f], vertex_normals=vn,
+                normals_source="analytic", face_degenerate=np.zeros(len(f), bool),
+                path=f"icosphere-{level}")
+
+
+def _stats(values):
+    a = np.asarray(values, dtype=np.float64)
+    q1, med, q3 = np.percentile(a, [25, 50, 75])
+    return {"median": float(med), "min": float(a.min()), "max": float(a.max()),
+            "iqr": float(q3 - q1)}
+
+
+def _rel_errors(value, ref):
+    vis = ref >= VISIBLE
+    if not vis.any():
+        return {"max": 0.0, "mean": 0.0, "n": 0}
+    e = np.abs(value[vis] - ref[vis]) / ref[vis]
+    return {"max": float(e.max()), "mean": float(e.mean()), "n": int(vis.sum())}
+
+
+def _fragments_of(mesh, size):
+    from ..render.core import rasterize_mesh
+    from ..render.fragments import gather_fragments
+
+    face_id, bary, _, _, _ = rasterize_mesh(mesh, size=size, dtype=np.float32)
+    return gather_fragments(face_id, bary, mesh.corner_normals, np.float32)
+
+
+def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half, repeats):
+    from ..render.fragments import fragment_diffuse, fragment_normals
+
+    n = len(cnf)
+    no_flags = np.zeros(n, dtype=bool)
+    runs = [(m, m, no_flags) for m in TIMED]
+    for t, fflags in face_flags_by_t.items():
+        runs.append((f"adaptive@{t:g}", "adaptive", np.ascontiguousarray(fflags[faces_f])))
+    outs = {label: np.empty(n, np.float32) for label, _, _ in runs}
+    for label, meth, fl in runs:             # warm-up (and first compile)
+        fragment_diffuse(meth, cnf, bary, fl, light, outs[label])
+    times = {label: [] for label, _, _ in runs}
+    for r in range(repeats):
+        k = r % len(runs)
+        for label, meth, fl in runs[k:] + runs[:k]:
+            t0 = time.perf_counter_ns()
+            fragment_diffuse(meth, cnf, bary, fl, light, outs[label])
+            times[label].append((time.perf_counter_ns() - t0) / max(n, 1))
+    ref_d = outs["exact"].astype(np.float64)
+    normals = {}
+    res = {"name": name, "n_fragments": int(n), "n_faces": int(n_faces),
+           "fragments_per_face": float(n / max(n_faces, 1)), "methods": {}}
+    ref_n = fragment_normals("exact", cnf, bary, no_flags).astype(np.float64)
+    ref_s = np.maximum(ref_n @ half, 0.0)
+    base = np.asarray(times["none"])
+    for label, meth, fl in runs:
+        nn = fragment_normals(meth, cnf, bary, fl).astype(np.float64)
+        normals[label] = nn
+        s = np.maximum(nn @ half, 0.0)
+        entry = {
+            "ns_per_fragment": _stats(times[label]),
+            "overhead_ns": float(np.median(np.asarray(times[label]) - base)),
+            "diffuse": _rel_errors(outs[label].astype(np.float64), ref_d),
+            "specular": {str(sh): _rel_errors(s ** sh, ref_s ** sh) for sh in SHININESS},
+        }
+        if meth == "adaptive":
+            t = float(label.split("@")[1])
+            ff = face_flags_by_t[t]
+            entry["threshold"] = t
+            entry["skip_rate_fragments"] = float(np.mean(~fl)) if n else 0.0
+            entry["skip_rate_faces"] = float(np.mean(~ff)) if len(ff) else 0.0
+        res["methods"][label] = entry
+    lin = np.einsum("ik,ikx->ix", bary.astype(np.float64), cnf.astype(np.float64))
+    x = np.einsum("ix,ix->i", lin, lin)
+    res["length_shortfall"] = {"max": float(1 - np.sqrt(x.min())) if n else 0.0,
+                               "mean": float(np.mean(1 - np.sqrt(x))) if n else 0.0}
+    return res
+
+
+def measure(meshes, *, size=(512, 512), repeats: int = 9, thresholds=(0.001, 0.005, 0.02),
+            criterion: str = "eta") -> dict:
+    """Run the benchmark on ``meshes`` (list of (name, Mesh)); returns the result record.
+
+    The record has one entry per mesh and one, ``"all"``, for the fragments of every mesh
+    together (in that order); see the module docstring for the fields.
+    """
+    from ..criteria import face_criteria
+    from ..guard import decide_normalize
+    from ..render.camera import DEFAULT_VIEW_DIR
+    from ..scene import DEFAULT_SCENE
+
+    light = -np.asarray(DEFAULT_SCENE.lights[0].direction, dtype=np.float64)
+    light = light / np.linalg.norm(light)
+    half = light + DEFAULT_VIEW_DIR
+    half = half / np.linalg.norm(half)
+    sets = []
+    pooled = {t: [] for t in thresholds}
+    parts = []
+    offset = 0
+    for name, mesh in meshes:
+        f, cnf, b = _fragments_of(mesh, size)
+        crit = face_criteria(mesh.corner_normals)
+        flags = {t: np.asarray(decide_normalize(crit, criterion=criterion, threshold=t,
+                                                face_degenerate=mesh.face_degenerate).normalize,
+                               bool) for t in thresholds}
+        sets.append(_measure_set(name, f, cnf, b, flags, mesh.n_faces, light, half, repeats))
+        for t in thresholds:
+            pooled[t].append(flags[t])
+        parts.append((f + offset, cnf, b))
+        offset += mesh.n_faces
+    if len(parts) > 1:
+        f = np.concatenate([p[0] for p in parts])
+        cnf = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
+        b = np.ascontiguousarray(np.concatenate([p[2] for p in parts]))
+        flags = {t: np.concatenate(pooled[t]) for t in thresholds}
+        sets.append(_measure_set("all", f, cnf, b, flags, offset, light, half, repeats))
+    import numba
+    return {
+        "benchmark": "shading", "size": list(size), "repeats": int(repeats),
+        "criterion": criterion, "thresholds": list(thresholds), "shininess": list(SHININESS),
+        "light": light.tolist(), "half_vector": half.tolist(), "visible_level": VISIBLE,
+        "machine": {"python": sys.version.split()[0], "numpy": np.__version__,
+                    "numba": numba.__version__, "platform": platform.platform(),
+                    "processor": platform.processor() or platform.machine(),
+                    "threads_used": 1},
+        "sets": sets,
+    }
+
+
+def _fmt(x, nd=3):
+    if x == 0:
+        return "0"
+    return f"{x:.{nd}g}"
+
+
+def format_table(result, set_name: str | None = None) -> str:
+    """Markdown table of one set (default: ``all``, else the last)."""
+    sets = result["sets"]
+    s = next((x for x in sets if x["name"] == (set_name or "all")), sets[-1])
+    head = ("| method | ns/frag (median) | IQR | overhead vs none (ns) | diffuse max | diffuse mean"
+            " | spec n=8 max | n=32 max | n=128 max | skip (frag) |")
+    lines = [f"Set `{s['name']}`: {s['n_fragments']} fragments, {s['n_faces']} faces "
+             f"({s['fragments_per_face']:.2f} fragments per face); "
+             f"max length shortfall 1 - |N| = {_fmt(s['length_shortfall']['max'])}.", "",
+             head, "|" + "---|" * 10]
+    for label, e in s["methods"].items():
+        t = e["ns_per_fragment"]
+        skip = f"{100 * e['skip_rate_fragments']:.1f} %" if "skip_rate_fragments" in e else ""
+        lines.append(
+            f"| {label} | {t['median']:.2f} | {t['iqr']:.2f} | {e['overhead_ns']:+.2f} | "
+            f"{_fmt(e['diffuse']['max'])} | {_fmt(e['diffuse']['mean'])} | "
+            f"{_fmt(e['specular']['8']['max'])} | {_fmt(e['specular']['32']['max'])} | "
+            f"{_fmt(e['specular']['128']['max'])} | {skip} |")
+    return "\n".join(lines)
+
+
+def density_table(result) -> str:
+    """Markdown: per mesh, ns/fragment of each method and the adaptive skip rates."""
+    sets = result["sets"]
+    labels = list(sets[0]["methods"])
+    lines = ["| set | faces | frag/face | " + " | ".join(labels) + " |",
+             "|" + "---|" * (3 + len(labels))]
+    for s in sets:
+        cells = []
+        for label in labels:
+            e = s["methods"][label]
+            c = f"{e['ns_per_fragment']['median']:.2f}"
+            if "skip_rate_fragments" in e:
+                c += f" ({100 * e['skip_rate_fragments']:.0f} % skip)"
+            cells.append(c)
+        lines.append(f"| {s['name']} | {s['n_faces']} | {s['fragments_per_face']:.2f} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def pareto(points):
+    """Indices of the non-dominated (time, error) points, by increasing time."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    front = []
+    best = np.inf
+    for i in order:
+        if points[i][1] < best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path:
+    """Error against time (log axes) for diffuse and specular n = 32, with the Pareto front."""
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    sets = result["sets"]
+    s = next((x for x in sets if x["name"] == (set_name or "all")), sets[-1])
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, (title, key) in zip(axes, [("diffuse", None), ("specular, n = 32", "32")]):
+        pts, labels = [], []
+        for label, e in s["methods"].items():
+            err = e["diffuse"]["max"] if key is None else e["specular"][key]["max"]
+            pts.append((e["ns_per_fragment"]["median"], max(err, floor)))
+            labels.append(label)
+        for (x, y), label in zip(pts, labels):
+            adaptive = label.startswith("adaptive")
+            e = s["methods"][label]
+            ax.plot([x], [y], "s" if adaptive else "o", color="tab:orange" if adaptive else "tab:blue")
+            tag = label if not adaptive else f"{label} ({100 * e['skip_rate_fragments']:.0f} % skip)"
+            ax.annotate(tag, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+        front = pareto(pts)
+        ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "--", color="gray",
+                lw=1, label="Pareto front")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("ns per fragment (median, 1 thread)")
+        ax.set_ylabel(f"max relative error ({floor:g} = exact)")
+        ax.set_title(f"{title}: {s['name']}, {s['n_fragments']} fragments")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _load_shared(rel):
+    from ..render.flags import load_mesh
+    p = SHARED_DIR / rel
+    if not p.is_file():
+        return None
+    return load_mesh(p)
+
+
+def main(argv=None) -> int:
+    """Command line: ``python scripts/bench_shading.py [--quick] [--out DIR] ...``."""
+    ap = argparse.ArgumentParser(prog="meshtool bench shading", description=__doc__.split("\n")[0])
+    ap.add_argument("--mesh", action="append", default=[], help="mesh file (repeatable)")
+    ap.add_argument("--spheres", default=None,
+                    help="icosphere subdivision levels, comma separated ('' for none; "
+                         "default 3,5,7, with --quick 2,3)")
+    ap.add_argument("--no-shared", action="store_true",
+                    help="skip the default meshes of the shared set")
+    ap.add_argument("--size", default="512x512", help="coverage image WxH")
+    ap.add_argument("--repeats", type=int, default=9, help="interleaved timing rounds")
+    ap.add_argument("--thresholds", default="0.001,0.005,0.02", help="adaptive thresholds")
+    ap.add_argument("--criterion", default="eta", choices=["eta", "eta-quadratic", "bound"])
+    ap.add_argument("--out", default="bench_out", help="output folder")
+    ap.add_argument("--quick", action="store_true",
+                    help="tiny run (64x64, 3 rounds, no shared meshes)")
+    a = ap.parse_args(argv)
+    try:
+        w, h = (int(x) for x in a.size.lower().split("x"))
+        thresholds = tuple(float(x) for x in a.thresholds.split(",") if x)
+        spheres = a.spheres if a.spheres is not None else ("2,3" if a.quick else "3,5,7")
+        levels = [int(x) for x in spheres.split(",") if x.strip()]
+    except ValueError as exc:
+        ap.error(str(exc))
+    if a.repeats < 1 or w < 1 or h < 1:
+        ap.error("--repeats and --size must be positive")
+    if a.quick:
+        w, h, a.repeats, a.no_shared = 64, 64, 3, True
+    from ..errors import MeshtoolError
+
+    meshes = [(f"icosphere-{lv}", sphere_mesh(lv)) for lv in levels]
+    try:
+        for p in a.mesh:
+            from ..render.flags import load_mesh
+            meshes.append((Path(p).name, load_mesh(p)))
+        if not a.no_shared:
+            for rel in DEFAULT_SHARED:
+                m = _load_shared(rel)
+                if m is not None:
+                    meshes.append((Path(rel).name, m))
+    except MeshtoolError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if not meshes:
+        ap.error("no meshes to measure")
+    res = measure(meshes, size=(w, h), repeats=a.repeats, thresholds=thresholds,
+                  criterion=a.criterion)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "shading.json").write_text(json.dumps(res, indent=1) + "\n")
+    table = format_table(res)
+    dens = density_table(res)
+    (out / "shading.md").write_text(table + "\n\nns per fragment by mesh density:\n\n" + dens + "\n")
+    plot(res, out / "shading.png")
+    print(table)
+    print()
+    print(dens)
+    print(f"\nwrote {out / 'shading.json'}, {out / 'shading.md'}, {out / 'shading.png'}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""Reading a mesh for rendering and the baked ``normalize`` flags of a PLY file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BadFileError, MeshtoolError
+
+__all__ = ["read_baked_flags", "load_for_render", "load_mesh"]
+
+
+def load_mesh(path, *, normals: str = "auto"):
+    """:func:`meshtool.load`; while the loader is not installed, trimesh (angle-weighted normals).
+
+    Raises
+    ------
+    MeshtoolError
+        The file cannot be read.
+    """
+    try:
+        from ..loading import load
+    except ImportError:
+        load = None
+    if load is not None:
+        return load(path, normals=normals)
+    return _load_trimesh(path)
+
+
+def _load_trimesh(path):
+    from ..mesh import Mesh
+
+    p = Path(path)
+    if not p.is_file():
+        raise BadFileError("no such file", p)
+    try:
+        import trimesh
+        t = trimesh.load(str(p), force="mesh", process=False)
+        t.merge_vertices(merge_tex=True, merge_norm=True)   # weld by position, keep faces
+        faces = np.asarray(t.faces, dtype=np.int64)
+        vn = np.asarray(t.vertex_normals, dtype=np.float64)
+    except Exception as exc:  # noqa: BLE001 - trimesh raises many types
+        raise BadFileError(f"cannot read mesh: {exc}", p) from exc
+    if len(faces) == 0:
+        raise BadFileError("mesh has no faces", p)
+    return Mesh(vertices=np.asarray(t.vertices), faces=faces, corner_normals=vn[faces],
+                vertex_normals=vn, normals_source="angle", path=str(p), format=p.suffix[1:].lower())
+
+
+def read_baked_flags(path) -> np.ndarray | None:
+    """The ``normalize`` face property of a baked PLY (SCHEMA.md) as (F,) bool, or None.
+
+    Returns None when the file is not a PLY or has no ``normalize`` face property. Values
+    other than 0 and 1 (and NaN) count as 1, the safe side.
+
+    Raises
+    ------
+    BadFileError
+        The PLY cannot be parsed.
+    """
+    p = Path(path)
+    if p.suffix.lower() != ".ply":
+        return None
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(65536)
+    except OSError as exc:
+        raise BadFileError(f"cannot read file: {exc.strerror or exc}", p) from exc
+    end = head.find(b"end_header")
+    if end < 0 or b"normalize" not in head[:end]:
+        return None
+    from plyfile import PlyData
+
+    try:
+        ply = PlyData.read(str(p), known_list_len={"face": {"vertex_indices": 3}})
+    except Exception:  # noqa: BLE001 - fall back to the generic list reader
+        try:
+            ply = PlyData.read(str(p))
+        except Exception as exc:  # noqa: BLE001 - plyfile raises many types
+            raise BadFileError(f"cannot parse PLY: {exc}", p) from exc
+    if "face" not in ply or "normalize" not in ply["face"].data.dtype.names:
+        return None
+    v = np.asarray(ply["face"]["normalize"], dtype=np.float64)
+    return ~(v == 0.0)
+
+
+def load_for_render(path, *, normals: str = "auto"):
+    """Load a mesh with :func:`meshtool.load`.
+
+    With baked flags (a PLY with a ``normalize`` face property) the file's normals are used
+    (``normals="file"``): the flags are valid only for the normals they were baked from.
+    Returns ``(mesh, flags or None)``.
+    """
+    flags = read_baked_flags(path)
+    mesh = load_mesh(path, normals="file" if flags is not None else normals)
+    if flags is not None and len(flags) != mesh.n_faces:
+        raise MeshtoolError(
+            f"normalize property has {len(flags)} values for {mesh.n_faces} faces", path)
+    return mesh, flags

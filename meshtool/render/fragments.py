@@ -1,0 +1,103 @@
+"""Per-fragment kernels for the benchmark: interpolate, normalize with one method, diffuse.
+
+Each method runs its own loop (the method is a constant inside it), single-threaded, over
+fragments stored contiguously: corner normals (n, 3, 3) and barycentrics (n, 3) gathered from
+a rasterized coverage. The per-fragment arithmetic is the renderer's
+(:func:`meshtool.render.shade.normal_at`), so errors measured here are the renderer's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .shade import ADAPTIVE, EXACT, METHOD_CODE, NEWTON, NONE, RSQRT, SLERP, TAYLOR, normal_at
+
+__all__ = ["gather_fragments", "fragment_diffuse", "fragment_normals"]
+
+
+@njit(cache=True, inline="always")
+def _diffuse_one(method, cnf, i, bary, flag, L, k):
+    nx, ny, nz = normal_at(method, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], flag, k)
+    d = nx * L[0] + ny * L[1] + nz * L[2]
+    return d if d > k[6] else k[6]
+
+
+@njit(cache=True)
+def _fragment_diffuse(method, cnf, bary, flags, L, k, out):
+    n = cnf.shape[0]
+    if method == EXACT:
+        for i in range(n):
+            out[i] = _diffuse_one(EXACT, cnf, i, bary, True, L, k)
+    elif method == RSQRT:
+        for i in range(n):
+            out[i] = _diffuse_one(RSQRT, cnf, i, bary, True, L, k)
+    elif method == TAYLOR:
+        for i in range(n):
+            out[i] = _diffuse_one(TAYLOR, cnf, i, bary, True, L, k)
+    elif method == NEWTON:
+        for i in range(n):
+            out[i] = _diffuse_one(NEWTON, cnf, i, bary, True, L, k)
+    elif method == SLERP:
+        for i in range(n):
+            out[i] = _diffuse_one(SLERP, cnf, i, bary, True, L, k)
+    elif method == NONE:
+        for i in range(n):
+            out[i] = _diffuse_one(NONE, cnf, i, bary, False, L, k)
+    else:
+        _adaptive_diffuse(cnf, bary, flags, L, k, out)
+
+
+@njit(cache=True)
+def _adaptive_diffuse(cnf, bary, flags, L, k, out):
+    # a per-fragment branch on the face's flag (a GPU would rather draw two batches)
+    # (written out: two inlined _diffuse_one calls in the branches ran 7x slower)
+    for i in range(cnf.shape[0]):
+        if flags[i]:
+            nx, ny, nz = normal_at(EXACT, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], True, k)
+        else:
+            nx, ny, nz = normal_at(NONE, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], False, k)
+        d = nx * L[0] + ny * L[1] + nz * L[2]
+        out[i] = d if d > k[6] else k[6]
+
+
+@njit(cache=True)
+def _fragment_normals(method, cnf, bary, flags, k, out):
+    for i in range(cnf.shape[0]):
+        nx, ny, nz = normal_at(method, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], flags[i], k)
+        out[i, 0] = nx
+        out[i, 1] = ny
+        out[i, 2] = nz
+
+
+def gather_fragments(face_id, bary, corner_normals, dtype=np.float32):
+    """Covered pixels as fragments: (face (n,), corner normals (n, 3, 3), bary (n, 3))."""
+    cov = face_id >= 0
+    f = face_id[cov].astype(np.int64)
+    cnf = np.ascontiguousarray(np.asarray(corner_normals)[f], dtype=dtype)
+    b = np.ascontiguousarray(bary[cov], dtype=dtype)
+    return f, cnf, b
+
+
+def fragment_diffuse(method: str, cnf, bary, flags, light, out=None):
+    """max(N_method . L, 0) per fragment, (n,) in the dtype of ``cnf``.
+
+    ``flags`` (n,) bool per fragment (read by ``adaptive``); ``light`` (3,) unit vector
+    toward the light.
+    """
+    from .shade import constants
+    dt = cnf.dtype
+    if out is None:
+        out = np.empty(len(cnf), dtype=dt)
+    _fragment_diffuse(METHOD_CODE[method], cnf, bary, flags, np.asarray(light, dtype=dt),
+                      constants(dt), out)
+    return out
+
+
+def fragment_normals(method: str, cnf, bary, flags):
+    """The shading normal of each fragment with a method, (n, 3) in the dtype of ``cnf``."""
+    from .shade import constants
+    dt = cnf.dtype
+    out = np.empty((len(cnf), 3), dtype=dt)
+    _fragment_normals(METHOD_CODE[method], cnf, bary, flags, constants(dt), out)
+    return out

@@ -1,0 +1,119 @@
+"""``meshtool render``: files written, metrics JSON, baked flags, exit codes and messages."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from meshtool.cli import main
+from meshtool.render.images import read_png, write_png
+
+
+def _sphere_ply(path, level=2, flags=None):
+    """A welded icosphere PLY with vertex normals (and optionally a normalize face property)."""
+    import trimesh
+    from plyfile import PlyData, PlyElement
+
+    s = trimesh.creation.icosphere(subdivisions=level)
+    v = np.asarray(s.vertices)
+    vn = v / np.linalg.norm(v, axis=1, keepdims=True)
+    f = np.asarray(s.faces)
+    vert = np.empty(len(v), dtype=[(k, "f4") for k in ("x", "y", "z", "nx", "ny", "nz")])
+    for i, k in enumerate("xyz"):
+        vert[k] = v[:, i]
+        vert["n" + k] = vn[:, i]
+    fields = [("vertex_indices", "i4", (3,))]
+    if flags is not None:
+        fields.append(("normalize", "f4"))
+    face = np.empty(len(f), dtype=fields)
+    face["vertex_indices"] = f
+    if flags is not None:
+        face["normalize"] = flags.astype(np.float32)
+    PlyData([PlyElement.describe(vert, "vertex"), PlyElement.describe(face, "face")]).write(str(path))
+    return len(f)
+
+
+def test_png_writer_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (5, 7, 3), dtype=np.uint8)
+    write_png(tmp_path / "a.png", img)
+    np.testing.assert_array_equal(read_png(tmp_path / "a.png"), img)
+    import matplotlib.image as mpimg
+    back = mpimg.imread(tmp_path / "a.png")          # an independent reader
+    np.testing.assert_array_equal(np.rint(back[..., :3] * 255).astype(np.uint8), img)
+
+
+def test_render_writes_png(tmp_path, capsys):
+    p = tmp_path / "s.ply"
+    _sphere_ply(p)
+    out = tmp_path / "o.png"
+    assert main(["render", str(p), "-o", str(out), "--size", "32x24", "--method", "none"]) == 0
+    img = read_png(out)
+    assert img.shape == (24, 32, 3) and img.max() > 100
+    text = capsys.readouterr().out
+    assert "wrote" in text and "every one within its face's bound" in text
+
+
+def test_render_compare_json(tmp_path):
+    p = tmp_path / "s.ply"
+    _sphere_ply(p)
+    out = tmp_path / "cmp.png"
+    assert main(["render", str(p), "-o", str(out), "--size", "40x40", "--method", "none",
+                 "--compare"]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    rep = json.loads(out.with_suffix(".json").read_text())
+    m = rep["metrics"]
+    for k in ("max_rel_error", "mean_rel_error", "frac_half_level", "psnr_db"):
+        assert k in m
+    assert 0 < m["mean_rel_error"] <= m["max_rel_error"] < 0.03
+    assert rep["bound_check"]["n_violations"] == 0 and rep["reference"] == "exact"
+    assert rep["flags"].startswith("computed")
+
+
+def test_render_baked_flags(tmp_path):
+    import trimesh
+    n = len(trimesh.creation.icosphere(subdivisions=2).faces)
+    flags = np.zeros(n, bool)
+    flags[: n // 2] = True
+    p = tmp_path / "baked.ply"
+    _sphere_ply(p, flags=flags)
+    out = tmp_path / "a.png"
+    assert main(["render", str(p), "-o", str(out), "--size", "40x40", "--method", "adaptive",
+                 "--compare"]) == 0
+    rep = json.loads(out.with_suffix(".json").read_text())
+    assert rep["flags"] == "file"
+    assert rep["metrics"]["skip_rate"] == 0.5
+    assert rep["metrics"]["max_rel_error"] > 0       # half the faces skip
+
+
+def test_render_flags_file_missing(tmp_path, capsys):
+    p = tmp_path / "s.ply"
+    _sphere_ply(p)
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--flags", "file"]) == 1
+    assert f"{p}: no 'normalize' face property" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("size", ["32", "0x5", "axb"])
+def test_render_bad_size(tmp_path, size, capsys):
+    p = tmp_path / "s.ply"
+    _sphere_ply(p, level=1)
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--size", size]) == 2
+    assert "size" in capsys.readouterr().err.lower()
+
+
+def test_render_missing_file(tmp_path, capsys):
+    missing = tmp_path / "nope.ply"
+    assert main(["render", str(missing), "-o", str(tmp_path / "x.png")]) == 1
+    err = capsys.readouterr().err
+    assert str(missing) in err
+
+
+def test_render_bad_scene(tmp_path, capsys):
+    p = tmp_path / "s.ply"
+    _sphere_ply(p, level=1)
+    sc = tmp_path / "scene.yaml"
+    sc.write_text("x")
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--scene", str(sc)]) == 1
+    assert f"{sc}:" in capsys.readouterr().err
