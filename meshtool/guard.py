@@ -180,7 +180,7 @@ def _highlight_test(mesh, corner_normals, scene, idx, ks, shininess, effects):
     """(len(idx),) bool: a highlight is possible on the specular faces ``idx``."""
     from .kernels import highlight as hk
 
-    cn = np.asarray(corner_normals)[idx]
+    prepared = hk.prepare_normals(np.asarray(corner_normals)[idx])
     n_sel = len(idx)
     centers = radii = None
     level = float(scene.specular_abs_level)
@@ -201,7 +201,7 @@ def _highlight_test(mesh, corner_normals, scene, idx, ks, shininess, effects):
                 if float(h_half) > 0:              # L = -V: H undefined
                     hn = np.ones(n_sel)
                 else:
-                    hn = hk.face_max_hn(cn, h_axis)
+                    hn = hk.face_max_hn(None, h_axis, prepared=prepared)
                 t_const += time.perf_counter() - t1
                 n_const += 1
             else:                                  # H varies over the face
@@ -219,7 +219,7 @@ def _highlight_test(mesh, corner_normals, scene, idx, ks, shininess, effects):
                 else:
                     v_axis, v_half = hk.face_point_cone(centers, radii, cam.position)
                 h_axis, h_half = hk.face_half_vector_cone(l_axis, l_half, v_axis, v_half)
-                hn = hk.face_max_hn_cone(cn, h_axis, h_half)
+                hn = hk.face_max_hn_cone(None, h_axis, h_half, prepared=prepared)
                 t_var += time.perf_counter() - t1
                 n_var += 1
             with np.errstate(all="ignore"):

@@ -307,3 +307,24 @@ def test_tiny_faces_with_h_inside_reach_one():
     far = _unit(rng.normal(size=(len(cn), 3)))
     corners = np.einsum("fck,fk->fc", cn, far).max(axis=1)
     np.testing.assert_allclose(face_max_hn(cn, far), corners, atol=1e-9)
+
+
+def test_numba_kernel_matches_numpy_reference():
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(23)
+    cn, kinds = _cases(rng, 1500)
+    tiny = _normal_triangles(rng, 300, lo=-8.0, hi=-7.0)
+    odd = np.array([[[1.0, 0, 0], [-1.0, 0, 0], [0, 0, 1.0]], [[0, 0, 1.0], [0, 0, 0], [0, 0, 1.0]],
+                    [[0, 0, 1.0], [np.nan, 0, 0], [0, 0, 1.0]]])
+    allcn = np.concatenate([cn, tiny, odd])
+    for h in list(kinds.values()) + [kinds["uniform"][0], np.array([0.0, 0.0, 1.0])]:
+        hh = h if h.ndim == 1 else np.concatenate([h, _unit(rng.normal(size=(len(allcn) - len(h), 3)))])
+        a = face_max_hn(allcn, hh, backend="numpy")
+        b = face_max_hn(allcn, hh, backend="numba")
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-15)
+        half = rng.uniform(0, 0.3, len(allcn)) * (rng.uniform(size=len(allcn)) < 0.7)
+        a = face_max_hn_cone(allcn, hh, half, backend="numpy")
+        b = face_max_hn_cone(allcn, hh, half, backend="numba")
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-13)   # arccos near -1 amplifies ulps
+        np.testing.assert_array_equal(face_max_hn_cone(allcn, hh, 0.0, backend="numba"),
+                                      face_max_hn(allcn, hh, backend="numba"))

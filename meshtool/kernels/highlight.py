@@ -20,7 +20,7 @@ import numpy as np
 
 from .criteria import face_bound
 
-__all__ = ["unit_corners", "face_max_hn", "face_bounding_spheres", "face_point_cone",
+__all__ = ["unit_corners", "prepare_normals", "face_max_hn", "face_bounding_spheres", "face_point_cone",
            "face_half_vector_cone", "face_max_hn_cone", "INSIDE_TOL", "POINTED_TOL"]
 
 #: |det(Na, Nb, Nc)| above which the sign test "H inside the cone" is trusted; below it the
@@ -71,7 +71,69 @@ def _arc_max(na, nb, h):
     return np.where(inside, np.maximum(plen, end), end)
 
 
-def face_max_hn(corner_normals, h) -> np.ndarray:
+def prepare_normals(corner_normals):
+    """Unit corner normals and the faces whose max H.n is 1 whatever H (computed once per mesh).
+
+    Parameters
+    ----------
+    corner_normals : (F, 3, 3) float array
+
+    Returns
+    -------
+    unit : (F, 3, 3) float64
+        Corner normals made unit (undefined faces hold a placeholder).
+    bad : (F,) bool
+        Undefined (zero or non-finite normal), or a cone that is not pointed: the triangle
+        (Na, Nb, Nc) passes within ``POINTED_TOL`` of the origin.
+    """
+    unit, undefined = unit_corners(corner_normals)
+    unit = np.where(undefined[:, None, None], 1.0, unit)
+    try:
+        from .criteria_fast import face_bound as _bound
+    except ImportError:  # pragma: no cover - numba not available
+        _bound = face_bound
+    with np.errstate(all="ignore"):
+        not_pointed = ~(_bound(unit) < 1 - POINTED_TOL)
+    return np.ascontiguousarray(unit), undefined | not_pointed
+
+
+def _max_hn_numpy(unit, h, bad):
+    """Numpy reference of the closed form on prepared normals; ``h`` (F, 3) or (3,)."""
+    nf = unit.shape[0]
+    h = np.broadcast_to(np.asarray(h, dtype=np.float64), (nf, 3))
+    na, nb, nc = unit[:, 0], unit[:, 1], unit[:, 2]
+    with np.errstate(all="ignore"):
+        arcs = np.maximum(np.maximum(_arc_max(na, nb, h), _arc_max(na, nc, h)), _arc_max(nb, nc, h))
+        cbc, cca, cab = np.cross(nb, nc), np.cross(nc, na), np.cross(na, nb)
+        det = _dot(na, cbc)
+        s = np.sign(det)
+        trusted = np.abs(det) > INSIDE_TOL
+        inside = (trusted & (s * _dot(h, cbc) >= 0) & (s * _dot(h, cca) >= 0)
+                  & (s * _dot(h, cab) >= 0))
+        # solid angle of the triangle (Van Oosterom & Strackee 1983)
+        omega = 2 * np.arctan2(np.abs(det), 1 + _dot(na, nb) + _dot(na, nc) + _dot(nb, nc))
+        value = np.where(trusted, arcs, arcs + omega / (2 * np.pi))
+        value = np.where(inside, 1.0, np.minimum(value, 1.0))
+    bad = bad | ~np.isfinite(value) | ~np.isfinite(h).all(axis=1)
+    return np.where(bad, 1.0, np.maximum(value, -1.0))
+
+
+def _fast():
+    try:
+        from . import highlight_fast
+    except ImportError:  # pragma: no cover - numba not available
+        return None
+    return highlight_fast
+
+
+def _h_rows(h, nf):
+    h = np.asarray(h, dtype=np.float64)
+    if h.ndim == 1:
+        return np.ascontiguousarray(h.reshape(1, 3))
+    return np.ascontiguousarray(np.broadcast_to(h, (nf, 3)))
+
+
+def face_max_hn(corner_normals, h, *, prepared=None, backend: str = "auto") -> np.ndarray:
     """Largest H . n over the normalized interpolated normals of each face, for a fixed H.
 
     Parameters
@@ -80,6 +142,10 @@ def face_max_hn(corner_normals, h) -> np.ndarray:
         Corner normals (any positive lengths: the normalized interpolants do not depend on them).
     h : (3,) or (F, 3) float array
         Unit half vector, one for all faces or one per face.
+    prepared : tuple, optional
+        ``prepare_normals(corner_normals)``, to reuse it over many H.
+    backend : {"auto", "numpy", "numba"}
+        ``auto``: the compiled kernel when numba is available.
 
     Returns
     -------
@@ -107,27 +173,11 @@ def face_max_hn(corner_normals, h) -> np.ndarray:
     >>> round(float(face_max_hn(n, -np.ones(3) / np.sqrt(3))[0]), 6)   # best corner
     -0.57735
     """
-    unit, undefined = unit_corners(corner_normals)
-    nf = unit.shape[0]
-    h = np.broadcast_to(np.asarray(h, dtype=np.float64), (nf, 3))
-    na, nb, nc = unit[:, 0], unit[:, 1], unit[:, 2]
-    with np.errstate(all="ignore"):
-        arcs = np.maximum(np.maximum(_arc_max(na, nb, h), _arc_max(na, nc, h)), _arc_max(nb, nc, h))
-        cbc, cca, cab = np.cross(nb, nc), np.cross(nc, na), np.cross(na, nb)
-        det = _dot(na, cbc)
-        s = np.sign(det)
-        trusted = np.abs(det) > INSIDE_TOL
-        inside = (trusted & (s * _dot(h, cbc) >= 0) & (s * _dot(h, cca) >= 0)
-                  & (s * _dot(h, cab) >= 0))
-        # solid angle of the triangle (Van Oosterom & Strackee 1983)
-        omega = 2 * np.arctan2(np.abs(det), 1 + _dot(na, nb) + _dot(na, nc) + _dot(nb, nc))
-        value = np.where(trusted, arcs, arcs + omega / (2 * np.pi))
-        value = np.where(inside, 1.0, np.minimum(value, 1.0))
-    # pointed cone: the origin is not in (or near) the triangle (Na, Nb, Nc)
-    with np.errstate(all="ignore"):
-        not_pointed = ~(face_bound(np.where(undefined[:, None, None], 1.0, unit)) < 1 - POINTED_TOL)
-    bad = undefined | not_pointed | ~np.isfinite(value) | ~np.isfinite(h).all(axis=1)
-    return np.where(bad, 1.0, np.clip(value, -1.0, 1.0))
+    unit, bad = prepare_normals(corner_normals) if prepared is None else prepared
+    fast = _fast() if backend in ("auto", "numba") else None
+    if fast is None:
+        return _max_hn_numpy(unit, h, bad)
+    return fast.max_hn_unit(unit, _h_rows(h, unit.shape[0]), bad, INSIDE_TOL)
 
 
 def face_bounding_spheres(vertices, faces):
@@ -219,7 +269,8 @@ def face_half_vector_cone(l_axis, l_half, v_axis, v_half):
     return axis, half
 
 
-def face_max_hn_cone(corner_normals, h_axis, h_half) -> np.ndarray:
+def face_max_hn_cone(corner_normals, h_axis, h_half, *, prepared=None,
+                     backend: str = "auto") -> np.ndarray:
     """Conservative bound of max H . n over a face when H varies within a cone.
 
     Parameters
@@ -229,6 +280,8 @@ def face_max_hn_cone(corner_normals, h_axis, h_half) -> np.ndarray:
         Unit cone axis Hc (:func:`face_half_vector_cone`).
     h_half : float or (F,) float64
         Cone half-angle; 0 reduces to :func:`face_max_hn`.
+    prepared, backend
+        As for :func:`face_max_hn`.
 
     Returns
     -------
@@ -237,10 +290,17 @@ def face_max_hn_cone(corner_normals, h_axis, h_half) -> np.ndarray:
         every n in the face's spherical triangle T, ``angle(H, n) >= angle(Hc, T) - half``
         (triangle inequality on the sphere), so ``H . n`` is at most this.
     """
-    m = face_max_hn(corner_normals, h_axis)
-    half = np.broadcast_to(np.asarray(h_half, dtype=np.float64), m.shape)
+    unit, bad = prepare_normals(corner_normals) if prepared is None else prepared
+    nf = unit.shape[0]
+    half = np.asarray(h_half, dtype=np.float64)
+    fast = _fast() if backend in ("auto", "numba") else None
+    if fast is not None:
+        hh = np.ascontiguousarray(half.reshape(1) if half.ndim == 0 else np.broadcast_to(half, (nf,)))
+        return fast.max_hn_cone_unit(unit, _h_rows(h_axis, nf), hh, bad, INSIDE_TOL)
+    m = _max_hn_numpy(unit, h_axis, bad)
+    half = np.broadcast_to(half, m.shape)
     with np.errstate(all="ignore"):
         ang = np.arccos(np.clip(m, -1.0, 1.0))
         val = np.cos(np.maximum(ang - half, 0.0))
-    val = np.where(half > 0, val, m)
+    val = np.where(half <= 0, m, val)
     return np.where(np.isfinite(val), val, 1.0)

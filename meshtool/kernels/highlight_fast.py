@@ -1,0 +1,109 @@
+"""Compiled (numba) closed form of max H.n over a face: the hot path of the highlight test.
+
+Same contract and the same operations, in the same order, as the numpy reference
+``meshtool.kernels.highlight._max_hn_numpy`` (the tests hold the two together). Input: unit
+corner normals (F, 3, 3) float64, half vectors (F, 3) or (1, 3), a precomputed ``bad`` mask
+(undefined or not pointed: the result is 1 there). ``njit(cache=True, parallel=True)``,
+``prange`` over faces. numba is imported only here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = ["max_hn_unit", "max_hn_cone_unit"]
+
+
+@njit(cache=True, inline="always")
+def _arc(ax, ay, az, bx, by, bz, hx, hy, hz):
+    mx = ay * bz - az * by
+    my = az * bx - ax * bz
+    mz = ax * by - ay * bx
+    ml = np.sqrt(mx * mx + my * my + mz * mz)
+    end = max(hx * ax + hy * ay + hz * az, hx * bx + hy * by + hz * bz)
+    if not ml > 0:
+        return end
+    mx /= ml
+    my /= ml
+    mz /= ml
+    hm = hx * mx + hy * my + hz * mz
+    px = hx - hm * mx
+    py = hy - hm * my
+    pz = hz - hm * mz
+    # (a x p) . mu >= 0 and (p x b) . mu >= 0
+    c1 = (ay * pz - az * py) * mx + (az * px - ax * pz) * my + (ax * py - ay * px) * mz
+    c2 = (py * bz - pz * by) * mx + (pz * bx - px * bz) * my + (px * by - py * bx) * mz
+    if c1 >= 0 and c2 >= 0:
+        return max(np.sqrt(px * px + py * py + pz * pz), end)
+    return end
+
+
+@njit(cache=True, inline="always")
+def _one(u, i, hx, hy, hz, inside_tol):
+    ax, ay, az = u[i, 0, 0], u[i, 0, 1], u[i, 0, 2]
+    bx, by, bz = u[i, 1, 0], u[i, 1, 1], u[i, 1, 2]
+    cx, cy, cz = u[i, 2, 0], u[i, 2, 1], u[i, 2, 2]
+    arcs = max(max(_arc(ax, ay, az, bx, by, bz, hx, hy, hz),
+                   _arc(ax, ay, az, cx, cy, cz, hx, hy, hz)),
+               _arc(bx, by, bz, cx, cy, cz, hx, hy, hz))
+    # cross products b x c, c x a, a x b
+    bcx, bcy, bcz = by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx
+    cax, cay, caz = cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax
+    abx, aby, abz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    det = ax * bcx + ay * bcy + az * bcz
+    if abs(det) > inside_tol:
+        s = 1.0 if det > 0 else -1.0
+        if (s * (hx * bcx + hy * bcy + hz * bcz) >= 0 and s * (hx * cax + hy * cay + hz * caz) >= 0
+                and s * (hx * abx + hy * aby + hz * abz) >= 0):
+            return 1.0
+        value = arcs
+    else:
+        den = 1.0 + (ax * bx + ay * by + az * bz) + (ax * cx + ay * cy + az * cz) \
+            + (bx * cx + by * cy + bz * cz)
+        omega = 2.0 * np.arctan2(abs(det), den)
+        value = arcs + omega / (2.0 * np.pi)
+    value = min(value, 1.0)
+    if not np.isfinite(value):
+        return 1.0
+    return max(value, -1.0)
+
+
+@njit(cache=True, parallel=True)
+def max_hn_unit(unit, h, bad, inside_tol):
+    """(F,) max H.n over each face's spherical triangle; ``h`` is (F, 3) or (1, 3)."""
+    n = unit.shape[0]
+    out = np.empty(n)
+    per_face = h.shape[0] == n and n != 1
+    for i in prange(n):
+        j = np.int64(i) if per_face else np.int64(0)
+        hx, hy, hz = h[j, 0], h[j, 1], h[j, 2]
+        if bad[i] or not (np.isfinite(hx) and np.isfinite(hy) and np.isfinite(hz)):
+            out[i] = 1.0
+        else:
+            out[i] = _one(unit, i, hx, hy, hz, inside_tol)
+    return out
+
+
+@njit(cache=True, parallel=True)
+def max_hn_cone_unit(unit, h, half, bad, inside_tol):
+    """(F,) ``cos(max(0, arccos(max_hn(Hc)) - half))``; ``half`` is (F,) or (1,)."""
+    n = unit.shape[0]
+    out = np.empty(n)
+    per_face = h.shape[0] == n and n != 1
+    half_per_face = half.shape[0] == n and n != 1
+    for i in prange(n):
+        j = np.int64(i) if per_face else np.int64(0)
+        d = half[np.int64(i) if half_per_face else np.int64(0)]
+        hx, hy, hz = h[j, 0], h[j, 1], h[j, 2]
+        if bad[i] or not (np.isfinite(hx) and np.isfinite(hy) and np.isfinite(hz)):
+            out[i] = 1.0
+            continue
+        m = _one(unit, i, hx, hy, hz, inside_tol)
+        if not d <= 0:                      # NaN half-angle: no bound
+            ang = np.arccos(min(max(m, -1.0), 1.0))
+            v = np.cos(max(ang - d, 0.0))
+            out[i] = v if np.isfinite(v) else 1.0
+        else:
+            out[i] = m
+    return out
