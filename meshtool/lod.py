@@ -336,26 +336,8 @@ def _compute_normals(vertices, faces, *, method: str, crease_angle_deg, path, fm
     raw = RawMesh(vertices=np.asarray(vertices, dtype=np.float64),
                   faces=np.asarray(faces, dtype=np.int64), normals=authored,
                   format=fmt or "ply", path=str(path) if path is not None else "<lod>")
-    try:
-        from .normals import compute_normals
-    except ImportError:  # pragma: no cover - normals module not built yet
-        return _fallback_normals(raw, method, crease_angle_deg)
+    from .normals import compute_normals
     return compute_normals(raw, normals=method, crease_angle_deg=crease_angle_deg)
-
-
-def _fallback_normals(raw, method, crease_angle_deg) -> Mesh:  # pragma: no cover
-    """Angle/area/uniform-weighted vertex normals with libigl (until meshtool.normals exists)."""
-    import igl
-    w = {"area": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA,
-         "uniform": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_UNIFORM}.get(
-        method, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
-    v = np.ascontiguousarray(raw.vertices)
-    f = np.ascontiguousarray(raw.faces)
-    with np.errstate(all="ignore"):
-        n = igl.per_vertex_normals(v, f, w)
-    return Mesh(vertices=v, faces=f, corner_normals=n[f], vertex_normals=n,
-                normals_source=method if method in ("area", "uniform") else "angle",
-                path=raw.path, format=raw.format)
 
 
 def _load(path) -> Mesh:
@@ -365,26 +347,8 @@ def _load(path) -> Mesh:
         return load(path)
     except MeshtoolError:
         raise
-    except (ImportError, NotImplementedError):  # pragma: no cover - readers not built yet
-        return _fallback_load(path)
     except Exception as exc:  # noqa: BLE001 - a reader bug must not crash a batch
         raise BadFileError(f"cannot read: {type(exc).__name__}: {exc}", path) from exc
-
-
-def _fallback_load(path) -> Mesh:  # pragma: no cover - only until meshtool.io readers land
-    import trimesh
-    p = Path(path)
-    if not p.is_file():
-        raise BadFileError("file not found", path)
-    try:
-        m = trimesh.load(str(p), force="mesh", process=False)
-        v, f = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
-    except Exception as exc:  # noqa: BLE001
-        raise BadFileError(f"cannot read: {exc}", path) from exc
-    if len(f) == 0:
-        raise BadMeshError("no faces", path)
-    return _compute_normals(v, f, method="angle", crease_angle_deg=None, path=p,
-                            fmt=p.suffix[1:].lower())
 
 
 def expand_inputs(inputs: Iterable) -> tuple[list[str], list[tuple[str, str]]]:

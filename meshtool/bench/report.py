@@ -1,0 +1,121 @@
+"""LOD chain and report of a large mesh, timed per stage (``meshtool bench report``).
+
+Generates a smooth closed surface with about ``--faces`` triangles (a bumpy torus on a regular
+grid: ``2 * nu * nv`` faces), writes it as binary PLY, then runs :func:`meshtool.write_report`
+on it with a chain of ``--levels`` levels (the original and simplified levels at 1/2, 1/4, ...;
+no refined level) and prints where the time goes. Writes ``bench_report.json`` (the timings)
+and the report itself (``index.html``, ``report.json``) into ``--out``.
+
+    python scripts/bench_report.py --faces 1000000 --out /tmp/bench_report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+__all__ = ["main", "bumpy_torus"]
+
+
+def bumpy_torus(n_faces: int = 1_000_000, *, major: float = 1.0, minor: float = 0.35):
+    """A closed bumpy torus with ``2 * nu * nv`` faces close to ``n_faces`` (nu = 2 nv).
+
+    Returns
+    -------
+    vertices : (nu * nv, 3) float64, faces : (2 nu nv, 3) int64
+    """
+    nv = max(3, int(round(np.sqrt(n_faces / 4))))
+    nu = 2 * nv
+    u = np.linspace(0, 2 * np.pi, nu, endpoint=False)
+    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    r = minor * (1 + 0.15 * np.sin(5 * uu) * np.cos(3 * vv) + 0.05 * np.cos(11 * uu + 2 * vv))
+    x = (major + r * np.cos(vv)) * np.cos(uu)
+    y = (major + r * np.cos(vv)) * np.sin(uu)
+    z = r * np.sin(vv)
+    verts = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a = i * nv + j
+    b = ((i + 1) % nu) * nv + j
+    c = ((i + 1) % nu) * nv + (j + 1) % nv
+    d = i * nv + (j + 1) % nv
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                            np.stack([a, c, d], -1).reshape(-1, 3)])
+    return verts, faces.astype(np.int64)
+
+
+def _write_ply(path, vertices, faces):
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(vertices)}\n"
+              "property float x\nproperty float y\nproperty float z\n"
+              f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n")
+    vert = np.asarray(vertices, dtype="<f4")
+    rec = np.empty(len(faces), dtype=[("n", "u1"), ("i", "<i4", 3)])
+    rec["n"] = 3
+    rec["i"] = faces
+    with open(path, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(vert.tobytes())
+        fh.write(rec.tobytes())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="meshtool bench report", description=__doc__.split("\n")[0])
+    ap.add_argument("--faces", type=int, default=1_000_000, help="faces of the generated mesh")
+    ap.add_argument("--levels", type=int, default=5, help="levels of the chain (original + simplified)")
+    ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
+    ap.add_argument("--no-render", action="store_true", help="leave out the renderer images")
+    args = ap.parse_args(argv)
+
+    from ..report import write_report
+
+    out = args.out or tempfile.mkdtemp(prefix="meshtool-bench-report-")
+    os.makedirs(out, exist_ok=True)
+    t0 = time.perf_counter()
+    v, f = bumpy_torus(args.faces)
+    mesh_path = os.path.join(out, f"torus_{len(f)}.ply")
+    _write_ply(mesh_path, v, f)
+    t_gen = time.perf_counter() - t0
+
+    ratios = tuple(0.5 ** k for k in range(1, args.levels))
+    t0 = time.perf_counter()
+    res = write_report([mesh_path], out, ratios=ratios, refine=(), render=not args.no_render)
+    wall = time.perf_counter() - t0
+    doc = res.document
+    if res.failures:
+        print("FAILED:", res.failures, file=sys.stderr)
+        return 1
+    (m,) = doc["meshes"]
+    stages = dict(res.seconds)
+    result = {
+        "faces": int(len(f)), "vertices": int(len(v)), "levels": len(m["levels"]),
+        "level_faces": [lv["faces"] for lv in m["levels"]],
+        "generate_and_write_ply_s": t_gen, "report_wall_s": wall, "stages_s": stages,
+        "per_level_s": {lv["name"]: lv["seconds"] for lv in m["levels"]},
+        "skip_rate_eta": {lv["name"]: next(r["skip_rate"] for r in lv["rates"]
+                                           if r["criterion"] == "eta" and
+                                           r["threshold"] == doc["parameters"]["reference_threshold"])
+                          for lv in m["levels"]},
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "platform": platform.platform()},
+        "html_bytes": os.path.getsize(res.html_path),
+    }
+    with open(os.path.join(out, "bench_report.json"), "w") as fh:
+        json.dump(result, fh, indent=1)
+    print(f"mesh: {len(f):,} faces, {len(v):,} vertices; chain: "
+          + ", ".join(f"{lv['name']} {lv['faces']:,}" for lv in m["levels"]))
+    print(f"report wall time: {wall:.2f} s (generating the PLY: {t_gen:.2f} s, not counted)")
+    for k, s in stages.items():
+        print(f"  {k:<24} {s:8.2f} s")
+    print(f"wrote {res.html_path} ({result['html_bytes']:,} bytes), {out}/bench_report.json")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
