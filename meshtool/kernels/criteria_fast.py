@@ -287,12 +287,8 @@ def _all_kernel(cn, eta, naive, lin, quad, bound, k):
 @njit(cache=True, parallel=True)
 def _ceiling_kernel(cn, out):
     for i in prange(cn.shape[0]):
-        s = cn[i, 0, 0]
-        for c in range(3):
-            for j in range(3):
-                if c or j:
-                    s += cn[i, c, j]
-        out[i] = s
+        out[i] = (((cn[i, 0, 0] + cn[i, 0, 1]) + (cn[i, 0, 2] + cn[i, 1, 0]))
+                  + ((cn[i, 1, 1] + cn[i, 1, 2]) + (cn[i, 2, 0] + cn[i, 2, 1]))) + cn[i, 2, 2]
 
 
 def _prepare(corner_normals):
