@@ -538,25 +538,34 @@ def face_materials(mesh, scene: Scene | None = None) -> FaceMaterials:
 
     fs = getattr(mesh, "face_source", None)
     if fs is not None and n_faces:
-        fm = np.asarray(fs.face_material)
-        if derive and (fm < 0).any():                      # glTF default material
-            assign(fm < 0, material_from_pbr(name="(glTF default)"), 3)
-        for i, info in enumerate(fs.materials):            # loop over materials, not faces
-            sel = fm == i
-            if not sel.any():
-                continue
+        # one row per glTF material (row 0: no material), then a table lookup per face
+        n_mat = len(fs.materials)
+        table = np.empty((n_mat + 1, 4))
+        table[:] = (default.kd, default.ks, default.shininess, 0)
+        if derive:
+            g = material_from_pbr()                      # the glTF default material
+            table[0] = (g.kd, g.ks, g.shininess, 3)
+        for i, info in enumerate(fs.materials):          # loop over materials, not faces
             name = str(info.get("name") or "")
             if name in mats:
-                assign(sel, mats[name], 2)
+                m = mats[name]
+                table[i + 1] = (m.kd, m.ks, m.shininess, 2)
             elif derive:
-                assign(sel, material_from_pbr(info.get("metallic", 1.0), info.get("roughness", 1.0),
-                                              info.get("base_color", (1, 1, 1, 1)), name), 3)
-        fmesh = np.asarray(fs.face_mesh)
-        for i, name in enumerate(fs.mesh_names):
-            if name and name in mats:
+                m = material_from_pbr(info.get("metallic", 1.0), info.get("roughness", 1.0),
+                                      info.get("base_color", (1, 1, 1, 1)), name)
+                table[i + 1] = (m.kd, m.ks, m.shininess, 3)
+        fm = np.asarray(fs.face_material, dtype=np.int64)
+        row = np.where((fm >= 0) & (fm < n_mat), fm + 1, 0)
+        per_face = table[row]
+        kd, ks, sh = per_face[:, 0].copy(), per_face[:, 1].copy(), per_face[:, 2].copy()
+        src = per_face[:, 3].astype(np.int8)
+        named = [i for i, name in enumerate(fs.mesh_names) if name and name in mats]
+        if named:
+            fmesh = np.asarray(fs.face_mesh)
+            for i in named:
                 sel = fmesh == i
                 if sel.any():
-                    assign(sel, mats[name], 1)
+                    assign(sel, mats[fs.mesh_names[i]], 1)
     else:
         name = _mesh_name(mesh)
         if name is not None and name in mats:
