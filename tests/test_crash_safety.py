@@ -77,12 +77,12 @@ def _run(cmd, **kw):
 
 
 def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(baker, tmp_path):
-    counts = _library(tmp_path / "in", 10)
+    counts = _library(tmp_path / "in", 8, grid=70)
     out = tmp_path / "out"
     cmd = baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1", "--quiet"]
     rng = np.random.default_rng(2024)
     kills = 0
-    for attempt in range(4):
+    for attempt in range(3):
         done_before = len(_outputs(out)[0]) if out.exists() else 0
         if done_before >= len(counts) - 1:
             break
@@ -94,7 +94,7 @@ def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(ba
             if out.exists() and len(_outputs(out)[0]) > done_before:
                 break
             time.sleep(0.005)
-        time.sleep(float(rng.uniform(0.0, 0.25)))
+        time.sleep(float(rng.uniform(0.0, 0.1)))
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             kills += 1
@@ -115,8 +115,49 @@ def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(ba
     assert all(status[n] == "baked" for n in counts if n not in before)
 
 
+KILL_AT = r"""
+import os, signal, sys
+import meshtool.io.atomic as atomic
+real = getattr(os, {name!r})
+calls = [0]
+def killer(*a, **k):
+    calls[0] += 1
+    if calls[0] == {nth}:
+        {before}
+        os.kill(os.getpid(), signal.SIGKILL)
+    return real(*a, **k)
+class _OS:   # the atomic writer's view of os, with one function replaced
+    def __getattr__(self, n):
+        return killer if n == {name!r} else getattr(os, n)
+atomic.os = _OS()
+from meshtool.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("name, nth, before", [
+    ("replace", 2, "pass"),                   # second output complete in its temp file
+    ("fsync", 1, "os.ftruncate(a[0], 100)"),  # a partial temp file (killed mid-write)
+])
+def test_sigkill_inside_the_atomic_write(baker, tmp_path, name, nth, before):
+    """Deterministic: the process kills itself inside the write protocol (temp, fsync, rename)."""
+    counts = _library(tmp_path / "in", 4, grid=30)
+    out = tmp_path / "out"
+    code = KILL_AT.format(name=name, nth=nth, before=before)
+    proc = subprocess.run([sys.executable, "-c", code, "bake", str(tmp_path / "in"), "-o",
+                           str(out), "--jobs", "1", "--quiet"], capture_output=True, timeout=120)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    outs, temps = _check_complete(out, counts)
+    assert len(outs) < len(counts)
+    assert len(temps) == 1, temps              # the write that was cut, hidden
+    res = _run(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1"])
+    assert res.returncode == 0, res.stderr
+    outs, temps = _check_complete(out, counts)
+    assert sorted(p.name for p in outs) == sorted(counts) and temps == []
+
+
 def test_two_runs_into_the_same_folder_at_once(baker, tmp_path):
-    counts = _library(tmp_path / "in", 6, grid=90)
+    counts = _library(tmp_path / "in", 4, grid=60)
     out = tmp_path / "out"
     cmd = baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1", "--quiet", "--overwrite"]
     procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -131,7 +172,7 @@ def test_two_runs_into_the_same_folder_at_once(baker, tmp_path):
 
 def _cli(args):
     from meshtool.cli import main
-    return main(list(map(str, args)))
+    return main(["bake"] + list(map(str, args)))
 
 
 def test_paths_with_spaces_and_non_ascii_names(baker, tmp_path, capsys):

@@ -28,6 +28,8 @@ def warm(tmp_path_factory):
     try:
         from meshtool.loading import load  # noqa: F401
         for key, (name, data, extra) in SEEDS.items():
+            if name.endswith((".glb", ".gltf")) and not _has_gltf():
+                continue
             sub = d / key
             sub.mkdir()
             for other, b in extra.items():
@@ -36,6 +38,19 @@ def warm(tmp_path_factory):
     except (ImportError, NotImplementedError) as exc:   # pragma: no cover - until landed
         pytest.skip(f"meshtool.load not available yet: {exc!r}")
     return d
+
+
+def _has_gltf():
+    try:
+        import meshtool.io.gltf_read  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _need_reader(name):
+    if name.endswith((".glb", ".gltf")) and not _has_gltf():   # pragma: no cover
+        pytest.skip("glTF reader not landed yet")
 
 
 def op_strategy(size: int):
@@ -59,13 +74,15 @@ FUZZ_SETTINGS = settings(max_examples=CASES_PER_SEED, deadline=timedelta(seconds
 @pytest.mark.parametrize("key", list(SEEDS))
 def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
     name, data, extra = SEEDS[key]
+    _need_reader(name)
     seen = {}
+    counter = iter(range(10**9))
 
     @FUZZ_SETTINGS
     @given(ops=st.lists(op_strategy(len(data)), min_size=1, max_size=4))
     def case(ops):
         mutated = hc.mutate(data, ops)
-        sub = tmp_path / f"c{len(seen)}"
+        sub = tmp_path / f"c{next(counter)}"
         sub.mkdir()
         for other, b in extra.items():
             (sub / other).write_bytes(b)
@@ -85,6 +102,7 @@ def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
 def test_every_single_truncation_of_a_binary_file(warm, tmp_path, key):
     """Exhaustive: the file cut after every byte (a small file: a few hundred cases)."""
     name, data, extra = SEEDS[key]
+    _need_reader(name)
     step = max(1, len(data) // 150)
     results = {}
     for cut in range(0, len(data), step):

@@ -218,6 +218,7 @@ def test_all_three_corner_normals_equal(load, tmp_path):
 
 @pytest.mark.parametrize("qtype, tol", [("int8", 1.5 / 127), ("int16", 1.5 / 32767)])
 def test_quantized_normals_are_decoded_and_made_unit(load, tmp_path, qtype, tol):
+    pytest.importorskip("meshtool.io.gltf_read", reason="glTF reader not landed yet")
     p = hc.write(tmp_path, f"q_{qtype}.glb", hc.glb_bytes(V, F, N, normal_type=qtype))
     mesh = load(p)
     cn = mesh.corner_normals
