@@ -269,3 +269,50 @@ def test_corner_normals_override_is_what_the_highlight_test_reads():
     tipped = _unit(TILTED - [0, 0, 1] + h)
     d = decide_normalize(face_criteria(tipped[None]), scene=scene, mesh=mesh, corner_normals=tipped[None])
     assert d.highlight.tolist() == [True] and d.normalize.tolist() == [True]
+
+
+def _sampled_specular_worst(mesh, scene, mat, k=8):
+    """Worst sampled specular term per face (positions and their normalized interpolated normals)."""
+    i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+    m = i + j <= k
+    lam = np.stack([i[m], j[m], k - i[m] - j[m]], axis=1) / k
+    tri = mesh.vertices[mesh.faces]
+    pos = np.einsum("sc,fck->fsk", lam, tri)
+    nrm = _unit(np.einsum("sc,fck->fsk", lam, mesh.corner_normals))
+    worst = np.zeros(mesh.n_faces)
+    for cam in scene.cameras:
+        v = (_unit(cam.position - pos) if cam.projection == "perspective"
+             else np.broadcast_to(-cam.view_direction, pos.shape))
+        total = np.zeros(pos.shape[:2])
+        for li in scene.lights:
+            l = (_unit(li.position - pos) if isinstance(li, PointLight)
+                 else np.broadcast_to(-li.direction, pos.shape))
+            hn = np.einsum("fsk,fsk->fs", _unit(l + v), nrm)
+            total += mat.ks * li.intensity * np.maximum(hn, 0) ** mat.shininess
+        worst = np.maximum(worst, total.max(axis=1))
+    return worst
+
+
+def test_real_mesh_highlight_free_faces_have_no_visible_highlight(shared_meshes):
+    import meshtool
+    mesh = meshtool.load(shared_meshes / "obj" / "common-3d-test-models" / "spot.obj")
+    c = mesh.vertices.mean(axis=0)
+    r = float(np.ptp(mesh.vertices, axis=0).max())
+    mat = Material(ks=0.5, shininess=64)
+    scene = Scene(lights=(PointLight(position=c + [r, r, r]), DirectionalLight(direction=[0, -1, -1])),
+                  cameras=(Camera(position=c + [0, 0.3 * r, 2.5 * r], target=c),
+                           Camera(position=c + [2.5 * r, 0, 0], target=c, projection="orthographic")),
+                  default_material=mat)
+    d = _decide(mesh, scene)
+    crit = face_criteria(mesh.corner_normals)
+    diffuse_skip = np.isfinite(crit.eta) & (crit.eta <= 0.005) & ~mesh.face_degenerate
+    assert 0.02 < d.highlight.mean() < 0.9
+    worst = _sampled_specular_worst(mesh, scene, mat)
+    assert np.all(worst[~d.highlight] < scene.specular_abs_level)
+    # the guard only ever adds normalization, and only on faces with a possible highlight
+    assert np.all(d.normalize >= ~diffuse_skip)
+    assert np.all(d.highlight[d.normalize & diffuse_skip])
+    # the highlight test vetoes far fewer faces than the view-independent rule
+    vi = _decide(mesh, Scene(lights=scene.lights, any_view=True, default_material=mat))
+    assert np.all(vi.normalize >= d.normalize)
+    assert vi.normalize.sum() > d.normalize.sum()
