@@ -370,8 +370,13 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float = 0.005,
     crit = criteria_from_stored(mesh.faces, vn32, cn32, criterion=criterion)
     t2 = time.perf_counter()
     from .guard import decide_normalize
+    kw = {}
+    if scene is not None:   # the highlight test reads the normals: give it the stored ones
+        kw["corner_normals"] = (vn32.astype(np.float64)[mesh.faces] if vn32 is not None
+                                else cn32.astype(np.float64))
     decision = decide_normalize(crit, criterion=criterion, threshold=params.threshold,
-                                face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh)
+                                face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh,
+                                **kw)
     t3 = time.perf_counter()
     normalize = np.asarray(decision.normalize, dtype=bool)
     highlight = None if decision.highlight is None else np.asarray(decision.highlight, dtype=bool)

@@ -528,6 +528,8 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
     totals = {"faces": 0, "faces_normalize": 0, "faces_undefined": 0, "faces_degenerate": 0,
               "area": 0.0, "area_skip": 0.0, "faces_highlight": None, "effects": {}}
     per_prim: dict = {}
+    decided: dict = {}
+    areas_of: dict = {}
     for (pos_acc, nrm_acc), g in groups.items():
         vertices, gm = _mesh_space_normals(src, pos_acc, nrm_acc, list(g["tri_keys"].values()),
                                            params, warnings)
@@ -546,12 +548,20 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
                               node_similarity={n: is_similarity(world[n]) for n in nodes if n in world},
                               materials=_material_info(doc),
                               mesh_names=tuple(m.get("name", "") for m in doc.get("meshes", [])))
-            r = _decide(vertices, t, vn64, params, scene, fsrc)
+            # same vertices, faces and material (the guard derives specular materials from
+            # glTF metallic-roughness): same flags; with a scene, per mesh too (mesh names)
+            rkey = (pos_acc, nrm_acc, prim.get("indices"), prim.get("mode", 4),
+                    prim.get("material"), mi if scene is not None else None)
+            if rkey not in decided:
+                decided[rkey] = _decide(vertices, t, vn64, params, scene, fsrc)
+            r = decided[rkey]
             normalize = r.normalize.copy()
             if mi in bad_meshes:
                 normalize[:] = True
             per_prim[(mi, pi)] = (r, normalize, normal_acc, vn32)
-            areas = r.mesh.face_areas()
+            if rkey not in areas_of:
+                areas_of[rkey] = r.mesh.face_areas()
+            areas = areas_of[rkey]
             totals["faces"] += len(t)
             totals["faces_normalize"] += int(normalize.sum())
             totals["faces_undefined"] += r.stats.faces_undefined
@@ -564,6 +574,7 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
                 if isinstance(v, (int, float)):
                     totals["effects"][k] = totals["effects"].get(k, 0.0) + v
     # rewrite the meshes
+    index_cache: dict = {}
     for mi, mesh in enumerate(out.doc.get("meshes", [])):
         new_prims = []
         info = []
@@ -579,7 +590,7 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
             rec = {"source_primitive": pi, "faces": int(len(t)),
                    "faces_normalize": int(normalize.sum()),
                    "faces_skip": int(len(t) - normalize.sum()),
-                   "eta": _b64(r.eta.astype("<f4")), "bound": _b64(r.bound.astype("<f4"))}
+                   "eta": _b64(r.eta.astype("<f4"))}
             if r.highlight is not None:
                 rec["faces_highlight"] = int(r.highlight.sum())
             if layout == "split":
@@ -587,8 +598,11 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
                 rec["face_order"] = _b64(order.astype("<u4"))
                 if r.highlight is not None:
                     rec["highlight"] = _b64(r.highlight[order].astype("<u1"))
+                # primitives that share vertices, indices and flags share the new index accessors
+                ikey = (prim["attributes"]["POSITION"], prim["attributes"].get("NORMAL"),
+                        prim.get("indices"), prim.get("mode", 4), normalize.tobytes())
                 new_prims.extend(_split_primitive(out, mats, prim, t, normalize, normal_acc,
-                                                  n_vertices, pi))
+                                                  n_vertices, pi, index_cache, ikey))
             else:
                 if r.highlight is not None:
                     rec["highlight"] = _b64(r.highlight.astype("<u1"))
@@ -640,7 +654,8 @@ def _with_meshtool_extras(prim: dict, payload: dict) -> dict:
     return prim
 
 
-def _split_primitive(out, mats, prim, tris, normalize, normal_acc, n_vertices, pi):
+def _split_primitive(out, mats, prim, tris, normalize, normal_acc, n_vertices, pi,
+                     index_cache=None, key=None):
     result = []
     for flag in (True, False):
         sel = tris[normalize] if flag else tris[~normalize]
@@ -648,7 +663,12 @@ def _split_primitive(out, mats, prim, tris, normalize, normal_acc, n_vertices, p
             continue
         p = copy.deepcopy(prim)
         p["attributes"]["NORMAL"] = normal_acc
-        p["indices"] = out.indices(sel, n_vertices)
+        if index_cache is not None and (key, flag) in index_cache:
+            p["indices"] = index_cache[(key, flag)]
+        else:
+            p["indices"] = out.indices(sel, n_vertices)
+            if index_cache is not None:
+                index_cache[(key, flag)] = p["indices"]
         p["mode"] = 4
         if flag:
             p["material"] = mats.clone(prim.get("material"))
@@ -754,7 +774,7 @@ def _write(src: GltfSource, out: _Out, dst: Path, fmt: str, record: dict, warnin
         doc["buffers"] = [{"byteLength": out.size, "uri": bin_name.replace(" ", "%20")}]
     else:
         doc.pop("buffers", None)
-    atomic_write_bytes(dst, json.dumps(doc, indent=1, allow_nan=False).encode("utf-8"))
+    atomic_write_bytes(dst, json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8"))
 
 
 # --------------------------------------------------------------------------- Mesh -> glTF
@@ -801,8 +821,7 @@ def save_gltf(mesh, result, path, *, fmt="glb", layout="split", record=None):
         info = {"source_primitive": 0, "faces": int(len(faces)),
                 "faces_normalize": int(normalize.sum()),
                 "faces_skip": int(len(faces) - normalize.sum()),
-                "eta": _b64(result.eta.astype("<f4")), "bound": _b64(result.bound.astype("<f4")),
-                "face_order": _b64(order.astype("<u4"))}
+                "eta": _b64(result.eta.astype("<f4")), "face_order": _b64(order.astype("<u4"))}
     else:
         flat = faces.reshape(-1)
         eta = np.minimum(result.eta, _FLT_MAX).astype(np.float32)
@@ -819,7 +838,7 @@ def save_gltf(mesh, result, path, *, fmt="glb", layout="split", record=None):
         info = {"source_primitive": 0, "faces": int(len(faces)),
                 "faces_normalize": int(normalize.sum()),
                 "faces_skip": int(len(faces) - normalize.sum()),
-                "eta": _b64(result.eta.astype("<f4")), "bound": _b64(result.bound.astype("<f4"))}
+                "eta": _b64(result.eta.astype("<f4"))}
     out.doc["meshes"][0]["primitives"] = prims
     out.doc["meshes"][0]["extras"] = {"meshtool": {
         "schema": "meshtool/1", "layout": layout, "parameters": result.params.to_json(),

@@ -1,0 +1,301 @@
+"""glTF/GLB output: Khronos glTF-Validator, trimesh, unchanged content, flags from stored normals."""
+
+from __future__ import annotations
+
+import base64
+import copy
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import shared_mesh_files
+from meshtool.criteria import face_criteria
+from meshtool.guard import skip_allowed
+from meshtool.io.gltf_write import (accessor_values, bake_gltf_file, load_gltf,
+                                    primitive_triangles_local, read_gltf_record)
+from meshtool.kernels.geometry import face_degenerate
+from meshtool.pipeline import BakeParameters
+
+pytest.importorskip("meshtool.normals", reason="normals (compute_normals) not available yet")
+
+JS = Path(__file__).resolve().parent / "js"
+ASSETS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", ".glb")]
+LAYOUTS = ("split", "portable")
+THRESHOLD = 0.005
+#: Assets too big for the unwelded layout in a fast test (1M faces -> 3M vertices, 100 MB).
+BIG = {"MetalRoughSpheresNoTextures.glb"}
+
+#: Problems the INPUT files already have, which the output keeps (input codes, per asset):
+#: Lantern references Lantern_baseColor.png, which is absent from the data set (IO_ERROR). The
+#: output keeps the reference (meshtool never drops content) and warns; tangent-space warnings
+#: (no TANGENT for a normal-mapped material) come from the inputs. Everything else must be clean.
+
+
+def _validator():
+    node = shutil.which("node")
+    if node is None:
+        return None
+    if not (JS / "node_modules" / "gltf-validator").is_dir():
+        return None
+    return node
+
+
+def validate(paths):
+    node = _validator()
+    if node is None:
+        pytest.skip("node or the gltf-validator npm package is missing (cd tests/js && npm install)")
+    out = subprocess.run([node, str(JS / "validate.mjs"), *map(str, paths)], capture_output=True,
+                         text=True, timeout=300, cwd=JS)
+    assert out.returncode == 0, out.stderr
+    reports = [json.loads(line) for line in out.stdout.splitlines()]
+    return {r["file"]: r for r in reports}
+
+
+def _codes(report):
+    return {m["code"] for m in report["messages"] if m["severity"] <= 1}
+
+
+@pytest.fixture(scope="module")
+def baked(tmp_path_factory):
+    """Every glTF asset of the shared set, baked in both layouts (same format as the input)."""
+    if not ASSETS:
+        pytest.skip("shared mesh set not found")
+    root = Path(str(ASSETS[0]).split("/gltf/")[0]) / "gltf"
+    outdir = tmp_path_factory.mktemp("gltf_out")
+    results = {}
+    for src in ASSETS:
+        for layout in LAYOUTS:
+            if layout == "portable" and src.name in BIG:
+                continue
+            dst = outdir / layout / src.relative_to(root)
+            stats, warnings = bake_gltf_file(src, dst, BakeParameters(threshold=THRESHOLD),
+                                             fmt=src.suffix[1:].lower(), layout=layout)
+            results[(src, layout)] = (dst, stats, warnings)
+    return results
+
+
+@pytest.fixture(scope="module")
+def reports(baked):
+    paths = list(ASSETS) + [dst for dst, _, _ in baked.values()]
+    return validate(paths)
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+def test_validator_zero_errors_and_warnings(src, layout, baked, reports):
+    if (src, layout) not in baked:
+        pytest.skip(f"{src.name} is not baked in the {layout} layout in the fast suite")
+    dst = baked[(src, layout)][0]
+    rin, rout = reports[str(src)], reports[str(dst)]
+    assert rout["fatal"] is None
+    new = _codes(rout) - _codes(rin)
+    assert not new, [m for m in rout["messages"] if m["code"] in new][:5]
+    if not _codes(rin):
+        assert rout["numErrors"] == 0 and rout["numWarnings"] == 0, rout["messages"][:5]
+    if src.name == "Lantern.gltf":      # the missing image: kept, reported, nothing else wrong
+        assert _codes(rout) == {"IO_ERROR"}
+        assert any("Lantern_baseColor.png" in w for w in baked[(src, layout)][2])
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+def test_trimesh_reads_output(src, layout, baked):
+    import trimesh
+    if (src, layout) not in baked:
+        pytest.skip(f"{src.name} is not baked in the {layout} layout in the fast suite")
+    dst, stats, _ = baked[(src, layout)]
+    scene = trimesh.load(str(dst), force="scene", process=False)
+    assert len(scene.geometry) >= 1 or stats["faces"] == 0
+
+
+def _split_groups(out, mesh):
+    """(normalize flag, triangles, NORMAL values) of every meshtool primitive of a mesh."""
+    groups = []
+    for prim in mesh["primitives"]:
+        mt = (prim.get("extras") or {}).get("meshtool")
+        if mt is None:
+            continue
+        t = primitive_triangles_local(out, prim)
+        groups.append((mt, t, accessor_values(out, prim["attributes"]["NORMAL"], raw=True),
+                       accessor_values(out, prim["attributes"]["POSITION"]), prim))
+    return groups
+
+
+def recompute(doc_in, mi, mt, t, normals, positions):
+    """Flags of one output primitive recomputed from what the file stores.
+
+    The stored float32 NORMAL and positions, the source primitive's material (the guard derives
+    a specular material from glTF metallic-roughness): diffuse criterion, then the guard.
+    """
+    from meshtool.guard import decide_normalize
+    from meshtool.io.gltf_write import _material_info
+    from meshtool.mesh import FaceSource, Mesh
+    n64 = normals.astype(np.float64)
+    crit = face_criteria(n64[t])
+    mat = doc_in["meshes"][mi]["primitives"][mt["source_primitive"]].get("material", -1)
+    k = len(t)
+    fs = FaceSource(face_node=np.zeros(k), face_mesh=np.full(k, mi), face_primitive=np.zeros(k),
+                    face_local=np.arange(k), face_material=np.full(k, mat),
+                    materials=_material_info(doc_in))
+    mesh = Mesh(vertices=positions, faces=t, corner_normals=n64[t], vertex_normals=n64,
+                face_source=fs)
+    return decide_normalize(crit, criterion="eta", threshold=THRESHOLD,
+                            face_degenerate=face_degenerate(positions, t), mesh=mesh).normalize
+
+
+@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+def test_split_flags_equal_recomputation_from_stored_normals(src, baked):
+    dst, stats, _ = baked[(src, "split")]
+    out = load_gltf(dst)
+    doc_in = load_gltf(src).doc
+    n_faces = n_norm = 0
+    for mi, mesh in enumerate(out.doc.get("meshes", [])):
+        info = (mesh.get("extras") or {}).get("meshtool")
+        if info is None:
+            continue
+        for mt, t, normals, positions, prim in _split_groups(out, mesh):
+            assert normals.dtype == np.float32
+            assert np.allclose(np.linalg.norm(normals.astype(np.float64), axis=1), 1, atol=1e-6)
+            expect = recompute(doc_in, mi, mt, t, normals, positions)
+            if info["transform_warning"]:
+                expect[:] = True
+            assert np.all(expect == mt["normalize"]), (mesh.get("name"), mt)
+            n_faces += len(t)
+            n_norm += int(mt["normalize"]) * len(t)
+        # per-face eta and source order in the mesh extras agree with the groups
+        for rec in info["primitives"]:
+            if "face_order" not in rec:
+                continue
+            order = np.frombuffer(base64.b64decode(rec["face_order"]), "<u4")
+            eta = np.frombuffer(base64.b64decode(rec["eta"]), "<f4")
+            assert sorted(order.tolist()) == list(range(rec["faces"]))
+            assert len(eta) == rec["faces"]
+    assert n_faces == stats["faces"] and n_norm == stats["faces_normalize"]
+
+
+@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+def test_split_keeps_everything_else(src, baked):
+    dst = baked[(src, "split")][0]
+    a, b = load_gltf(src).doc, load_gltf(dst).doc
+    for key in ("nodes", "textures", "samplers", "skins", "animations", "scenes", "scene",
+                "extensionsUsed", "extensionsRequired", "extensions", "cameras"):
+        assert a.get(key) == b.get(key), key
+    n_mat = len(a.get("materials", []))
+    assert b.get("materials", [])[:n_mat] == a.get("materials", [])
+    for clone in b.get("materials", [])[n_mat:]:
+        assert clone["extras"]["meshtool"]["normalize"] is True
+    imgs_a, imgs_b = a.get("images", []), b.get("images", [])
+    assert [{k: v for k, v in i.items()} for i in imgs_a] == imgs_b    # same format: same URIs
+    n_acc = len(a.get("accessors", []))
+    for i, (x, y) in enumerate(zip(a["accessors"], b["accessors"][:n_acc])):
+        assert x == y, i                                   # existing accessors untouched
+    for ma, mb in zip(a.get("meshes", []), b.get("meshes", [])):
+        for pi, pa in enumerate(ma["primitives"]):
+            parts = [p for p in mb["primitives"]
+                     if (p.get("extras") or {}).get("meshtool", {}).get("source_primitive") == pi]
+            if not parts:                                   # points / lines: kept as they were
+                assert pa in mb["primitives"]
+                continue
+            for pb in parts:
+                attrs_a = {k: v for k, v in pa["attributes"].items() if k != "NORMAL"}
+                attrs_b = {k: v for k, v in pb["attributes"].items() if k != "NORMAL"}
+                assert attrs_a == attrs_b                  # vertex accessors shared
+                assert pb.get("targets") == pa.get("targets")
+            assert [p["extras"]["meshtool"]["normalize"] for p in parts] in ([True, False], [True],
+                                                                             [False])
+
+
+def test_split_preserves_attribute_values(baked):
+    """Vertex data read back through the accessors equals the input's (merged buffers)."""
+    for src in ASSETS:
+        dst = baked[(src, "split")][0]
+        a, b = load_gltf(src), load_gltf(dst)
+        for i in range(len(a.doc.get("accessors", []))):
+            if a.doc["accessors"][i].get("bufferView") is None and not a.doc["accessors"][i].get("sparse"):
+                continue
+            np.testing.assert_array_equal(accessor_values(a, i, raw=True),
+                                          accessor_values(b, i, raw=True))
+
+
+def test_non_uniform_scale_warns_and_sets_all_flags(tmp_path):
+    srcs = [p for p in ASSETS if p.name == "SimpleMeshes.gltf"]
+    if not srcs:
+        pytest.skip("SimpleMeshes.gltf not in the shared set")
+    src = srcs[0]
+    doc = json.loads(src.read_text())
+    doc["nodes"][0]["scale"] = [1.0, 2.0, 0.5]
+    for b in doc["buffers"]:
+        shutil.copy(src.parent / b["uri"], tmp_path / b["uri"])
+    work = tmp_path / "scaled.gltf"
+    work.write_text(json.dumps(doc))
+    # a flat mesh: without the warning every face would skip
+    dst = tmp_path / "out" / "scaled.gltf"
+    stats, warnings = bake_gltf_file(work, dst, BakeParameters(), fmt="gltf")
+    assert any("not a rotation times a uniform scale" in w for w in warnings)
+    assert stats["faces"] > 0 and stats["faces_normalize"] == stats["faces"]
+    assert stats["meshes_transform_warning"] == 1
+    ref, _ = bake_gltf_file(src, tmp_path / "ref" / "plain.gltf", BakeParameters(), fmt="gltf")
+    assert ref["faces_normalize"] < ref["faces"]            # the flags really changed
+    out = load_gltf(dst)
+    assert out.doc["meshes"][0]["extras"]["meshtool"]["transform_warning"] is True
+    assert validate([dst])[str(dst)]["numErrors"] == 0
+
+
+def test_rotation_and_uniform_scale_keep_flags(tmp_path):
+    srcs = [p for p in ASSETS if p.name == "Suzanne.gltf"]
+    if not srcs:
+        pytest.skip("Suzanne.gltf not in the shared set")
+    src = srcs[0]
+    doc = json.loads(src.read_text())
+    doc["nodes"][0]["rotation"] = [0.2, 0.3, 0.1, float(np.sqrt(1 - 0.14))]
+    doc["nodes"][0]["scale"] = [3.0, 3.0, 3.0]
+    for b in doc["buffers"]:
+        shutil.copy(src.parent / b["uri"], tmp_path / b["uri"])
+    for im in doc.get("images", []):
+        shutil.copy(src.parent / im["uri"], tmp_path / im["uri"])
+    work = tmp_path / "rot.gltf"
+    work.write_text(json.dumps(doc))
+    a, wa = bake_gltf_file(src, tmp_path / "a" / "a.gltf", BakeParameters(), fmt="gltf")
+    b, wb = bake_gltf_file(work, tmp_path / "b" / "b.gltf", BakeParameters(), fmt="gltf")
+    assert not [w for w in wb if "uniform scale" in w]
+    assert a["faces_normalize"] == b["faces_normalize"] and 0 < a["faces_normalize"] < a["faces"]
+
+
+def test_portable_layout_attributes(baked):
+    src = next(p for p in ASSETS if p.name == "Suzanne.gltf")
+    dst = baked[(src, "portable")][0]
+    out = load_gltf(dst)
+    prim = out.doc["meshes"][0]["primitives"][0]
+    assert "indices" not in prim
+    eta = accessor_values(out, prim["attributes"]["_ETA"], raw=True).ravel()
+    flag = accessor_values(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
+    normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
+    assert eta.dtype == np.float32 and flag.dtype == np.float32
+    n = len(eta) // 3
+    assert np.all(eta.reshape(n, 3) == eta[::3, None]) and set(np.unique(flag)) <= {0.0, 1.0}
+    t = np.arange(3 * n).reshape(n, 3)
+    crit = face_criteria(normals.astype(np.float64)[t])
+    np.testing.assert_array_equal(eta[::3], crit.eta.astype(np.float32))
+    pos = accessor_values(out, prim["attributes"]["POSITION"])
+    expect = recompute(load_gltf(src).doc, 0, prim["extras"]["meshtool"], t, normals, pos)
+    np.testing.assert_array_equal(flag[::3] == 1.0, expect)
+    assert 0 < expect.sum() < n
+
+
+def test_record_and_glb_conversion(tmp_path):
+    src = next((p for p in ASSETS if p.name == "SheenChair.gltf"), None)
+    if src is None:
+        pytest.skip("SheenChair.gltf not in the shared set")
+    dst = tmp_path / "chair.glb"
+    stats, _ = bake_gltf_file(src, dst, BakeParameters(), fmt="glb",
+                              record_extra={"input": {"name": src.name}})
+    rec = read_gltf_record(dst)
+    assert rec["schema"] == "meshtool/1" and rec["stats"]["faces"] == stats["faces"]
+    out = load_gltf(dst)
+    assert all("uri" not in im and "bufferView" in im for im in out.doc["images"])
+    rep = validate([dst])[str(dst)]
+    assert _codes(rep) <= {"MESH_PRIMITIVE_GENERATED_TANGENT_SPACE"} and rep["numErrors"] == 0
