@@ -43,7 +43,8 @@ class Decision:
         Which effects were evaluated and the seconds each took, e.g.
         ``{"diffuse": 0.01}``; a report shows what a scene costs. Float values are seconds
         (``diffuse``, ``materials``, ``specular_error``, ``specular_view_independent``,
-        ``highlight_constant_h``, ``highlight_varying_h``); keys starting with ``n_`` are counts
+        ``highlight_prepare``, ``highlight_constant_h``, ``highlight_varying_h``); keys
+        starting with ``n_`` are counts
         (``n_specular_faces``, ``n_highlight_faces``, ``n_lights``, ``n_cameras``,
         ``n_constant_h`` / ``n_varying_h`` light-camera pairs evaluated); ``rule`` names the
         specular rule applied (``"none"``, ``"view_independent"``, ``"highlight_test"``).
@@ -180,7 +181,10 @@ def _highlight_test(mesh, corner_normals, scene, idx, ks, shininess, effects):
     """(len(idx),) bool: a highlight is possible on the specular faces ``idx``."""
     from .kernels import highlight as hk
 
-    prepared = hk.prepare_normals(np.asarray(corner_normals)[idx])
+    t0 = time.perf_counter()
+    cn = np.asarray(corner_normals)
+    prepared = hk.prepare_normals(cn if len(idx) == len(cn) else cn[idx])
+    effects["highlight_prepare"] = time.perf_counter() - t0
     n_sel = len(idx)
     centers = radii = None
     level = float(scene.specular_abs_level)

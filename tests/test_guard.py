@@ -194,7 +194,8 @@ def test_scene_without_specular_material_runs_no_specular_code():
     d = _decide(_mesh([TILTED] * 5), scene)
     assert d.highlight is None
     assert d.effects["rule"] == "none" and d.effects["n_specular_faces"] == 0
-    spec_keys = {"specular_error", "specular_view_independent", "highlight_constant_h",
+    spec_keys = {"specular_error", "specular_view_independent", "highlight_prepare",
+                 "highlight_constant_h",
                  "highlight_varying_h", "n_constant_h", "n_varying_h"}
     assert not spec_keys & set(d.effects)
     assert set(d.effects) == {"diffuse", "materials", "n_specular_faces", "rule"}
