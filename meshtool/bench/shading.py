@@ -5,7 +5,9 @@ shared set) the renderer rasterizes one view; every covered pixel becomes a frag
 its face's corner normals and perspective-correct barycentrics. On those fragments:
 
 - time: ns per fragment of interpolate + normalize (method) + diffuse ``max(N.L, 0)``,
-  single-threaded, all methods timed in interleaved rounds (each round runs every method once,
+  single-threaded, with the data in cache (blocks of 2048 fragments, each shaded 4 times in a
+  row; a GPU has these values in registers), and, as ``streamed``, in one pass over the
+  fragments from memory; all methods timed in interleaved rounds (each round runs every method once,
   in a rotated order), so drifts of the machine hit every method alike; median and the
   spread (min, max, interquartile range) over the rounds; ``overhead`` is the paired median of
   (method - none) per round, the cost of the normalization itself;
@@ -80,6 +82,10 @@ def _fragments_of(mesh, size):
     return gather_fragments(face_id, bary, mesh.corner_normals, np.float32)
 
 
+BLOCK = 2048   # fragments per block: 2048 x 52 bytes fits in L2
+INNER = 4      # times each block is shaded in a row
+
+
 def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half, repeats):
     from ..render.fragments import fragment_diffuse, fragment_normals
 
@@ -90,14 +96,19 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
         runs.append((f"adaptive@{t:g}", "adaptive", np.ascontiguousarray(fflags[faces_f])))
     outs = {label: np.empty(n, np.float32) for label, _, _ in runs}
     for label, meth, fl in runs:             # warm-up (and first compile)
-        fragment_diffuse(meth, cnf, bary, fl, light, outs[label])
+        fragment_diffuse(meth, cnf, bary, fl, light, outs[label], block=BLOCK, inner=1)
     times = {label: [] for label, _, _ in runs}
+    stream = {label: [] for label, _, _ in runs}
     for r in range(repeats):
         k = r % len(runs)
         for label, meth, fl in runs[k:] + runs[:k]:
             t0 = time.perf_counter_ns()
+            fragment_diffuse(meth, cnf, bary, fl, light, outs[label], block=BLOCK, inner=INNER)
+            t1 = time.perf_counter_ns()
             fragment_diffuse(meth, cnf, bary, fl, light, outs[label])
-            times[label].append((time.perf_counter_ns() - t0) / max(n, 1))
+            t2 = time.perf_counter_ns()
+            times[label].append((t1 - t0) / max(n * INNER, 1))
+            stream[label].append((t2 - t1) / max(n, 1))
     ref_d = outs["exact"].astype(np.float64)
     normals = {}
     res = {"name": name, "n_fragments": int(n), "n_faces": int(n_faces),
@@ -111,6 +122,7 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
         s = np.maximum(nn @ half, 0.0)
         entry = {
             "ns_per_fragment": _stats(times[label]),
+            "ns_per_fragment_streaming": _stats(stream[label]),
             "overhead_ns": float(np.median(np.asarray(times[label]) - base)),
             "diffuse": _rel_errors(outs[label].astype(np.float64), ref_d),
             "specular": {str(sh): _rel_errors(s ** sh, ref_s ** sh) for sh in SHININESS},
@@ -170,6 +182,7 @@ def measure(meshes, *, size=(512, 512), repeats: int = 9, thresholds=(0.001, 0.0
     return {
         "benchmark": "shading", "size": list(size), "repeats": int(repeats),
         "criterion": criterion, "thresholds": list(thresholds), "shininess": list(SHININESS),
+        "timing": {"block_fragments": BLOCK, "inner_repeats": INNER, "threads": 1},
         "light": light.tolist(), "half_vector": half.tolist(), "visible_level": VISIBLE,
         "machine": {"python": sys.version.split()[0], "numpy": np.__version__,
                     "numba": numba.__version__, "platform": platform.platform(),
@@ -189,18 +202,18 @@ def format_table(result, set_name: str | None = None) -> str:
     """Markdown table of one set (default: ``all``, else the last)."""
     sets = result["sets"]
     s = next((x for x in sets if x["name"] == (set_name or "all")), sets[-1])
-    head = ("| method | ns/frag (median) | IQR | overhead vs none (ns) | diffuse max | diffuse mean"
-            " | spec n=8 max | n=32 max | n=128 max | skip (frag) |")
+    head = ("| method | ns/frag median (min) | IQR | overhead vs none (ns) | streamed ns/frag"
+            " | diffuse max | diffuse mean | spec n=8 max | n=32 max | n=128 max | skip (frag) |")
     lines = [f"Set `{s['name']}`: {s['n_fragments']} fragments, {s['n_faces']} faces "
              f"({s['fragments_per_face']:.2f} fragments per face); "
              f"max length shortfall 1 - |N| = {_fmt(s['length_shortfall']['max'])}.", "",
-             head, "|" + "---|" * 10]
+             head, "|" + "---|" * 11]
     for label, e in s["methods"].items():
         t = e["ns_per_fragment"]
         skip = f"{100 * e['skip_rate_fragments']:.1f} %" if "skip_rate_fragments" in e else ""
         lines.append(
-            f"| {label} | {t['median']:.2f} | {t['iqr']:.2f} | {e['overhead_ns']:+.2f} | "
-            f"{_fmt(e['diffuse']['max'])} | {_fmt(e['diffuse']['mean'])} | "
+            f"| {label} | {t['median']:.2f} ({t['min']:.2f}) | {t['iqr']:.2f} | {e['overhead_ns']:+.2f} | "
+            f"{e['ns_per_fragment_streaming']['median']:.2f} | {_fmt(e['diffuse']['max'])} | {_fmt(e['diffuse']['mean'])} | "
             f"{_fmt(e['specular']['8']['max'])} | {_fmt(e['specular']['32']['max'])} | "
             f"{_fmt(e['specular']['128']['max'])} | {skip} |")
     return "\n".join(lines)
@@ -275,6 +288,41 @@ def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path
     return path
 
 
+def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:
+    """Seconds of one frame (project + rasterize + shade ``exact``) of an icosphere.
+
+    Level 8 has 1,310,720 faces. The first call (compile or cache load) is not counted;
+    median and min over ``repeats`` frames, with all threads numba uses.
+    """
+    from numba import get_num_threads
+
+    from ..render.core import rasterize_mesh, shading_params
+    from ..render.shade import shade
+    from ..scene import DEFAULT_SCENE
+
+    m = sphere_mesh(level)
+    cn = np.ascontiguousarray(m.corner_normals, dtype=np.float32)
+    verts = np.ascontiguousarray(m.vertices, dtype=np.float32)
+    flags = np.ones(m.n_faces, bool)
+    raster, shading, total = [], [], []
+    for r in range(repeats + 1):
+        t0 = time.perf_counter()
+        fid, bary, _, proj, _ = rasterize_mesh(m, size=size, dtype=np.float32)
+        t1 = time.perf_counter()
+        params = shading_params(m, DEFAULT_SCENE, proj, np.float32)
+        t2 = time.perf_counter()
+        shade((fid, bary), cn, verts, m.faces, "exact", flags, params)
+        t3 = time.perf_counter()
+        if r:
+            raster.append(t1 - t0)
+            shading.append(t3 - t2)
+            total.append((t1 - t0) + (t3 - t2))
+    return {"faces": m.n_faces, "size": list(size), "threads": int(get_num_threads()),
+            "covered_pixels": int((fid >= 0).sum()),
+            "raster_s": _stats(raster), "shade_exact_s": _stats(shading),
+            "frame_s": _stats(total)}
+
+
 def _load_shared(rel):
     from ..render.flags import load_mesh
     p = SHARED_DIR / rel
@@ -299,6 +347,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="bench_out", help="output folder")
     ap.add_argument("--quick", action="store_true",
                     help="tiny run (64x64, 3 rounds, no shared meshes)")
+    ap.add_argument("--frame", action="store_true",
+                    help="also time a 1024x1024 frame of a 1.3M-face icosphere (raster + shade)")
     a = ap.parse_args(argv)
     try:
         w, h = (int(x) for x in a.size.lower().split("x"))
@@ -330,6 +380,8 @@ def main(argv=None) -> int:
         ap.error("no meshes to measure")
     res = measure(meshes, size=(w, h), repeats=a.repeats, thresholds=thresholds,
                   criterion=a.criterion)
+    if a.frame:
+        res["frame"] = frame_timing()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "shading.json").write_text(json.dumps(res, indent=1) + "\n")
@@ -340,6 +392,12 @@ def main(argv=None) -> int:
     print(table)
     print()
     print(dens)
+    if a.frame:
+        fr = res["frame"]
+        print(f"\nframe: {fr['faces']} faces at {fr['size'][0]}x{fr['size'][1]}, "
+              f"{fr['threads']} threads: raster {fr['raster_s']['median']:.3f} s + shade "
+              f"{fr['shade_exact_s']['median']:.3f} s = {fr['frame_s']['median']:.3f} s "
+              f"(median; min {fr['frame_s']['min']:.3f} s)")
     print(f"\nwrote {out / 'shading.json'}, {out / 'shading.md'}, {out / 'shading.png'}")
     return 0
 

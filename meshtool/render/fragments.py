@@ -24,35 +24,44 @@ def _diffuse_one(method, cnf, i, bary, flag, L, k):
 
 
 @njit(cache=True)
-def _fragment_diffuse(method, cnf, bary, flags, L, k, out):
-    n = cnf.shape[0]
+def _fragment_diffuse(method, cnf, bary, flags, L, k, out, lo, hi):
     if method == EXACT:
-        for i in range(n):
+        for i in range(lo, hi):
             out[i] = _diffuse_one(EXACT, cnf, i, bary, True, L, k)
     elif method == RSQRT:
-        for i in range(n):
+        for i in range(lo, hi):
             out[i] = _diffuse_one(RSQRT, cnf, i, bary, True, L, k)
     elif method == TAYLOR:
-        for i in range(n):
+        for i in range(lo, hi):
             out[i] = _diffuse_one(TAYLOR, cnf, i, bary, True, L, k)
     elif method == NEWTON:
-        for i in range(n):
+        for i in range(lo, hi):
             out[i] = _diffuse_one(NEWTON, cnf, i, bary, True, L, k)
     elif method == SLERP:
-        for i in range(n):
+        for i in range(lo, hi):
             out[i] = _diffuse_one(SLERP, cnf, i, bary, True, L, k)
     elif method == NONE:
-        for i in range(n):
+        for i in range(lo, hi):
             out[i] = _diffuse_one(NONE, cnf, i, bary, False, L, k)
     else:
-        _adaptive_diffuse(cnf, bary, flags, L, k, out)
+        _adaptive_diffuse(cnf, bary, flags, L, k, out, lo, hi)
 
 
 @njit(cache=True)
-def _adaptive_diffuse(cnf, bary, flags, L, k, out):
+def _blocked_diffuse(method, cnf, bary, flags, L, k, out, block, inner):
+    # each block of fragments is shaded `inner` times while it sits in cache
+    n = cnf.shape[0]
+    for lo in range(0, n, block):
+        hi = min(lo + block, n)
+        for _ in range(inner):
+            _fragment_diffuse(method, cnf, bary, flags, L, k, out, lo, hi)
+
+
+@njit(cache=True)
+def _adaptive_diffuse(cnf, bary, flags, L, k, out, lo, hi):
     # a per-fragment branch on the face's flag (a GPU would rather draw two batches)
     # (written out: two inlined _diffuse_one calls in the branches ran 7x slower)
-    for i in range(cnf.shape[0]):
+    for i in range(lo, hi):
         if flags[i]:
             nx, ny, nz = normal_at(EXACT, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], True, k)
         else:
@@ -79,18 +88,26 @@ def gather_fragments(face_id, bary, corner_normals, dtype=np.float32):
     return f, cnf, b
 
 
-def fragment_diffuse(method: str, cnf, bary, flags, light, out=None):
+def fragment_diffuse(method: str, cnf, bary, flags, light, out=None, *, block: int = 0,
+                     inner: int = 1):
     """max(N_method . L, 0) per fragment, (n,) in the dtype of ``cnf``.
 
     ``flags`` (n,) bool per fragment (read by ``adaptive``); ``light`` (3,) unit vector
-    toward the light.
+    toward the light. With ``block > 0`` the fragments are processed in blocks of that
+    many, each shaded ``inner`` times in a row (for timing the arithmetic with the data in
+    cache; the result is the same).
     """
     from .shade import constants
     dt = cnf.dtype
     if out is None:
         out = np.empty(len(cnf), dtype=dt)
-    _fragment_diffuse(METHOD_CODE[method], cnf, bary, flags, np.asarray(light, dtype=dt),
-                      constants(dt), out)
+    L = np.asarray(light, dtype=dt)
+    if block > 0:
+        _blocked_diffuse(METHOD_CODE[method], cnf, bary, flags, L, constants(dt), out,
+                         int(block), int(inner))
+    else:
+        _fragment_diffuse(METHOD_CODE[method], cnf, bary, flags, L, constants(dt), out, 0,
+                          len(cnf))
     return out
 
 
