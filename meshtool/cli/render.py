@@ -52,8 +52,9 @@ def _json_safe(obj):
 @click.option("--criterion", type=click.Choice(["eta", "eta-quadratic", "eta-linear", "bound"]),
               default="eta", show_default=True,
               help="Criterion of the computed flags (adaptive, when the file has none).")
-@click.option("--threshold", type=float, default=0.005, show_default=True,
-              help="Threshold of the computed flags.")
+@click.option("--threshold", type=float, default=None,
+              help="Threshold of the computed flags (default: the scene's diffuse budget, "
+                   "else 0.005).")
 @click.option("--flags", "flags_mode", type=click.Choice(["auto", "file", "compute"]),
               default="auto", show_default=True,
               help="auto: a baked PLY's normalize property if present, else computed.")
@@ -93,6 +94,8 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
             m, flags = load_for_render(mesh)
             if flags_mode == "file" and flags is None:
                 raise MeshtoolError("no 'normalize' face property in the file (--flags file)", mesh)
+        if threshold is None:
+            threshold = float(scene.diffuse_budget) if scene is not None else 0.005
         methods = ("exact", method)
         rr = render_views(m, normalize=flags, scene=scene, size=wh, methods=methods, camera=cam,
                           criterion=criterion, threshold=threshold,
@@ -105,7 +108,8 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
                           method=method, title=f"{Path(mesh).name}: {method}")
             report = {
                 "mesh": str(mesh), "method": method, "size": list(wh),
-                "flags": "file" if flags is not None else f"computed ({criterion} <= {threshold})",
+                "flags": "file" if flags is not None else f"computed ({criterion} <= {threshold:g}"
+                         f"{', specular guard' if scene is not None else ''})",
                 "terms": rr.terms, "metrics": rr.metrics[method],
                 "reference": "exact", "bound_check": rr.bound_check.summary(),
                 "timings_s": rr.timings,

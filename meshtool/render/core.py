@@ -52,39 +52,26 @@ class ShadingParams:
                 "directional_lights": int(len(self.dir_i))}
 
 
-def face_materials(mesh, scene: Scene):
-    """Per-face (kd, ks, shininess) float64 from the scene's materials.
+def face_materials(mesh, scene: Scene | None):
+    """Per-face (kd, ks, shininess) float64, as the guard sees them.
 
-    A face takes the material named by its glTF mesh name, else by its glTF material name
-    (``mesh.face_source``), else the scene's default material.
+    Uses :func:`meshtool.scene.face_materials` (by mesh name, glTF material name, derived
+    from glTF metallic-roughness, else the default material).
     """
-    n = mesh.n_faces
-    m0 = scene.default_material
-    kd = np.full(n, float(m0.kd))
-    ks = np.full(n, float(m0.ks))
-    sh = np.full(n, float(m0.shininess))
-    src = getattr(mesh, "face_source", None)
-    if src is not None and scene.materials:
-        fm = np.asarray(src.face_mesh)
-        fmat = np.asarray(src.face_material)
-        for key in np.unique(np.stack([fm, fmat], axis=1), axis=0):
-            mi, mati = int(key[0]), int(key[1])
-            mat = None
-            if 0 <= mi < len(src.mesh_names) and src.mesh_names[mi] in scene.materials:
-                mat = scene.materials[src.mesh_names[mi]]
-            elif 0 <= mati < len(src.materials):
-                name = src.materials[mati].get("name")
-                mat = scene.materials.get(name)
-            if mat is not None:
-                sel = (fm == mi) & (fmat == mati)
-                kd[sel], ks[sel], sh[sel] = mat.kd, mat.ks, mat.shininess
-    return kd, ks, sh
+    from ..scene import face_materials as _fm
+    fm = _fm(mesh, scene)
+    return (np.asarray(fm.kd, np.float64), np.asarray(fm.ks, np.float64),
+            np.asarray(fm.shininess, np.float64))
 
 
 def shading_params(mesh, scene: Scene, proj, dtype) -> ShadingParams:
-    """Collect the scene's lights and materials for the kernel (working dtype)."""
+    """Collect the scene's lights and materials for the kernel (working dtype).
+
+    With :data:`~meshtool.scene.DEFAULT_SCENE` the materials are those the guard uses without
+    a scene (``face_materials(mesh, None)``).
+    """
     dt = np.dtype(dtype)
-    kd, ks, sh = face_materials(mesh, scene)
+    kd, ks, sh = face_materials(mesh, None if scene is DEFAULT_SCENE else scene)
     dirs = [l for l in scene.lights if isinstance(l, DirectionalLight)]
     pts = [l for l in scene.lights if isinstance(l, PointLight)]
     other = [l for l in scene.lights if not isinstance(l, (DirectionalLight, PointLight))]
@@ -108,15 +95,17 @@ def shading_params(mesh, scene: Scene, proj, dtype) -> ShadingParams:
         orthographic=bool(proj.orthographic), has_specular=has_spec)
 
 
-def face_flags(mesh, *, scene=None, criterion: str = "eta", threshold: float = 0.005):
-    """normalize flags (F,) bool computed as the bake would (guard.decide_normalize)."""
+def face_flags(mesh, *, scene=None, criterion: str = "eta", threshold: float | None = None):
+    """normalize flags (F,) bool computed as the bake would (guard.decide_normalize).
+
+    ``threshold`` None: the scene's diffuse budget, else 0.005 (the guard's default).
+    """
     from ..criteria import face_criteria
     from ..guard import decide_normalize
 
     crit = face_criteria(mesh.corner_normals)
-    kw = {} if scene is None else {"scene": scene}
     dec = decide_normalize(crit, criterion=criterion, threshold=threshold,
-                           face_degenerate=mesh.face_degenerate, **kw)
+                           face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh)
     return np.asarray(dec.normalize, dtype=bool)
 
 
@@ -191,7 +180,7 @@ FLAG_COLOURS = np.array([[0.30, 0.55, 1.00],    # normalize = 0 (skips)
 
 def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512, 512),
                  methods=("exact", "adaptive"), camera: Camera | int | None = None,
-                 criterion: str = "eta", threshold: float = 0.005, dtype=np.float32,
+                 criterion: str = "eta", threshold: float | None = None, dtype=np.float32,
                  check: bool = True) -> RenderResult:
     """Render one view of ``mesh`` with each shading method over one shared coverage.
 
@@ -200,7 +189,8 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     mesh : meshtool.mesh.Mesh
     normalize : (F,) bool, optional
         Flags for ``adaptive`` (e.g. read from a baked file); computed with
-        ``guard.decide_normalize(criterion, threshold)`` when None.
+        ``guard.decide_normalize(criterion, threshold, scene, mesh)`` when None (threshold
+        None: the scene's diffuse budget, else 0.005).
     scene : Scene, optional
         Lights, cameras, materials; :data:`meshtool.scene.DEFAULT_SCENE` when None.
     size : (W, H)
