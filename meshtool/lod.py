@@ -362,6 +362,8 @@ def expand_inputs(inputs: Iterable) -> tuple[list[str], list[tuple[str, str]]]:
         Inputs that do not exist.
     """
     from .io import MESH_EXTENSIONS
+    if isinstance(inputs, (str, os.PathLike)):
+        inputs = [inputs]
     files, missing, seen = [], [], set()
     for item in inputs:
         p = Path(item)
@@ -693,7 +695,8 @@ def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, .
     ----------
     inputs : iterable of paths (files or folders, searched recursively)
     **options
-        As for :func:`lod_statistics` (``keep`` is called with a third argument, the path).
+        As for :func:`lod_statistics` (``keep`` is called with a third argument, the path);
+        ``progress(i, n, record)``, when given, is called after each file (i from 1 to n).
 
     Raises
     ------
@@ -701,6 +704,7 @@ def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, .
         An option is invalid (checked before any file is read).
     """
     keep = options.pop("keep", None)
+    progress = options.pop("progress", None)
     _check_options(options.get("ratios", DEFAULT_RATIOS), options.get("refine", DEFAULT_REFINE),
                    options.get("thresholds", DEFAULT_THRESHOLDS),
                    options.get("criteria", DEFAULT_CRITERIA))
@@ -717,4 +721,6 @@ def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, .
             out.append(MeshStatistics(path=p, levels=(), error=str(exc)))
         except MemoryError:
             out.append(MeshStatistics(path=p, levels=(), error=f"{p}: out of memory"))
+        if progress is not None:
+            progress(len(out) - len(missing), len(files), out[-1])
     return tuple(out)

@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import sys
 import tempfile
 import time
@@ -84,9 +85,14 @@ def main(argv=None) -> int:
     t_gen = time.perf_counter() - t0
 
     ratios = tuple(0.5 ** k for k in range(1, args.levels))
+    load_before = os.getloadavg()
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     res = write_report([mesh_path], out, ratios=ratios, refine=(), render=not args.no_render)
     wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+    load_after = os.getloadavg()
     doc = res.document
     if res.failures:
         print("FAILED:", res.failures, file=sys.stderr)
@@ -96,7 +102,8 @@ def main(argv=None) -> int:
     result = {
         "faces": int(len(f)), "vertices": int(len(v)), "levels": len(m["levels"]),
         "level_faces": [lv["faces"] for lv in m["levels"]],
-        "generate_and_write_ply_s": t_gen, "report_wall_s": wall, "stages_s": stages,
+        "generate_and_write_ply_s": t_gen, "report_wall_s": wall, "report_cpu_s": cpu,
+        "load_average_before_after": [load_before[0], load_after[0]], "stages_s": stages,
         "per_level_s": {lv["name"]: lv["seconds"] for lv in m["levels"]},
         "skip_rate_eta": {lv["name"]: next(r["skip_rate"] for r in lv["rates"]
                                            if r["criterion"] == "eta" and
@@ -110,9 +117,12 @@ def main(argv=None) -> int:
         json.dump(result, fh, indent=1)
     print(f"mesh: {len(f):,} faces, {len(v):,} vertices; chain: "
           + ", ".join(f"{lv['name']} {lv['faces']:,}" for lv in m["levels"]))
-    print(f"report wall time: {wall:.2f} s (generating the PLY: {t_gen:.2f} s, not counted)")
+    print(f"report wall time: {wall:.2f} s, CPU time (user + sys, all threads): {cpu:.2f} s "
+          f"(generating the PLY: {t_gen:.2f} s, not counted); load average "
+          f"{load_before[0]:.2f} before, {load_after[0]:.2f} after")
     for k, s in stages.items():
         print(f"  {k:<24} {s:8.2f} s")
+    print("  (stage seconds are wall time; the meshes_* stages are inside chains_and_statistics)")
     print(f"wrote {res.html_path} ({result['html_bytes']:,} bytes), {out}/bench_report.json")
     return 0
 

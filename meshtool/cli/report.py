@@ -42,17 +42,22 @@ def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, cr
     from ..errors import BadParameterError
     from ..report import write_report
 
+    def progress(i, n, rec):
+        what = (f"FAILED {rec.error}" if rec.error else
+                f"{rec.path}: {len(rec.levels)} levels, {sum(rec.seconds.values()):.1f} s")
+        click.echo(f"[{i}/{n}] {what}", err=True)
+
     try:
         res = write_report(
             inputs, out_dir, ratios=float_list(ratios, "--ratios"),
             refine=int_list(refine, "--refine"), thresholds=float_list(thresholds, "--thresholds"),
             criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
             reference_threshold=reference_threshold, pictures=not no_pictures,
-            render=not no_render, max_refined_faces=max_refined_faces)
+            render=not no_render, max_refined_faces=max_refined_faces, progress=progress)
     except BadParameterError as exc:
         raise click.BadParameter(str(exc)) from exc
-    for path, reason in res.failures:
-        click.echo(f"FAILED {reason}", err=True)
+    for _, reason in res.failures:
+        click.echo(f"failed: {reason}", err=True)
     n = len(res.document["meshes"])
     click.echo(f"wrote {res.html_path} and {res.json_path} ({n} meshes, "
                f"{len(res.failures)} failed, {res.seconds['total_before_write']:.1f} s)")

@@ -46,7 +46,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                  crease_angle_deg: float | None = None,
                  reference_threshold: float | None = None, pictures: bool = True,
                  render: bool = True, picture_size: tuple[int, int] = (360, 360),
-                 max_refined_faces: int | None = None) -> ReportResult:
+                 max_refined_faces: int | None = None, progress=None) -> ReportResult:
     """Write ``out_dir/index.html`` and ``out_dir/report.json`` for meshes (files or folders).
 
     Parameters
@@ -64,6 +64,8 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     render : bool
         Also add the shading simulator's images when :mod:`meshtool.render` is available.
     picture_size : (W, H) pixels
+    progress : callable, optional
+        ``progress(i, n, record)`` after each mesh (see :func:`meshtool.lod.lod_statistics_files`).
 
     Returns
     -------
@@ -141,7 +143,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         pics_png[path] = imgs
 
     t0 = time.perf_counter()
-    records = lod.lod_statistics_files(inputs, keep=keep, **opts)
+    records = lod.lod_statistics_files(inputs, keep=keep, progress=progress, **opts)
     timings["chains_and_statistics"] = (time.perf_counter() - t0 - timings["pictures"]
                                         - timings["render"])
     for stage in ("load", "weld", "simplify", "subdivide", "normals", "criteria", "statistics"):
