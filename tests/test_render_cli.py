@@ -117,3 +117,31 @@ def test_render_bad_scene(tmp_path, capsys):
     sc.write_text("x")
     assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--scene", str(sc)]) == 1
     assert f"{sc}:" in capsys.readouterr().err
+
+
+def test_render_with_scene_file(tmp_path):
+    p = tmp_path / "s.ply"
+    _sphere_ply(p)
+    sc = tmp_path / "scene.toml"
+    sc.write_text('''
+version = "meshtool-scene/1"
+ambient = 0.05
+[[lights]]
+type = "point"
+position = [2.0, 2.0, 3.0]
+[[cameras]]
+position = [0.0, 0.0, 4.0]
+target = [0.0, 0.0, 0.0]
+[default_material]
+kd = 0.6
+ks = 0.4
+shininess = 16
+''')
+    out = tmp_path / "a.png"
+    assert main(["render", str(p), "-o", str(out), "--scene", str(sc), "--size", "32x32",
+                 "--method", "none", "--compare"]) == 0
+    rep = json.loads(out.with_suffix(".json").read_text())
+    assert rep["terms"] == {"ambient": True, "diffuse": True, "specular": True,
+                            "point_lights": 1, "directional_lights": 0}
+    assert "specular guard" in rep["flags"]
+    assert rep["bound_check"]["n_violations"] == 0
