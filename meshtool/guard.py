@@ -214,16 +214,13 @@ def _highlight_test(mesh, corner_normals, scene, idx, ks, shininess, effects):
                     centers, radii = hk.face_bounding_spheres(mesh.vertices,
                                                               np.asarray(mesh.faces)[idx])
                 if directional:
-                    l_axis = -np.asarray(light.direction, dtype=np.float64)
-                    l_axis, l_half = l_axis / np.linalg.norm(l_axis), 0.0
+                    lv = -np.asarray(light.direction, dtype=np.float64)
+                    lv = lv / np.linalg.norm(lv)
                 else:
-                    l_axis, l_half = hk.face_point_cone(centers, radii, light.position)
-                if ortho:
-                    v_axis, v_half = -cam.view_direction, 0.0
-                else:
-                    v_axis, v_half = hk.face_point_cone(centers, radii, cam.position)
-                h_axis, h_half = hk.face_half_vector_cone(l_axis, l_half, v_axis, v_half)
-                hn = hk.face_max_hn_cone(None, h_axis, h_half, prepared=prepared)
+                    lv = np.asarray(light.position, dtype=np.float64)
+                ev = -cam.view_direction if ortho else np.asarray(cam.position, dtype=np.float64)
+                hn = hk.face_max_hn_source(None, centers, radii, lv, not directional, ev, not ortho,
+                                           prepared=prepared)
                 t_var += time.perf_counter() - t1
                 n_var += 1
             with np.errstate(all="ignore"):

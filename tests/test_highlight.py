@@ -12,7 +12,7 @@ import pytest
 
 from meshtool.kernels.criteria import face_bound
 from meshtool.kernels.highlight import (face_bounding_spheres, face_half_vector_cone, face_max_hn,
-                                        face_max_hn_cone, face_point_cone)
+                                        face_max_hn_cone, face_max_hn_source, face_point_cone)
 
 K_GRID = 40          # barycentric subdivisions of the face
 N_ARC = 2000         # samples per arc
@@ -328,3 +328,35 @@ def test_numba_kernel_matches_numpy_reference():
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-13)   # arccos near -1 amplifies ulps
         np.testing.assert_array_equal(face_max_hn_cone(allcn, hh, 0.0, backend="numba"),
                                       face_max_hn(allcn, hh, backend="numba"))
+
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_fused_light_and_viewer_bound_is_conservative(backend):
+    if backend == "numba":
+        pytest.importorskip("numba")
+    rng = np.random.default_rng(29)
+    tri, cn = _spatial_faces(rng, 400)
+    f = len(tri)
+    c, r = face_bounding_spheres(tri.reshape(-1, 3), np.arange(3 * f).reshape(f, 3))
+    lam = _bary_grid(12)
+    pos = np.einsum("sc,fck->fsk", lam, tri)
+    normals = _unit(np.einsum("sc,fck->fsk", lam, cn))
+    light, eye = np.array([0.4, 1.3, 0.2]), np.array([-0.3, 0.2, 1.4])     # among the faces
+    ldir, vdir = _unit(np.array([0.3, 1.0, 0.2])), _unit(np.array([-0.5, 0.1, 1.0]))
+    for lp, ep in ((True, True), (True, False), (False, True), (False, False)):
+        lv, ev = (light if lp else ldir), (eye if ep else vdir)
+        bound = face_max_hn_source(cn, c, r, lv, lp, ev, ep, backend=backend)
+        with np.errstate(all="ignore"):
+            l = _unit(lv - pos) if lp else np.broadcast_to(lv, pos.shape)
+            v = _unit(ev - pos) if ep else np.broadcast_to(ev, pos.shape)
+            hp = _unit(l + v)
+        sampled = np.einsum("fpk,fsk->fps", hp, normals)
+        sampled = np.where(np.isfinite(sampled), sampled, -np.inf).max(axis=(1, 2))
+        assert np.all(sampled <= bound + 1e-12), (lp, ep)
+        assert np.mean(bound < 1) > 0.3
+        if not lp and not ep:          # both constant: exactly the closed form
+            np.testing.assert_allclose(bound, face_max_hn(cn, _unit(lv + ev)), atol=1e-15)
+        if backend == "numba":
+            ref = face_max_hn_source(cn, c, r, lv, lp, ev, ep, backend="numpy")
+            np.testing.assert_allclose(bound, ref, rtol=0, atol=1e-13)

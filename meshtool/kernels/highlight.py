@@ -21,7 +21,7 @@ import numpy as np
 from .criteria import face_bound
 
 __all__ = ["unit_corners", "prepare_normals", "face_max_hn", "face_bounding_spheres", "face_point_cone",
-           "face_half_vector_cone", "face_max_hn_cone", "INSIDE_TOL", "POINTED_TOL"]
+           "face_half_vector_cone", "face_max_hn_cone", "face_max_hn_source", "INSIDE_TOL", "POINTED_TOL"]
 
 #: |det(Na, Nb, Nc)| above which the sign test "H inside the cone" is trusted; below it the
 #: arc maximum is raised by the triangle's solid angle / 2 pi (conservative, docs/scene.md).
@@ -304,3 +304,51 @@ def face_max_hn_cone(corner_normals, h_axis, h_half, *, prepared=None,
         val = np.cos(np.maximum(ang - half, 0.0))
     val = np.where(half <= 0, m, val)
     return np.where(np.isfinite(val), val, 1.0)
+
+
+def face_max_hn_source(corner_normals, centers, radii, light, light_is_point: bool, eye,
+                       eye_is_point: bool, *, prepared=None, backend: str = "auto") -> np.ndarray:
+    """Bound of max H . n over each face for one light and one viewer, H varying over the face.
+
+    Parameters
+    ----------
+    corner_normals : (F, 3, 3) float array (or None with ``prepared``)
+    centers, radii : (F, 3), (F,) float64
+        Bounding spheres of the faces (:func:`face_bounding_spheres`).
+    light : (3,) float array
+        Point-light position when ``light_is_point``, else the unit vector toward the light
+        (minus a directional light's direction of travel).
+    eye : (3,) float array
+        Perspective eye position when ``eye_is_point``, else the unit vector toward the viewer
+        (minus an orthographic camera's view direction).
+    prepared, backend
+        As for :func:`face_max_hn`.
+
+    Returns
+    -------
+    (F,) float64
+        :func:`face_max_hn_cone` of the half-vector cone built from :func:`face_point_cone`
+        (or the constant direction) for the light and the eye (docs/scene.md).
+    """
+    unit, bad = prepare_normals(corner_normals) if prepared is None else prepared
+    light = np.ascontiguousarray(light, dtype=np.float64).reshape(3)
+    eye = np.ascontiguousarray(eye, dtype=np.float64).reshape(3)
+    fast = _fast() if backend in ("auto", "numba") else None
+    if fast is not None:
+        return fast.max_hn_source_unit(unit, bad, np.ascontiguousarray(centers, dtype=np.float64),
+                                       np.ascontiguousarray(radii, dtype=np.float64), light,
+                                       bool(light_is_point), eye, bool(eye_is_point), INSIDE_TOL,
+                                       _ANGLE_MARGIN)
+    if light_is_point:
+        l_axis, l_half = face_point_cone(centers, radii, light)
+    else:
+        l_axis, l_half = light, 0.0
+    if eye_is_point:
+        v_axis, v_half = face_point_cone(centers, radii, eye)
+    else:
+        v_axis, v_half = eye, 0.0
+    h_axis, h_half = face_half_vector_cone(l_axis, l_half, v_axis, v_half)
+    if np.ndim(h_half) == 0:
+        h_half = np.full(unit.shape[0], float(h_half))
+        h_axis = np.broadcast_to(h_axis, (unit.shape[0], 3))
+    return face_max_hn_cone(None, h_axis, h_half, prepared=(unit, bad), backend="numpy")

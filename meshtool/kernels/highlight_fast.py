@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["max_hn_unit", "max_hn_cone_unit"]
+__all__ = ["max_hn_unit", "max_hn_cone_unit", "max_hn_source_unit"]
 
 
 @njit(cache=True, inline="always")
@@ -103,6 +103,63 @@ def max_hn_cone_unit(unit, h, half, bad, inside_tol):
         if not d <= 0:                      # NaN half-angle: no bound
             ang = np.arccos(min(max(m, -1.0), 1.0))
             v = np.cos(max(ang - d, 0.0))
+            out[i] = v if np.isfinite(v) else 1.0
+        else:
+            out[i] = m
+    return out
+
+
+@njit(cache=True, inline="always")
+def _toward(p, px, py, pz, cx, cy, cz, r, margin):
+    """Axis and half-angle of the directions from a ball (c, r) toward a point or along a direction."""
+    if not p:
+        return px, py, pz, 0.0
+    rx, ry, rz = px - cx, py - cy, pz - cz
+    d = np.sqrt(rx * rx + ry * ry + rz * rz)
+    ax, ay, az = rx / d, ry / d, rz / d
+    ratio = r / d
+    if ratio < 1:
+        half = np.arcsin(min(ratio, 1.0)) * (1 + margin) + 1e-15
+    else:
+        half = np.pi
+    if not (np.isfinite(half) and np.isfinite(ax) and np.isfinite(ay) and np.isfinite(az)):
+        return 0.0, 0.0, 0.0, np.pi
+    return ax, ay, az, half
+
+
+@njit(cache=True, parallel=True)
+def max_hn_source_unit(unit, bad, centers, radii, light, light_is_point, eye, eye_is_point,
+                       inside_tol, margin):
+    """(F,) bound of max H.n over each face for one light and one viewer (fused cones + closed form).
+
+    ``light`` / ``eye`` are (3,): a position when ``*_is_point``, else the unit direction toward
+    the light (``-direction``) / toward the viewer (``-view direction``).
+    """
+    n = unit.shape[0]
+    out = np.empty(n)
+    for i in prange(n):
+        if bad[i]:
+            out[i] = 1.0
+            continue
+        cx, cy, cz, r = centers[i, 0], centers[i, 1], centers[i, 2], radii[i]
+        lx, ly, lz, hl = _toward(light_is_point, light[0], light[1], light[2], cx, cy, cz, r, margin)
+        vx, vy, vz, hv = _toward(eye_is_point, eye[0], eye[1], eye[2], cx, cy, cz, r, margin)
+        sx, sy, sz = lx + vx, ly + vy, lz + vz
+        slen = np.sqrt(sx * sx + sy * sy + sz * sz)
+        eps = 2 * np.sin(min(hl, np.pi) / 2) + 2 * np.sin(min(hv, np.pi) / 2)
+        hx, hy, hz = sx / slen, sy / slen, sz / slen
+        ratio = eps / slen
+        if ratio < 1:
+            half = np.arcsin(min(ratio, 1.0)) * (1 + margin) + (1e-15 if eps > 0 else 0.0)
+        else:
+            half = np.pi
+        if not (np.isfinite(half) and np.isfinite(hx) and np.isfinite(hy) and np.isfinite(hz)
+                and slen > 0):
+            out[i] = 1.0
+            continue
+        m = _one(unit, i, hx, hy, hz, inside_tol)
+        if half > 0:
+            v = np.cos(max(np.arccos(min(max(m, -1.0), 1.0)) - half, 0.0))
             out[i] = v if np.isfinite(v) else 1.0
         else:
             out[i] = m
