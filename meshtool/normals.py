@@ -103,6 +103,12 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         if n.shape != v.shape:
             raise BadMeshError(f"vertex normals must have shape {v.shape}, got {n.shape}", path)
         authored, authored_ok = kn.unit_rows(n)
+        with np.errstate(all="ignore"):
+            length = np.sqrt(np.einsum("ij,ij->i", n.astype(np.float64), n.astype(np.float64)))
+        n_off = int(np.count_nonzero(authored_ok & ~(np.abs(length - 1) <= 1e-2)))
+        if n_off:   # more than quantization (int8: < 0.7 %) can explain
+            warnings.append(f"{n_off} authored normals were not unit length (off by more "
+                            "than 1 %); made unit")
     if normals == "file" and authored is None:
         raise BadMeshError("the file has no vertex normals (normals='file')", path)
 
