@@ -72,7 +72,7 @@ def peak_rss_of(cmd) -> tuple[int, float, int]:
             "dt = time.perf_counter() - t\n"
             "print(json.dumps([resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, dt, rc]))\n")
     out = subprocess.run([sys.executable, "-c", code, *cmd], capture_output=True, text=True,
-                         check=True).stdout
+                         check=True, cwd=Path(__file__).resolve().parent.parent).stdout
     kb, dt, rc = json.loads(out.strip().splitlines()[-1])
     return int(kb) * 1024, float(dt), int(rc)
 

@@ -28,7 +28,7 @@ from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))          # hardcases: seeds, mutate, run_case
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]   # meshtool; hardcases (seeds, mutate, run_case)
 
 BEGIN, END = "<!-- fuzz-long:begin -->", "<!-- fuzz-long:end -->"
 
@@ -36,8 +36,12 @@ BEGIN, END = "<!-- fuzz-long:begin -->", "<!-- fuzz-long:end -->"
 def random_ops(rng, size: int):
     """1 to 4 random mutations of a file of ``size`` bytes (the CI test's distribution)."""
     ops = []
+    # half of the cases only flip or set bytes (the file keeps its size, so readers get further
+    # and the bake and save part runs more often); the other half uses every kind
+    kinds = ["flip", "set"] if rng.random() < 0.5 else ["flip", "set", "truncate", "dup", "drop",
+                                                        "insert"]
     for _ in range(int(rng.integers(1, 5))):
-        kind = rng.choice(["flip", "set", "truncate", "dup", "drop", "insert"])
+        kind = rng.choice(kinds)
         pos = int(rng.integers(0, max(size, 1)))
         if kind == "flip":
             ops.append(("flip", pos, int(rng.integers(0, 8))))
@@ -114,6 +118,11 @@ def run(args) -> dict:
     chunk = 200
     running = {}
 
+    def worker_cmd(start, count, status):
+        return [sys.executable, __file__, "--worker", "--seed", str(args.seed), "--start",
+                str(start), "--count", str(count), "--status", status, "--bound", str(args.bound),
+                "--failures", str(args.failures)] + ([] if args.bake else ["--no-bake"])
+
     def launch():
         nonlocal next_case
         if next_case >= total or (deadline and time.monotonic() > deadline):
@@ -121,10 +130,7 @@ def run(args) -> dict:
         start, count = next_case, min(chunk, total - next_case)
         next_case += count
         status = tempfile.NamedTemporaryFile(prefix="fuzz-status-", delete=False).name
-        cmd = [sys.executable, __file__, "--worker", "--seed", str(args.seed), "--start",
-               str(start), "--count", str(count), "--status", status, "--bound", str(args.bound),
-               "--failures", str(args.failures)] + (["--bake"] if args.bake else [])
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(worker_cmd(start, count, status), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         running[proc] = (start, count, status)
         return True
 
@@ -157,15 +163,11 @@ def run(args) -> dict:
                                  "stderr": err[-2000:]})
                 resume = rec["case"] + 1
                 if resume < start + count:    # the rest of the chunk goes on
-                    nonlocal_next = (resume, start + count - resume)
+                    rest = (resume, start + count - resume)
                     status2 = tempfile.NamedTemporaryFile(prefix="fuzz-status-", delete=False).name
-                    cmd = [sys.executable, __file__, "--worker", "--seed", str(args.seed),
-                           "--start", str(nonlocal_next[0]), "--count", str(nonlocal_next[1]),
-                           "--status", status2, "--bound", str(args.bound),
-                           "--failures", str(args.failures)] + (["--bake"] if args.bake else [])
-                    p2 = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                    p2 = subprocess.Popen(worker_cmd(rest[0], rest[1], status2), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                           text=True)
-                    running[p2] = (nonlocal_next[0], nonlocal_next[1], status2)
+                    running[p2] = (rest[0], rest[1], status2)
             os.unlink(status)
             launch()
         time.sleep(0.05)

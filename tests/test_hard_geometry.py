@@ -192,6 +192,9 @@ def test_non_unit_authored_normals_are_made_unit(load, tmp_path, scale):
     lengths = np.where(np.arange(len(N)) % 2 == 0, scale, 1.0)[:, None]
     mesh = load(_ply(tmp_path, "long.ply", V, F, N * lengths))
     assert np.allclose(mesh.corner_normals, ref.corner_normals, atol=1e-12)
+    w = counted_warning(mesh, "unit")
+    assert w.startswith(f"{(np.arange(len(N)) % 2 == 0).sum()} authored normals"), w
+    assert not any("unit" in x for x in ref.warnings)
     for t in (0.001, 0.005):
         assert np.array_equal(flags(mesh, t)[0], flags(ref, t)[0])
 
@@ -223,6 +226,7 @@ def test_quantized_normals_are_decoded_and_made_unit(load, tmp_path, qtype, tol)
     mesh = load(p)
     cn = mesh.corner_normals
     assert np.allclose(np.linalg.norm(cn, axis=2), 1, atol=1e-12)
+    assert not any("unit" in w for w in mesh.warnings)     # quantization is not an error
     assert np.abs(cn - N[F]).max() < tol
     normalize, crit = flags(mesh)
     assert np.isfinite(crit.eta).all()

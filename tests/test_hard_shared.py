@@ -82,8 +82,11 @@ def _warning(mesh, *words):
 
 def test_box_bad_normals_warns_with_the_count(load, shared_meshes):
     mesh = load(shared_meshes / "gltf/assimp/BoxBadNormals.glb")
-    w = _warning(mesh, "normal")
-    assert re.search(r"\b4\b", w), w          # the 4 zero-length authored normals
+    w = _warning(mesh, "zero")
+    assert w.startswith("4 "), w                # the 4 zero-length authored normals
+    w = _warning(mesh, "unit length")
+    assert w.startswith("4 "), w                # and 4 of length 0.1 (MANIFEST.md: 8 non-unit
+    #                                             counts the zero ones too)
 
 
 def test_degenerate_counts_of_real_files(load, shared_meshes):
