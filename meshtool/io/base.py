@@ -88,3 +88,25 @@ def decode_text(data: bytes, path, warnings: list) -> str:
         warnings.append(f"file is not valid UTF-8 (first bad byte 0x{data[err.start]:02X} at "
                         f"offset {err.start}; {bad} non-ASCII bytes); decoded as Latin-1")
         return data.decode("latin-1")
+
+
+def parse_numbers(text, dtype=np.float64) -> np.ndarray:
+    """All whitespace-separated numbers of ``text`` (str or bytes) as a 1-D array, parsed in C.
+
+    Raises
+    ------
+    ValueError
+        A token that is not a number of ``dtype`` (integers: no decimal point).
+    """
+    import warnings
+
+    if isinstance(text, (bytes, bytearray)):
+        text = text.decode("latin-1")
+    if not text or text.isspace():        # np.fromstring("  ", sep=" ") gives [-1.]
+        return np.zeros(0, dtype=dtype)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        try:
+            return np.fromstring(text, dtype=dtype, sep=" ")
+        except DeprecationWarning as err:       # numpy < 2.? warns instead of raising
+            raise ValueError(str(err)) from None

@@ -18,34 +18,39 @@ This reader:
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from ..errors import BadFileError
-from .base import RawMesh, decode_text, read_bytes
+from .base import RawMesh, decode_text, parse_numbers, read_bytes
 from .polygons import triangulate_polygons
 
 __all__ = ["read_obj"]
-
-_WS = (" ", "\t")
 
 
 def _rows(lines, what, path, min_cols):
     """(n, k) float64 from text rows (k = the smallest column count, at least min_cols)."""
     if not lines:
         return None
+    n = len(lines)
+    try:
+        flat = parse_numbers(" ".join(lines))
+    except ValueError:
+        flat = None
+    if flat is not None and len(flat) == min_cols * n:
+        return flat.reshape(n, min_cols)
     rows = [s.split() for s in lines]
     k = min(len(r) for r in rows)
     if k < min_cols:
         bad = next(i for i, r in enumerate(rows) if len(r) < min_cols)
         raise BadFileError(f"OBJ {what} record {bad + 1} has {len(rows[bad])} values, "
                            f"needs {min_cols}", path)
-    if any(len(r) != k for r in rows):
-        rows = [r[:k] for r in rows]
     try:
-        return np.array(rows).astype(np.float64)
+        return parse_numbers(" ".join(" ".join(r[:k]) for r in rows)).reshape(n, k)
     except ValueError:
         for i, r in enumerate(rows):
-            for t in r:
+            for t in r[:k]:
                 try:
                     float(t)
                 except ValueError:
@@ -54,49 +59,46 @@ def _rows(lines, what, path, min_cols):
         raise
 
 
-def _corner_fields(corners, path, f_lineno, counts):
-    """(N, 3) int64 raw OBJ indices v, vt, vn per corner (0 where a field is absent)."""
-    n = len(corners)
-    slashes = np.fromiter((t.count("/") for t in corners), dtype=np.int64, count=n)
+def _corner_fields(block, counts, path, face_line):
+    """(N, 3) int64 raw OBJ indices v, vt, vn per corner (0 where a field is absent).
+
+    ``block`` holds the face payloads one per line, single-space separated."""
+    n = int(counts.sum())
+    n_slash = block.count("/")
     try:
-        if n and bool(np.all(slashes == 0)):
-            v = np.array(corners).astype(np.int64)
-            return np.column_stack([v, np.zeros(n, np.int64), np.zeros(n, np.int64)])
-        if n and bool(np.all(slashes == slashes[0])) and slashes[0] in (1, 2):
-            k = int(slashes[0]) + 1
-            s = " ".join(corners).replace("//", "/0/").replace("/", " ").split()
-            if len(s) == k * n:
-                a = np.array(s).astype(np.int64).reshape(n, k)
-                if k == 2:
-                    a = np.column_stack([a, np.zeros(n, np.int64)])
-                return a
-        out = np.zeros((n, 3), dtype=np.int64)
-        for i, t in enumerate(corners):
-            parts = t.split("/")
-            if len(parts) > 3:
+        if n_slash == 0:
+            v = parse_numbers(block, np.int64)
+            if len(v) == n:
+                return np.column_stack([v, np.zeros((n, 2), np.int64)])
+        elif n_slash in (n, 2 * n):
+            k = n_slash // n
+            # no corner has more than k slashes and the total is k per corner: all have k
+            too_many = r"/[^\s/]*/[^\s/]*/" if k == 2 else r"/[^\s/]*/"
+            if re.search(too_many, block) is None:
+                a = parse_numbers(block.replace("//", "/0/").replace("/", " "), np.int64)
+                if len(a) == (k + 1) * n:
+                    a = a.reshape(n, k + 1)
+                    return a if k == 2 else np.column_stack([a, np.zeros(n, np.int64)])
+    except ValueError:
+        pass
+    corners = block.split()
+    out = np.zeros((len(corners), 3), dtype=np.int64)
+    for i, t in enumerate(corners):
+        parts = t.split("/")
+        try:
+            if len(parts) > 3 or not parts[0]:
                 raise ValueError(t)
             for j, q in enumerate(parts):
                 if q:
                     out[i, j] = int(q)
-        return out
-    except ValueError:
-        for i, t in enumerate(corners):
-            parts = t.split("/")
-            ok = 1 <= len(parts) <= 3 and parts[0] != ""
-            for q in parts:
-                try:
-                    if q:
-                        int(q)
-                except ValueError:
-                    ok = False
-            if not ok:
-                face = int(np.searchsorted(np.cumsum(counts), i, side="right"))
-                raise BadFileError(f"OBJ line {f_lineno[face]}: bad face corner {t[:40]!r}",
-                                   path) from None
-        raise
+        except ValueError:
+            face = int(np.searchsorted(np.cumsum(counts), i, side="right"))
+            raise BadFileError(f"OBJ line {face_line(face)}: bad face corner {t[:40]!r}",
+                               path) from None
+    return out
 
 
-def _resolve(raw, base, total, what, path, f_lineno, counts, optional):
+def _resolve(raw, base, total, what, path, face_line, counts, optional):
     """0-based indices from OBJ 1-based / negative-relative ones; -1 where absent (optional)."""
     idx = np.where(raw > 0, raw - 1, base + raw)
     absent = raw == 0
@@ -110,8 +112,25 @@ def _resolve(raw, base, total, what, path, f_lineno, counts, optional):
         face = int(np.searchsorted(np.cumsum(counts), first, side="right"))
         raise BadFileError(
             f"{int(bad.sum())} face corners reference a {what} outside the file's {total} "
-            f"{what} records (first: line {f_lineno[face]}, index {int(raw[first])})", path)
+            f"{what} records (first: line {face_line(face)}, index {int(raw[first])})", path)
     return idx
+
+
+def _records_before(lines) -> np.ndarray:
+    """(n_faces, 3) number of v, vt, vn records before each face line."""
+    n = np.zeros(3, dtype=np.int64)
+    out = []
+    for ln in lines:
+        head = ln[:3]
+        if head[:2] == "v ":
+            n[0] += 1
+        elif head == "vt ":
+            n[1] += 1
+        elif head == "vn ":
+            n[2] += 1
+        elif head[:2] == "f " or head == "fo ":
+            out.append(n.copy())
+    return np.array(out, dtype=np.int64).reshape(-1, 3)
 
 
 def read_obj(path) -> RawMesh:
@@ -132,76 +151,67 @@ def read_obj(path) -> RawMesh:
     data = read_bytes(path)
     warnings: list[str] = []
     text = decode_text(data, path, warnings)
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
     if "\\" in text:
-        text = text.replace("\\\r\n", " ").replace("\\\n", " ")
-    v_lines, vt_lines, vn_lines = [], [], []
-    f_payload, f_lineno, f_base = [], [], []
-    n_other = {"l": 0, "p": 0}
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        if not line:
-            continue
-        c = line[0]
-        if c in _WS:
-            line = line.lstrip()
-            if not line:
-                continue
-            c = line[0]
-        if c == "#":
-            continue
-        if "#" in line:
-            line = line.split("#", 1)[0]
-        if c == "v":
-            c1 = line[1:2]
-            if c1 in _WS:
-                v_lines.append(line[2:])
-            elif c1 == "t" and line[2:3] in _WS:
-                vt_lines.append(line[3:])
-            elif c1 == "n" and line[2:3] in _WS:
-                vn_lines.append(line[3:])
-        elif c == "f":
-            if line[1:2] in _WS:
-                payload = line[2:]
-            elif line[1:2] == "o" and line[2:3] in _WS:
-                payload = line[3:]
-            else:
-                continue
-            f_payload.append(payload)
-            f_lineno.append(lineno)
-            f_base.append((len(v_lines), len(vt_lines), len(vn_lines)))
-        elif c in n_other and line[1:2] in _WS:
-            n_other[c] += 1
+        text = text.replace("\\\n", " ")
+    if "\t" in text:
+        text = text.replace("\t", " ")
+    if "#" in text:
+        text = re.sub(r"#[^\n]*", "", text)
+    lines = text.split("\n")
+    if text[:1] == " " or "\n " in text:
+        lines = [ln.lstrip(" ") for ln in lines]
+    v_lines = [ln[2:] for ln in lines if ln[:2] == "v "]
+    vt_lines = [ln[3:] for ln in lines if ln[:3] == "vt "]
+    vn_lines = [ln[3:] for ln in lines if ln[:3] == "vn "]
+    f_payload = [ln[2:] if ln[1] == " " else ln[3:] for ln in lines
+                 if ln[:2] == "f " or ln[:3] == "fo "]
+    n_other = {k: text.count(f"\n{k} ") + (text[:2] == k + " ") for k in ("l", "p")}
+    f_rows = None
+
+    def face_line(i):
+        nonlocal f_rows
+        if f_rows is None:
+            f_rows = [j for j, ln in enumerate(lines) if ln[:2] == "f " or ln[:3] == "fo "]
+        return f_rows[i] + 1
 
     v = _rows(v_lines, "v", path, 3)
     if v is None:
         raise BadFileError("OBJ file has no vertices ('v' lines)", path)
     color = v[:, 3:6] if v.shape[1] >= 6 else None
     v = np.ascontiguousarray(v[:, :3])
-    vt = _rows(vt_lines, "vt", path, 1)
-    vn = _rows(vn_lines, "vn", path, 3)
+    vt = _rows(vt_lines, "vt", path, 2) if vt_lines else None
     if vt is not None:
-        vt = vt[:, :3] if vt.shape[1] >= 3 and np.any(vt[:, 2:3] != 0) else vt[:, :2]
+        vt = vt[:, :3] if vt.shape[1] >= 3 and bool(np.any(vt[:, 2] != 0)) else vt[:, :2]
+    vn = _rows(vn_lines, "vn", path, 3)
     if vn is not None:
         vn = vn[:, :3]
     if not f_payload:
         raise BadFileError(f"OBJ file has no faces ('f' lines; {len(v)} vertices)", path)
 
-    counts = np.empty(len(f_payload), dtype=np.int64)
-    corners: list[str] = []
-    for i, s in enumerate(f_payload):
-        t = s.split()
-        counts[i] = len(t)
-        corners.extend(t)
+    block = "\n".join(f_payload)
+    if "  " in block:
+        block = re.sub(r" {2,}", " ", block)
+    if " \n" in block or "\n " in block or block[:1] == " " or block[-1:] == " ":
+        block = re.sub(r" ?\n ?", "\n", block).strip(" ")
+    f_lines = block.split("\n")
+    counts = np.fromiter((ln.count(" ") + 1 if ln else 0 for ln in f_lines), dtype=np.int64,
+                         count=len(f_lines))
     small = np.flatnonzero(counts < 3)
     if len(small):
         raise BadFileError(f"{len(small)} OBJ faces with fewer than 3 corners (first: line "
-                           f"{f_lineno[small[0]]})", path)
-    raw = _corner_fields(corners, path, f_lineno, counts)
-    base = np.repeat(np.asarray(f_base, dtype=np.int64).reshape(-1, 3), counts, axis=0)
-    cv = _resolve(raw[:, 0], base[:, 0], len(v), "vertex (v)", path, f_lineno, counts, False)
+                           f"{face_line(int(small[0]))})", path)
+    raw = _corner_fields(block, counts, path, face_line)
+    if bool((raw < 0).any()):          # relative indices: count the records before each face
+        base = np.repeat(_records_before(lines), counts, axis=0)
+    else:
+        base = np.zeros((len(raw), 3), dtype=np.int64)
+    cv = _resolve(raw[:, 0], base[:, 0], len(v), "vertex (v)", path, face_line, counts, False)
     ct = _resolve(raw[:, 1], base[:, 1], 0 if vt is None else len(vt), "texture coordinate (vt)",
-                  path, f_lineno, counts, True)
+                  path, face_line, counts, True)
     cn = _resolve(raw[:, 2], base[:, 2], 0 if vn is None else len(vn), "normal (vn)",
-                  path, f_lineno, counts, True)
+                  path, face_line, counts, True)
 
     has_t = bool((ct >= 0).any())
     has_n = bool((cn >= 0).any())

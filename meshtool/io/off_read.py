@@ -15,7 +15,7 @@ import re
 import numpy as np
 
 from ..errors import BadFileError
-from .base import RawMesh, decode_text, read_bytes
+from .base import RawMesh, decode_text, parse_numbers, read_bytes
 from .ply_read import _polygons_to_triangles
 
 __all__ = ["read_off"]
@@ -60,12 +60,9 @@ def _vertex_layout(kw: str, path):
 
 def _read_ascii(data, path, warnings) -> RawMesh:
     text = decode_text(data, path, warnings)
-    lines = []
-    for line in text.splitlines():
-        if "#" in line:
-            line = line.split("#", 1)[0]
-        if line.strip():
-            lines.append(line)
+    if "#" in text:
+        text = re.sub(r"#[^\n]*", "", text)
+    lines = [ln for ln in text.splitlines() if ln and not ln.isspace()]
     if not lines:
         raise BadFileError("not an OFF file (no content)", path)
     first = lines[0].split()
@@ -85,15 +82,11 @@ def _read_ascii(data, path, warnings) -> RawMesh:
     if nv < 0 or nf < 0 or li + nv + nf > len(lines):
         raise BadFileError(f"OFF data truncated: header declares {nv} vertices and {nf} faces, "
                            f"the file has {max(len(lines) - li, 0)} data lines", path)
-    vrows = [s.split() for s in lines[li:li + nv]]
     ncol = 3 + 3 * has_n
-    try:
-        k = min(len(r) for r in vrows) if vrows else ncol
-        if k < ncol:
-            raise ValueError
-        vals = np.array([r[:k] for r in vrows]).astype(np.float64).reshape(nv, k)
-    except ValueError:
-        raise BadFileError(f"OFF vertex records are not {ncol} numbers each", path) from None
+    vals = _fixed_rows(lines[li:li + nv], ncol)
+    if vals is None:
+        raise BadFileError(f"OFF vertex records are not {ncol} numbers each", path)
+    k = vals.shape[1]
     vertices = np.ascontiguousarray(vals[:, :3])
     normals = vals[:, 3:6].copy() if has_n else None
     attrs = {}
@@ -106,26 +99,62 @@ def _read_ascii(data, path, warnings) -> RawMesh:
     if has_st and k - col >= 2:
         attrs["texcoord"] = vals[:, col:col + 2].copy()
 
-    counts = np.empty(nf, dtype=np.int64)
-    flat = []
-    try:
-        for i, line in enumerate(lines[li + nv:li + nv + nf]):
-            t = line.split()
-            n = int(t[0])
-            if n < 0 or len(t) < 1 + n:
-                raise BadFileError(f"OFF face {i} declares {n} corners but lists {len(t) - 1} "
-                                   "values", path)
-            counts[i] = n
-            flat.extend(t[1:1 + n])
-        flat = np.array(flat).astype(np.int64) if flat else np.zeros(0, np.int64)
-    except ValueError:
-        raise BadFileError("OFF face records must be integers 'n i1 ... in'", path) from None
+    counts, flat = _face_rows(lines[li + nv:li + nv + nf], path)
     if li + nv + nf < len(lines):
         warnings.append(f"{len(lines) - li - nv - nf} lines after the last OFF face ignored")
     faces, face_polygon = _polygons_to_triangles(vertices, counts, flat, path, "OFF face")
     return RawMesh(vertices=vertices, faces=faces, normals=normals, format="off",
                    path=str(path), vertex_attributes=attrs, warnings=warnings,
                    face_polygon=face_polygon)
+
+
+def _fixed_rows(rows, ncol):
+    """(n, k) float64 of text rows with at least ncol numbers each (k = the smallest count)."""
+    n = len(rows)
+    if n == 0:
+        return np.zeros((0, ncol))
+    try:
+        flat = parse_numbers(" ".join(rows))
+        if len(flat) == n * ncol:
+            return flat.reshape(n, ncol)
+        split = [r.split() for r in rows]
+        k = min(len(r) for r in split)
+        if k < ncol:
+            return None
+        return parse_numbers(" ".join(" ".join(r[:k]) for r in split)).reshape(n, k)
+    except ValueError:
+        return None
+
+
+def _face_rows(rows, path):
+    """(counts, flat) of OFF face records ``n i1 ... in [colour]``."""
+    nf = len(rows)
+    try:
+        if nf:
+            flat = parse_numbers(" ".join(rows))
+            k = int(flat[0]) if len(flat) else 0
+            width = len(flat) // nf if len(flat) % nf == 0 else 0
+            if k >= 3 and width >= 1 + k:
+                table = flat.reshape(nf, width)
+                if bool(np.all(table[:, 0] == k)) and bool(np.all(table[:, 1:1 + k] % 1 == 0)):
+                    return np.full(nf, k, np.int64), table[:, 1:1 + k].astype(np.int64).reshape(-1)
+    except ValueError:
+        pass
+    counts = np.empty(nf, dtype=np.int64)
+    parts = []
+    try:
+        for i, line in enumerate(rows):
+            t = line.split()
+            n = int(t[0])
+            if n < 0 or len(t) < 1 + n:
+                raise BadFileError(f"OFF face {i} declares {n} corners but lists {len(t) - 1} "
+                                   "values", path)
+            counts[i] = n
+            parts.append(" ".join(t[1:1 + n]))
+        flat = parse_numbers(" ".join(parts), np.int64)
+    except ValueError:
+        raise BadFileError("OFF face records must be integers 'n i1 ... in'", path) from None
+    return counts, flat
 
 
 def _read_binary(data, start, kw, path, warnings) -> RawMesh:

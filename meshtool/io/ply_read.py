@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import BadFileError
-from .base import RawMesh, read_bytes
+from .base import RawMesh, parse_numbers, read_bytes
 from .polygons import triangulate_polygons
 
 __all__ = ["read_ply"]
@@ -215,12 +215,38 @@ def _truncated(el, path, got_rows):
 
 
 # ----------------------------------------------------------------------------- ascii
-def _to_numbers(tokens, path, what):
+def _read_ascii(data: bytes, offset: int, elements, path, warnings):
+    body = data[offset:]
     try:
-        return np.array(tokens, dtype=np.bytes_).astype(np.float64)
+        vals = parse_numbers(body)
     except ValueError:
-        bad = next((t for t in tokens if not _is_number(t)), b"?")
-        raise BadFileError(f"PLY {what}: not a number: {bad[:40]!r}", path) from None
+        bad = next((t for t in body.split() if not _is_number(t)), b"?")
+        raise BadFileError(f"PLY ascii data: not a number: {bad[:40]!r}", path) from None
+    pos = 0
+    out = {}
+    for el in elements:
+        if not el.has_list or el.count == 0:
+            nprop = len(el.props)
+            need = el.count * nprop
+            if pos + need > len(vals):
+                raise _truncated(el, path, (len(vals) - pos) // max(nprop, 1))
+            table = vals[pos:pos + need].reshape(el.count, nprop)
+            res = {}
+            for j, p in enumerate(el.props):
+                if p.count_dtype:
+                    res[p.name] = (np.zeros(0, np.int64), np.zeros(0, p.dtype))
+                else:
+                    res[p.name] = _cast(table[:, j], p, el, path)
+            out[el.name] = res
+            pos += need
+            continue
+        got = _ascii_fixed_lists(vals, pos, el, path)
+        if got is None:
+            got = _ascii_walk(vals, pos, el, path)
+        out[el.name], pos = got
+    if pos < len(vals):
+        warnings.append(f"{len(vals) - pos} values after the last PLY element ignored")
+    return out
 
 
 def _is_number(t: bytes) -> bool:
@@ -231,98 +257,78 @@ def _is_number(t: bytes) -> bool:
         return False
 
 
-def _read_ascii(data: bytes, offset: int, elements, path, warnings):
-    tokens = data[offset:].split()
-    pos = 0
-    out = {}
-    for el in elements:
-        if not el.has_list or el.count == 0:
-            nprop = len(el.props)
-            need = el.count * nprop
-            if pos + need > len(tokens):
-                raise _truncated(el, path, (len(tokens) - pos) // max(nprop, 1))
-            vals = _to_numbers(tokens[pos:pos + need], path, f"element {el.name!r}")
-            vals = vals.reshape(el.count, nprop)
-            res = {}
-            for j, p in enumerate(el.props):
-                if p.count_dtype:
-                    res[p.name] = (np.zeros(0, np.int64), np.zeros(0, p.dtype))
-                else:
-                    res[p.name] = vals[:, j].astype(p.dtype)
-            out[el.name] = res
-            pos += need
-            continue
-        got = _ascii_fixed_lists(tokens, pos, el, path)
-        if got is None:
-            got = _ascii_walk(tokens, pos, el, path)
-        out[el.name], pos = got
-    if pos < len(tokens):
-        warnings.append(f"{len(tokens) - pos} values after the last PLY element ignored")
-    return out
+def _cast(values: np.ndarray, p: _Prop, el, path) -> np.ndarray:
+    """float64 text values to the property's type (integers must be whole numbers)."""
+    if p.dtype[0] == "f":
+        return values.astype(p.dtype)
+    if not bool(np.all(values % 1 == 0)):
+        raise BadFileError(f"PLY element {el.name!r} property {p.name!r} is an integer type but "
+                           "holds a non-integer value", path)
+    return values.astype(np.int64).astype(p.dtype)
 
 
-def _ascii_fixed_lists(tokens, pos, el, path):
+def _list_len(x: float, el, path) -> int:
+    if not (x >= 0 and x % 1 == 0):
+        raise BadFileError(f"PLY element {el.name!r}: bad list length {x!r}", path)
+    return int(x)
+
+
+def _ascii_fixed_lists(vals, pos, el, path):
     layout = []   # (prop, column, k)
     col = 0
     for p in el.props:
         if p.count_dtype:
-            if pos + col >= len(tokens):
+            if pos + col >= len(vals):
                 return None
-            try:
-                k = int(tokens[pos + col])
-            except ValueError:
-                return None
+            k = _list_len(vals[pos + col], el, path)
             layout.append((p, col, k))
             col += 1 + k
         else:
             layout.append((p, col, None))
             col += 1
     need = el.count * col
-    if pos + need > len(tokens):
+    if pos + need > len(vals):
         return None
-    vals = _to_numbers(tokens[pos:pos + need], path, f"element {el.name!r}").reshape(el.count, col)
+    table = vals[pos:pos + need].reshape(el.count, col)
     res = {}
     for p, c, k in layout:
         if k is None:
-            res[p.name] = vals[:, c].astype(p.dtype)
+            res[p.name] = _cast(table[:, c], p, el, path)
         else:
-            if not bool(np.all(vals[:, c] == k)):
+            if not bool(np.all(table[:, c] == k)):
                 return None
             res[p.name] = (np.full(el.count, k, dtype=np.int64),
-                           vals[:, c + 1:c + 1 + k].reshape(-1).astype(p.dtype))
+                           _cast(table[:, c + 1:c + 1 + k].reshape(-1), p, el, path))
     return res, pos + need
 
 
-def _ascii_walk(tokens, pos, el, path):
-    n_tok = len(tokens)
+def _ascii_walk(vals, pos, el, path):
+    """Row by row (lists of varying length)."""
+    n_val = len(vals)
     scal = {p.name: [] for p in el.props if not p.count_dtype}
     lists = {p.name: ([], []) for p in el.props if p.count_dtype}
-    try:
-        for row in range(el.count):
-            for p in el.props:
-                if pos >= n_tok:
+    for row in range(el.count):
+        for p in el.props:
+            if pos >= n_val:
+                raise _truncated(el, path, row)
+            if p.count_dtype:
+                k = _list_len(vals[pos], el, path)
+                if pos + 1 + k > n_val:
                     raise _truncated(el, path, row)
-                if p.count_dtype:
-                    k = int(tokens[pos])
-                    if k < 0 or pos + 1 + k > n_tok:
-                        raise _truncated(el, path, row)
-                    lists[p.name][0].append(k)
-                    lists[p.name][1].extend(tokens[pos + 1:pos + 1 + k])
-                    pos += 1 + k
-                else:
-                    scal[p.name].append(tokens[pos])
-                    pos += 1
-    except ValueError:
-        raise BadFileError(f"PLY element {el.name!r}: bad list length {tokens[pos][:40]!r}",
-                           path) from None
+                lists[p.name][0].append(k)
+                lists[p.name][1].append(vals[pos + 1:pos + 1 + k])
+                pos += 1 + k
+            else:
+                scal[p.name].append(vals[pos])
+                pos += 1
     res = {}
     for p in el.props:
         if p.count_dtype:
             c, v = lists[p.name]
-            res[p.name] = (np.asarray(c, dtype=np.int64),
-                           _to_numbers(v, path, f"element {el.name!r}").astype(p.dtype))
+            flat = np.concatenate(v) if v else np.zeros(0)
+            res[p.name] = (np.asarray(c, dtype=np.int64), _cast(flat, p, el, path))
         else:
-            res[p.name] = _to_numbers(scal[p.name], path, f"element {el.name!r}").astype(p.dtype)
+            res[p.name] = _cast(np.asarray(scal[p.name], dtype=np.float64), p, el, path)
     return res, pos
 
 

@@ -48,14 +48,29 @@ def read_stl(path) -> RawMesh:
         corners = _ascii_corners(data, path, warnings)
     if len(corners) == 0:
         raise BadFileError("STL file has no facets", path)
-    uniq, first, inverse = np.unique(corners, axis=0, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")           # vertices in order of first use
-    rank = np.empty(len(order), dtype=np.int64)
-    rank[order] = np.arange(len(order))
-    faces = rank[inverse.reshape(-1)].reshape(-1, 3)
-    return RawMesh(vertices=np.ascontiguousarray(uniq[order]), faces=faces, normals=None,
-                   format="stl", path=str(path), warnings=warnings,
-                   vertex_file_index=first[order].astype(np.int64))
+    vertices, faces, first = _weld_exact(corners)
+    return RawMesh(vertices=vertices, faces=faces, normals=None, format="stl", path=str(path),
+                   warnings=warnings, vertex_file_index=first)
+
+
+def _weld_exact(corners: np.ndarray):
+    """Merge corners with bitwise-equal positions (+0.0 and -0.0 are the same), keeping the
+    order of first use. Returns vertices (V, 3), faces (F, 3) and the first corner of each."""
+    c = corners + 0.0                                   # -0.0 -> +0.0
+    bits = c.view(np.uint64).reshape(-1, 3)
+    order = np.lexsort((bits[:, 2], bits[:, 1], bits[:, 0]))
+    sb = bits[order]
+    new = np.ones(len(sb), dtype=bool)
+    new[1:] = np.any(sb[1:] != sb[:-1], axis=1)
+    group = np.cumsum(new) - 1                          # group id in sorted order
+    first_sorted = order[new]                           # lexsort is stable: first corner
+    rank = np.argsort(first_sorted, kind="stable")      # groups ordered by first use
+    relabel = np.empty(len(rank), dtype=np.int64)
+    relabel[rank] = np.arange(len(rank))
+    vertex_of_corner = np.empty(len(c), dtype=np.int64)
+    vertex_of_corner[order] = relabel[group]
+    first = first_sorted[rank].astype(np.int64)
+    return np.ascontiguousarray(c[first]), vertex_of_corner.reshape(-1, 3), first
 
 
 def _ascii_corners(data: bytes, path, warnings) -> np.ndarray:
