@@ -1,0 +1,219 @@
+"""Benchmark of the whole bake against bare I/O, of --jobs scaling, and of peak memory.
+
+Three measurements, each of whole processes (interpreter start and imports included, as a
+user sees them):
+
+1. ``io``: on a binary PLY of about 1M faces, the wall time of ``meshtool bake FILE -o DIR``
+   against, in the same run, a process that only loads the same file with trimesh
+   (``process=False``) and writes it back with trimesh's ``export_ply`` including the same face
+   properties (eta, bound, normalize, quality as float32) and vertex normals (given, not
+   computed): the bare I/O. Repeats are interleaved; medians are reported. Target: bake at
+   most 1.5x the bare I/O.
+2. ``jobs``: a folder of 20 meshes baked with ``--jobs 1`` and with ``--jobs 2``. Target: at
+   least 1.7x (needs two free cores).
+3. ``memory``: peak resident memory (``ru_maxrss`` of the bake process) per face on a mesh of
+   about 5M faces.
+
+Usage: ``meshtool bench bake [--faces 1000000] [--big-faces 5000000] [--folder 20x100000]
+[--repeats 3] [--json PATH] [--skip io,jobs,memory]`` or ``python scripts/bench_bake.py ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["main", "run", "write_input_ply"]
+
+_BARE_IO = r"""
+import sys, numpy as np, trimesh
+src, dst = sys.argv[1], sys.argv[2]
+m = trimesh.load(src, process=False)
+n = len(m.faces)
+z = np.zeros(n, dtype=np.float32)
+m.face_attributes = {"eta": z, "bound": z, "normalize": z, "quality": z}
+m.vertex_normals = np.zeros((len(m.vertices), 3), dtype=np.float32)
+data = trimesh.exchange.ply.export_ply(m, encoding="binary", vertex_normal=True,
+                                       include_attributes=True)
+with open(dst, "wb") as fh:
+    fh.write(data)
+"""
+
+_PEAK = r"""
+import resource, subprocess, sys
+rc = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024, rc)
+"""
+
+
+def write_input_ply(path, n_faces: int, *, seed: int = 0) -> int:
+    """Write a bumpy sphere of about ``n_faces`` faces as binary PLY (positions only).
+
+    Returns
+    -------
+    int
+        The number of faces written.
+    """
+    import numpy as np
+    from ..bench.kernels import bumpy_sphere
+    from ..io.ply_write import ply_bytes
+    v, f = bumpy_sphere(n_faces, seed=seed)
+    # positions only: the bake computes the normals (angle weighted), as for a scan
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
+              "property float x\nproperty float y\nproperty float z\n"
+              f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n")
+    vp = np.ascontiguousarray(v, dtype="<f4")
+    fp = np.empty(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    fp["n"] = 3
+    fp["i"] = f
+    del ply_bytes
+    with open(path, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(vp.tobytes())
+        fh.write(fp.tobytes())
+    return int(len(f))
+
+
+def _env():
+    root = str(Path(__file__).resolve().parents[2])
+    return {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def _timed(cmd) -> float:
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env(), text=True)
+    dt = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))} failed ({r.returncode}): {r.stderr[-2000:]}")
+    return dt
+
+
+def _bake_cmd(inputs, out, jobs=1):
+    return [sys.executable, "-m", "meshtool", "bake", *map(str, inputs), "-o", str(out), "-q",
+            "--overwrite", "--jobs", str(jobs)]
+
+
+def bench_io(work: Path, n_faces: int, repeats: int) -> dict:
+    src = work / "io_input.ply"
+    n = write_input_ply(src, n_faces)
+    bake_t, bare_t = [], []
+    bare_cmd = [sys.executable, "-c", _BARE_IO, str(src), str(work / "io_bare.ply")]
+    _timed(_bake_cmd([src], work / "io_out"))            # warm: numba cache, page cache
+    _timed(bare_cmd)
+    for _ in range(repeats):
+        bake_t.append(_timed(_bake_cmd([src], work / "io_out")))
+        bare_t.append(_timed(bare_cmd))
+    b, io = statistics.median(bake_t), statistics.median(bare_t)
+    return {"faces": n, "bake_s": b, "bare_io_s": io, "ratio": b / io, "target_ratio": 1.5,
+            "bake_runs_s": bake_t, "bare_io_runs_s": bare_t,
+            "output_bytes": (work / "io_out" / "io_input.ply").stat().st_size,
+            "bare_output_bytes": (work / "io_bare.ply").stat().st_size}
+
+
+def bench_jobs(work: Path, n_meshes: int, n_faces: int, repeats: int) -> dict:
+    folder = work / "folder"
+    folder.mkdir(exist_ok=True)
+    total = 0
+    for i in range(n_meshes):
+        total += write_input_ply(folder / f"m{i:02d}.ply", n_faces, seed=i)
+    t1, t2 = [], []
+    _timed(_bake_cmd([folder], work / "jobs_out", 2))
+    for _ in range(repeats):
+        t1.append(_timed(_bake_cmd([folder], work / "jobs_out", 1)))
+        t2.append(_timed(_bake_cmd([folder], work / "jobs_out", 2)))
+    a, b = statistics.median(t1), statistics.median(t2)
+    return {"meshes": n_meshes, "faces_total": total, "jobs1_s": a, "jobs2_s": b,
+            "speedup": a / b, "target_speedup": 1.7, "jobs1_runs_s": t1, "jobs2_runs_s": t2,
+            "cpu_count": os.cpu_count()}
+
+
+def bench_memory(work: Path, n_faces: int) -> dict:
+    src = work / "mem_input.ply"
+    n = write_input_ply(src, n_faces)
+    r = subprocess.run([sys.executable, "-c", _PEAK, *_bake_cmd([src], work / "mem_out")],
+                       capture_output=True, text=True, env=_env())
+    peak, rc = r.stdout.split()
+    if int(rc) != 0:
+        raise RuntimeError(f"bake of the memory mesh failed ({rc})")
+    base = subprocess.run([sys.executable, "-c", _PEAK, sys.executable, "-c",
+                           "import meshtool.pipeline, meshtool.loading, numpy, numba"],
+                          capture_output=True, text=True, env=_env()).stdout.split()[0]
+    return {"faces": n, "peak_rss_bytes": int(peak), "bytes_per_face": int(peak) / n,
+            "baseline_rss_bytes": int(base),
+            "bytes_per_face_above_baseline": (int(peak) - int(base)) / n}
+
+
+def run(*, faces=1_000_000, big_faces=5_000_000, folder=(20, 100_000), repeats=3,
+        skip=(), workdir=None) -> dict:
+    """Run the selected measurements; returns the figures as a JSON-ready dict."""
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="meshtool-bench-bake-")
+        workdir = tmp.name
+    work = Path(workdir)
+    work.mkdir(parents=True, exist_ok=True)
+    res = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
+                       "cpu_count": os.cpu_count()}}
+    try:
+        if "io" not in skip:
+            res["io"] = bench_io(work, faces, repeats)
+        if "jobs" not in skip:
+            res["jobs"] = bench_jobs(work, folder[0], folder[1], repeats)
+        if "memory" not in skip:
+            res["memory"] = bench_memory(work, big_faces)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    return res
+
+
+def _print(res: dict) -> None:
+    if "io" in res:
+        r = res["io"]
+        print(f"io     {r['faces']:,} faces: bake {r['bake_s']:.2f} s, bare trimesh I/O "
+              f"{r['bare_io_s']:.2f} s -> {r['ratio']:.2f}x (target <= {r['target_ratio']}x)")
+    if "jobs" in res:
+        r = res["jobs"]
+        print(f"jobs   {r['meshes']} meshes, {r['faces_total']:,} faces: --jobs 1 {r['jobs1_s']:.2f} s, "
+              f"--jobs 2 {r['jobs2_s']:.2f} s -> {r['speedup']:.2f}x (target >= "
+              f"{r['target_speedup']}x; {r['cpu_count']} cores)")
+    if "memory" in res:
+        r = res["memory"]
+        print(f"memory {r['faces']:,} faces: peak RSS {r['peak_rss_bytes'] / 2**20:.0f} MiB = "
+              f"{r['bytes_per_face']:.0f} B/face ({r['bytes_per_face_above_baseline']:.0f} B/face "
+              f"above the {r['baseline_rss_bytes'] / 2**20:.0f} MiB of the imports)")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="meshtool bench bake", description=__doc__.split("\n")[0])
+    p.add_argument("--faces", type=int, default=1_000_000, help="faces of the I/O mesh")
+    p.add_argument("--big-faces", type=int, default=5_000_000, help="faces of the memory mesh")
+    p.add_argument("--folder", default="20x100000", help="MESHESxFACES of the --jobs folder")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--skip", default="", help="comma list of io, jobs, memory")
+    p.add_argument("--workdir", default=None, help="keep inputs/outputs here (default: temp)")
+    p.add_argument("--json", dest="json_path", default=None, help="write the figures here")
+    a = p.parse_args(argv)
+    try:
+        nm, nf = (int(x) for x in a.folder.lower().split("x"))
+    except ValueError:
+        p.error("--folder must look like 20x100000")
+    skip = {s.strip() for s in a.skip.split(",") if s.strip()}
+    res = run(faces=a.faces, big_faces=a.big_faces, folder=(nm, nf), repeats=a.repeats,
+              skip=skip, workdir=a.workdir)
+    _print(res)
+    if a.json_path:
+        Path(a.json_path).write_text(json.dumps(res, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
