@@ -133,3 +133,23 @@ def test_declared_counts_never_raises(tmp_path, ext, data):
 def test_declared_counts_of_missing_file_is_none(tmp_path):
     assert declared_counts(tmp_path / "nope.ply") is None
     assert check_file_memory(tmp_path / "nope.ply") is None
+
+
+def test_bake_cli_refuses_a_mesh_too_big_for_memory_before_reading_it(tmp_path, capsys):
+    """The pipeline calls check_file_memory before loading: a sparse PLY whose header and size
+    agree on 2e9 faces (26 GB, nothing allocated on disk) fails with one clear error line
+    (ResourceError), and the other file of the batch is baked."""
+    pytest.importorskip("meshtool.normals")
+    from meshtool.cli import main
+    src = tmp_path / "in"
+    src.mkdir()
+    big = _sparse_ply(src, 2_000_000_000, 1_000_000_000)
+    hc.write(src, "ok.ply", hc.ply_binary(V, F, N))
+    rc = main(["bake", str(src), "-o", str(tmp_path / "out"), "--jobs", "1", "--quiet"])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("error: ")]
+    assert rc == 1
+    assert lines == [lines[0]] and lines[0].startswith(f"error: {big}: mesh of 2,000,000,000 faces")
+    assert "more than the available memory" in lines[0] and "Traceback" not in err
+    assert (tmp_path / "out" / "ok.ply").is_file()
+    assert not (tmp_path / "out" / "huge.ply").exists()
