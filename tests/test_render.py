@@ -379,3 +379,20 @@ def test_numpy_reference_methods_agree_with_renderer_bitwise():
     nn = ks.slerp3(cn, lam)
     d = nn[:, 0] * L[0] + nn[:, 1] * L[1] + nn[:, 2] * L[2]
     np.testing.assert_allclose(rr.intensity["slerp"][cov], np.maximum(d, 0), atol=2e-6)
+
+
+def test_render_independent_of_thread_count():
+    import numba
+
+    m = _sphere(2, seed=4, jitter=0.05)
+    n0 = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        a = render_views(m, size=(40, 36), methods=("exact", "slerp", "adaptive"))
+    finally:
+        numba.set_num_threads(n0)
+    b = render_views(m, size=(40, 36), methods=("exact", "slerp", "adaptive"))
+    assert a.face_id.tobytes() == b.face_id.tobytes()
+    assert a.bary.tobytes() == b.bary.tobytes()
+    for k in a.intensity:
+        assert a.intensity[k].tobytes() == b.intensity[k].tobytes()
