@@ -2,11 +2,15 @@
 
 Same contract and same results as the numpy reference :mod:`meshtool.kernels.criteria`:
 corner normals (F, 3, 3) float32 or float64 in, (F,) arrays of the same dtype out, ``+inf`` for
-undefined faces (a non-finite or zero-length corner normal). Every kernel does the reference's
-operations in the same order and in the input dtype (constants are passed in that dtype, so
-float32 stays float32), so the two agree to an ulp or two. Kernels are ``njit(cache=True,
-parallel=True)`` and loop with ``prange`` over faces; they compile once per dtype on first use
-(cached on disk afterwards).
+undefined faces (see :func:`meshtool.kernels.criteria.undefined_faces`). Every kernel does
+the reference's operations in the same order and in the input dtype (constants are passed in
+that dtype, so float32 stays float32), so the two agree to the last bit in practice (the
+tests allow 2 ulps).
+
+The kernels are written branch-free (every candidate is computed and the result selected),
+with IEEE division (``error_model="numpy"``), so that LLVM can vectorize the per-face loop;
+they are ``njit(cache=True, parallel=True)`` with ``prange`` over faces, and compile once
+per dtype on first use (cached on disk afterwards).
 
 numba is imported only here; :mod:`meshtool.criteria` imports this module lazily.
 """
@@ -14,282 +18,278 @@ numba is imported only here; :mod:`meshtool.criteria` imports this module lazily
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 
 from .criteria import LINEAR_C0, LINEAR_C1, NSQ_MAX, NSQ_MIN, QUAD_C1, QUAD_C2, _as_corners
-
-_NSQ_MIN = NSQ_MIN
-_NSQ_MAX = NSQ_MAX
 
 __all__ = [
     "face_eta", "face_eta_naive", "face_eta_linear", "face_eta_quadratic", "face_bound",
     "face_all", "face_read_ceiling",
 ]
 
-# indices into the constant vector passed to every kernel (in the dtype of the input)
+_NSQ_MIN = NSQ_MIN
+_NSQ_MAX = NSQ_MAX
+
+# the constant vector passed to every kernel, in the dtype of the input
 _K = (0.25, 0.5, 1.0, 2.0, LINEAR_C0, LINEAR_C1, QUAD_C1, QUAD_C2, 0.0, np.inf, 0.75)
+# indices:  0     1    2    3      4         5        6       7     8     9     10
+
+_JIT = dict(cache=True, error_model="numpy")
 
 
 def _consts(dtype):
     return np.array(_K, dtype=dtype)
 
 
-@njit(cache=True, inline="always")
-def _nsq64(cn, i, c):
-    x = np.float64(cn[i, c, 0])
-    y = np.float64(cn[i, c, 1])
-    z = np.float64(cn[i, c, 2])
+def _cast_like(x, like):  # pragma: no cover - replaced by the overload inside kernels
+    """``x`` rounded to the floating type of ``like`` (compiled only)."""
+    return np.asarray(x, dtype=np.asarray(like).dtype)[()]
+
+
+@overload(_cast_like, inline="always")
+def _cast_like_impl(x, like):
+    if isinstance(like, types.Float) and like.bitwidth == 32:
+        return lambda x, like: np.float32(x)
+    return lambda x, like: np.float64(x)
+
+
+@njit(inline="always", **_JIT)
+def _nsq64(x, y, z):
+    x = np.float64(x)
+    y = np.float64(y)
+    z = np.float64(z)
     return (x * x + y * y) + z * z
 
 
-@njit(cache=True, inline="always")
-def _defined(cn, i):
-    for c in range(3):
-        nsq = _nsq64(cn, i, c)
-        if not (nsq >= _NSQ_MIN and nsq <= _NSQ_MAX):     # False for NaN
-            return False
-    return True
+@njit(inline="always", **_JIT)
+def _ok(na, nb, nc):
+    return ((na >= _NSQ_MIN) & (na <= _NSQ_MAX) & (nb >= _NSQ_MIN) & (nb <= _NSQ_MAX)
+            & (nc >= _NSQ_MIN) & (nc <= _NSQ_MAX))
 
 
-@njit(cache=True, inline="always")
-def _sq_diff(cn, i, a, b):
-    dx = cn[i, a, 0] - cn[i, b, 0]
-    dy = cn[i, a, 1] - cn[i, b, 1]
-    dz = cn[i, a, 2] - cn[i, b, 2]
-    return (dx * dx + dy * dy) + dz * dz
+@njit(inline="always", **_JIT)
+def _sq(x, y, z):
+    return (x * x + y * y) + z * z
 
 
-@njit(cache=True, inline="always")
-def _sq_sum(cn, i, a, b):
-    dx = cn[i, a, 0] + cn[i, b, 0]
-    dy = cn[i, a, 1] + cn[i, b, 1]
-    dz = cn[i, a, 2] + cn[i, b, 2]
-    return (dx * dx + dy * dy) + dz * dz
-
-
-@njit(cache=True, inline="always")
-def _dot(cn, i, a, b):
-    return (cn[i, a, 0] * cn[i, b, 0] + cn[i, a, 1] * cn[i, b, 1]) + cn[i, a, 2] * cn[i, b, 2]
-
-
-@njit(cache=True, inline="always")
-def _edge(cn, i, a, b, k):
+@njit(inline="always", **_JIT)
+def _edge(ax, ay, az, bx, by, bz, k):
     # (|Na - Nb|^2 / 4) / (1 + |Na + Nb| / 2)
-    return (_sq_diff(cn, i, a, b) * k[0]) / (k[2] + np.sqrt(_sq_sum(cn, i, a, b)) * k[1])
+    return (_sq(ax - bx, ay - by, az - bz) * k[0]) / (k[2] + np.sqrt(_sq(ax + bx, ay + by, az + bz)) * k[1])
 
 
-@njit(cache=True, inline="always")
-def _eta1(cn, i, k):
-    return (_edge(cn, i, 0, 1, k) + _edge(cn, i, 0, 2, k)) + _edge(cn, i, 1, 2, k)
-
-
-@njit(cache=True, inline="always")
-def _naive_edge(cn, i, a, b, k):
-    h = (k[2] + _dot(cn, i, a, b)) * k[1]
-    if h < k[8]:
-        h = k[8]
+@njit(inline="always", **_JIT)
+def _naive_edge(ax, ay, az, bx, by, bz, k):
+    h = (k[2] + ((ax * bx + ay * by) + az * bz)) * k[1]
+    h = h if h > k[8] else k[8]
     return k[2] - np.sqrt(h)
 
 
-@njit(cache=True, inline="always")
-def _lin_edge(cn, i, a, b, k):
-    e = _sq_diff(cn, i, a, b) * k[1]
+@njit(inline="always", **_JIT)
+def _lin_edge(ax, ay, az, bx, by, bz, k):
+    e = _sq(ax - bx, ay - by, az - bz) * k[1]
     return k[4] + k[5] * e
 
 
-@njit(cache=True, inline="always")
-def _quad_edge(cn, i, a, b, k):
-    e = _sq_diff(cn, i, a, b) * k[1]
+@njit(inline="always", **_JIT)
+def _quad_edge(ax, ay, az, bx, by, bz, k):
+    e = _sq(ax - bx, ay - by, az - bz) * k[1]
     return e * (k[6] + k[7] * e)
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always", **_JIT)
 def _f_edge(d, ui, uj, k):
+    """(max over w of (1-w) w d + (1-w) ui + w uj, the maximizing w)."""
     one = k[2]
     zero = k[8]
-    if d > zero:
-        w = ((d + uj) - ui) / (k[3] * d)
-        if w < zero:
-            w = zero
-        elif w > one:
-            w = one
-    elif uj > ui:
-        w = one
-    else:
-        w = zero
+    w = ((d + uj) - ui) / (k[3] * d)
+    w = w if w > zero else zero
+    w = w if w < one else one
+    w0 = one if uj > ui else zero
+    w = w if d > zero else w0
     return ((one - w) * w) * d + (one - w) * ui + w * uj, w
 
 
-@njit(cache=True, inline="always")
-def _bound1(cn, i, k, out):
-    """Bound of face i; ``out[i]`` is used to round float64 values to the input dtype."""
+@njit(inline="always", **_JIT)
+def _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k):
     one = k[2]
     zero = k[8]
     half = k[1]
-    dab = _sq_diff(cn, i, 0, 1)
-    dac = _sq_diff(cn, i, 0, 2)
-    dbc = _sq_diff(cn, i, 1, 2)
-    # |N|^2 in float64 (exact products for float32 input), u = 1 - |N|^2 rounded once
-    na = _nsq64(cn, i, 0)
-    nb = _nsq64(cn, i, 1)
-    nc = _nsq64(cn, i, 2)
-    out[i] = 1.0 - na
-    ua = out[i]
-    out[i] = 1.0 - nb
-    ub = out[i]
-    out[i] = 1.0 - nc
-    uc = out[i]
-    over64 = (na - 1.0) / (1.0 + np.sqrt(na))
-    o = (nb - 1.0) / (1.0 + np.sqrt(nb))
-    if o > over64:
-        over64 = o
-    o = (nc - 1.0) / (1.0 + np.sqrt(nc))
-    if o > over64:
-        over64 = o
-    out[i] = over64
-    over = out[i]
+    ua = _cast_like(1.0 - na, ax)
+    ub = _cast_like(1.0 - nb, ax)
+    uc = _cast_like(1.0 - nc, ax)
+    oa = (na - 1.0) / (1.0 + np.sqrt(na))
+    ob = (nb - 1.0) / (1.0 + np.sqrt(nb))
+    oc = (nc - 1.0) / (1.0 + np.sqrt(nc))
+    o = oa if oa >= ob else ob
+    o = o if o >= oc else oc
+    over = _cast_like(o, ax)
+    # edge vectors AB = B - A, AC = C - A, BC = C - B
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    bcx, bcy, bcz = cx - bx, cy - by, cz - bz
+    dab = _sq(abx, aby, abz)
+    dac = _sq(acx, acy, acz)
+    dbc = _sq(bcx, bcy, bcz)
+    # best point of each edge
     f, w = _f_edge(dab, ua, ub, k)
-    la = one - w
-    lb = w
-    lc = zero
+    la, lb, lc = one - w, w, zero
     f2, w = _f_edge(dac, ua, uc, k)
-    if f2 > f:
-        f = f2
-        la = one - w
-        lb = zero
-        lc = w
+    b2 = f2 > f
+    f = f2 if b2 else f
+    la = (one - w) if b2 else la
+    lb = zero if b2 else lb
+    lc = w if b2 else lc
     f3, w = _f_edge(dbc, ub, uc, k)
-    if f3 > f:
-        f = f3
-        la = zero
-        lb = one - w
-        lc = w
-    # interior, in the frame of the corner X opposite the longest edge (see the reference)
-    if dab >= dac and dab >= dbc:
-        xi, yi, zi = 2, 0, 1
-        dxy, dxz, dyz = dac, dbc, dab
-        uX, uY, uZ = uc, ua, ub
-    elif dac >= dbc:
-        xi, yi, zi = 1, 0, 2
-        dxy, dxz, dyz = dab, dbc, dac
-        uX, uY, uZ = ub, ua, uc
-    else:
-        xi, yi, zi = 0, 1, 2
-        dxy, dxz, dyz = dab, dac, dbc
-        uX, uY, uZ = ua, ub, uc
-    e1x = cn[i, yi, 0] - cn[i, xi, 0]
-    e1y = cn[i, yi, 1] - cn[i, xi, 1]
-    e1z = cn[i, yi, 2] - cn[i, xi, 2]
-    e2x = cn[i, zi, 0] - cn[i, xi, 0]
-    e2y = cn[i, zi, 1] - cn[i, xi, 1]
-    e2z = cn[i, zi, 2] - cn[i, xi, 2]
+    b3 = f3 > f
+    f = f3 if b3 else f
+    la = zero if b3 else la
+    lb = (one - w) if b3 else lb
+    lc = w if b3 else lc
+    # interior, in the frame of the corner X opposite the longest edge:
+    # X = C (AB longest): E1 = A - C, E2 = B - C; X = B (AC longest): E1 = A - B, E2 = C - B;
+    # X = A: E1 = B - A, E2 = C - A
+    mc = (dab >= dac) & (dab >= dbc)
+    mb = (~mc) & (dac >= dbc)
+    e1x = -acx if mc else (-abx if mb else abx)
+    e1y = -acy if mc else (-aby if mb else aby)
+    e1z = -acz if mc else (-abz if mb else abz)
+    e2x = -bcx if mc else (bcx if mb else acx)
+    e2y = -bcy if mc else (bcy if mb else acy)
+    e2z = -bcz if mc else (bcz if mb else acz)
+    dxy = dac if mc else dab
+    dxz = dbc if mc else (dbc if mb else dac)
+    dyz = dab if mc else (dac if mb else dbc)
+    ux = uc if mc else (ub if mb else ua)
+    uy = ua if (mc | mb) else ub
+    uz = ub if mc else uc
     g12 = (e1x * e2x + e1y * e2y) + e1z * e2z
-    cx = e1y * e2z - e1z * e2y
-    cy = e1z * e2x - e1x * e2z
-    cz = e1x * e2y - e1y * e2x
-    det = (cx * cx + cy * cy) + cz * cz
-    r1 = ((uX - uY) - dxy) * half
-    r2 = ((uX - uZ) - dxz) * half
-    if det > zero:
-        s = (-r1 * dxz + r2 * g12) / det
-        t = (-r2 * dxy + r1 * g12) / det
-        l0 = (one - s) - t
-        if (s >= zero and t >= zero and l0 >= zero and np.isfinite(s) and np.isfinite(t)):
-            f_in = ((((l0 * s) * dxy + (l0 * t) * dxz) + (s * t) * dyz)
-                    + l0 * uX) + s * uY + t * uZ
-            if f_in > f:
-                f = f_in
-                if xi == 0:
-                    la, lb, lc = l0, s, t
-                elif xi == 1:
-                    la, lb, lc = s, l0, t
-                else:
-                    la, lb, lc = s, t, l0
-    if f > one:
-        f = one
-    if f > k[10]:
-        # |p| < 1/2: the closest point directly (sqrt(1 - f) would lose half the digits)
-        px = (la * cn[i, 0, 0] + lb * cn[i, 1, 0]) + lc * cn[i, 2, 0]
-        py = (la * cn[i, 0, 1] + lb * cn[i, 1, 1]) + lc * cn[i, 2, 1]
-        pz = (la * cn[i, 0, 2] + lb * cn[i, 1, 2]) + lc * cn[i, 2, 2]
-        under = one - np.sqrt((px * px + py * py) + pz * pz)
-    else:
-        q = one - f
-        if q < zero:
-            q = zero
-        under = f / (one + np.sqrt(q))
-    return under if under > over else over
+    qx = e1y * e2z - e1z * e2y
+    qy = e1z * e2x - e1x * e2z
+    qz = e1x * e2y - e1y * e2x
+    det = (qx * qx + qy * qy) + qz * qz
+    r1 = ((ux - uy) - dxy) * half
+    r2 = ((ux - uz) - dxz) * half
+    s = (-r1 * dxz + r2 * g12) / det
+    t = (-r2 * dxy + r1 * g12) / det
+    l0 = (one - s) - t
+    f_in = ((((l0 * s) * dxy + (l0 * t) * dxz) + (s * t) * dyz) + l0 * ux) + s * uy + t * uz
+    inside = ((det > zero) & (s >= zero) & (t >= zero) & (l0 >= zero)
+              & (np.abs(s) < k[9]) & (np.abs(t) < k[9]) & (f_in > f))
+    f = f_in if inside else f
+    # barycentrics (a, b, c) of the interior point: X gets l0, Y gets s, Z gets t
+    ia = s if (mc | mb) else l0
+    ib = t if mc else (l0 if mb else s)
+    ic = l0 if mc else t
+    la = ia if inside else la
+    lb = ib if inside else lb
+    lc = ic if inside else lc
+    f = one if f > one else f
+    q = one - f
+    q = q if q > zero else zero
+    under_f = f / (one + np.sqrt(q))
+    px = (la * ax + lb * bx) + lc * cx
+    py = (la * ay + lb * by) + lc * cy
+    pz = (la * az + lb * bz) + lc * cz
+    under_p = one - np.sqrt(_sq(px, py, pz))
+    under = under_p if f > k[10] else under_f
+    return under if under >= over else over
 
 
-@njit(cache=True, parallel=True)
+# ----------------------------------------------------------------------------- kernels
+
+@njit(parallel=True, **_JIT)
 def _eta_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        out[i] = _eta1(cn, i, k) if _defined(cn, i) else k[9]
+        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
+        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
+        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
+        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
+        v = ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
+             + _edge(bx, by, bz, cx, cy, cz, k))
+        out[i] = v if ok else k[9]
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **_JIT)
 def _naive_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        if _defined(cn, i):
-            out[i] = ((_naive_edge(cn, i, 0, 1, k) + _naive_edge(cn, i, 0, 2, k))
-                      + _naive_edge(cn, i, 1, 2, k))
-        else:
-            out[i] = k[9]
+        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
+        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
+        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
+        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
+        v = ((_naive_edge(ax, ay, az, bx, by, bz, k) + _naive_edge(ax, ay, az, cx, cy, cz, k))
+             + _naive_edge(bx, by, bz, cx, cy, cz, k))
+        out[i] = v if ok else k[9]
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **_JIT)
 def _linear_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        if _defined(cn, i):
-            out[i] = (_lin_edge(cn, i, 0, 1, k) + _lin_edge(cn, i, 0, 2, k)) + _lin_edge(cn, i, 1, 2, k)
-        else:
-            out[i] = k[9]
+        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
+        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
+        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
+        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
+        v = ((_lin_edge(ax, ay, az, bx, by, bz, k) + _lin_edge(ax, ay, az, cx, cy, cz, k))
+             + _lin_edge(bx, by, bz, cx, cy, cz, k))
+        out[i] = v if ok else k[9]
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **_JIT)
 def _quadratic_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        if _defined(cn, i):
-            out[i] = ((_quad_edge(cn, i, 0, 1, k) + _quad_edge(cn, i, 0, 2, k))
-                      + _quad_edge(cn, i, 1, 2, k))
-        else:
-            out[i] = k[9]
+        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
+        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
+        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
+        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
+        v = ((_quad_edge(ax, ay, az, bx, by, bz, k) + _quad_edge(ax, ay, az, cx, cy, cz, k))
+             + _quad_edge(bx, by, bz, cx, cy, cz, k))
+        out[i] = v if ok else k[9]
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **_JIT)
 def _bound_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        if _defined(cn, i):
-            out[i] = _bound1(cn, i, k, out)
-        else:
-            out[i] = k[9]
+        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
+        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
+        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
+        na, nb, nc = _nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz)
+        v = _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k)
+        out[i] = v if _ok(na, nb, nc) else k[9]
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **_JIT)
 def _all_kernel(cn, eta, naive, lin, quad, bound, k):
     for i in prange(cn.shape[0]):
-        if _defined(cn, i):
-            eta[i] = _eta1(cn, i, k)
-            naive[i] = ((_naive_edge(cn, i, 0, 1, k) + _naive_edge(cn, i, 0, 2, k))
-                        + _naive_edge(cn, i, 1, 2, k))
-            lin[i] = (_lin_edge(cn, i, 0, 1, k) + _lin_edge(cn, i, 0, 2, k)) + _lin_edge(cn, i, 1, 2, k)
-            quad[i] = ((_quad_edge(cn, i, 0, 1, k) + _quad_edge(cn, i, 0, 2, k))
-                       + _quad_edge(cn, i, 1, 2, k))
-            bound[i] = _bound1(cn, i, k, bound)
-        else:
-            eta[i] = k[9]
-            naive[i] = k[9]
-            lin[i] = k[9]
-            quad[i] = k[9]
-            bound[i] = k[9]
+        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
+        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
+        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
+        na, nb, nc = _nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz)
+        ok = _ok(na, nb, nc)
+        v = ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
+             + _edge(bx, by, bz, cx, cy, cz, k))
+        eta[i] = v if ok else k[9]
+        v = ((_naive_edge(ax, ay, az, bx, by, bz, k) + _naive_edge(ax, ay, az, cx, cy, cz, k))
+             + _naive_edge(bx, by, bz, cx, cy, cz, k))
+        naive[i] = v if ok else k[9]
+        v = ((_lin_edge(ax, ay, az, bx, by, bz, k) + _lin_edge(ax, ay, az, cx, cy, cz, k))
+             + _lin_edge(bx, by, bz, cx, cy, cz, k))
+        lin[i] = v if ok else k[9]
+        v = ((_quad_edge(ax, ay, az, bx, by, bz, k) + _quad_edge(ax, ay, az, cx, cy, cz, k))
+             + _quad_edge(bx, by, bz, cx, cy, cz, k))
+        quad[i] = v if ok else k[9]
+        v = _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k)
+        bound[i] = v if ok else k[9]
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **_JIT)
 def _ceiling_kernel(cn, out):
     for i in prange(cn.shape[0]):
         out[i] = (((cn[i, 0, 0] + cn[i, 0, 1]) + (cn[i, 0, 2] + cn[i, 1, 0]))
                   + ((cn[i, 1, 1] + cn[i, 1, 2]) + (cn[i, 2, 0] + cn[i, 2, 1]))) + cn[i, 2, 2]
 
+
+# ----------------------------------------------------------------------------- public
 
 def _prepare(corner_normals):
     cn = np.ascontiguousarray(_as_corners(corner_normals))
