@@ -303,3 +303,19 @@ def test_stl_truncated_binary(tmp_path):
     with pytest.raises(BadFileError, match=r"t\.stl: not a valid STL file: as binary STL it is "
                                            r"164 bytes, but its header's 2 facets need 184"):
         read_mesh(path)
+
+
+def test_polygon_with_many_corners_is_a_fan(tmp_path):
+    """A 1000-gon (more than MAX_EAR_CLIP corners): fan from corner 0, still in place and convex
+    here, so the fan tiles it; large polygons never make the reader quadratic."""
+    from meshtool.io.polygons import MAX_EAR_CLIP
+    n = 1000
+    assert n > MAX_EAR_CLIP
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pos = np.column_stack([np.cos(t), np.sin(t), np.zeros(n)])
+    path = tmp_path / "big.obj"
+    path.write_text("".join(f"v {x:.17g} {y:.17g} 0\n" for x, y, _ in pos) + "f 1 2 3\n"
+                    + "f " + " ".join(str(i + 1) for i in range(n)) + "\n")
+    raw = read_mesh(path)
+    check_polygons(raw, pos, [[0, 1, 2], list(range(n))])
+    np.testing.assert_array_equal(raw.faces[1:, 0], 0)

@@ -373,3 +373,48 @@ def test_no_triangles(tmp_path):
     a.node(mesh=0)
     with pytest.raises(BadFileError, match="no triangle primitives.*LINES"):
         read_mesh(a.write(tmp_path / "lines.gltf"))
+
+
+# ----------------------------------------------------------------------------- scenes
+def test_default_scene_selection(tmp_path):
+    """Two scenes: ``scene`` = 1 picks node 1 only; no ``scene`` -> scene 0; no scenes at all
+    -> every root node (node 2 is node 0's child, so it is reached through node 0)."""
+    a = _triangle_asset(translation=[1, 0, 0], children=[2])
+    a.node(root=False, mesh=0, translation=[0, 5, 0])
+    a.node(root=False, mesh=0, translation=[0, 0, 7])
+    a.doc["scenes"] = [{"nodes": [0]}, {"nodes": [1]}]
+    a.doc["scene"] = 1
+    raw = read_mesh(a.write(tmp_path / "s1.gltf"))
+    assert raw.face_source.face_node.tolist() == [1]
+    np.testing.assert_allclose(raw.vertices[0], [0, 5, 0])
+    del a.doc["scene"]
+    assert read_mesh(a.write(tmp_path / "s0.gltf")).face_source.face_node.tolist() == [0, 2]
+    del a.doc["scenes"]
+    raw = read_mesh(a.write(tmp_path / "none.gltf"))
+    assert raw.face_source.face_node.tolist() == [0, 2, 1]
+    np.testing.assert_allclose(raw.vertices[3], [1, 0, 7])       # child of the translated root
+
+
+def test_sparse_without_buffer_view(tmp_path):
+    """Accessor with no bufferView: zeros, then the sparse values at indices 1 and 2."""
+    a = Asset()
+    ib = a.view(np.array([1, 2], np.uint8).tobytes())
+    vb = a.view(np.array([[1, 0, 0], [0, 1, 0]], np.float32).tobytes())
+    a.doc["accessors"].append({"componentType": 5126, "count": 3, "type": "VEC3",
+                               "sparse": {"count": 2,
+                                          "indices": {"bufferView": ib, "componentType": 5121},
+                                          "values": {"bufferView": vb}}})
+    a.mesh({"attributes": {"POSITION": 0}})
+    a.node(mesh=0)
+    raw = read_mesh(a.write(tmp_path / "sp.gltf"))
+    np.testing.assert_array_equal(raw.vertices, TRI)
+
+
+def test_huge_accessor_without_buffer_view_is_refused(tmp_path):
+    a = Asset()
+    a.doc["accessors"].append({"componentType": 5126, "count": 10 ** 12, "type": "VEC3"})
+    a.mesh({"attributes": {"POSITION": 0}})
+    a.node(mesh=0)
+    a.view(b"\0" * 4)
+    with pytest.raises(BadFileError, match="refusing to allocate"):
+        read_mesh(a.write(tmp_path / "huge.gltf"))

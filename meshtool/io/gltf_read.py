@@ -42,6 +42,9 @@ _COMP = {5120: "i1", 5121: "u1", 5122: "i2", 5123: "u2", 5125: "u4", 5126: "f4"}
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 #: Divisors of the glTF normalized-integer formulas (f = max(c / d, -1) for signed types).
 _NORM = {"i1": 127.0, "u1": 255.0, "i2": 32767.0, "u2": 65535.0, "u4": 4294967295.0}
+#: Largest count of an accessor without bufferView (all zeros but sparse entries): a cap so a
+#: tiny corrupt file cannot ask for gigabytes.
+_MAX_ZERO_ACCESSOR = 1 << 26
 #: Required extensions that change geometry in a way meshtool cannot decode.
 UNDECODABLE_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression",
                           "KHR_meshopt_compression", "EXT_mesh_gpu_instancing")
@@ -252,8 +255,10 @@ def _nonneg_int(x, what, path, default=None):
 
 
 # ----------------------------------------------------------------------------- accessors
-def _strided(gltf, view_index, byte_offset, count, ncomp, code, what, base_dir, allow_stride):
-    """(count, ncomp) little-endian array read from a bufferView (bounds checked)."""
+def _strided(gltf, view_index, byte_offset, count, ncomp, code, what, base_dir, allow_stride,
+             check_only=False):
+    """(count, ncomp) little-endian array read from a bufferView (bounds checked; with
+    ``check_only`` only the bounds are checked and None is returned)."""
     path = _path_of(gltf)
     bv = _get(gltf.bufferViews, view_index, "bufferView", path)
     buf = buffer_bytes(gltf, _nonneg_int(bv.buffer, f"bufferView {view_index} buffer", path),
@@ -275,6 +280,8 @@ def _strided(gltf, view_index, byte_offset, count, ncomp, code, what, base_dir, 
     if end > bv_off + bv_len:
         raise BadFileError(f"{what} needs bytes {start}..{end} but bufferView {view_index} "
                            f"ends at {bv_off + bv_len}", path)
+    if check_only:
+        return None
     if count == 0:
         return np.zeros((0, ncomp), dtype="<" + code)
     arr = np.ndarray((count, ncomp), dtype="<" + code, buffer=buf, offset=start,
@@ -317,7 +324,7 @@ def read_accessor(gltf, accessor_index: int, base_dir=None) -> np.ndarray:
                            f"({type(err).__name__}: {err})", path) from err
 
 
-def _read_accessor(gltf, accessor_index, base_dir, path):
+def _read_accessor(gltf, accessor_index, base_dir, path, check_only=False):
     acc = _get(gltf.accessors, accessor_index, "accessor", path)
     what = f"accessor {accessor_index}"
     code = _COMP.get(acc.componentType)
@@ -328,9 +335,17 @@ def _read_accessor(gltf, accessor_index, base_dir, path):
     count = _nonneg_int(acc.count, f"{what} count", path)
     offset = _nonneg_int(acc.byteOffset, f"{what} byteOffset", path, 0)
     if acc.bufferView is None:
+        if count > _MAX_ZERO_ACCESSOR:
+            raise BadFileError(f"{what} has no bufferView and a count of {count} (more than "
+                               f"{_MAX_ZERO_ACCESSOR}); refusing to allocate it", path)
+        if check_only:
+            return None
         out = np.zeros((count, ncomp), dtype=code)
     else:
-        out = _strided(gltf, acc.bufferView, offset, count, ncomp, code, what, base_dir, True)
+        out = _strided(gltf, acc.bufferView, offset, count, ncomp, code, what, base_dir, True,
+                       check_only)
+        if check_only:
+            return None
     sp = acc.sparse
     if sp is not None:
         n = _nonneg_int(sp.count, f"{what} sparse count", path)
@@ -393,6 +408,7 @@ def primitive_triangles(gltf, primitive) -> np.ndarray:
     n_vert = _nonneg_int(_get(gltf.accessors, pos, "accessor", path).count,
                          f"accessor {pos} count", path)
     if primitive.indices is None:
+        _read_accessor(gltf, pos, None, path, check_only=True)   # the count is backed by data
         idx = np.arange(n_vert, dtype=np.int64)
     else:
         a = _get(gltf.accessors, primitive.indices, "accessor", path)
@@ -596,7 +612,7 @@ def read_gltf(path) -> RawMesh:
                 tri_cache[key] = primitive_triangles(gltf, prim)
             tri = tri_cache[key]
             pos = acc(attrs.POSITION)
-            if pos.shape[1] != 3 or len(pos) != len(pos):
+            if pos.shape[1] != 3:
                 raise BadFileError(f"mesh {node.mesh} primitive {prim_index} POSITION is not VEC3", p)
             pos = pos.astype(np.float64)
             nrm = acc(attrs.NORMAL).astype(np.float64) if attrs.NORMAL is not None else None

@@ -2,15 +2,19 @@
 
 Used by the OBJ, PLY and OFF readers. Triangles are kept as they are, quads are split along
 the diagonal that keeps both triangles facing the way of the quad (so a concave quad is split
-at its reflex vertex), and larger polygons are ear-clipped in their best-fit plane (a fan
-when ear clipping finds no ear, e.g. self-intersecting or degenerate polygons).
+at its reflex vertex), and larger polygons (up to ``MAX_EAR_CLIP`` corners) are ear-clipped in their best-fit plane
+(a fan when ear clipping finds no ear, e.g. self-intersecting or degenerate polygons, and for
+polygons with more corners: ear clipping is quadratic).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["triangulate_polygons"]
+__all__ = ["triangulate_polygons", "MAX_EAR_CLIP"]
+
+#: Polygons with more corners than this are triangulated as a fan from their first corner.
+MAX_EAR_CLIP = 256
 
 
 def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndarray):
@@ -72,7 +76,11 @@ def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndar
 
     for p in np.flatnonzero(counts > 4):
         poly = flat[corner_start[p]:corner_start[p + 1]]
-        faces[tri_start[p]:tri_start[p + 1]] = _ear_clip(vertices, poly)
+        if len(poly) > MAX_EAR_CLIP:
+            tri = np.stack([np.full(len(poly) - 2, poly[0]), poly[1:-1], poly[2:]], axis=1)
+        else:
+            tri = _ear_clip(vertices, poly)
+        faces[tri_start[p]:tri_start[p + 1]] = tri
     return faces, face_polygon
 
 
