@@ -10,7 +10,8 @@ its face's corner normals and perspective-correct barycentrics. On those fragmen
   fragments from memory; all methods timed in interleaved rounds (each round runs every method once,
   in a rotated order), so drifts of the machine hit every method alike; median and the
   spread (min, max, interquartile range) over the rounds; ``overhead`` is the paired median of
-  (method - none) per round, the cost of the normalization itself;
+  (method - none) per round, the cost of the normalization itself; ``best`` sums, over chunks
+  of 16384 fragments, the fastest of the rounds for that chunk (robust on a shared machine);
 - error: relative intensity error against ``exact`` of the diffuse term and of the specular
   term ``max(N.H, 0)^n`` for n = 8, 32, 128 (one fixed half vector between the light and the
   default view direction), over the fragments where the exact term is visible (at least half
@@ -84,6 +85,7 @@ def _fragments_of(mesh, size):
 
 BLOCK = 2048   # fragments per block: 2048 x 52 bytes fits in L2
 INNER = 4      # times each block is shaded in a row
+CHUNK = 16384  # fragments per timed call: the best time of each chunk over the rounds is kept
 
 
 def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half, repeats):
@@ -99,16 +101,23 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
         fragment_diffuse(meth, cnf, bary, fl, light, outs[label], block=BLOCK, inner=1)
     times = {label: [] for label, _, _ in runs}
     stream = {label: [] for label, _, _ in runs}
+    chunks = [(lo, min(lo + CHUNK, n)) for lo in range(0, n, CHUNK)]
+    chunk_ns = {label: np.zeros((repeats, len(chunks))) for label, _, _ in runs}
     for r in range(repeats):
         k = r % len(runs)
         for label, meth, fl in runs[k:] + runs[:k]:
-            t0 = time.perf_counter_ns()
-            fragment_diffuse(meth, cnf, bary, fl, light, outs[label], block=BLOCK, inner=INNER)
+            o = outs[label]
+            for c, (lo, hi) in enumerate(chunks):
+                t0 = time.perf_counter_ns()
+                fragment_diffuse(meth, cnf[lo:hi], bary[lo:hi], fl[lo:hi], light, o[lo:hi],
+                                 block=BLOCK, inner=INNER)
+                chunk_ns[label][r, c] = time.perf_counter_ns() - t0
             t1 = time.perf_counter_ns()
-            fragment_diffuse(meth, cnf, bary, fl, light, outs[label])
+            fragment_diffuse(meth, cnf, bary, fl, light, o)
             t2 = time.perf_counter_ns()
-            times[label].append((t1 - t0) / max(n * INNER, 1))
+            times[label].append(chunk_ns[label][r].sum() / max(n * INNER, 1))
             stream[label].append((t2 - t1) / max(n, 1))
+    best = {label: float(v.min(axis=0).sum() / max(n * INNER, 1)) for label, v in chunk_ns.items()}
     ref_d = outs["exact"].astype(np.float64)
     normals = {}
     res = {"name": name, "n_fragments": int(n), "n_faces": int(n_faces),
@@ -122,6 +131,8 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
         s = np.maximum(nn @ half, 0.0)
         entry = {
             "ns_per_fragment": _stats(times[label]),
+            "ns_per_fragment_best": best[label],
+            "overhead_best_ns": best[label] - best["none"],
             "ns_per_fragment_streaming": _stats(stream[label]),
             "overhead_ns": float(np.median(np.asarray(times[label]) - base)),
             "diffuse": _rel_errors(outs[label].astype(np.float64), ref_d),
@@ -182,7 +193,8 @@ def measure(meshes, *, size=(512, 512), repeats: int = 9, thresholds=(0.001, 0.0
     return {
         "benchmark": "shading", "size": list(size), "repeats": int(repeats),
         "criterion": criterion, "thresholds": list(thresholds), "shininess": list(SHININESS),
-        "timing": {"block_fragments": BLOCK, "inner_repeats": INNER, "threads": 1},
+        "timing": {"block_fragments": BLOCK, "inner_repeats": INNER, "chunk_fragments": CHUNK,
+                   "threads": 1},
         "light": light.tolist(), "half_vector": half.tolist(), "visible_level": VISIBLE,
         "machine": {"python": sys.version.split()[0], "numpy": np.__version__,
                     "numba": numba.__version__, "platform": platform.platform(),
@@ -202,17 +214,19 @@ def format_table(result, set_name: str | None = None) -> str:
     """Markdown table of one set (default: ``all``, else the last)."""
     sets = result["sets"]
     s = next((x for x in sets if x["name"] == (set_name or "all")), sets[-1])
-    head = ("| method | ns/frag median (min) | IQR | overhead vs none (ns) | streamed ns/frag"
+    head = ("| method | ns/frag best | overhead best (ns) | ns/frag median (min) | IQR"
+            " | overhead vs none, paired median (ns) | streamed ns/frag"
             " | diffuse max | diffuse mean | spec n=8 max | n=32 max | n=128 max | skip (frag) |")
     lines = [f"Set `{s['name']}`: {s['n_fragments']} fragments, {s['n_faces']} faces "
              f"({s['fragments_per_face']:.2f} fragments per face); "
              f"max length shortfall 1 - |N| = {_fmt(s['length_shortfall']['max'])}.", "",
-             head, "|" + "---|" * 11]
+             head, "|" + "---|" * 13]
     for label, e in s["methods"].items():
         t = e["ns_per_fragment"]
         skip = f"{100 * e['skip_rate_fragments']:.1f} %" if "skip_rate_fragments" in e else ""
         lines.append(
-            f"| {label} | {t['median']:.2f} ({t['min']:.2f}) | {t['iqr']:.2f} | {e['overhead_ns']:+.2f} | "
+            f"| {label} | {e['ns_per_fragment_best']:.2f} | {e['overhead_best_ns']:+.2f} | "
+            f"{t['median']:.2f} ({t['min']:.2f}) | {t['iqr']:.2f} | {e['overhead_ns']:+.2f} | "
             f"{e['ns_per_fragment_streaming']['median']:.2f} | {_fmt(e['diffuse']['max'])} | {_fmt(e['diffuse']['mean'])} | "
             f"{_fmt(e['specular']['8']['max'])} | {_fmt(e['specular']['32']['max'])} | "
             f"{_fmt(e['specular']['128']['max'])} | {skip} |")
@@ -220,7 +234,7 @@ def format_table(result, set_name: str | None = None) -> str:
 
 
 def density_table(result) -> str:
-    """Markdown: per mesh, ns/fragment of each method and the adaptive skip rates."""
+    """Markdown: per mesh, best ns/fragment of each method and the adaptive skip rates."""
     sets = result["sets"]
     labels = list(sets[0]["methods"])
     lines = ["| set | faces | frag/face | " + " | ".join(labels) + " |",
@@ -229,7 +243,7 @@ def density_table(result) -> str:
         cells = []
         for label in labels:
             e = s["methods"][label]
-            c = f"{e['ns_per_fragment']['median']:.2f}"
+            c = f"{e['ns_per_fragment_best']:.2f}"
             if "skip_rate_fragments" in e:
                 c += f" ({100 * e['skip_rate_fragments']:.0f} % skip)"
             cells.append(c)
@@ -263,7 +277,7 @@ def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path
         pts, labels = [], []
         for label, e in s["methods"].items():
             err = e["diffuse"]["max"] if key is None else e["specular"][key]["max"]
-            pts.append((e["ns_per_fragment"]["median"], max(err, floor)))
+            pts.append((e["ns_per_fragment_best"], max(err, floor)))
             labels.append(label)
         for (x, y), label in zip(pts, labels):
             adaptive = label.startswith("adaptive")
@@ -276,7 +290,7 @@ def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path
                 lw=1, label="Pareto front")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("ns per fragment (median, 1 thread)")
+        ax.set_xlabel("ns per fragment (best of the rounds per chunk, 1 thread)")
         ax.set_ylabel(f"max relative error ({floor:g} = exact)")
         ax.set_title(f"{title}: {s['name']}, {s['n_fragments']} fragments")
         ax.grid(True, which="both", alpha=0.3)
