@@ -66,6 +66,8 @@ DEFAULT_MAX_REFINED_FACES = 4_000_000
 QUANTILES_PCT = (1, 5, 25, 50, 75, 95, 99)
 #: Histogram edges for eta and bound: log-spaced, 4 bins per decade from 1e-8 to 10.
 LOG_HIST_EDGES = tuple(float(10.0 ** (k / 4)) for k in range(-32, 5))
+#: bound / eta is measured on faces with eta at least this (below, both are rounding noise).
+RATIO_MIN_ETA = 1e-10
 #: Histogram edges for bound / eta: 0 to 1.2 in steps of 0.025 (bound <= eta for unit normals).
 RATIO_HIST_EDGES = tuple(round(0.025 * k, 3) for k in range(0, 49))
 
@@ -201,7 +203,8 @@ class LevelStatistics:
     rates : tuple of SkipRate
         One per (criterion, threshold), criteria outer, thresholds inner.
     distributions : dict[str, Distribution]
-        ``"eta"``, ``"bound"`` and ``"bound_over_eta"`` (faces with eta > 0).
+        ``"eta"``, ``"bound"`` and ``"bound_over_eta"`` (faces with eta >= 1e-10,
+        :data:`RATIO_MIN_ETA`).
     seconds : dict[str, float]
     """
 
@@ -605,7 +608,7 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
     eta = np.asarray(crit.eta, dtype=np.float64)
     b64 = np.asarray(bound, dtype=np.float64)
     with np.errstate(all="ignore"):
-        pos = np.isfinite(eta) & np.isfinite(b64) & (eta > 0)
+        pos = np.isfinite(eta) & np.isfinite(b64) & (eta >= RATIO_MIN_ETA)
         ratio = b64[pos] / eta[pos]
     dists = {"eta": _distribution(eta, LOG_HIST_EDGES, log=True),
              "bound": _distribution(b64, LOG_HIST_EDGES, log=True),

@@ -169,6 +169,8 @@ def test_every_table_value_comes_from_the_json(sphere_report):
     assert n_cells > 200
     # the tables say what they must (independent truth, not only consistency)
     lib = parsed.tables["library"]
+    assert sorted(r[0]["text"] for r in lib) == [
+        "deeper/sphere3.ply", "sphere1.ply", "sphere2.ply", "sphere4.ply", "sphere5.ply"]
     assert sorted(int(r[1]["text"].replace(",", "")) for r in lib) == [80 * 4 ** k for k in range(5)]
     for m in doc["meshes"]:
         (row,) = parsed.tables[f"levels-{m['id']}"]

@@ -108,6 +108,21 @@ def _summary(m: dict, criteria, ref_t) -> dict:
             "seconds": float(sum(m["seconds"].values()))}
 
 
+def _display_names(paths) -> dict:
+    """Per path, its name in the page: the path relative to the common folder of all meshes
+    (the file name alone for a single mesh)."""
+    if not paths:
+        return {}
+    if len(paths) == 1:
+        return {paths[0]: os.path.basename(paths[0])}
+    absolute = [os.path.abspath(p) for p in paths]
+    try:
+        root = os.path.commonpath([os.path.dirname(a) for a in absolute])
+    except ValueError:  # different drives
+        return {p: p for p in paths}
+    return {p: os.path.relpath(a, root) for p, a in zip(paths, absolute)}
+
+
 def report_document(records: Sequence, parameters: dict, *, pictures: dict | None = None,
                     renderer: dict | None = None, timings: dict | None = None) -> dict:
     """The content of ``report.json``.
@@ -130,6 +145,7 @@ def report_document(records: Sequence, parameters: dict, *, pictures: dict | Non
     thresholds = params["thresholds"]
     ref_t = params["reference_threshold"]
     pictures = pictures or {}
+    names = _display_names([r.path for r in records if not r.error and r.path])
     meshes, failures = [], []
     for r in records:
         if r.error:
@@ -137,7 +153,7 @@ def report_document(records: Sequence, parameters: dict, *, pictures: dict | Non
             continue
         d = r.to_dict()
         d["id"] = f"m{len(meshes)}"
-        d["name"] = os.path.basename(r.path) if r.path else d["id"]
+        d["name"] = names.get(r.path, d["id"])
         d["pictures"] = _jsonable(pictures.get(r.path, {}))
         meshes.append(d)
     for d in meshes:
