@@ -315,7 +315,7 @@ def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):
     return compute_normals(raw, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
 
 
-def bake(mesh, *, criterion: Criterion = "eta", threshold: float = 0.005,
+def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
          normals: NormalsMode | None = None, crease_angle_deg: float | None = None,
          scene=None) -> BakeResult:
     """Compute the per-face flags of a mesh.
@@ -327,8 +327,9 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float = 0.005,
         with ``normals`` and ``crease_angle_deg``).
     criterion : {"eta", "eta-quadratic", "eta-linear", "bound"}
         Which value is compared with ``threshold`` (``eta`` = paper eq. 1).
-    threshold : float
+    threshold : float, optional
         A face may skip normalization where its value is at most this (and the guard agrees).
+        Default: the scene's diffuse budget with a scene, else 0.005.
     normals : {"auto", "file", "area", "angle", "uniform"}, optional
         When given with a Mesh, its normals are recomputed that way (None keeps them).
     crease_angle_deg : float, optional
@@ -356,6 +357,7 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float = 0.005,
     >>> bool(r.normalize[0]), float(r.eta[0]), r.stats.skip_rate
     (False, 0.0, 1.0)
     """
+    threshold = _threshold_for(threshold, scene)
     params = BakeParameters(criterion=criterion, threshold=threshold,
                             normals=normals or "auto", crease_angle_deg=crease_angle_deg,
                             scene=None if scene is None else _scene_tag(scene))
@@ -386,6 +388,15 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float = 0.005,
     return BakeResult(eta=crit.eta, bound=crit.bound, value=value, normalize=normalize,
                       highlight=highlight, vertex_normals=vn32, corner_normals=cn32, mesh=mesh,
                       params=params, stats=stats, warnings=tuple(mesh.warnings))
+
+
+def _threshold_for(threshold, scene) -> float:
+    """The explicit threshold, else the scene's diffuse budget, else 0.005."""
+    if threshold is not None:
+        return threshold
+    if scene is not None and getattr(scene, "diffuse_budget", None) is not None:
+        return float(scene.diffuse_budget)
+    return 0.005
 
 
 def _scene_tag(scene) -> str:
@@ -783,6 +794,12 @@ def _bake_one(job: _Job) -> FileResult:
                             warnings=(traceback.format_exc(),))
 
 
+def _worker_init() -> None:
+    """Worker processes of a batch: one compute thread each (the pool is the parallelism)."""
+    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+
+
 def _with_params(result: BakeResult, params: BakeParameters) -> BakeResult:
     from dataclasses import replace
     return replace(result, params=params)
@@ -825,7 +842,7 @@ def plan_batch(inputs, outdir, *, fmt: str = "same") -> list[tuple[Path, Path | 
     return plan
 
 
-def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float = 0.005,
+def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float | None = None,
                normals: NormalsMode = "auto", crease_angle_deg: float | None = None,
                format: OutFormat = "same", gltf_layout: Literal["split", "portable"] = "split",
                jobs: int | None = None, overwrite: bool = False, scene=None,
@@ -839,7 +856,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
     outdir : path
         Output root; created when missing.
     criterion, threshold, normals, crease_angle_deg
-        As in :func:`bake` and :func:`meshtool.load`.
+        As in :func:`bake` and :func:`meshtool.load` (threshold default: the scene's diffuse
+        budget with a scene, else 0.005).
     format : {"same", "ply", "glb", "gltf"}
         ``same``: glTF in, glTF out (same extension); everything else to binary PLY.
     gltf_layout : {"split", "portable"}
@@ -876,9 +894,15 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
             scene_tag = hashlib.sha256(Path(scene_path).read_bytes()).hexdigest()[:16]
         except OSError as exc:
             raise BadParameterError(f"cannot read scene file: {exc.strerror}", scene) from None
-        _load_scene(scene_path)          # fail early, once, with the scene's own message
-    params = BakeParameters(criterion=criterion, threshold=threshold, normals=normals,
-                            crease_angle_deg=crease_angle_deg, scene=scene_tag)
+        try:
+            _load_scene(scene_path)      # fail early, once, with the scene's own message
+        except BadParameterError:
+            raise
+        except MeshtoolError as exc:
+            raise BadParameterError(exc.message, exc.path) from None
+    params = BakeParameters(criterion=criterion,
+                            threshold=_threshold_for(threshold, _load_scene(scene_path)),
+                            normals=normals, crease_angle_deg=crease_angle_deg, scene=scene_tag)
     outdir = Path(outdir)
     plan = plan_batch(inputs, outdir, fmt=format)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -907,7 +931,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         import multiprocessing as mp
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["meshtool.pipeline", "numpy"])
-        with cf.ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs_list)), mp_context=ctx) as ex:
+        with cf.ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs_list)), mp_context=ctx,
+                                    initializer=_worker_init) as ex:
             futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}
             for fut in cf.as_completed(futs):
                 i = futs[fut]

@@ -23,8 +23,9 @@ def _echo_err(msg: str) -> None:
               help="Output folder; outputs mirror the inputs' relative paths.")
 @click.option("--criterion", type=click.Choice(list(CRITERIA)), default="eta", show_default=True,
               help="Value compared with the threshold (eta = paper eq. 1; bound = exact worst error).")
-@click.option("--threshold", type=float, default=0.005, show_default=True,
-              help="A face may skip normalization where its criterion is at most this.")
+@click.option("--threshold", type=float, default=None,
+              help="A face may skip normalization where its criterion is at most this "
+                   "[default: the scene's diffuse budget with --scene, else 0.005].")
 @click.option("--normals", type=click.Choice(["auto", "file", "area", "angle", "uniform"]),
               default="auto", show_default=True,
               help="auto: authored normals where present, else angle-weighted.")

@@ -450,6 +450,37 @@ def _decide(vertices, tris, vn64, params, scene, face_source):
     return bake(pm, criterion=params.criterion, threshold=params.threshold, scene=scene)
 
 
+def _decide_instances(vertices, tris, vn64, params, scene, face_source, matrices):
+    """With a scene: the flags of one primitive over all its node instances in world space.
+
+    A face normalizes (or may show a highlight) when it does so under any instance. eta and
+    bound are the mesh-space values of the stored normals.
+    """
+    from dataclasses import replace
+    base = _decide(vertices, tris, vn64, params, None, face_source)
+    normalize = np.zeros(len(tris), dtype=bool)
+    highlight = None
+    effects: dict = {}
+    for m in matrices:
+        m3 = m[:3, :3]
+        vw = vertices @ m3.T + m[:3, 3]
+        nw = vn64 @ np.linalg.inv(m3)          # rows: n @ M^-1 = (M^-T n)^T
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nw = nw / np.linalg.norm(nw, axis=1, keepdims=True)
+        r = _decide(vw, tris, nw, params, scene, face_source)
+        normalize |= r.normalize
+        if r.highlight is not None:
+            highlight = r.highlight.copy() if highlight is None else highlight | r.highlight
+        for k, v in r.stats.effects.items():
+            if isinstance(v, (int, float)):
+                effects[k] = effects.get(k, 0.0) + v
+    stats = replace(base.stats, faces_normalize=int(normalize.sum()),
+                    faces_skip=int(len(tris) - normalize.sum()),
+                    faces_highlight=None if highlight is None else int(highlight.sum()),
+                    effects=effects)
+    return replace(base, normalize=normalize, highlight=highlight, stats=stats)
+
+
 def bake_gltf_file(src_path, dst_path, params, *, fmt="glb", layout="split", scene=None,
                    record_extra=None):
     """Bake a glTF/GLB file into a glTF/GLB file, per primitive in mesh space.
@@ -553,7 +584,12 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
             rkey = (pos_acc, nrm_acc, prim.get("indices"), prim.get("mode", 4),
                     prim.get("material"), mi if scene is not None else None)
             if rkey not in decided:
-                decided[rkey] = _decide(vertices, t, vn64, params, scene, fsrc)
+                inst = [world[n] for n in nodes if n in world]
+                if scene is None or not inst:
+                    decided[rkey] = _decide(vertices, t, vn64, params, scene, fsrc)
+                else:   # lights and cameras live in world space: decide per instance, OR them
+                    decided[rkey] = _decide_instances(vertices, t, vn64, params, scene, fsrc,
+                                                      inst)
             r = decided[rkey]
             normalize = r.normalize.copy()
             if mi in bad_meshes:
