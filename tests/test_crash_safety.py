@@ -228,10 +228,8 @@ def test_output_symlink_to_an_input_never_overwrites_it(baker, tmp_path, capsys)
     rc = _cli([src, "-o", out, "--jobs", "1", "--quiet"])
     cap = capsys.readouterr()
     assert inp.read_bytes() == before
-    assert rc in (0, 1)
-    assert "Traceback" not in cap.err
-    if rc == 1:
-        assert cap.err.startswith("error: ") and str(inp) in cap.err
+    assert rc == 1 and "Traceback" not in cap.err
+    assert cap.err.startswith(f"error: {inp}: output path {out / 'm.ply'} is an input")
 
 
 def _drop_root_write():
@@ -270,6 +268,6 @@ def test_output_folder_is_a_file(baker, tmp_path):
     hc.write(src, "m.ply", hc.ply_binary(v, f, n))
     out = hc.write(tmp_path, "not_a_dir", b"x")
     res = _run(baker + [str(src), "-o", str(out), "--jobs", "1"])
-    assert res.returncode in (1, 2), res.stderr
+    assert res.returncode == 2, res.stderr          # a usage error
     assert "Traceback" not in res.stderr
-    assert "not_a_dir" in res.stderr
+    assert f"Directory '{out}' is a file" in res.stderr
