@@ -451,19 +451,24 @@ def run_case(path, *, seconds: float = 10.0, bake_dir=None):
             return "ok"
     except MeshtoolError as err:
         assert str(err).startswith(f"{path}: "), f"error does not name the file: {err!r}"
-        return type(err).__name__
+        import re
+        wrapped = re.search(r"\((\w+(?:Error|Exception|Warning)): ", err.message)
+        # a library exception re-raised by a catch-all: a MeshtoolError, but its reason is
+        # the library's words; the long fuzz run counts these separately
+        return type(err).__name__ + (f"[{wrapped.group(1)}]" if wrapped else "")
 
 
 def _bake_and_check(mesh, path, bake_dir):
-    try:
-        from meshtool.pipeline import bake, save
-    except ImportError:
-        return
+    """bake + save to PLY, then read the output back with plyfile: same faces, same flags."""
+    from plyfile import PlyData
+
+    from meshtool.pipeline import bake, save
     result = bake(mesh)
     norm = np.asarray(result.normalize)
     assert norm.dtype == bool and norm.shape == (mesh.n_faces,)
+    assert norm[~np.isfinite(result.value)].all()
     out = Path(bake_dir) / (Path(path).stem + ".ply")
     save(mesh, result, out)
-    from meshtool.io import read_mesh
-    back = read_mesh(out)
-    assert len(back.faces) >= mesh.n_faces
+    face = PlyData.read(str(out))["face"]
+    assert face.count == mesh.n_faces
+    assert np.array_equal(np.asarray(face["normalize"]) == 1.0, norm)

@@ -77,6 +77,8 @@ def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
     _need_reader(name)
     seen = {}
     counter = iter(range(10**9))
+    baked = tmp_path / "baked"
+    baked.mkdir()
 
     @FUZZ_SETTINGS
     @given(ops=st.lists(op_strategy(len(data)), min_size=1, max_size=4))
@@ -87,7 +89,7 @@ def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
         for other, b in extra.items():
             (sub / other).write_bytes(b)
         path = hc.write(sub, name, mutated)
-        got = hc.run_case(path, seconds=BOUND_S)
+        got = hc.run_case(path, seconds=BOUND_S, bake_dir=baked)   # load, flags, bake, save
         seen[got] = seen.get(got, 0) + 1
         counts = declared_counts(path)          # the memory pre-check never raises either
         assert counts is None or min(counts) >= 0
