@@ -436,8 +436,8 @@ def _mesh_space_normals(src: GltfSource, pos_acc, nrm_acc, tris_list, params, wa
     warnings.extend(m.warnings)
     if m.vertex_normals is None:
         raise BadParameterError(
-            "crease-split normals need one normal per corner; with glTF use "
-            "--gltf-layout portable (or no --crease-angle)", src.path)
+            "crease-split normals need one normal per corner, which glTF output does not "
+            "support yet; bake without --crease-angle or with --format ply", src.path)
     return vertices, m
 
 
