@@ -314,7 +314,12 @@ def ratio_name(ratio: float) -> str:
 
 
 def _weld(vertices: np.ndarray, faces: np.ndarray):
-    """Merge vertices with exactly equal positions; faces keep their order.
+    """Merge vertices with exactly equal positions (bit for bit, -0.0 = 0.0); faces keep
+    their order. Merged vertices take the place of the first of them; vertices no face uses
+    are dropped when something is merged.
+
+    A 64-bit hash of the three coordinates is sorted (fast) and every group is checked
+    coordinate by coordinate; on a hash collision it falls back to :func:`_weld_exact`.
 
     Returns
     -------
@@ -322,14 +327,46 @@ def _weld(vertices: np.ndarray, faces: np.ndarray):
     """
     v = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64) + 0.0)  # -0.0 -> 0.0
     f = np.asarray(faces, dtype=np.int64)
+    mask = np.zeros(len(v), dtype=bool)
+    mask[f.ravel()] = True
+    used = np.flatnonzero(mask)
+    bits = v[used].view(np.uint64)
+    h = ((bits[:, 0] * np.uint64(0x9E3779B97F4A7C15))
+         ^ (bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
+         ^ (bits[:, 2] * np.uint64(0x165667B19E3779F9)))
+    order = np.argsort(h, kind="stable")
+    hs = h[order]
+    start = np.ones(len(order), dtype=bool)
+    start[1:] = hs[1:] != hs[:-1]
+    if start.all():
+        return v, f                                   # every used position is distinct
+    gid = np.cumsum(start) - 1
+    rep = order[start]                                # first (lowest index) of each group
+    if not (bits[order] == bits[rep[gid]]).all():     # two positions share a hash
+        return _weld_exact(v, f)
+    g_order = np.argsort(rep, kind="stable")
+    rank = np.empty(len(rep), dtype=np.int64)
+    rank[g_order] = np.arange(len(rep))
+    remap = np.zeros(len(v), dtype=np.int64)
+    remap[used[order]] = rank[gid]
+    return v[used[rep[g_order]]], remap[f]
+
+
+def _weld_exact(vertices: np.ndarray, faces: np.ndarray):
+    """:func:`_weld` by sorting the coordinates' bytes (slower; the same result)."""
+    v = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64) + 0.0)
+    f = np.asarray(faces, dtype=np.int64)
     used = np.unique(f)
     key = v[used].view(np.dtype((np.void, 24))).ravel()
     _, first, inv = np.unique(key, return_index=True, return_inverse=True)
-    if len(first) == len(v):
+    if len(first) == len(used):
         return v, f
-    remap = np.empty(len(v), dtype=np.int64)
-    remap[used] = inv.ravel()
-    return v[used[first]], remap[f]
+    g_order = np.argsort(first, kind="stable")
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[g_order] = np.arange(len(first))
+    remap = np.zeros(len(v), dtype=np.int64)
+    remap[used] = rank[inv.ravel()]
+    return v[used[first[g_order]]], remap[f]
 
 
 def _compute_normals(vertices, faces, *, method: str, crease_angle_deg, path, fmt,

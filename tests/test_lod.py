@@ -237,3 +237,38 @@ def test_public_api_and_doctests():
     assert meshtool.lod_chain is L.lod_chain and meshtool.lod_statistics is L.lod_statistics
     res = doctest.testmod(L, optionflags=doctest.ELLIPSIS)
     assert res.attempted >= 1 and res.failed == 0
+
+
+def _weld_brute(v, f):
+    """Reference weld: a dict from the position tuple to its first vertex, in vertex order."""
+    first, verts, remap = {}, [], {}
+    for i in sorted(set(np.asarray(f).ravel().tolist())):
+        key = tuple((np.asarray(v[i], dtype=np.float64) + 0.0).tolist())
+        if key not in first:
+            first[key] = len(verts)
+            verts.append(key)
+        remap[i] = first[key]
+    return np.array(verts), np.vectorize(remap.get)(f)
+
+
+def test_weld_merges_exact_duplicates_only():
+    s = trimesh.creation.icosphere(1)
+    v = np.asarray(s.vertices)
+    f = np.asarray(s.faces)
+    soup_v = v[f].reshape(-1, 3)                           # 3 vertices per face, like STL
+    soup_v = np.vstack([soup_v, [[9.0, 9.0, 9.0]]])        # an unused vertex
+    soup_v[5, 0] = np.nextafter(soup_v[5, 0], 2.0)         # one position off by one ulp
+    soup_f = np.arange(len(f) * 3).reshape(-1, 3)
+    for weld in (L._weld, L._weld_exact):
+        wv, wf = weld(soup_v, soup_f)
+        rv, rf = _weld_brute(soup_v, soup_f)
+        np.testing.assert_array_equal(wv, rv)
+        np.testing.assert_array_equal(wf, rf)
+        assert len(wv) == len(v) + 1                       # the ulp-moved corner stays apart
+        np.testing.assert_array_equal(wv[wf], soup_v[soup_f])   # same geometry, face order
+    zv = np.array([[0.0, 0, 0], [-0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    wv, wf = L._weld(zv, np.array([[0, 2, 3], [1, 3, 2]]))
+    assert len(wv) == 3 and wf.tolist() == [[0, 1, 2], [0, 2, 1]]
+    # nothing to merge: unchanged (unused vertices kept)
+    wv, wf = L._weld(soup_v[:4], np.array([[0, 1, 2]]))
+    assert wv.shape == (4, 3) and wf.tolist() == [[0, 1, 2]]
