@@ -319,3 +319,14 @@ def test_polygon_with_many_corners_is_a_fan(tmp_path):
     raw = read_mesh(path)
     check_polygons(raw, pos, [[0, 1, 2], list(range(n))])
     np.testing.assert_array_equal(raw.faces[1:, 0], 0)
+
+
+def test_obj_one_dimensional_texcoords_and_vertex_colours(tmp_path):
+    path = tmp_path / "vt1.obj"
+    path.write_text("v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nvt 0.25\nvt 0.5\nvt 0.75\n"
+                    "f 1/1 2/2 3/3\n")
+    raw = read_mesh(path)
+    np.testing.assert_array_equal(raw.vertex_attributes["texcoord"],
+                                  [[0.25, 0], [0.5, 0], [0.75, 0]])
+    np.testing.assert_array_equal(raw.vertex_attributes["color"], np.eye(3))
+    np.testing.assert_array_equal(raw.vertices, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])

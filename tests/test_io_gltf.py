@@ -418,3 +418,20 @@ def test_huge_accessor_without_buffer_view_is_refused(tmp_path):
     a.view(b"\0" * 4)
     with pytest.raises(BadFileError, match="refusing to allocate"):
         read_mesh(a.write(tmp_path / "huge.gltf"))
+
+
+def test_morph_target_default_weights(tmp_path):
+    """Mesh weights [0.5, 0] with target 0 moving every vertex by (0, 0, 2): z = 1 everywhere;
+    the NORMAL target (0, 1, 0) adds (0, 0.5, 0) to the normals."""
+    a = _triangle_asset()
+    dz = a.add(np.array([[0, 0, 2]] * 3, np.float32), 5126, "VEC3")
+    dn = a.add(np.array([[0, 1, 0]] * 3, np.float32), 5126, "VEC3")
+    big = a.add(np.array([[9, 9, 9]] * 3, np.float32), 5126, "VEC3")
+    a.doc["meshes"][0]["primitives"][0]["targets"] = [{"POSITION": dz, "NORMAL": dn},
+                                                      {"POSITION": big}]
+    a.doc["meshes"][0]["weights"] = [0.5, 0]
+    raw = read_mesh(a.write(tmp_path / "morph.gltf"))
+    np.testing.assert_array_equal(raw.vertices, TRI + [0, 0, 1])
+    np.testing.assert_array_equal(raw.normals, [[0, 0.5, 1]] * 3)
+    a.doc["nodes"][0]["weights"] = [0, 0]                 # node weights override the mesh's
+    np.testing.assert_array_equal(read_mesh(a.write(tmp_path / "m2.gltf")).vertices, TRI)

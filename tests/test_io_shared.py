@@ -99,3 +99,53 @@ def test_regr01_non_utf8_obj_loads(shared_meshes):
     raw = read_mesh(shared_meshes / "obj" / "assimp" / "regr01" / "regr01.obj")
     assert len(raw.faces) == 2710
     assert any("0xE6" in w for w in raw.warnings)
+
+
+#: Triangle-only files that trimesh (process=False) reads in file order: same corners, same order.
+SAME_ORDER_AS_TRIMESH = [
+    "obj/assimp/WusonOBJ.obj", "obj/common-3d-test-models/spot.obj",
+    "obj/geometry-central/hourglass_ico.obj", "obj/odedstein/spot_low_resolution.obj",
+    "obj/odedstein/torus.obj", "obj/odedstein/wingnut.obj", "obj/trimesh/capsule/capsule.obj",
+    "obj/trimesh/fandisk.obj", "obj/trimesh/groups.obj", "obj/trimesh/joined_tetrahedra.obj",
+    "off/assimp/Wuson.off", "off/cgal/all_degen.off", "off/pmp/hemisphere.off",
+    "ply/assimp/Wuson.ply", "ply/assimp/cube_binary.ply", "ply/geometry-central/lego.ply",
+    "ply/geometry-central/spot.ply", "ply/trimesh/cycloidal.ply",
+    "stl/assimp/3DSMaxExport.STL", "stl/assimp/triangle_with_two_solids.stl",
+    "stl/pmp/icosahedron_ascii.stl", "stl/thingi10k/73342.stl", "stl/trimesh/torus.STL",
+    "stl/trimesh/20mm-xyz-cube.stl",
+]
+#: glTF scenes: trimesh flattens nodes in another order, so the triangle sets are compared.
+#: (Not here: MeshPrimitiveModes, where trimesh skips the fan, and SimpleSparseAccessor,
+#: where trimesh ignores the sparse substitution; both are checked against the bytes in
+#: test_io_gltf.py.)
+SAME_SET_AS_TRIMESH = [
+    "gltf/trimesh/pins.glb", "gltf/trimesh/simple_pole.glb",
+    "gltf/OrientationTest-glTF-Binary/OrientationTest.glb", "gltf/SimpleMeshes-glTF/SimpleMeshes.gltf",
+    "gltf/VertexColorTest-glTF-Binary/VertexColorTest.glb", "gltf/SheenChair-glTF/SheenChair.gltf",
+    "gltf/AnimatedMorphCube-glTF-Quantized/AnimatedMorphCube.gltf", "gltf/Fox-glTF-Binary/Fox.glb",
+]
+
+
+@pytest.mark.parametrize("rel", SAME_ORDER_AS_TRIMESH)
+def test_same_faces_in_same_order_as_trimesh(shared_meshes, rel):
+    trimesh = pytest.importorskip("trimesh")
+    raw = read_mesh(shared_meshes / rel)
+    ref = trimesh.load(shared_meshes / rel, process=False, force="mesh")
+    np.testing.assert_array_equal(raw.vertices[raw.faces],
+                                  np.asarray(ref.vertices)[np.asarray(ref.faces)])
+
+
+@pytest.mark.parametrize("rel", SAME_SET_AS_TRIMESH)
+def test_same_triangles_as_trimesh_scene(shared_meshes, rel):
+    trimesh = pytest.importorskip("trimesh")
+    from scipy.spatial import cKDTree
+    raw = read_mesh(shared_meshes / rel)
+    ref = trimesh.load(shared_meshes / rel, process=False, force="mesh")
+    a = np.sort(raw.vertices[raw.faces].reshape(-1, 9), axis=1)
+    b = np.sort((np.asarray(ref.vertices)[np.asarray(ref.faces)]).reshape(-1, 9), axis=1)
+    assert a.shape == b.shape
+    tol = 1e-6 * max(1.0, np.abs(a).max())
+    # trimesh multiplies in float32 where meshtool uses float64: agree to float32 precision,
+    # each of meshtool's triangles is one of trimesh's and the other way round
+    assert cKDTree(b).query(a)[0].max() <= tol
+    assert cKDTree(a).query(b)[0].max() <= tol

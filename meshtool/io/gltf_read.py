@@ -670,6 +670,10 @@ def read_gltf(path) -> RawMesh:
     if mirrored:
         warnings.append(f"{len(mirrored)} mesh nodes (first: {mirrored[0]}) mirror (det < 0): "
                         "their triangles' corners 1 and 2 are swapped to keep the winding")
+    used = set(doc.get("extensionsUsed") or [])
+    for ext in sorted(used & set(UNDECODABLE_EXTENSIONS)):
+        warnings.append(f"extension {ext} is used but not required: read the uncompressed / "
+                        "non-instanced fallback data")
     if any(n.skin is not None for n in gltf.nodes if n.mesh is not None):
         warnings.append("skinned meshes read in their bind pose (skins ignored)")
     vertex_attributes = {}

@@ -181,7 +181,9 @@ def read_obj(path) -> RawMesh:
         raise BadFileError("OBJ file has no vertices ('v' lines)", path)
     color = v[:, 3:6] if v.shape[1] >= 6 else None
     v = np.ascontiguousarray(v[:, :3])
-    vt = _rows(vt_lines, "vt", path, 2) if vt_lines else None
+    vt = _rows(vt_lines, "vt", path, 1) if vt_lines else None
+    if vt is not None and vt.shape[1] == 1:                   # 1-D texture coordinates
+        vt = np.column_stack([vt, np.zeros(len(vt))])
     if vt is not None:
         vt = vt[:, :3] if vt.shape[1] >= 3 and bool(np.any(vt[:, 2] != 0)) else vt[:, :2]
     vn = _rows(vn_lines, "vn", path, 3)
