@@ -396,3 +396,20 @@ def test_render_independent_of_thread_count():
     assert a.bary.tobytes() == b.bary.tobytes()
     for k in a.intensity:
         assert a.intensity[k].tobytes() == b.intensity[k].tobytes()
+
+
+def test_faces_with_non_finite_vertex_are_not_drawn():
+    m = _sphere(1)
+    v = np.array(m.vertices)
+    v[3] = np.nan
+    bad = Mesh(vertices=v, faces=m.faces, corner_normals=m.corner_normals, path="x.ply")
+    rr = render_views(bad, size=(48, 48), methods=("exact", "none"))
+    touching = np.nonzero((m.faces == 3).any(axis=1))[0]
+    assert rr.covered.sum() > 500
+    assert not np.isin(rr.face_id, touching).any()
+    assert np.isfinite(rr.intensity["exact"]).all() and rr.bound_check.ok
+    v = np.full_like(v, np.inf)
+    none = Mesh(vertices=v, faces=m.faces, corner_normals=m.corner_normals, path="x.ply",
+                face_degenerate=np.ones(m.n_faces, bool))
+    with pytest.raises(BadParameterError, match=r"^x.ply: mesh has no finite vertex"):
+        render_views(none, size=(16, 16))

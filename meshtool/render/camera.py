@@ -22,7 +22,7 @@ def _bounding_sphere(vertices):
         return np.zeros(3), 1.0
     c, r = bounding_sphere(np.ascontiguousarray(vertices, dtype=np.float64))
     if not (np.isfinite(r) and np.isfinite(c).all()):
-        raise BadParameterError("mesh has non-finite vertex coordinates")
+        raise BadParameterError("mesh has no finite vertex coordinates")
     return c, max(float(r), 1e-12)
 
 

@@ -127,9 +127,12 @@ def rasterize_mesh(mesh, *, camera: Camera | None = None, size=(512, 512), dtype
     w, h = _parse_size(size)
     if mesh.n_faces == 0:
         raise BadParameterError("mesh has no faces to render", mesh.path)
-    if camera is None:
-        camera = fit_camera(mesh.vertices, size=(w, h))
-    proj = project(mesh.vertices, camera, (w, h))
+    try:
+        if camera is None:
+            camera = fit_camera(mesh.vertices, size=(w, h))
+        proj = project(mesh.vertices, camera, (w, h))
+    except BadParameterError as exc:
+        raise (exc if exc.path or mesh.path is None else exc.with_path(mesh.path)) from None
     face_id, bary, depth = rasterize(proj.screen, proj.visible, mesh.faces, (w, h), dtype=dtype)
     return face_id, bary, depth, proj, camera
 

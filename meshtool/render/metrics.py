@@ -13,8 +13,8 @@ HALF_LEVEL = 0.5 / 255
 
 
 def to_uint8(intensity):
-    """Intensities (..., ) in [0, 1] to 8-bit: ``round(255 * clip(I, 0, 1))``."""
-    i = np.clip(np.asarray(intensity, dtype=np.float64), 0.0, 1.0)
+    """Intensities (..., ) in [0, 1] to 8-bit: ``round(255 * clip(I, 0, 1))`` (NaN -> 0)."""
+    i = np.clip(np.nan_to_num(np.asarray(intensity, dtype=np.float64), nan=0.0), 0.0, 1.0)
     return np.rint(i * 255.0).astype(np.uint8)
 
 

@@ -153,9 +153,9 @@ def project_vertices(v, eye, right, up, fwd, ortho, sx_scale, sy_scale, z_a, z_b
             screen[i, 1] = (1.0 - ye * sy_scale) * (height / 2)
             screen[i, 2] = z_a + z_b * ze
             screen[i, 3] = 1.0
-            visible[i] = True
+            visible[i] = np.isfinite(xe) and np.isfinite(ye) and np.isfinite(ze)
         else:
-            vis = ze > near
+            vis = ze > near and np.isfinite(xe) and np.isfinite(ye) and ze < np.inf
             visible[i] = vis
             if not vis:
                 ze = 1.0
@@ -167,10 +167,15 @@ def project_vertices(v, eye, right, up, fwd, ortho, sx_scale, sy_scale, z_a, z_b
 
 @njit(cache=True)
 def bounding_sphere(v):
-    """Centre of the bounding box and the largest distance of a vertex from it."""
+    """Centre of the bounding box and the largest distance of a vertex from it.
+
+    Non-finite vertices are ignored (their faces are not drawn).
+    """
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
     for i in range(v.shape[0]):
+        if not (np.isfinite(v[i, 0]) and np.isfinite(v[i, 1]) and np.isfinite(v[i, 2])):
+            continue
         for k in range(3):
             lo[k] = min(lo[k], v[i, k])
             hi[k] = max(hi[k], v[i, k])
@@ -178,7 +183,8 @@ def bounding_sphere(v):
     r2 = 0.0
     for i in range(v.shape[0]):
         d = (v[i, 0] - c[0]) ** 2 + (v[i, 1] - c[1]) ** 2 + (v[i, 2] - c[2]) ** 2
-        r2 = max(r2, d)
+        if d < np.inf:
+            r2 = max(r2, d)
     return c, np.sqrt(r2)
 
 
