@@ -149,3 +149,22 @@ def test_same_triangles_as_trimesh_scene(shared_meshes, rel):
     # each of meshtool's triangles is one of trimesh's and the other way round
     assert cKDTree(b).query(a)[0].max() <= tol
     assert cKDTree(a).query(b)[0].max() <= tol
+
+
+def test_concave_66_gon_is_tiled_by_its_triangles(shared_meshes):
+    """obj/assimp/concave_polygon: one 66-corner concave polygon (two corners repeated) becomes
+    64 triangles that all face the polygon's way and add up to its (Newell) area."""
+    path = shared_meshes / "obj" / "assimp" / "concave_polygon" / "concave_polygon.obj"
+    raw = read_mesh(path)
+    text = path.read_text(encoding="latin-1").splitlines()
+    pos = np.array([[float(x) for x in ln.split()[1:4]] for ln in text if ln.startswith("v ")])
+    poly = [int(t.split("/")[0]) - 1 for ln in text if ln.startswith("f ") for t in ln.split()[1:]]
+    assert len(poly) == 66 and raw.faces.shape == (64, 3)
+    p = pos[poly]
+    newell = np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)
+    unit = newell / np.linalg.norm(newell)
+    tri = pos[raw.vertex_file_index[raw.faces]]
+    area = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) @ unit / 2
+    assert area.min() > 0
+    assert area.sum() == pytest.approx(np.linalg.norm(newell) / 2, rel=1e-12)
+    np.testing.assert_array_equal(raw.face_polygon, 0)

@@ -87,7 +87,7 @@ def _split_glb(data: bytes, path):
             if ctype != 0x4E4F534A:
                 raise BadFileError("GLB first chunk is not JSON", path)
             try:
-                json_text = chunk.decode("utf-8")
+                json_text = chunk.decode("utf-8").rstrip("\x00 \t\r\n")   # padding
             except UnicodeDecodeError:
                 raise BadFileError("GLB JSON chunk is not valid UTF-8", path) from None
         elif ctype == 0x004E4942 and blob is None:
