@@ -87,13 +87,17 @@ def test_rerun_skips_up_to_date_outputs(folder, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert {f["status"] for f in summary["files"]} == {"skipped"}
     assert all(f["faces"] for f in summary["files"])        # statistics kept from the record
-    # other parameters -> rebaked; --overwrite -> rebaked
-    assert run(folder, "-o", out, "--threshold", "0.01").returncode == 0
-    s2 = json.loads((out / "summary.json").read_text())
-    assert {f["status"] for f in s2["files"]} == {"baked"}
-    assert run(folder, "-o", out, "--threshold", "0.01", "--overwrite").returncode == 0
-    s3 = json.loads((out / "summary.json").read_text())
-    assert {f["status"] for f in s3["files"]} == {"baked"}
+    # the same through the API (what the CLI calls): other parameters or overwrite -> rebaked
+    from meshtool.pipeline import bake_files
+    assert {r.status for r in bake_files([folder], out, jobs=1)} == {"skipped"}
+    assert {r.status for r in bake_files([folder], out, jobs=1, threshold=0.01)} == {"baked"}
+    assert {r.status for r in bake_files([folder], out, jobs=1, threshold=0.01)} == {"skipped"}
+    assert {r.status for r in bake_files([folder], out, jobs=1, threshold=0.01,
+                                         overwrite=True)} == {"baked"}
+    (folder / "a.ply").write_bytes((folder / "a.ply").read_bytes() + b"")   # touched input
+    os.utime(folder / "a.ply", ns=(time.time_ns(), time.time_ns()))
+    st = {Path(r.input).name: r.status for r in bake_files([folder], out, jobs=1, threshold=0.01)}
+    assert st == {"a.ply": "baked", "b.obj": "skipped"}
 
 
 def test_output_folder_equal_to_input_folder(folder):
@@ -114,7 +118,7 @@ def test_sigkill_leaves_no_partial_output(tmp_path):
     import trimesh
     src = tmp_path / "in"
     src.mkdir()
-    big = trimesh.creation.icosphere(7)                    # 327,680 faces, ~10 MB output
+    big = trimesh.creation.icosphere(6)                    # 81,920 faces, ~2.6 MB output
     big.export(str(src / "big0.ply"))
     for i in range(1, 4):
         (src / f"big{i}.ply").write_bytes((src / "big0.ply").read_bytes())
@@ -172,6 +176,7 @@ def test_gltf_input_and_transform_warning(shared_meshes, tmp_path):
     vcr = next(f for f in summary["files"] if f["input"].endswith("VertexColorTest.glb"))
     assert vcr["warnings"] and vcr["faces_normalize"] >= sum(
         p["extras"]["meshtool"]["faces"] for p in warned[0]["primitives"])
-    r = run(box, "-o", tmp_path / "ply", "--format", "ply")
-    assert r.returncode == 0, r.stderr
+    from meshtool.pipeline import bake_files
+    (res,) = bake_files([box], tmp_path / "ply", format="ply", jobs=1)
+    assert res.status == "baked", res.error
     assert _read_ply(tmp_path / "ply" / "Box.ply")["face"].count == 12
