@@ -294,7 +294,7 @@ def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path
         ax.set_ylabel(f"max relative error ({floor:g} = exact)")
         ax.set_title(f"{title}: {s['name']}, {s['n_fragments']} fragments")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -390,8 +390,15 @@ def main(argv=None) -> int:
     except MeshtoolError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    if not meshes:
+    if not meshes and not a.frame:
         ap.error("no meshes to measure")
+    if not meshes:                      # --frame --spheres '' --no-shared: the frame only
+        fr = frame_timing()
+        print(json.dumps(fr, indent=1))
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "frame.json").write_text(json.dumps(fr, indent=1) + "\n")
+        return 0
     res = measure(meshes, size=(w, h), repeats=a.repeats, thresholds=thresholds,
                   criterion=a.criterion)
     if a.frame:
