@@ -145,6 +145,7 @@ def _off_counts(head: bytes):
 
 
 def _gltf_counts(doc: dict):
+    """(faces, vertices) over the default scene's node tree; None if it is not a tree."""
     acc = doc.get("accessors") or []
 
     def count(i):
@@ -167,12 +168,14 @@ def _gltf_counts(doc: dict):
     scenes = doc.get("scenes") or []
     roots = (scenes[doc.get("scene", 0)] or {}).get("nodes", []) if scenes else range(len(nodes))
     total_f = total_v = 0
-    stack, seen = list(roots), 0
-    while stack and seen < 1_000_000:           # cycles in a broken file cannot hang this
-        seen += 1
+    stack, seen = list(roots), set()
+    while stack:
         i = stack.pop()
         if not isinstance(i, int) or not 0 <= i < len(nodes):
             continue
+        if i in seen:      # a cycle or two parents (invalid glTF): the reader reports it
+            return None
+        seen.add(i)
         node = nodes[i] or {}
         m = node.get("mesh")
         if isinstance(m, int) and 0 <= m < len(mesh_cost):

@@ -289,6 +289,17 @@ def test_gltf_node_cycle_does_not_hang(gltf, tmp_path):
     hc.outcome(gltf, p, seconds=20)
 
 
+def test_gltf_node_dag_is_an_error_not_an_explosion(gltf, tmp_path):
+    """Node k has node k+1 as a child twice: 2^40 instances if walked naively."""
+    p = hc.gltf_files(tmp_path, "dag", V, F, N)
+    doc = json.loads(p.read_text())
+    doc["nodes"] = [{"children": [k + 1, k + 1]} for k in range(40)] + [{"mesh": 0}]
+    doc["scenes"] = [{"nodes": [0]}]
+    p.write_text(json.dumps(doc))
+    err = _error(gltf, p, BadFileError)
+    assert "twice" in str(err)
+
+
 # ----------------------------------------------------------------------------- text encodings
 
 def test_obj_with_non_utf8_bytes_loads(read, tmp_path):

@@ -153,3 +153,17 @@ def test_bake_cli_refuses_a_mesh_too_big_for_memory_before_reading_it(tmp_path, 
     assert "more than the available memory" in lines[0] and "Traceback" not in err
     assert (tmp_path / "out" / "ok.ply").is_file()
     assert not (tmp_path / "out" / "huge.ply").exists()
+
+
+def test_declared_counts_of_a_gltf_node_dag_is_unknown_not_exponential(tmp_path):
+    """Node k has node k+1 as a child twice: 2^40 instances if walked as a tree. Invalid glTF
+    (a node with two parents): no count (the reader reports it), and no exponential walk."""
+    import json
+    path = hc.gltf_files(tmp_path, "dag", V, F, N)
+    doc = json.loads(path.read_text())
+    doc["nodes"] = [{"children": [k + 1, k + 1]} for k in range(40)] + [{"mesh": 0}]
+    doc["scenes"] = [{"nodes": [0]}]
+    path.write_text(json.dumps(doc))
+    with hc.time_bound(5):
+        assert declared_counts(path) is None
+        assert check_file_memory(path, budget_bytes=1) is None
