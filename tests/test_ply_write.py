@@ -170,3 +170,36 @@ def test_save_refuses_to_overwrite_its_input(tmp_path, baked):
     m2 = m.replace(path=str(src))
     with pytest.raises(meshtool.MeshtoolError, match="refusing to overwrite the input"):
         meshtool.save(m2, r, src)
+
+
+def _small_shared():
+    from conftest import shared_mesh_files
+    return [p for p in shared_mesh_files()
+            if p.suffix.lower() in (".ply", ".obj", ".off", ".stl") and p.stat().st_size < 400_000]
+
+
+@pytest.mark.parametrize("src", _small_shared(), ids=lambda p: p.name)
+def test_shared_meshes_flags_from_stored_normals(src, tmp_path):
+    """Every small real mesh: baked through the batch API, read back, flags recomputed."""
+    import plyfile
+    from meshtool.kernels.geometry import face_degenerate
+    from meshtool.pipeline import bake_files
+    (res,) = bake_files([src], tmp_path, jobs=1, summary=False)
+    if res.status == "failed":        # a file with a known problem: a clear one-line error
+        assert res.error.startswith(str(src)) and "\n" not in res.error
+        return
+    ply = plyfile.PlyData.read(res.output)
+    v, f = ply["vertex"], ply["face"]
+    assert f.count == res.faces
+    vn = np.c_[v["nx"], v["ny"], v["nz"]].astype(np.float64)
+    pos = np.c_[v["x"], v["y"], v["z"]].astype(np.float64)
+    faces = np.stack(f["vertex_indices"]).astype(np.int64)
+    crit = face_criteria(vn[faces])
+    np.testing.assert_array_equal(f["eta"], crit.eta.astype(np.float32))
+    # skip allowed by the stored normals' eta <=> flag 0, except degenerate faces (always 1)
+    may_skip = skip_allowed(crit.eta, 0.005)
+    got = f["normalize"] == 1.0
+    assert np.all(got[~may_skip])
+    extra = got & may_skip
+    assert np.all(face_degenerate(pos, faces)[extra]), np.flatnonzero(extra)[:10]
+    assert int(got.sum()) == res.faces_normalize
