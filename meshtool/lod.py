@@ -318,8 +318,8 @@ def _weld(vertices: np.ndarray, faces: np.ndarray):
     their order. Merged vertices take the place of the first of them; vertices no face uses
     are dropped when something is merged.
 
-    A 64-bit hash of the three coordinates is sorted (fast) and every group is checked
-    coordinate by coordinate; on a hash collision it falls back to :func:`_weld_exact`.
+    The coordinates' bit patterns are sorted together (``np.lexsort``, stable), so equal
+    positions are adjacent; no hashing, no tolerance.
 
     Returns
     -------
@@ -331,19 +331,14 @@ def _weld(vertices: np.ndarray, faces: np.ndarray):
     mask[f.ravel()] = True
     used = np.flatnonzero(mask)
     bits = v[used].view(np.uint64)
-    h = ((bits[:, 0] * np.uint64(0x9E3779B97F4A7C15))
-         ^ (bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
-         ^ (bits[:, 2] * np.uint64(0x165667B19E3779F9)))
-    order = np.argsort(h, kind="stable")
-    hs = h[order]
+    order = np.lexsort((bits[:, 2], bits[:, 1], bits[:, 0]))
+    sb = bits[order]
     start = np.ones(len(order), dtype=bool)
-    start[1:] = hs[1:] != hs[:-1]
+    start[1:] = (sb[1:] != sb[:-1]).any(axis=1)
     if start.all():
         return v, f                                   # every used position is distinct
     gid = np.cumsum(start) - 1
     rep = order[start]                                # first (lowest index) of each group
-    if not (bits[order] == bits[rep[gid]]).all():     # two positions share a hash
-        return _weld_exact(v, f)
     g_order = np.argsort(rep, kind="stable")
     rank = np.empty(len(rep), dtype=np.int64)
     rank[g_order] = np.arange(len(rep))
@@ -353,7 +348,8 @@ def _weld(vertices: np.ndarray, faces: np.ndarray):
 
 
 def _weld_exact(vertices: np.ndarray, faces: np.ndarray):
-    """:func:`_weld` by sorting the coordinates' bytes (slower; the same result)."""
+    """:func:`_weld` with ``np.unique`` over the coordinates' bytes (slower; the same result;
+    kept as a second reference for the tests)."""
     v = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64) + 0.0)
     f = np.asarray(faces, dtype=np.int64)
     used = np.unique(f)
