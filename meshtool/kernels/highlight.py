@@ -126,11 +126,16 @@ def _fast():
     return highlight_fast
 
 
+def _c(a, dtype=np.float64):
+    """C-contiguous, writable, of one dtype: the one signature the compiled kernels take."""
+    return np.require(a, dtype=dtype, requirements=["C", "W"])
+
+
 def _h_rows(h, nf):
     h = np.asarray(h, dtype=np.float64)
     if h.ndim == 1:
-        return np.ascontiguousarray(h.reshape(1, 3))
-    return np.ascontiguousarray(np.broadcast_to(h, (nf, 3)))
+        return _c(h.reshape(1, 3))
+    return _c(np.broadcast_to(h, (nf, 3)))
 
 
 def face_max_hn(corner_normals, h, *, prepared=None, backend: str = "auto") -> np.ndarray:
@@ -177,7 +182,7 @@ def face_max_hn(corner_normals, h, *, prepared=None, backend: str = "auto") -> n
     fast = _fast() if backend in ("auto", "numba") else None
     if fast is None:
         return _max_hn_numpy(unit, h, bad)
-    return fast.max_hn_unit(unit, _h_rows(h, unit.shape[0]), bad, INSIDE_TOL)
+    return fast.max_hn_unit(_c(unit), _h_rows(h, unit.shape[0]), _c(bad, np.bool_), INSIDE_TOL)
 
 
 def face_bounding_spheres(vertices, faces):
@@ -295,8 +300,8 @@ def face_max_hn_cone(corner_normals, h_axis, h_half, *, prepared=None,
     half = np.asarray(h_half, dtype=np.float64)
     fast = _fast() if backend in ("auto", "numba") else None
     if fast is not None:
-        hh = np.ascontiguousarray(half.reshape(1) if half.ndim == 0 else np.broadcast_to(half, (nf,)))
-        return fast.max_hn_cone_unit(unit, _h_rows(h_axis, nf), hh, bad, INSIDE_TOL)
+        hh = _c(half.reshape(1) if half.ndim == 0 else np.broadcast_to(half, (nf,)))
+        return fast.max_hn_cone_unit(_c(unit), _h_rows(h_axis, nf), hh, _c(bad, np.bool_), INSIDE_TOL)
     m = _max_hn_numpy(unit, h_axis, bad)
     half = np.broadcast_to(half, m.shape)
     with np.errstate(all="ignore"):
@@ -331,12 +336,11 @@ def face_max_hn_source(corner_normals, centers, radii, light, light_is_point: bo
         (or the constant direction) for the light and the eye (docs/scene.md).
     """
     unit, bad = prepare_normals(corner_normals) if prepared is None else prepared
-    light = np.ascontiguousarray(light, dtype=np.float64).reshape(3)
-    eye = np.ascontiguousarray(eye, dtype=np.float64).reshape(3)
+    light = np.array(light, dtype=np.float64).reshape(3)
+    eye = np.array(eye, dtype=np.float64).reshape(3)
     fast = _fast() if backend in ("auto", "numba") else None
     if fast is not None:
-        return fast.max_hn_source_unit(unit, bad, np.ascontiguousarray(centers, dtype=np.float64),
-                                       np.ascontiguousarray(radii, dtype=np.float64), light,
+        return fast.max_hn_source_unit(_c(unit), _c(bad, np.bool_), _c(centers), _c(radii), light,
                                        bool(light_is_point), eye, bool(eye_is_point), INSIDE_TOL,
                                        _ANGLE_MARGIN)
     if light_is_point:

@@ -3,14 +3,15 @@
 Same contract and the same operations, in the same order, as the numpy reference
 ``meshtool.kernels.highlight._max_hn_numpy`` (the tests hold the two together). Input: unit
 corner normals (F, 3, 3) float64, half vectors (F, 3) or (1, 3), a precomputed ``bad`` mask
-(undefined or not pointed: the result is 1 there). ``njit(cache=True, parallel=True)``,
-``prange`` over faces. numba is imported only here.
+(undefined or not pointed: the result is 1 there). ``njit(cache=True)`` (serial: it compiles
+fast and the loop is memory-bound), one signature each: every array argument is passed
+C-contiguous, writable, float64 (bool for ``bad``). numba is imported only here.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 __all__ = ["max_hn_unit", "max_hn_cone_unit", "max_hn_source_unit"]
 
@@ -69,13 +70,13 @@ def _one(u, i, hx, hy, hz, inside_tol):
     return max(value, -1.0)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def max_hn_unit(unit, h, bad, inside_tol):
     """(F,) max H.n over each face's spherical triangle; ``h`` is (F, 3) or (1, 3)."""
     n = unit.shape[0]
     out = np.empty(n)
     per_face = h.shape[0] == n and n != 1
-    for i in prange(n):
+    for i in range(n):
         j = np.int64(i) if per_face else np.int64(0)
         hx, hy, hz = h[j, 0], h[j, 1], h[j, 2]
         if bad[i] or not (np.isfinite(hx) and np.isfinite(hy) and np.isfinite(hz)):
@@ -85,14 +86,14 @@ def max_hn_unit(unit, h, bad, inside_tol):
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def max_hn_cone_unit(unit, h, half, bad, inside_tol):
     """(F,) ``cos(max(0, arccos(max_hn(Hc)) - half))``; ``half`` is (F,) or (1,)."""
     n = unit.shape[0]
     out = np.empty(n)
     per_face = h.shape[0] == n and n != 1
     half_per_face = half.shape[0] == n and n != 1
-    for i in prange(n):
+    for i in range(n):
         j = np.int64(i) if per_face else np.int64(0)
         d = half[np.int64(i) if half_per_face else np.int64(0)]
         hx, hy, hz = h[j, 0], h[j, 1], h[j, 2]
@@ -127,7 +128,7 @@ def _toward(p, px, py, pz, cx, cy, cz, r, margin):
     return ax, ay, az, half
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def max_hn_source_unit(unit, bad, centers, radii, light, light_is_point, eye, eye_is_point,
                        inside_tol, margin):
     """(F,) bound of max H.n over each face for one light and one viewer (fused cones + closed form).
@@ -137,7 +138,7 @@ def max_hn_source_unit(unit, bad, centers, radii, light, light_is_point, eye, ey
     """
     n = unit.shape[0]
     out = np.empty(n)
-    for i in prange(n):
+    for i in range(n):
         if bad[i]:
             out[i] = 1.0
             continue
