@@ -58,10 +58,13 @@ def read_mesh(path) -> RawMesh:
     UnsupportedFormatError
         Unknown extension, or a required glTF extension meshtool cannot decode.
     """
+    import numpy as np
+
     fmt = format_of(path)
     p = os.fspath(path)
     try:
-        raw = _reader(fmt)(p)
+        with np.errstate(all="ignore"):     # NaN/inf in file data: counted in warnings instead
+            raw = _reader(fmt)(p)
     except MeshtoolError as err:
         if err.path is None:
             raise err.with_path(p) from err

@@ -12,6 +12,7 @@ corner order stay those of the file. STL facet normals are not vertex normals:
 from __future__ import annotations
 
 import io
+import logging
 
 import numpy as np
 
@@ -80,12 +81,17 @@ def _ascii_corners(data: bytes, path, warnings) -> np.ndarray:
 
     if b"endsolid" not in data.lower():
         raise BadFileError("ascii STL has no 'endsolid' line (truncated)", path)
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.CRITICAL)          # it logs a traceback for unparsable facet normals
     try:
         with _w.catch_warnings():
             _w.simplefilter("error")        # numpy's "could not be read to its end"
             got = load_stl_ascii(io.BytesIO(data))
     except (ValueError, DeprecationWarning, UnicodeDecodeError) as err:
         raise BadFileError(f"ascii STL could not be parsed ({err})", path) from err
+    finally:
+        log.setLevel(level)
     solids = list(got["geometry"].values()) if "geometry" in got else [got]
     if len(solids) > 1:
         warnings.append(f"{len(solids)} solid blocks concatenated in file order")
