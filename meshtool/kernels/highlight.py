@@ -18,16 +18,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .criteria import face_bound
-
 __all__ = ["unit_corners", "prepare_normals", "face_max_hn", "face_bounding_spheres", "face_point_cone",
            "face_half_vector_cone", "face_max_hn_cone", "face_max_hn_source", "INSIDE_TOL", "POINTED_TOL"]
 
 #: |det(Na, Nb, Nc)| above which the sign test "H inside the cone" is trusted; below it the
 #: arc maximum is raised by the triangle's solid angle / 2 pi (conservative, docs/scene.md).
 INSIDE_TOL = 1e-13
-#: A face whose normal triangle passes within this distance of the origin has no pointed
-#: cone (some interpolated normal is ~0): its max H . n is 1.
+#: The cone of a face counts as pointed when every unit corner normal makes an angle below
+#: 90 degrees with their sum by this margin (``N_i . g > POINTED_TOL |g|``); otherwise (very wide
+#: or antipodal normals, some interpolated normal may be ~0) its max H . n is taken as 1.
 POINTED_TOL = 1e-9
 # Relative margin added to cone half-angles so that rounding never makes them too small.
 _ANGLE_MARGIN = 1e-12
@@ -83,17 +82,19 @@ def prepare_normals(corner_normals):
     unit : (F, 3, 3) float64
         Corner normals made unit (undefined faces hold a placeholder).
     bad : (F,) bool
-        Undefined (zero or non-finite normal), or a cone that is not pointed: the triangle
-        (Na, Nb, Nc) passes within ``POINTED_TOL`` of the origin.
+        Undefined (zero or non-finite normal), or a cone not known to be pointed: some unit
+        corner normal has ``N_i . g <= POINTED_TOL |g|``, ``g = Na + Nb + Nc`` (a sufficient
+        test: all three then lie in the open half-space around g, so the cone is pointed and
+        its edges are minor arcs; a face it rejects has ``Na.Nb + Na.Nc <= -1`` for some
+        corner, so two normals about 120 deg apart or more, a diffuse bound of about 0.5 or
+        more, and normalizes anyway).
     """
     unit, undefined = unit_corners(corner_normals)
     unit = np.where(undefined[:, None, None], 1.0, unit)
-    try:
-        from .criteria_fast import face_bound as _bound
-    except ImportError:  # pragma: no cover - numba not available
-        _bound = face_bound
     with np.errstate(all="ignore"):
-        not_pointed = ~(_bound(unit) < 1 - POINTED_TOL)
+        g = unit.sum(axis=1)
+        glen = np.sqrt(_dot(g, g))
+        not_pointed = ~(np.einsum("fck,fk->fc", unit, g) > POINTED_TOL * glen[:, None]).all(axis=1)
     return np.ascontiguousarray(unit), undefined | not_pointed
 
 
