@@ -376,11 +376,11 @@ def _compute_normals(vertices, faces, *, method: str, crease_angle_deg, path, fm
     return compute_normals(raw, normals=method, crease_angle_deg=crease_angle_deg)
 
 
-def _load(path) -> Mesh:
+def _load(path, **options) -> Mesh:
     """``meshtool.load``, with any non-meshtool exception turned into BadFileError."""
     try:
         from .loading import load
-        return load(path)
+        return load(path, **options)
     except MeshtoolError:
         raise
     except Exception as exc:  # noqa: BLE001 - a reader bug must not crash a batch
@@ -528,9 +528,10 @@ def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAU
     """
     ratios, refine, _, _ = _check_options(ratios, refine, (), ())
     seconds = {"load": 0.0, "weld": 0.0, "simplify": 0.0, "subdivide": 0.0, "normals": 0.0}
-    if not isinstance(mesh, Mesh):
+    loaded = not isinstance(mesh, Mesh)
+    if loaded:
         t0 = time.perf_counter()
-        mesh = _load(mesh)
+        mesh = _load(mesh, normals=normals, crease_angle_deg=crease_angle_deg)
         seconds["load"] = time.perf_counter() - t0
     path = mesh.path
     if mesh.n_faces == 0:
@@ -553,10 +554,15 @@ def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAU
             sec[stage] = stage_s
         levels.append(LodLevel(name=name, kind=kind, ratio=float(ratio), mesh=m, seconds=sec))
 
-    authored = None
-    if normals == "auto" and mesh.authored_normals is not None and len(v0) == mesh.n_vertices:
-        authored = np.asarray(mesh.authored_normals)
-    make_level("original", "original", 1.0, v0, f0, None, 0.0, authored)
+    if loaded and len(v0) == mesh.n_vertices:
+        # nothing was welded: the loaded mesh already has this chain's normals
+        levels.append(LodLevel(name="original", kind="original", ratio=1.0, mesh=mesh,
+                               seconds={"normals": 0.0}))
+    else:
+        authored = None
+        if normals == "auto" and mesh.authored_normals is not None and len(v0) == mesh.n_vertices:
+            authored = np.asarray(mesh.authored_normals)
+        make_level("original", "original", 1.0, v0, f0, None, 0.0, authored)
 
     n0 = len(f0)
     v, f = v0, f0

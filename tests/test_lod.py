@@ -87,13 +87,27 @@ def test_simplified_levels_near_target(sphere_stats):
     assert [lv.name for lv in st.levels] == ["1/4", "1/2", "original", "loop x1"]
 
 
-def test_normals_recomputed_per_level_with_the_same_method(sphere_stats):
+@pytest.mark.parametrize("method", ["angle", "area"])
+@pytest.mark.parametrize("source", ["mesh", "file", "soup file"])
+def test_normals_recomputed_per_level_with_the_same_method(tmp_path, source, method):
     import igl
-    chain, _ = sphere_stats
+    tm = _bumpy_sphere(1)
+    if source == "mesh":
+        src = _mesh(tm)
+    else:
+        if source == "soup file":                           # 3 vertices per face: welded first
+            tm = trimesh.Trimesh(np.asarray(tm.vertices)[tm.faces].reshape(-1, 3),
+                                 np.arange(3 * len(tm.faces)).reshape(-1, 3), process=False)
+        src = _write_ply(tmp_path / "m.ply", tm)
+    chain = L.lod_chain(src, ratios=(1 / 2,), refine=(1,), normals=method)
+    weight = {"angle": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE,
+              "area": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA}[method]
+    assert [lv.mesh.n_faces for lv in chain.levels] == [40, 80, 320]
     for lv in chain.levels:
         m = lv.mesh
+        assert m.n_vertices == {40: 22, 80: 42, 320: 162}[m.n_faces]   # closed, welded
         n = igl.per_vertex_normals(np.ascontiguousarray(m.vertices), np.ascontiguousarray(m.faces),
-                                   igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+                                   weight)
         np.testing.assert_allclose(m.corner_normals, n[m.faces], atol=1e-9, err_msg=lv.name)
 
 
