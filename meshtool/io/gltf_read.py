@@ -242,7 +242,7 @@ def buffer_bytes(gltf, index: int, base_dir=None) -> bytes:
 
 def _get(items, index, what, path):
     if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(items):
-        raise BadFileError(f"{what} {index!r} does not exist ({len(items)} {what}s)", path)
+        raise BadFileError(f"{what} {index!r} does not exist (the file has {len(items)})", path)
     return items[index]
 
 
@@ -650,6 +650,8 @@ def read_gltf(path) -> RawMesh:
             f_mesh.append(np.full(nt, node.mesh))
             f_prim.append(np.full(nt, prim_index))
             f_local.append(np.arange(nt))
+            if prim.material is not None:
+                _get(gltf.materials or [], prim.material, "material", p)
             f_mat.append(np.full(nt, -1 if prim.material is None else prim.material))
             extra = {}
             for name, value in vars(attrs).items():
