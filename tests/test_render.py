@@ -306,11 +306,14 @@ def _shared(name):
 
 
 @pytest.mark.parametrize("name", ["obj/odedstein/torus.obj", "obj/trimesh/fandisk.obj",
-                                  "ply/geometry-central/spot.ply", "obj/odedstein/wingnut.obj"])
+                                  "ply/geometry-central/spot.ply", "obj/odedstein/wingnut.obj",
+                                  "ply/trimesh/suzanne.ply", "obj/trimesh/capsule/capsule.obj",
+                                  "stl/trimesh/torus.STL", "ply/trimesh/cycloidal.ply"])
 def test_bound_never_exceeded_shared_meshes(shared_meshes, name):
     m = _shared(name)
     rr = render_views(m, size=(96, 96), methods=("exact", "none", "adaptive"))
     assert rr.bound_check.n_checked > 1000
+    assert rr.metrics["none"]["bound_violations"] == 0
     assert rr.bound_check.ok, rr.bound_check.summary()
     assert rr.metrics["adaptive"]["bound_violations"] == 0
     # adaptive: error at most the threshold on lit pixels of skipping faces (diffuse + ambient)
@@ -413,3 +416,44 @@ def test_faces_with_non_finite_vertex_are_not_drawn():
                 face_degenerate=np.ones(m.n_faces, bool))
     with pytest.raises(BadParameterError, match=r"^x.ply: mesh has no finite vertex"):
         render_views(none, size=(16, 16))
+
+
+def _jittered_tiling(rng, n=5):
+    """A triangulation of the square [0, 8]^2 (no fold: every triangle has the same winding),
+    vertices on a half-pixel grid, so some pixel centres are vertices and many lie on edges."""
+    g = np.linspace(0.0, 8.0, n)
+    while True:
+        x, y = np.meshgrid(g, g)
+        jit = rng.integers(-1, 2, size=(2, n, n)) * 0.5
+        jit[:, [0, -1], :] = 0
+        jit[:, :, [0, -1]] = 0
+        x = x + jit[0]
+        y = y + jit[1]
+        pts = np.stack([x.ravel(), y.ravel()], 1)
+        faces = []
+        for i in range(n - 1):
+            for j in range(n - 1):
+                a, b, c, d = i * n + j, i * n + j + 1, (i + 1) * n + j, (i + 1) * n + j + 1
+                faces += [[a, b, d], [a, d, c]] if rng.random() < 0.5 else [[a, b, c], [b, d, c]]
+        t = pts[np.array(faces)]
+        area = ((t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1])
+                - (t[:, 1, 1] - t[:, 0, 1]) * (t[:, 2, 0] - t[:, 0, 0]))
+        if (area > 0).all():
+            return [tuple(p) for p in pts], faces
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_jittered_grid_covers_every_pixel_exactly_once(seed):
+    """Each pixel of a tiled screen is drawn by exactly one triangle (top-left rule)."""
+    rng = np.random.default_rng(seed)
+    pts, faces = _jittered_tiling(rng)
+    on_vertex = sum(1 for p in pts if (p[0] % 1 == 0.5) and (p[1] % 1 == 0.5))
+    if seed % 2:
+        faces = [f[::-1] for f in faces]          # the other winding
+    count = np.zeros((8, 8), int)
+    for f in faces:
+        count += _coverage(pts, [f]) >= 0
+    np.testing.assert_array_equal(count, 1)
+    assert (_coverage(pts, faces) >= 0).all()
+    if seed == 0:
+        assert on_vertex > 0                       # the case that matters is exercised
