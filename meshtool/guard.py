@@ -98,6 +98,11 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
         ``normalize`` (F,) bool; ``highlight`` (F,) bool, or None when no face has a specular
         material (or neither scene nor mesh was given); ``effects``.
 
+    Raises
+    ------
+    BadParameterError
+        Unknown criterion; criteria, mesh and corner normals of different face counts.
+
     Notes
     -----
     Undefined cases (non-finite criteria, degenerate faces, zero or NaN normals) always get
@@ -108,8 +113,22 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
     t0 = time.perf_counter()
     if threshold is None:
         threshold = 0.005 if scene is None else float(scene.diffuse_budget)
-    value = criteria.get(criterion)
+    from .criteria import CRITERIA
+    from .errors import BadParameterError
+    try:
+        value = criteria.get(criterion)
+    except (AttributeError, TypeError):
+        value = None
+    if value is None:
+        raise BadParameterError(
+            f"unknown criterion {criterion!r} (choose from {', '.join(CRITERIA)})")
     n_faces = int(np.asarray(value).shape[0])
+    if mesh is not None and mesh.n_faces != n_faces:
+        raise BadParameterError(
+            f"criteria have {n_faces} faces but the mesh has {mesh.n_faces}", mesh.path)
+    if corner_normals is not None and np.shape(corner_normals) != (n_faces, 3, 3):
+        raise BadParameterError(
+            f"corner_normals must have shape ({n_faces}, 3, 3), got {np.shape(corner_normals)}")
     ok = skip_allowed(value, threshold)
     if face_degenerate is None and mesh is not None:
         face_degenerate = mesh.face_degenerate

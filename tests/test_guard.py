@@ -317,3 +317,15 @@ def test_real_mesh_highlight_free_faces_have_no_visible_highlight(shared_meshes)
     vi = _decide(mesh, Scene(lights=scene.lights, any_view=True, default_material=mat))
     assert np.all(vi.normalize >= d.normalize)
     assert vi.normalize.sum() > d.normalize.sum()
+
+
+def test_bad_arguments_raise_bad_parameter_error():
+    from meshtool.errors import BadParameterError
+    mesh = _mesh([TILTED] * 2)
+    crit = face_criteria(mesh.corner_normals)
+    with pytest.raises(BadParameterError, match="unknown criterion 'etta'"):
+        decide_normalize(crit, criterion="etta")
+    with pytest.raises(BadParameterError, match="criteria have 1 faces but the mesh has 2"):
+        decide_normalize(face_criteria(TILTED[None]), mesh=mesh, scene=Scene())
+    with pytest.raises(BadParameterError, match=r"corner_normals must have shape \(2, 3, 3\)"):
+        decide_normalize(crit, mesh=mesh, scene=Scene(), corner_normals=TILTED[None])
