@@ -95,15 +95,17 @@ def shading_params(mesh, scene: Scene, proj, dtype) -> ShadingParams:
         orthographic=bool(proj.orthographic), has_specular=has_spec)
 
 
-def face_flags(mesh, *, scene=None, criterion: str = "eta", threshold: float | None = None):
+def face_flags(mesh, *, scene=None, criterion: str = "eta", threshold: float | None = None,
+               criteria=None):
     """normalize flags (F,) bool computed as the bake would (guard.decide_normalize).
 
-    ``threshold`` None: the scene's diffuse budget, else 0.005 (the guard's default).
+    ``threshold`` None: the scene's diffuse budget, else 0.005 (the guard's default);
+    ``criteria``: ``face_criteria(mesh.corner_normals)`` when already computed.
     """
     from ..criteria import face_criteria
     from ..guard import decide_normalize
 
-    crit = face_criteria(mesh.corner_normals)
+    crit = face_criteria(mesh.corner_normals) if criteria is None else criteria
     dec = decide_normalize(crit, criterion=criterion, threshold=threshold,
                            face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh)
     return np.asarray(dec.normalize, dtype=bool)
@@ -245,9 +247,13 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     params = shading_params(mesh, scene, proj, dt)
 
+    crit = None
+    if normalize is None or check:
+        from ..criteria import face_criteria
+        crit = face_criteria(mesh.corner_normals)
     if normalize is None:
         flags = face_flags(mesh, scene=None if scene is DEFAULT_SCENE else scene,
-                           criterion=criterion, threshold=threshold)
+                           criterion=criterion, threshold=threshold, criteria=crit)
     else:
         flags = np.asarray(normalize)
         if flags.shape != (mesh.n_faces,):
@@ -264,14 +270,13 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     ref = intensity["exact"]
 
     bcheck = None
+    n_adaptive_viol = None
     if check:
-        from ..criteria import face_criteria
         d_exact, d_none, d_abs = diffuse_pair((face_id, bary), cn, verts, faces, params)
-        bound = face_criteria(np.asarray(mesh.corner_normals, dtype=np.float64)).bound
+        bound = np.asarray(crit.bound, dtype=np.float64)
         bcheck = check_bound(face_id, d_exact, d_none, d_abs, bound, eps=float(np.finfo(dt).eps))
-        skip = ~flags
-        adaptive_check = check_bound(face_id, d_exact, d_none, d_abs, bound,
-                                     eps=float(np.finfo(dt).eps), faces_mask=skip)
+        vf = bcheck.violations[:, 2].astype(np.int64)
+        n_adaptive_viol = int(np.count_nonzero(~flags[vf]))   # on the faces that skip
 
     images = {}
     metrics = {}
@@ -282,7 +287,7 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
         if check and m == "none":
             met["bound_violations"] = int(len(bcheck.violations))
         elif check and m == "adaptive":
-            met["bound_violations"] = int(len(adaptive_check.violations))
+            met["bound_violations"] = n_adaptive_viol
         else:
             met["bound_violations"] = None
         if m == "adaptive":
