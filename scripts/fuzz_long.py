@@ -73,6 +73,15 @@ def worker(args) -> int:
     bake_dir = work / "baked"
     bake_dir.mkdir()
     status = open(args.status, "w", buffering=1)
+    # warm-up: the first call of each compiled kernel in a fresh process loads or compiles it
+    # (seconds, more on a loaded machine); that is not a hang, so it happens before the clock
+    for key in keys:
+        name, data, extra = seeds[key]
+        sub = work / f"warm-{key}"
+        sub.mkdir()
+        for other, b in extra.items():
+            (sub / other).write_bytes(b)
+        hc.run_case(hc.write(sub, name, data), seconds=600, bake_dir=bake_dir if args.bake else None)
     for case in range(args.start, args.start + args.count):
         rng = np.random.default_rng([args.seed, case])
         key = keys[case % len(keys)]
@@ -94,8 +103,9 @@ def worker(args) -> int:
         finally:
             faulthandler.cancel_dump_traceback_later()
         print(json.dumps({"case": case, "key": key, "result": got}), flush=True)
-        if got.startswith(("HANG", "FAIL")):
-            keep = Path(args.failures) / f"case{case}_{key}"
+        wrapped = "[" in got and got.endswith("]")   # a library exception behind a catch-all
+        if got.startswith(("HANG", "FAIL")) or wrapped:
+            keep = Path(args.failures) / (f"{'wrapped_' if wrapped else ''}case{case}_{key}")
             keep.mkdir(parents=True, exist_ok=True)
             for p in sub.iterdir():
                 (keep / p.name).write_bytes(p.read_bytes())
@@ -115,7 +125,7 @@ def run(args) -> dict:
     next_case, tried = 0, 0
     results = Counter()
     findings = []
-    chunk = 200
+    chunk = 1000
     running = {}
 
     def worker_cmd(start, count, status):
