@@ -634,12 +634,13 @@ def _same_file(a, b) -> bool:
 
 # --------------------------------------------------------------------------- batch
 
-def collect_inputs(inputs) -> list[tuple[Path, Path]]:
+def collect_inputs(inputs, *, exclude=None) -> list[tuple[Path, Path]]:
     """Expand files and folders into ``(file, relative output stem base)`` pairs.
 
     Folders are searched recursively for the formats meshtool reads; a file given directly
     maps to its name, a file found in a folder to its path relative to that folder.
-    Files are sorted within each folder; duplicates are dropped.
+    Files are sorted within each folder; duplicates are dropped. Files found in a folder
+    under ``exclude`` (the output folder, when it lies inside an input folder) are skipped.
 
     Raises
     ------
@@ -649,13 +650,18 @@ def collect_inputs(inputs) -> list[tuple[Path, Path]]:
     from .io import MESH_EXTENSIONS
     out = []
     seen = set()
+    ex = None if exclude is None else os.path.realpath(exclude) + os.sep
     for item in inputs:
         p = Path(item)
         if p.is_dir():
+            # the output folder inside an input folder: its files are not inputs (reruns)
+            skip_out = ex is not None and not (os.path.realpath(p) + os.sep).startswith(ex)
             # a dangling symlink is kept so that it is reported (error), not silently skipped
             found = sorted(q for q in p.rglob("*") if q.suffix.lower() in MESH_EXTENSIONS
                            and (q.is_file() or (q.is_symlink() and not q.exists()))
-                           and not q.name.endswith(".meshtool-tmp"))
+                           and not q.name.endswith(".meshtool-tmp")
+                           and not (skip_out and (os.path.realpath(q.parent) + os.sep)
+                                    .startswith(ex)))
             pairs = [(q, q.relative_to(p)) for q in found]
         elif p.exists():
             pairs = [(p, Path(p.name))]
@@ -817,7 +823,7 @@ def plan_batch(inputs, outdir, *, fmt: str = "same") -> list[tuple[Path, Path | 
     """
     from .io import format_of
     from .errors import UnsupportedFormatError
-    pairs = collect_inputs(inputs)
+    pairs = collect_inputs(inputs, exclude=outdir)
     input_keys = {os.path.normcase(os.path.realpath(p)) for p, _ in pairs}
     taken: dict = {}
     plan = []

@@ -804,13 +804,27 @@ def _write(src: GltfSource, out: _Out, dst: Path, fmt: str, record: dict, warnin
             raise BadParameterError(f"resource {d} exists with other content; not overwriting it",
                                     src.path)
         atomic_write_bytes(d, s.read_bytes())
+    # the buffer's name carries a hash of its content: a run killed between writing the new
+    # buffer and the new .gltf leaves the old .gltf with its own, intact buffer
+    import hashlib
+    import re
+    from urllib.parse import quote
+    bin_name = None
     if blob:
-        bin_name = dst.stem + ".meshtool.bin"
-        atomic_write_bytes(dst.parent / bin_name, blob)
-        doc["buffers"] = [{"byteLength": out.size, "uri": bin_name.replace(" ", "%20")}]
+        bin_name = f"{dst.stem}.{hashlib.sha1(blob).hexdigest()[:12]}.meshtool.bin"
+        if not (dst.parent / bin_name).is_file():
+            atomic_write_bytes(dst.parent / bin_name, blob)
+        doc["buffers"] = [{"byteLength": out.size, "uri": quote(bin_name)}]
     else:
         doc.pop("buffers", None)
     atomic_write_bytes(dst, json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8"))
+    stale = re.compile(re.escape(dst.stem) + r"\.[0-9a-f]{12}\.meshtool\.bin$")
+    for p in dst.parent.iterdir():
+        if p.name != bin_name and stale.fullmatch(p.name):
+            try:
+                p.unlink()
+            except OSError:
+                pass
 
 
 # --------------------------------------------------------------------------- Mesh -> glTF

@@ -1,0 +1,80 @@
+"""bake_files (the API under the CLI): planning, reruns, collisions, glTF resources."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from meshtool.errors import BadParameterError
+from meshtool.pipeline import bake_files, plan_batch
+
+
+def _sphere(path, subdiv=1):
+    import trimesh
+    trimesh.creation.icosphere(subdiv).export(str(path))
+
+
+def test_output_folder_inside_input_folder_is_not_an_input(tmp_path):
+    _sphere(tmp_path / "a.obj")
+    out = tmp_path / "baked"
+    assert [r.status for r in bake_files([tmp_path], out, jobs=1)] == ["baked"]
+    assert [(Path(r.input).name, r.status) for r in bake_files([tmp_path], out, jobs=1)] == [
+        ("a.obj", "skipped")]
+    assert not (out / "baked").exists()
+
+
+def test_collisions_and_inputs_refused(tmp_path):
+    _sphere(tmp_path / "a.obj")
+    _sphere(tmp_path / "a.ply")
+    plan = plan_batch([tmp_path], tmp_path / "o")
+    assert [(p[0].name, p[1] is None) for p in plan] == [("a.obj", False), ("a.ply", True)]
+    assert "name collision" in plan[1][2]
+    plan = plan_batch([tmp_path], tmp_path)            # -o = the input folder
+    assert plan[1][1] is None and "is an input" in plan[1][2]
+    with pytest.raises(BadParameterError, match="no such file"):
+        plan_batch([tmp_path / "nope"], tmp_path / "o")
+    with pytest.raises(BadParameterError, match="unknown output format"):
+        bake_files([tmp_path], tmp_path / "o", format="obj")
+
+
+def test_foreign_existing_output_is_not_replaced(tmp_path):
+    _sphere(tmp_path / "a.obj")
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "a.ply").write_bytes(b"not mine")
+    (r,) = bake_files([tmp_path / "a.obj"], tmp_path / "o", jobs=1)
+    assert r.status == "failed" and "not written by meshtool" in r.error
+    assert (tmp_path / "o" / "a.ply").read_bytes() == b"not mine"
+    (r,) = bake_files([tmp_path / "a.obj"], tmp_path / "o", jobs=1, overwrite=True)
+    assert r.status == "baked"
+
+
+def test_gltf_rerun_and_buffer_names(shared_meshes, tmp_path):
+    src = shared_meshes / "gltf" / "BoxInterleaved-glTF" / "BoxInterleaved.gltf"
+    out = tmp_path / "o"
+    (r,) = bake_files([src], out, jobs=1)
+    assert r.status == "baked", r.error
+    bins = sorted(p.name for p in out.glob("*.bin"))
+    assert len(bins) == 1 and bins[0].startswith("BoxInterleaved.") and bins[0].endswith(
+        ".meshtool.bin")
+    doc = json.loads((out / "BoxInterleaved.gltf").read_text())
+    assert doc["buffers"][0]["uri"] == bins[0]
+    (r,) = bake_files([src], out, jobs=1)
+    assert r.status == "skipped" and r.faces == 12
+    (r,) = bake_files([src], out, jobs=1, threshold=0.5)     # new flags: new buffer, old removed
+    assert r.status == "baked"
+    assert len(list(out.glob("*.bin"))) == 1
+
+
+def test_summary_json_is_strict_and_complete(tmp_path):
+    _sphere(tmp_path / "a.obj")
+    (tmp_path / "bad.stl").write_bytes(b"solid x\nfacet normal 0 0 1\n")
+    results = bake_files([tmp_path], tmp_path / "o", jobs=1)
+    text = (tmp_path / "o" / "summary.json").read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    doc = json.loads(text)
+    assert doc["schema"] == "meshtool/1" and doc["totals"]["failed"] == 1
+    assert [f["status"] for f in doc["files"]] == [r.status for r in results]
+    assert all(f["error"] is None for f in doc["files"] if f["status"] == "baked")
