@@ -329,3 +329,66 @@ def test_bad_arguments_raise_bad_parameter_error():
         decide_normalize(face_criteria(TILTED[None]), mesh=mesh, scene=Scene())
     with pytest.raises(BadParameterError, match=r"corner_normals must have shape \(2, 3, 3\)"):
         decide_normalize(crit, mesh=mesh, scene=Scene(), corner_normals=TILTED[None])
+
+
+def _random_scene_mesh(seed, n=120):
+    rng = np.random.default_rng(seed)
+    c = rng.uniform(-1, 1, size=(n, 3))
+    tri = c[:, None, :] + 0.1 * rng.normal(size=(n, 3, 3))
+    fn = _unit(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    cn = _unit(fn[:, None, :] + 0.03 * rng.normal(size=(n, 3, 3)))
+    mesh = Mesh(vertices=tri.reshape(-1, 3), faces=np.arange(3 * n).reshape(n, 3), corner_normals=cn)
+    lights = (PointLight(position=rng.normal(size=3) * 2, intensity=float(rng.uniform(0.2, 1))),
+              DirectionalLight(direction=rng.normal(size=3)))
+    cams = (Camera(position=rng.normal(size=3) * 3, target=[0, 0, 0]),
+            Camera(position=rng.normal(size=3) * 3, target=[0, 0, 0], projection="orthographic"))
+    return mesh, lights, cams
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_guard_is_monotone_in_budgets_level_lights_and_ks(seed):
+    mesh, lights, cams = _random_scene_mesh(seed)
+    mat = Material(ks=0.3, shininess=20)
+
+    def run(**kw):
+        base = dict(lights=lights, cameras=cams, default_material=mat, specular_budget=0.005)
+        base.update(kw)
+        return _decide(mesh, Scene(**base), threshold=0.02)
+
+    ref = run()
+    assert 0 < ref.highlight.sum() < mesh.n_faces
+    # a larger specular budget or absolute level never adds normalization or highlights
+    looser = run(specular_budget=0.05)
+    assert np.all(looser.normalize <= ref.normalize) and np.all(looser.highlight == ref.highlight)
+    higher = run(specular_abs_level=0.05)
+    assert np.all(higher.highlight <= ref.highlight) and np.all(higher.normalize <= ref.normalize)
+    # fewer lights or cameras never add highlights
+    for fewer in (dict(lights=lights[:1]), dict(lights=lights[1:]), dict(cameras=cams[:1]),
+                  dict(cameras=cams[1:])):
+        d = run(**fewer)
+        assert np.all(d.highlight <= ref.highlight) and np.all(d.normalize <= ref.normalize)
+    # a shinier-but-dimmer ks never adds highlights; a brighter ks never removes them
+    assert np.all(run(default_material=Material(ks=0.03, shininess=20)).highlight <= ref.highlight)
+    assert np.all(run(default_material=Material(ks=3.0, shininess=20)).highlight >= ref.highlight)
+    # the view-independent rule is the most conservative of all
+    vi = run(any_view=True)
+    assert np.all(vi.normalize >= ref.normalize) and np.all(vi.highlight >= ref.highlight)
+
+
+def test_guard_is_invariant_under_a_rigid_motion():
+    mesh, lights, cams = _random_scene_mesh(99)
+    rng = np.random.default_rng(5)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    t = rng.normal(size=3)
+    moved = Mesh(vertices=mesh.vertices @ q.T + t, faces=mesh.faces, corner_normals=mesh.corner_normals @ q.T)
+    mlights = (PointLight(position=lights[0].position @ q.T + t, intensity=lights[0].intensity),
+               DirectionalLight(direction=lights[1].direction @ q.T))
+    mcams = tuple(Camera(position=c.position @ q.T + t, target=c.target @ q.T + t, up=c.up @ q.T,
+                         projection=c.projection) for c in cams)
+    mat = Material(ks=0.3, shininess=20)
+    a = _decide(mesh, Scene(lights=lights, cameras=cams, default_material=mat))
+    b = _decide(moved, Scene(lights=mlights, cameras=mcams, default_material=mat))
+    # (no value of this seed sits within rounding of a threshold, so the flags are identical)
+    assert 0 < a.highlight.sum() < mesh.n_faces
+    np.testing.assert_array_equal(a.highlight, b.highlight)
+    np.testing.assert_array_equal(a.normalize, b.normalize)
