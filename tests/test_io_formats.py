@@ -330,3 +330,31 @@ def test_obj_one_dimensional_texcoords_and_vertex_colours(tmp_path):
                                   [[0.25, 0], [0.5, 0], [0.75, 0]])
     np.testing.assert_array_equal(raw.vertex_attributes["color"], np.eye(3))
     np.testing.assert_array_equal(raw.vertices, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+
+
+@pytest.mark.parametrize("endian", ["<", ">"])
+def test_ply_binary_varying_lists_fast_path_equals_row_walk(endian):
+    """Mixed list lengths with scalars before and after the list: the gathered fast path and
+    the plain row-by-row reader give the same arrays."""
+    from meshtool.io import ply_read
+    rng = np.random.default_rng(3)
+    el = ply_read._Element("face", 200, [ply_read._Prop("a", "i2"),
+                                         ply_read._Prop("vertex_indices", "u4", "u1"),
+                                         ply_read._Prop("b", "f8"), ply_read._Prop("c", "u1")])
+    rows = []
+    for _ in range(el.count):
+        k = int(rng.integers(3, 7))
+        rows.append(struct.pack(f"{endian}hB{k}IdB", int(rng.integers(-999, 999)), k,
+                                *rng.integers(0, 10**9, k).tolist(), float(rng.random()),
+                                int(rng.integers(0, 255))))
+    data = b"junk" + b"".join(rows) + b"tail"
+    fast, end_fast = ply_read._binary_one_list(data, 4, el, endian, "x.ply")
+    slow, end_slow = ply_read._binary_walk(data, 4, el, endian, "x.ply")
+    assert end_fast == end_slow == len(data) - 4
+    for name in ("a", "b", "c"):
+        np.testing.assert_array_equal(fast[name], slow[name])
+        assert fast[name].dtype == slow[name].dtype
+    for got, want in zip(fast["vertex_indices"], slow["vertex_indices"]):
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(BadFileError, match="truncated"):
+        ply_read._binary_one_list(data[:-20], 4, el, endian, "x.ply")

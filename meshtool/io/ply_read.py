@@ -121,6 +121,8 @@ def _read_binary(data: bytes, offset: int, elements, endian: str, path, warnings
             continue
         got = _binary_fixed_lists(data, offset, el, endian)
         if got is None:
+            got = _binary_one_list(data, offset, el, endian, path)
+        if got is None:
             got = _binary_walk(data, offset, el, endian, path)
         out[el.name], offset = got
     if offset < len(data):
@@ -164,6 +166,65 @@ def _binary_fixed_lists(data, offset, el, endian):
         else:
             res[p.name] = arr[p.name]
     return res, offset + el.count * dt.itemsize
+
+
+def _binary_one_list(data, offset, el, endian, path):
+    """Rows with one list of varying length (mixed polygons): a light loop finds each row's
+    start from its list length, then every field is gathered with numpy. None when the
+    element has more than one list."""
+    lists = [i for i, p in enumerate(el.props) if p.count_dtype]
+    if len(lists) != 1:
+        return None
+    li = lists[0]
+    lp = el.props[li]
+    pre = sum(np.dtype(p.dtype).itemsize for p in el.props[:li])
+    post = sum(np.dtype(p.dtype).itemsize for p in el.props[li + 1:])
+    csize = np.dtype(lp.count_dtype).itemsize
+    isize = np.dtype(lp.dtype).itemsize
+    signed = lp.count_dtype[0] == "i"
+    order = "little" if endian == "<" else "big"
+    n_data = len(data)
+    counts = np.empty(el.count, dtype=np.int64)
+    starts = np.empty(el.count, dtype=np.int64)
+    off = offset
+    fixed = pre + csize + post
+    view = memoryview(data)
+    for row in range(el.count):
+        at = off + pre
+        if at + csize > n_data:
+            raise _truncated(el, path, row)
+        k = view[at] if csize == 1 and not signed else \
+            int.from_bytes(view[at:at + csize], order, signed=signed)
+        if k < 0:
+            raise BadFileError(f"PLY element {el.name!r} row {row}: negative list length {k}", path)
+        counts[row] = k
+        starts[row] = off
+        off += fixed + k * isize
+    if off > n_data:
+        raise _truncated(el, path, el.count - 1)
+    raw = np.frombuffer(data, np.uint8)
+    res = {}
+    col = 0
+    for i, p in enumerate(el.props):
+        if i == li:
+            first = starts + pre + csize
+            n_val = int(counts.sum())
+            row_of = np.repeat(np.arange(el.count), counts)
+            within = np.arange(n_val) - np.repeat(np.cumsum(counts) - counts, counts)
+            pos = first[row_of] + within * isize
+            vals = raw[pos[:, None] + np.arange(isize)].reshape(-1).view(endian + p.dtype)
+            res[p.name] = (counts, vals.astype(p.dtype))
+            continue
+        size = np.dtype(p.dtype).itemsize
+        rel = col if i < li else None
+        if rel is None:                       # after the list: from the row's end
+            base = starts + pre + csize + counts * isize + (col - pre)
+        else:
+            base = starts + rel
+        vals = raw[base[:, None] + np.arange(size)].reshape(-1).view(endian + p.dtype)
+        res[p.name] = vals.astype(p.dtype)
+        col += size
+    return res, off
 
 
 def _binary_walk(data, offset, el, endian, path):

@@ -93,7 +93,7 @@ def _newell(p: np.ndarray) -> np.ndarray:
 def _split_quads(vertices: np.ndarray, q: np.ndarray):
     """Two (Q, 3) triangle arrays per quad: diagonal 0-2, or 1-3 where 0-2 flips a triangle."""
     p = vertices[q]                                  # (Q, 4, 3)
-    n = _newell(p)
+    n = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 1])   # Newell normal of a quad (x 2)
     a0 = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), n)
     a1 = np.einsum("ij,ij->i", np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]), n)
     b0 = np.einsum("ij,ij->i", np.cross(p[:, 2] - p[:, 1], p[:, 3] - p[:, 1]), n)
