@@ -149,7 +149,7 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
         m = scene.default_material
         ks = np.full(n_faces, float(m.ks))
         shininess = np.full(n_faces, float(m.shininess))
-    spec = ks > 0
+    spec = ~(ks <= 0)                     # NaN counts as specular (conservative)
     n_spec = int(np.count_nonzero(spec))
     effects["materials"] = time.perf_counter() - t0
     effects["n_specular_faces"] = n_spec
@@ -173,7 +173,7 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
         if scene is not None and sc.lights:
             # H . n <= 1 everywhere: the term is at most ks * sum of intensities
             total = ks[idx] * float(sum(li.intensity for li in sc.lights))
-            possible = (total > 0) & (total >= sc.specular_abs_level)
+            possible = ~((total <= 0) | (total < sc.specular_abs_level))   # NaN: possible
         effects["specular_view_independent"] = time.perf_counter() - t0
         effects["rule"] = "view_independent"
         effects["n_lights"] = len(sc.lights) if scene is not None else 0

@@ -392,3 +392,12 @@ def test_guard_is_invariant_under_a_rigid_motion():
     assert 0 < a.highlight.sum() < mesh.n_faces
     np.testing.assert_array_equal(a.highlight, b.highlight)
     np.testing.assert_array_equal(a.normalize, b.normalize)
+
+
+def test_nan_material_values_are_treated_conservatively():
+    mesh = _mesh(TILTED)
+    for mat in (Material(ks=float("nan"), shininess=64), Material(ks=0.5, shininess=float("nan"))):
+        for scene in (Scene(lights=(SUN_OVERHEAD,), cameras=(OVERHEAD_ORTHO,), default_material=mat),
+                      Scene(lights=(SUN_OVERHEAD,), any_view=True, default_material=mat)):
+            d = _decide(mesh, scene)
+            assert d.normalize.tolist() == [True] and d.highlight.tolist() == [True]
