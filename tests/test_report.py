@@ -265,3 +265,21 @@ def test_empty_folder_gives_a_page(tmp_path):
     res = write_report([tmp_path / "nothing-here"], tmp_path / "out", pictures=False)
     assert res.document["meshes"] == [] and len(res.failures) == 1
     assert "no such file or directory" in res.html_path.read_text()
+
+
+def test_bench_report_smoke(tmp_path):
+    # the benchmark at a tiny size: its figures (not its timings) are right
+    from meshtool.bench.report import bumpy_torus, main
+    v, f = bumpy_torus(4000)
+    assert len(f) == 2 * 2 * 32 * 32 and len(v) == 2 * 32 * 32           # nv = 32, nu = 64
+    tm = trimesh.Trimesh(v, f, process=False)
+    assert tm.is_watertight and tm.euler_number == 0                     # a closed torus
+    assert main(["--faces", "4000", "--levels", "3", "--out", str(tmp_path), "--no-render"]) == 0
+    res = json.loads((tmp_path / "bench_report.json").read_text())
+    assert res["faces"] == 4096 and res["level_faces"] == [1024, 2048, 4096]
+    rep = json.loads((tmp_path / "report.json").read_text())
+    (m,) = rep["meshes"]
+    for lv in m["levels"]:
+        assert res["skip_rate_eta"][lv["name"]] == _rate(lv, "eta", 0.005)["skip_rate"]
+    assert {"read + first normals (meshtool.load)", "simplify (fast-simplification)",
+            "criteria (face_criteria)", "page (HTML, base64)"} <= set(res["stages"])

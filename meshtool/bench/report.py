@@ -66,6 +66,73 @@ def _write_ply(path, vertices, faces):
         fh.write(rec.tobytes())
 
 
+class StageClock:
+    """Wall and CPU seconds per stage, by wrapping module functions (exclusive of nested stages).
+
+    ``with StageClock() as clock: ...`` patches the functions listed in :meth:`stages` for the
+    duration of the block; ``clock.seconds`` is ``{stage: {"wall": s, "cpu": s, "calls": n}}``.
+    CPU time is the process's (all threads: numba kernels run in parallel).
+    """
+
+    def __init__(self):
+        self.seconds = {}
+        self._stack = []
+        self._saved = []
+
+    @staticmethod
+    def stages():
+        from .. import criteria, lod
+        from ..report import atomic, data, html, pictures, plots
+        return [
+            ("read + first normals (meshtool.load)", lod, "_load"),
+            ("weld", lod, "_weld"),
+            ("simplify (fast-simplification)", lod, "_simplify"),
+            ("subdivide (pymeshlab Loop)", lod, "_subdivide"),
+            ("normals per level (compute_normals)", lod, "_compute_normals"),
+            ("criteria (face_criteria)", criteria, "face_criteria"),
+            ("statistics (rates, angles, histograms)", lod, "level_statistics"),
+            ("flag picture (matplotlib)", pictures, "flag_picture"),
+            ("renderer images (render_views)", pictures, "render_pictures"),
+            ("report document", data, "report_document"),
+            *[(f"plots ({name})", plots, name) for name in plots.__all__],
+            ("page (HTML, base64)", html, "render_page"),
+            ("JSON encoding (report.json)", atomic, "write_json_atomic"),
+            ("atomic writes (both files)", atomic, "write_text_atomic"),
+        ]
+
+    def _wrap(self, stage, fn):
+        def wrapper(*a, **k):
+            w0, c0 = time.perf_counter(), time.process_time()
+            self._stack.append([0.0, 0.0])
+            try:
+                return fn(*a, **k)
+            finally:
+                dw, dc = time.perf_counter() - w0, time.process_time() - c0
+                child_w, child_c = self._stack.pop()
+                rec = self.seconds.setdefault(stage, {"wall": 0.0, "cpu": 0.0, "calls": 0})
+                rec["wall"] += dw - child_w
+                rec["cpu"] += dc - child_c
+                rec["calls"] += 1
+                if self._stack:
+                    self._stack[-1][0] += dw
+                    self._stack[-1][1] += dc
+        wrapper.__wrapped__ = fn
+        return wrapper
+
+    def __enter__(self):
+        for stage, mod, name in self.stages():
+            fn = getattr(mod, name)
+            self._saved.append((mod, name, fn))
+            setattr(mod, name, self._wrap(stage, fn))
+        return self
+
+    def __exit__(self, *exc):
+        for mod, name, fn in reversed(self._saved):
+            setattr(mod, name, fn)
+        self._saved.clear()
+        return False
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="meshtool bench report", description=__doc__.split("\n")[0])
     ap.add_argument("--faces", type=int, default=1_000_000, help="faces of the generated mesh")
@@ -88,7 +155,9 @@ def main(argv=None) -> int:
     load_before = os.getloadavg()
     ru0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
-    res = write_report([mesh_path], out, ratios=ratios, refine=(), render=not args.no_render)
+    with StageClock() as clock:
+        res = write_report([mesh_path], out, ratios=ratios, refine=(),
+                           render=not args.no_render)
     wall = time.perf_counter() - t0
     ru1 = resource.getrusage(resource.RUSAGE_SELF)
     cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
@@ -103,7 +172,8 @@ def main(argv=None) -> int:
         "faces": int(len(f)), "vertices": int(len(v)), "levels": len(m["levels"]),
         "level_faces": [lv["faces"] for lv in m["levels"]],
         "generate_and_write_ply_s": t_gen, "report_wall_s": wall, "report_cpu_s": cpu,
-        "load_average_before_after": [load_before[0], load_after[0]], "stages_s": stages,
+        "load_average_before_after": [load_before[0], load_after[0]],
+        "stages": clock.seconds, "report_stages_wall_s": stages,
         "per_level_s": {lv["name"]: lv["seconds"] for lv in m["levels"]},
         "skip_rate_eta": {lv["name"]: next(r["skip_rate"] for r in lv["rates"]
                                            if r["criterion"] == "eta" and
@@ -120,9 +190,14 @@ def main(argv=None) -> int:
     print(f"report wall time: {wall:.2f} s, CPU time (user + sys, all threads): {cpu:.2f} s "
           f"(generating the PLY: {t_gen:.2f} s, not counted); load average "
           f"{load_before[0]:.2f} before, {load_after[0]:.2f} after")
-    for k, s in stages.items():
-        print(f"  {k:<24} {s:8.2f} s")
-    print("  (stage seconds are wall time; the meshes_* stages are inside chains_and_statistics)")
+    print(f"  {'stage':<44} {'wall s':>8} {'CPU s':>8} {'calls':>6}")
+    tw = tc = 0.0
+    for k, rec in clock.seconds.items():
+        tw += rec["wall"]
+        tc += rec["cpu"]
+        print(f"  {k:<44} {rec['wall']:8.2f} {rec['cpu']:8.2f} {rec['calls']:6d}")
+    print(f"  {'other (imports, glue)':<44} {wall - tw:8.2f} {cpu - tc:8.2f}")
+    print(f"  {'total':<44} {wall:8.2f} {cpu:8.2f}")
     print(f"wrote {res.html_path} ({result['html_bytes']:,} bytes), {out}/bench_report.json")
     return 0
 
