@@ -191,7 +191,8 @@ def _safe_threshold(values):
 
 @pytest.mark.parametrize("weighting", ["angle", "area", "uniform"])
 @pytest.mark.parametrize("transform", ["translate 1e6", "scale 1e-6", "scale 1e6",
-                                       "scale 1e-30", "scale 1e30", "translate 1e6 scale 1e-6"])
+                                       "scale 1e-30", "scale 1e30", "scale 1e-150", "scale 1e150",
+                                       "translate 1e6 scale 1e-6"])
 def test_flags_invariant_under_translation_and_scale(compute_normals, weighting, transform):
     v, f = _bumpy()
     ref_flags, ref_eta = _flags(compute_normals, v, f, weighting, 1.0)
