@@ -117,7 +117,8 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         touching = int((~finite[f]).any(axis=1).sum()) if len(f) else 0
         warnings.append(f"{int((~finite).sum())} vertices have non-finite coordinates; the "
                         f"{touching} faces using them are degenerate and always normalize")
-    _, valid = kn.face_normals(v, f)
+    prep = kn.prepare(v, f)
+    valid = prep.valid
     n_degenerate = int((~valid).sum())
     if n_degenerate:
         warnings.append(f"{n_degenerate} degenerate faces (zero area, repeated vertex or "
@@ -131,7 +132,7 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         vertex_normals = authored.copy()
         bad = ~authored_ok
         if bad.any():
-            angle = kn.vertex_normals(v, f, "angle")
+            angle = kn.vertex_normals(v, f, "angle", prep=prep)
             vertex_normals[bad] = angle[bad]
             source = "file+angle"
             warnings.append(f"{int(bad.sum())} authored normals were zero or NaN; "
@@ -142,7 +143,7 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         corner = kn.corner_normals_from_vertices(vertex_normals, f)
     else:
         weighting = "angle" if normals in ("auto", "file") else normals
-        vn = kn.vertex_normals(v, f, weighting)
+        vn = kn.vertex_normals(v, f, weighting, prep=prep)
         if crease_angle_deg is None:
             source = weighting
             vertex_normals = vn
@@ -150,7 +151,7 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         else:
             source = "area+crease"
             corner = kn.crease_corner_normals(v, f, float(crease_angle_deg),
-                                              fallback_vertex_normals=vn)
+                                              fallback_vertex_normals=vn, prep=prep)
 
     if len(f):
         used = np.zeros(len(v), dtype=bool)

@@ -15,12 +15,13 @@ NaN normal, so a face using it has NaN corners and undefined (+inf) criteria: it
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from .geometry import face_degenerate
-
 __all__ = [
-    "WEIGHTINGS", "unit_rows", "normalized_positions", "face_normals", "vertex_normals",
+    "WEIGHTINGS", "PreparedMesh", "prepare", "unit_rows", "normalized_positions",
+    "face_normals", "vertex_normals",
     "corner_normals_from_vertices", "crease_corner_normals",
 ]
 
@@ -82,6 +83,44 @@ def normalized_positions(vertices) -> np.ndarray:
     return out
 
 
+class PreparedMesh(NamedTuple):
+    """Positions and faces ready for libigl: see :func:`prepare`."""
+
+    positions: np.ndarray    #: (V, 3) float64, normalized, non-finite rows set to 0
+    faces: np.ndarray        #: (F, 3) int64
+    valid: np.ndarray        #: (F,) bool, faces passed to libigl
+
+
+def prepare(vertices, faces) -> PreparedMesh:
+    """Normalize positions and find the valid faces once (shared by the functions below).
+
+    A face is valid when its three indices differ, its corners are finite and the cross
+    product of its edges (after :func:`normalized_positions`) is not zero.
+    """
+    v = normalized_positions(vertices)
+    f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64).reshape(-1, 3))
+    finite = np.isfinite(v).all(axis=1)
+    v = np.ascontiguousarray(np.where(finite[:, None], v, 0.0))
+    if len(f) == 0:
+        return PreparedMesh(v, f, np.zeros(0, dtype=bool))
+    i0, i1, i2 = f[:, 0], f[:, 1], f[:, 2]
+    valid = (i0 != i1) & (i1 != i2) & (i0 != i2) & finite[i0] & finite[i1] & finite[i2]
+    c = _cross(v, f)
+    valid &= (c[:, 0] != 0) | (c[:, 1] != 0) | (c[:, 2] != 0)
+    return PreparedMesh(v, f, valid)
+
+
+def _cross(v, f):
+    a = v[f[:, 0]]
+    e1 = v[f[:, 1]] - a
+    e2 = v[f[:, 2]] - a
+    out = np.empty_like(e1)
+    out[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    out[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    out[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    return out
+
+
 def face_normals(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     """Unit face normals (right-hand rule over the corner order) and which faces are valid.
 
@@ -95,22 +134,13 @@ def face_normals(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     normals : (F, 3) float64
         NaN rows for invalid faces.
     valid : (F,) bool
-        Not degenerate: finite corners, no repeated index, non-zero area (after
-        :func:`normalized_positions`).
+        See :func:`prepare`: distinct indices, finite corners, non-zero cross product.
     """
-    return _face_normals(normalized_positions(vertices), faces)
-
-
-def _face_normals(v, faces):
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    if len(f) == 0:
-        return np.zeros((0, 3)), np.zeros(0, dtype=bool)
-    valid = ~face_degenerate(v, f)
-    with np.errstate(all="ignore"):
-        a = v[f[:, 0]]
-        c = np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a)
-    n, ok = unit_rows(c)
-    valid &= ok
+    prep = prepare(vertices, faces)
+    if len(prep.faces) == 0:
+        return np.zeros((0, 3)), prep.valid
+    n, ok = unit_rows(_cross(prep.positions, prep.faces))
+    valid = prep.valid & ok
     n[~valid] = np.nan
     return n, valid
 
@@ -122,15 +152,8 @@ def _igl_weighting(weighting):
             "uniform": igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_UNIFORM}[weighting]
 
 
-def _igl_inputs(vertices, faces):
-    v = normalized_positions(vertices)
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    _, valid = _face_normals(v, f)
-    v = np.where(np.isfinite(v).all(axis=1)[:, None], v, 0.0)   # never referenced by valid faces
-    return np.ascontiguousarray(v), f, valid
-
-
-def vertex_normals(vertices, faces, weighting: str = "angle") -> np.ndarray:
+def vertex_normals(vertices, faces, weighting: str = "angle", *,
+                   prep: PreparedMesh | None = None) -> np.ndarray:
     """Unit per-vertex normals, weighted over the valid incident faces (libigl).
 
     Parameters
@@ -140,6 +163,8 @@ def vertex_normals(vertices, faces, weighting: str = "angle") -> np.ndarray:
     weighting : {"area", "angle", "uniform"}
         ``area``: face normals weighted by area; ``angle``: by the corner angle at the vertex
         (Thuermer & Wuethrich); ``uniform``: unweighted.
+    prep : PreparedMesh, optional
+        :func:`prepare` of the same vertices and faces (saves recomputing it).
 
     Returns
     -------
@@ -149,7 +174,7 @@ def vertex_normals(vertices, faces, weighting: str = "angle") -> np.ndarray:
     import igl
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
-    v, f, valid = _igl_inputs(vertices, faces)
+    v, f, valid = prep if prep is not None else prepare(vertices, faces)
     out = np.full(v.shape, np.nan)
     fv = np.ascontiguousarray(f[valid])
     if len(fv) == 0:
@@ -170,7 +195,8 @@ def corner_normals_from_vertices(vertex_normals, faces) -> np.ndarray:
 
 
 def crease_corner_normals(vertices, faces, crease_angle_deg: float,
-                          fallback_vertex_normals=None) -> np.ndarray:
+                          fallback_vertex_normals=None, *,
+                          prep: PreparedMesh | None = None) -> np.ndarray:
     """Crease-aware corner normals (libigl ``per_corner_normals``).
 
     At corner ``k`` of face ``f`` the normal is the area-weighted average of the normals of
@@ -184,6 +210,8 @@ def crease_corner_normals(vertices, faces, crease_angle_deg: float,
     crease_angle_deg : float in (0, 180]
     fallback_vertex_normals : (V, 3) float array, optional
         Normals for the corners of degenerate faces (else NaN).
+    prep : PreparedMesh, optional
+        :func:`prepare` of the same vertices and faces.
 
     Returns
     -------
@@ -191,7 +219,7 @@ def crease_corner_normals(vertices, faces, crease_angle_deg: float,
         ``[face, corner, xyz]`` unit normals (libigl's ``CN.row(3 f + k)``).
     """
     import igl
-    v, f, valid = _igl_inputs(vertices, faces)
+    v, f, valid = prep if prep is not None else prepare(vertices, faces)
     out = np.full((len(f), 3, 3), np.nan)
     if fallback_vertex_normals is not None and len(f):
         out[~valid] = corner_normals_from_vertices(fallback_vertex_normals, f[~valid])
