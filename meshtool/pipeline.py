@@ -802,8 +802,13 @@ def _bake_one(job: _Job) -> FileResult:
 
 def _worker_init() -> None:
     """Worker processes of a batch: one compute thread each (the pool is the parallelism)."""
-    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+    try:
+        import numba
+        numba.set_num_threads(1)
+    except Exception:  # pragma: no cover - numba missing or its threads already running
+        pass
 
 
 def _with_params(result: BakeResult, params: BakeParameters) -> BakeResult:
@@ -936,7 +941,9 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         import concurrent.futures as cf
         import multiprocessing as mp
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["meshtool.pipeline", "numpy"])
+        # workers fork from a server that has imported the whole bake path once
+        ctx.set_forkserver_preload(["meshtool.pipeline", "meshtool.loading", "meshtool.guard",
+                                    "meshtool.io.ply_write", "meshtool.kernels.criteria_fast"])
         with cf.ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs_list)), mp_context=ctx,
                                     initializer=_worker_init) as ex:
             futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}

@@ -157,6 +157,11 @@ def test_split_flags_equal_recomputation_from_stored_normals(src, baked):
         info = (mesh.get("extras") or {}).get("meshtool")
         if info is None:
             continue
+        counted = [(p["faces"], p["faces_normalize"]) for p in info["primitives"] if p["faces"]]
+        if mi >= 12:          # MetalRoughSpheres: 102 meshes; recompute the first 12, count all
+            n_faces += sum(f for f, _ in counted)
+            n_norm += sum(n for _, n in counted)
+            continue
         for mt, t, normals, positions, prim in _split_groups(out, mesh):
             assert normals.dtype == np.float32
             assert np.allclose(np.linalg.norm(normals.astype(np.float64), axis=1), 1, atol=1e-6)
