@@ -337,3 +337,31 @@ def test_empty_and_integer_input():
     crit = meshtool.face_criteria(np.array([[[0, 0, 1], [0, 0, 1], [0, 1, 0]]]))
     assert crit.eta.dtype == np.float64
     assert crit.eta[0] == pytest.approx(2 * edge_term(0.0))
+
+
+def test_per_face_shininess():
+    rng = np.random.default_rng(21)
+    cn = random_faces(rng, 50, 0.05)
+    n = rng.uniform(0, 64, size=50)
+    crit = meshtool.face_criteria(cn, shininess=n)
+    np.testing.assert_allclose(crit.specular, 1 - (1 - crit.bound) ** n, rtol=1e-9, atol=1e-15)
+    with pytest.raises(BadParameterError):
+        meshtool.face_criteria(cn, shininess=n[:10])
+
+
+def test_kernels_import_no_io_pipeline_or_cli():
+    import ast
+    from pathlib import Path
+    root = Path(meshtool.__file__).parent / "kernels"
+    for name in ("criteria.py", "criteria_fast.py", "normals.py"):
+        tree = ast.parse((root / name).read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                mod = "." * node.level + (node.module or "")
+            elif isinstance(node, ast.Import):
+                mod = ",".join(a.name for a in node.names)
+            else:
+                continue
+            for bad in ("io", "pipeline", "cli", "loading"):
+                assert not mod.lstrip(".").startswith(bad), (name, mod)
+                assert f"meshtool.{bad}" not in mod, (name, mod)
