@@ -304,3 +304,48 @@ def test_record_and_glb_conversion(tmp_path):
     assert all("uri" not in im and "bufferView" in im for im in out.doc["images"])
     rep = validate([dst])[str(dst)]
     assert _codes(rep) <= {"MESH_PRIMITIVE_GENERATED_TANGENT_SPACE"} and rep["numErrors"] == 0
+
+
+def test_mesh_to_glb_and_gltf_valid_and_flags_from_stored_normals(tmp_path):
+    import trimesh
+    from meshtool.mesh import Mesh
+    from meshtool.pipeline import bake, save
+    s = trimesh.creation.icosphere(3)
+    rng = np.random.default_rng(1)
+    vn = s.vertices + rng.normal(scale=0.03, size=s.vertices.shape)
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    m = Mesh(vertices=s.vertices, faces=s.faces, corner_normals=vn[s.faces], vertex_normals=vn)
+    r = bake(m)
+    assert 0 < r.normalize.sum() < m.n_faces
+    paths = [save(m, r, tmp_path / "s.glb"), save(m, r, tmp_path / "s.gltf"),
+             save(m, r, tmp_path / "p.glb", gltf_layout="portable")]
+    reps = validate(paths)
+    for p in paths:
+        assert reps[str(p)]["numErrors"] == 0 and reps[str(p)]["numWarnings"] == 0, reps[str(p)]
+    out = load_gltf(paths[0])
+    got = np.zeros(m.n_faces, dtype=bool)
+    info = out.doc["meshes"][0]["extras"]["meshtool"]["primitives"][0]
+    order = np.frombuffer(base64.b64decode(info["face_order"]), "<u4")
+    k = 0
+    for prim in out.doc["meshes"][0]["primitives"]:
+        t = primitive_triangles_local(out, prim)
+        normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
+        np.testing.assert_array_equal(t, m.faces[order[k:k + len(t)]])    # source order kept
+        crit = face_criteria(normals.astype(np.float64)[t])
+        assert np.all(~skip_allowed(crit.eta, THRESHOLD) == prim["extras"]["meshtool"]["normalize"])
+        got[order[k:k + len(t)]] = prim["extras"]["meshtool"]["normalize"]
+        k += len(t)
+    np.testing.assert_array_equal(got, r.normalize)
+
+
+def test_save_of_a_loaded_gltf_rewrites_the_file(tmp_path):
+    import meshtool
+    src = next((p for p in ASSETS if p.name == "Box.glb"), None)
+    if src is None:
+        pytest.skip("Box.glb not in the shared set")
+    m = meshtool.load(src)
+    r = meshtool.bake(m)
+    out = meshtool.save(m, r, tmp_path / "box.glb")
+    doc = load_gltf(out).doc
+    assert doc["meshes"][0]["extras"]["meshtool"]["primitives"][0]["faces"] == 12
+    assert doc["asset"]["extras"]["meshtool"]["input"]["name"] == "Box.glb"
