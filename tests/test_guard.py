@@ -401,3 +401,16 @@ def test_nan_material_values_are_treated_conservatively():
                       Scene(lights=(SUN_OVERHEAD,), any_view=True, default_material=mat)):
             d = _decide(mesh, scene)
             assert d.normalize.tolist() == [True] and d.highlight.tolist() == [True]
+
+
+def test_light_or_eye_on_the_face_is_conservative_not_an_error():
+    centroid = TRI.mean(axis=0)
+    for scene in (Scene(lights=(PointLight(position=centroid),), cameras=(OVERHEAD_PERSP,),
+                        default_material=SHINY),
+                  Scene(lights=(SUN_OVERHEAD,), cameras=(Camera(position=centroid, target=[0, 0, -1]),),
+                        default_material=SHINY),
+                  # light straight behind the orthographic viewer: L = -V, H undefined
+                  Scene(lights=(DirectionalLight(direction=[0, 0, 1]),), cameras=(OVERHEAD_ORTHO,),
+                        default_material=SHINY)):
+        d = _decide(_mesh(TILTED), scene)
+        assert d.highlight.tolist() == [True] and d.normalize.tolist() == [True]

@@ -317,6 +317,12 @@ def test_numba_kernel_matches_numpy_reference():
     odd = np.array([[[1.0, 0, 0], [-1.0, 0, 0], [0, 0, 1.0]], [[0, 0, 1.0], [0, 0, 0], [0, 0, 1.0]],
                     [[0, 0, 1.0], [np.nan, 0, 0], [0, 0, 1.0]]])
     allcn = np.concatenate([cn, tiny, odd])
+    from meshtool.kernels.highlight import prepare_normals
+    ua, ba = prepare_normals(allcn * 1.5, backend="numpy")
+    ub, bb = prepare_normals(allcn * 1.5, backend="numba")
+    np.testing.assert_array_equal(ba, bb)
+    np.testing.assert_allclose(ub, ua, rtol=0, atol=1e-15)
+    assert ba[-3:].all() and not ba[:-3].any()
     for h in list(kinds.values()) + [kinds["uniform"][0], np.array([0.0, 0.0, 1.0])]:
         hh = h if h.ndim == 1 else np.concatenate([h, _unit(rng.normal(size=(len(allcn) - len(h), 3)))])
         a = face_max_hn(allcn, hh, backend="numpy")

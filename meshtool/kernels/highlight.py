@@ -70,12 +70,13 @@ def _arc_max(na, nb, h):
     return np.where(inside, np.maximum(plen, end), end)
 
 
-def prepare_normals(corner_normals):
+def prepare_normals(corner_normals, *, backend: str = "auto"):
     """Unit corner normals and the faces whose max H.n is 1 whatever H (computed once per mesh).
 
     Parameters
     ----------
     corner_normals : (F, 3, 3) float array
+    backend : {"auto", "numpy", "numba"}
 
     Returns
     -------
@@ -89,6 +90,9 @@ def prepare_normals(corner_normals):
         corner, so two normals about 120 deg apart or more, a diffuse bound of about 0.5 or
         more, and normalizes anyway).
     """
+    fast = _fast() if backend in ("auto", "numba") else None
+    if fast is not None:
+        return fast.prepare_unit(_c(corner_normals), POINTED_TOL)
     unit, undefined = unit_corners(corner_normals)
     unit = np.where(undefined[:, None, None], 1.0, unit)
     with np.errstate(all="ignore"):
@@ -179,7 +183,9 @@ def face_max_hn(corner_normals, h, *, prepared=None, backend: str = "auto") -> n
     >>> round(float(face_max_hn(n, -np.ones(3) / np.sqrt(3))[0]), 6)   # best corner
     -0.57735
     """
-    unit, bad = prepare_normals(corner_normals) if prepared is None else prepared
+    if prepared is None:
+        prepared = prepare_normals(corner_normals, backend=backend)
+    unit, bad = prepared
     fast = _fast() if backend in ("auto", "numba") else None
     if fast is None:
         return _max_hn_numpy(unit, h, bad)
@@ -296,7 +302,9 @@ def face_max_hn_cone(corner_normals, h_axis, h_half, *, prepared=None,
         every n in the face's spherical triangle T, ``angle(H, n) >= angle(Hc, T) - half``
         (triangle inequality on the sphere), so ``H . n`` is at most this.
     """
-    unit, bad = prepare_normals(corner_normals) if prepared is None else prepared
+    if prepared is None:
+        prepared = prepare_normals(corner_normals, backend=backend)
+    unit, bad = prepared
     nf = unit.shape[0]
     half = np.asarray(h_half, dtype=np.float64)
     fast = _fast() if backend in ("auto", "numba") else None
@@ -336,7 +344,9 @@ def face_max_hn_source(corner_normals, centers, radii, light, light_is_point: bo
         :func:`face_max_hn_cone` of the half-vector cone built from :func:`face_point_cone`
         (or the constant direction) for the light and the eye (docs/scene.md).
     """
-    unit, bad = prepare_normals(corner_normals) if prepared is None else prepared
+    if prepared is None:
+        prepared = prepare_normals(corner_normals, backend=backend)
+    unit, bad = prepared
     light = np.array(light, dtype=np.float64).reshape(3)
     eye = np.array(eye, dtype=np.float64).reshape(3)
     fast = _fast() if backend in ("auto", "numba") else None

@@ -13,10 +13,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["max_hn_unit", "max_hn_cone_unit", "max_hn_source_unit"]
+__all__ = ["prepare_unit", "max_hn_unit", "max_hn_cone_unit", "max_hn_source_unit"]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _arc(ax, ay, az, bx, by, bz, hx, hy, hz):
     mx = ay * bz - az * by
     my = az * bx - ax * bz
@@ -40,7 +40,7 @@ def _arc(ax, ay, az, bx, by, bz, hx, hy, hz):
     return end
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _one(u, i, hx, hy, hz, inside_tol):
     ax, ay, az = u[i, 0, 0], u[i, 0, 1], u[i, 0, 2]
     bx, by, bz = u[i, 1, 0], u[i, 1, 1], u[i, 1, 2]
@@ -70,7 +70,7 @@ def _one(u, i, hx, hy, hz, inside_tol):
     return max(value, -1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def max_hn_unit(unit, h, bad, inside_tol):
     """(F,) max H.n over each face's spherical triangle; ``h`` is (F, 3) or (1, 3)."""
     n = unit.shape[0]
@@ -86,7 +86,7 @@ def max_hn_unit(unit, h, bad, inside_tol):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def max_hn_cone_unit(unit, h, half, bad, inside_tol):
     """(F,) ``cos(max(0, arccos(max_hn(Hc)) - half))``; ``half`` is (F,) or (1,)."""
     n = unit.shape[0]
@@ -110,7 +110,7 @@ def max_hn_cone_unit(unit, h, half, bad, inside_tol):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _toward(p, px, py, pz, cx, cy, cz, r, margin):
     """Axis and half-angle of the directions from a ball (c, r) toward a point or along a direction."""
     if not p:
@@ -128,7 +128,7 @@ def _toward(p, px, py, pz, cx, cy, cz, r, margin):
     return ax, ay, az, half
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def max_hn_source_unit(unit, bad, centers, radii, light, light_is_point, eye, eye_is_point,
                        inside_tol, margin):
     """(F,) bound of max H.n over each face for one light and one viewer (fused cones + closed form).
@@ -165,3 +165,32 @@ def max_hn_source_unit(unit, bad, centers, radii, light, light_is_point, eye, ey
         else:
             out[i] = m
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def prepare_unit(cn, pointed_tol):
+    """Unit corner normals (F, 3, 3) and ``bad`` (F,): undefined or not known to be pointed."""
+    n = cn.shape[0]
+    unit = np.empty((n, 3, 3))
+    bad = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        undefined = False
+        for k in range(3):
+            x, y, z = cn[i, k, 0], cn[i, k, 1], cn[i, k, 2]
+            length = np.sqrt(x * x + y * y + z * z)
+            ux, uy, uz = x / length, y / length, z / length
+            if not (length > 0 and np.isfinite(ux) and np.isfinite(uy) and np.isfinite(uz)):
+                undefined = True
+            unit[i, k, 0], unit[i, k, 1], unit[i, k, 2] = ux, uy, uz
+        if undefined:
+            unit[i, :, :] = 1.0
+            bad[i] = True
+            continue
+        gx = unit[i, 0, 0] + unit[i, 1, 0] + unit[i, 2, 0]
+        gy = unit[i, 0, 1] + unit[i, 1, 1] + unit[i, 2, 1]
+        gz = unit[i, 0, 2] + unit[i, 1, 2] + unit[i, 2, 2]
+        glen = np.sqrt(gx * gx + gy * gy + gz * gz)
+        for k in range(3):
+            if not (unit[i, k, 0] * gx + unit[i, k, 1] * gy + unit[i, k, 2] * gz > pointed_tol * glen):
+                bad[i] = True
+    return unit, bad
