@@ -294,6 +294,13 @@ def face_specular(bound, shininess) -> np.ndarray:
     -------
     (F,) same dtype as ``bound``; computed as ``-expm1(n * log1p(-bound))`` (no cancellation at
     small bounds); 1 where bound >= 1; +inf stays +inf.
+
+    Notes
+    -----
+    PAPER.md, specular error: skipping normalization scales ``(H . N)^n`` by ``|N'|^n``. This
+    is the worst case for interpolated normals shorter than 1 (unit corner normals, which is
+    what :class:`~meshtool.mesh.Mesh` holds). Where ``bound`` comes from a corner normal
+    longer than 1 the specular error would be ``(1 + bound)^n - 1``, which is larger.
     """
     b = np.asarray(bound)
     n = np.asarray(shininess, dtype=b.dtype)
