@@ -283,3 +283,26 @@ def test_bench_report_smoke(tmp_path):
         assert res["skip_rate_eta"][lv["name"]] == _rate(lv, "eta", 0.005)["skip_rate"]
     assert {"read + first normals (meshtool.load)", "simplify (fast-simplification)",
             "criteria (face_criteria)", "page (HTML, base64)"} <= set(res["stages"])
+
+
+@pytest.mark.parametrize("max_polygons", [10**9, 0])            # polygons / centroid pixels
+def test_flag_picture_shows_the_classes(monkeypatch, max_polygons):
+    import io
+
+    import matplotlib.image as mimg
+
+    from meshtool.report import pictures
+    monkeypatch.setattr(pictures, "MAX_POLYGONS", max_polygons)
+    s = trimesh.creation.icosphere(subdivisions=4)
+    x = np.asarray(s.vertices)[s.faces].mean(axis=1)[:, 0]
+    cls = np.where(x < 0, 0, 2).astype(np.int8)                  # left half skips, right must not
+    png, method = pictures.flag_picture(s.vertices, s.faces, cls, size=(200, 200))
+    assert method == ("polygons" if max_polygons else "centroids")
+    img = mimg.imread(io.BytesIO(png))[:170, :, :3]             # above the legend
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    green = (g > r + 0.15) & (g > b + 0.15)
+    red = (r > g + 0.15) & (r > b + 0.15)
+    cols = np.arange(img.shape[1])[None, :].repeat(img.shape[0], 0)
+    # the view is rotated about the vertical axis, so halves stay left and right (mostly)
+    assert green.sum() > 1000 and red.sum() > 1000
+    assert np.median(cols[green]) < np.median(cols[red])

@@ -108,7 +108,8 @@ def flag_picture(vertices, faces, classes, *, size=(360, 360), title=None) -> tu
     good = np.isfinite(tri).all(axis=(1, 2))
 
     fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
-    ax = fig.add_axes([0, 0.0, 1, 0.92] if title else [0, 0, 1, 1])
+    top = 0.92 if title else 1.0
+    ax = fig.add_axes([0, 0.13, 1, top - 0.13])                # legend below the mesh
     ax.set_axis_off()
     ax.set_xlim(-1.05, 1.05)
     ax.set_ylim(-1.05, 1.05)
@@ -139,7 +140,7 @@ def flag_picture(vertices, faces, classes, *, size=(360, 360), title=None) -> tu
     if title:
         fig.suptitle(title, fontsize=8)
     handles = [Patch(color=c, label=lab) for _, lab, c in FLAG_CLASSES]
-    ax.legend(handles=handles, loc="lower left", fontsize=6, frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=6.5, frameon=False)
     return png_bytes(fig), method
 
 
