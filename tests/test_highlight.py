@@ -366,3 +366,17 @@ def test_fused_light_and_viewer_bound_is_conservative(backend):
         if backend == "numba":
             ref = face_max_hn_source(cn, c, r, lv, lp, ev, ep, backend="numpy")
             np.testing.assert_allclose(bound, ref, rtol=0, atol=1e-13)
+
+
+def test_bounding_spheres_backends_agree_and_contain_the_corners():
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(31)
+    v = rng.normal(size=(500, 3)) * 10 ** rng.uniform(-3, 3, size=(500, 1))
+    f = rng.integers(0, 500, size=(2000, 3))
+    ca, ra = face_bounding_spheres(v, f, backend="numpy")
+    cb, rb = face_bounding_spheres(v, f, backend="numba")
+    np.testing.assert_allclose(cb, ca, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(rb, ra, rtol=1e-15, atol=0)
+    for c, r in ((ca, ra), (cb, rb)):
+        d = np.linalg.norm(v[f] - c[:, None, :], axis=2).max(axis=1)
+        assert np.all(d <= r)

@@ -192,13 +192,14 @@ def face_max_hn(corner_normals, h, *, prepared=None, backend: str = "auto") -> n
     return fast.max_hn_unit(_c(unit), _h_rows(h, unit.shape[0]), _c(bad, np.bool_), INSIDE_TOL)
 
 
-def face_bounding_spheres(vertices, faces):
+def face_bounding_spheres(vertices, faces, *, backend: str = "auto"):
     """A bounding sphere per face: centroid and the largest distance to a corner.
 
     Parameters
     ----------
     vertices : (V, 3) float array
     faces : (F, 3) int array
+    backend : {"auto", "numpy", "numba"}
 
     Returns
     -------
@@ -206,6 +207,9 @@ def face_bounding_spheres(vertices, faces):
     radii : (F,) float64
         Slightly enlarged (relative 1e-12) so that rounding never leaves a corner outside.
     """
+    fast = _fast() if backend in ("auto", "numba") else None
+    if fast is not None:
+        return fast.bounding_spheres(_c(vertices), _c(faces, np.int64), _ANGLE_MARGIN)
     v = np.asarray(vertices, dtype=np.float64)
     tri = v[np.asarray(faces)]
     c = tri.mean(axis=1)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["prepare_unit", "max_hn_unit", "max_hn_cone_unit", "max_hn_source_unit"]
+__all__ = ["bounding_spheres", "prepare_unit", "max_hn_unit", "max_hn_cone_unit", "max_hn_source_unit"]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -194,3 +194,23 @@ def prepare_unit(cn, pointed_tol):
             if not (unit[i, k, 0] * gx + unit[i, k, 1] * gy + unit[i, k, 2] * gz > pointed_tol * glen):
                 bad[i] = True
     return unit, bad
+
+
+@njit(cache=True, error_model="numpy")
+def bounding_spheres(vertices, faces, margin):
+    """Centroid (F, 3) and largest centroid-corner distance (F,) times ``1 + margin``."""
+    n = faces.shape[0]
+    centers = np.empty((n, 3))
+    radii = np.empty(n)
+    for i in range(n):
+        a, b, c = faces[i, 0], faces[i, 1], faces[i, 2]
+        for k in range(3):
+            centers[i, k] = (vertices[a, k] + vertices[b, k] + vertices[c, k]) / 3.0
+        r = 0.0
+        for v in (a, b, c):
+            dx = vertices[v, 0] - centers[i, 0]
+            dy = vertices[v, 1] - centers[i, 1]
+            dz = vertices[v, 2] - centers[i, 2]
+            r = max(r, np.sqrt(dx * dx + dy * dy + dz * dz))
+        radii[i] = r * (1 + margin)
+    return centers, radii
