@@ -479,17 +479,41 @@ def _simplify(vertices, faces, target_count):
 
 
 def _subdivide(vertices, faces, steps):
-    """Loop subdivision with pymeshlab, every edge split (threshold 0 %)."""
+    """Loop subdivision with pymeshlab, every edge split (threshold 0 %).
+
+    pymeshlab refuses non-manifold meshes; then non-manifold edges and vertices are split
+    first (``meshing_repair_non_manifold_edges(method="Split Vertices")`` and
+    ``meshing_repair_non_manifold_vertices``: no face is removed, the geometry is unchanged)
+    and the subdivision is tried again.
+
+    Returns
+    -------
+    vertices, faces, note : the note says when the mesh had to be split (else None)
+    """
     import pymeshlab
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.ascontiguousarray(vertices, dtype=np.float64),
-                               face_matrix=np.ascontiguousarray(faces, dtype=np.int32)))
-    ms.meshing_surface_subdivision_loop(loopweight="Loop", iterations=int(steps),
-                                        threshold=pymeshlab.PercentageValue(0.0),
-                                        selected=False)
-    m = ms.current_mesh()
-    return (np.asarray(m.vertex_matrix(), dtype=np.float64),
-            np.asarray(m.face_matrix(), dtype=np.int64))
+
+    def run(repair):
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(
+            vertex_matrix=np.array(vertices, dtype=np.float64, order="C"),
+            face_matrix=np.array(faces, dtype=np.int32, order="C")))
+        if repair:
+            ms.meshing_repair_non_manifold_edges(method="Split Vertices")
+            ms.meshing_repair_non_manifold_vertices()
+        ms.meshing_surface_subdivision_loop(loopweight="Loop", iterations=int(steps),
+                                            threshold=pymeshlab.PercentageValue(0.0),
+                                            selected=False)
+        m = ms.current_mesh()
+        return (np.asarray(m.vertex_matrix(), dtype=np.float64),
+                np.asarray(m.face_matrix(), dtype=np.int64))
+
+    try:
+        return (*run(False), None)
+    except pymeshlab.PyMeshLabException as exc:
+        if "manifold" not in str(exc):
+            raise
+    v, f = run(True)
+    return v, f, "non-manifold edges and vertices were split before subdividing"
 
 
 def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAULT_RATIOS,
@@ -576,7 +600,8 @@ def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAU
         try:
             v, f = _simplify(v, f, target)
         except Exception as exc:  # noqa: BLE001 - a library failure is a note, not a crash
-            notes.append(f"level {name}: simplification failed: {type(exc).__name__}: {exc}")
+            msg = " ".join(str(exc).split())
+            notes.append(f"level {name}: simplification failed: {type(exc).__name__}: {msg}")
             break
         dt = time.perf_counter() - t
         seconds["simplify"] += dt
@@ -595,10 +620,13 @@ def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAU
             continue
         t = time.perf_counter()
         try:
-            v, f = _subdivide(v, f, steps - done)
-        except Exception as exc:  # noqa: BLE001 - e.g. non-manifold input
-            notes.append(f"level {name}: subdivision failed: {type(exc).__name__}: {exc}")
+            v, f, note = _subdivide(v, f, steps - done)
+        except Exception as exc:  # noqa: BLE001 - a library failure is a note, not a crash
+            msg = " ".join(str(exc).split())
+            notes.append(f"level {name}: subdivision failed: {type(exc).__name__}: {msg}")
             break
+        if note:
+            notes.append(f"level {name}: {note}")
         done = steps
         dt = time.perf_counter() - t
         seconds["subdivide"] += dt

@@ -286,3 +286,13 @@ def test_weld_merges_exact_duplicates_only():
     # nothing to merge: unchanged (unused vertices kept)
     wv, wf = L._weld(soup_v[:4], np.array([[0, 1, 2]]))
     assert wv.shape == (4, 3) and wf.tolist() == [[0, 1, 2]]
+
+
+def test_non_manifold_mesh_is_split_before_loop():
+    # three triangles on one edge (a "fin"): pymeshlab's Loop refuses it as it is
+    v = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0.2], [0.5, 0, 1.0]])
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    chain = L.lod_chain(Mesh(v, f, np.zeros((3, 3, 3))), ratios=(), refine=(1,))
+    assert [(lv.name, lv.mesh.n_faces) for lv in chain.levels] == [("original", 3), ("loop x1", 12)]
+    assert chain.notes == ("level loop x1: non-manifold edges and vertices were split before "
+                           "subdividing",)
