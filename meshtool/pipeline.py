@@ -285,12 +285,14 @@ def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
     if extra is not None:
         extra_fn = getattr(mod, "face_" + field_name, None) or getattr(ref, "face_" + field_name)
     vn64 = None if vertex_normals32 is None else vertex_normals32.astype(np.float64)
+    buf = np.empty((min(n, CHUNK_FACES), 3, 3))
     for s in range(0, n, CHUNK_FACES):
         e = min(n, s + CHUNK_FACES)
+        cn = buf[: e - s]
         if vn64 is not None:
-            cn = vn64[faces[s:e]]
+            np.take(vn64, faces[s:e], axis=0, out=cn)
         else:
-            cn = corner_normals32[s:e].astype(np.float64)
+            cn[...] = corner_normals32[s:e]
         eta[s:e] = mod.face_eta(cn)
         bound[s:e] = mod.face_bound(cn)
         if extra is not None:
@@ -404,37 +406,15 @@ def _scene_tag(scene) -> str:
     return str(tag) if tag else "scene"
 
 
-def _face_areas_fast(vertices, faces) -> np.ndarray:
-    """(F,) triangle areas for the area-weighted skip rate (chunked, no np.cross).
-
-    Falls back to the scale-robust :func:`meshtool.kernels.geometry.face_areas` when a value
-    is not finite (coordinates beyond ~1e150); non-finite areas count as 0.
-    """
-    n = len(faces)
-    out = np.empty(n)
-    for s in range(0, n, CHUNK_FACES):
-        f = faces[s:s + CHUNK_FACES]
-        a = vertices[f[:, 0]]
-        e1 = vertices[f[:, 1]] - a
-        e2 = vertices[f[:, 2]] - a
-        cx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
-        cy = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
-        cz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-        out[s:s + CHUNK_FACES] = 0.5 * np.sqrt(cx * cx + cy * cy + cz * cz)
-    if not np.isfinite(out).all():
-        from .kernels.geometry import face_areas
-        out = face_areas(vertices, faces)
-    return out
-
-
 def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStats:
     n = mesh.n_faces
     n_norm = int(np.count_nonzero(normalize))
     skip = ~normalize
-    with np.errstate(all="ignore"):
-        areas = _face_areas_fast(mesh.vertices, mesh.faces)
-    total = float(areas.sum())
-    skip_area = float(areas[skip].sum()) if n else 0.0
+    from .kernels.bake_stats import area_sums
+    total, skip_area = area_sums(mesh.vertices, mesh.faces, skip)
+    if not (math.isfinite(total) and total > 0) and n:   # huge coordinates: scale-robust path
+        areas = mesh.face_areas()
+        total, skip_area = float(areas.sum()), float(areas[skip].sum())
     finite = np.isfinite(eta)
     eta_f = eta[finite]
     return BakeStats(
