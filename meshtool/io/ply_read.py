@@ -91,7 +91,7 @@ def _parse_header(data: bytes, path, warnings):
                 else:
                     _, t, name = tok
                     prop = _Prop(name, _TYPES[t])
-            except (ValueError, KeyError):
+            except (ValueError, KeyError, IndexError):
                 raise BadFileError(f"PLY header line {lineno}: bad property {raw.strip()!r}",
                                    path) from None
             if any(p.name == prop.name for p in elements[-1].props):
