@@ -177,6 +177,16 @@ def test_binary_stl_count_lies(read, tmp_path):
         _error(read, p, BadFileError)
 
 
+@pytest.mark.parametrize("line", [b"property", b"property list", b"property list uchar",
+                                  b"property float", b"element", b"element face"])
+def test_ply_header_lines_cut_short_name_the_line(read, tmp_path, line):
+    """Found by the long fuzz run: a bare ``property`` line was an IndexError behind the
+    catch-all ("cannot read PLY file (IndexError: ...)"); now the reason names the line."""
+    data = hc.ply_binary(V, F, N).replace(b"property float nz", line, 1)
+    err = _error(read, hc.write(tmp_path, "short.ply", data), BadFileError)
+    assert "PLY header line 10" in str(err) and "Error:" not in str(err), str(err)
+
+
 # ----------------------------------------------------------------------------- OBJ indices
 
 def test_obj_negative_relative_indices_load_like_absolute(read, tmp_path):
