@@ -216,3 +216,19 @@ def test_flags_of_degenerate_faces_are_normalize_under_scale(compute_normals):
     for s in (1.0, 1e-30, 1e30):
         flags, _ = _flags(compute_normals, v * s, f, "angle", 0.005)
         assert flags[-2:].all()
+
+
+def test_bake_at_a_threshold_equal_to_a_face_value_skips_that_face_every_time(compute_normals):
+    from meshtool.pipeline import bake
+    v, f = _bumpy(8)
+    mesh = compute_normals(_raw(v, f), normals="angle")
+    first = bake(mesh, threshold=1.0)
+    for criterion in ("eta", "bound", "eta-quadratic"):
+        values = bake(mesh, criterion=criterion, threshold=1.0).value
+        finite = np.sort(values[np.isfinite(values)])
+        for t in finite[:: max(1, len(finite) // 7)]:
+            runs = [bake(mesh, criterion=criterion, threshold=float(t)).normalize for _ in range(3)]
+            assert all(np.array_equal(r, runs[0]) for r in runs[1:])
+            assert not runs[0][values == t].any()          # equal: may skip
+            assert runs[0][values > t].all()               # above: must normalize
+    assert first.normalize.dtype == bool
