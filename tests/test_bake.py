@@ -139,3 +139,27 @@ def test_bake_accepts_a_path(tmp_path):
     except NotImplementedError:
         pytest.skip("readers not available yet")
     assert r.stats.faces == m.n_faces
+
+
+def test_area_sums_against_scale_robust_areas():
+    from meshtool.kernels.bake_stats import area_sums
+    from meshtool.kernels.geometry import face_areas
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(50, 3))
+    f = rng.integers(0, 50, size=(200, 3))
+    skip = rng.random(200) < 0.4
+    ref = face_areas(v, f)
+    total, skipped = area_sums(v, f, skip)
+    assert total == pytest.approx(ref.sum(), rel=1e-12)
+    assert skipped == pytest.approx(ref[skip].sum(), rel=1e-12)
+
+
+def test_skip_rate_area_with_huge_coordinates():
+    # |e1 x e2|^2 overflows float64 at 1e100 (areas 1e200 still fit): scale-robust fallback
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * 1e100
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    n = _unit([[0, 0, 1], [0, 0, 1], [0, 0, 1], [1, 0, 0]])
+    m = Mesh(vertices=v, faces=f, corner_normals=n[f], vertex_normals=n)
+    r = bake(m)
+    assert list(r.normalize) == [False, True]
+    assert r.stats.skip_rate_area == pytest.approx(0.5)
