@@ -259,13 +259,14 @@ def _bound_kernel(cn, out, k):
 
 
 @njit(parallel=True, **_JIT)
-def _all_kernel(cn, eta, naive, lin, quad, bound, k):
+def _four_kernel(cn, eta, naive, lin, quad, k):
+    """eta, eta_naive, eta_linear, eta_quadratic in one pass (the bound has its own kernel:
+    inlining it here too would double its compile time for no gain in throughput)."""
     for i in prange(cn.shape[0]):
         ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
         bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
         cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
-        na, nb, nc = _nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz)
-        ok = _ok(na, nb, nc)
+        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
         v = ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
              + _edge(bx, by, bz, cx, cy, cz, k))
         eta[i] = v if ok else k[9]
@@ -278,8 +279,12 @@ def _all_kernel(cn, eta, naive, lin, quad, bound, k):
         v = ((_quad_edge(ax, ay, az, bx, by, bz, k) + _quad_edge(ax, ay, az, cx, cy, cz, k))
              + _quad_edge(bx, by, bz, cx, cy, cz, k))
         quad[i] = v if ok else k[9]
-        v = _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k)
-        bound[i] = v if ok else k[9]
+
+
+def _all_kernel(cn, eta, naive, lin, quad, bound, k):
+    """All five criteria: two passes (:func:`_four_kernel`, then :func:`_bound_kernel`)."""
+    _four_kernel(cn, eta, naive, lin, quad, k)
+    _bound_kernel(cn, bound, k)
 
 
 @njit(parallel=True, **_JIT)
@@ -328,7 +333,7 @@ def face_bound(corner_normals) -> np.ndarray:
 
 
 def face_all(corner_normals):
-    """All five diffuse criteria in one pass over the corner normals.
+    """All five diffuse criteria (two passes over the corner normals).
 
     Returns
     -------
