@@ -9,7 +9,7 @@ import pytest
 
 from meshtool.errors import BadFileError, BadParameterError, UnsupportedFormatError
 from meshtool.mesh import FaceSource, Mesh
-from meshtool.scene import (Camera, DirectionalLight, Material, PointLight, Scene, face_materials,
+from meshtool.scene import (DirectionalLight, Material, PointLight, Scene, face_materials,
                             load_scene, material_from_pbr)
 
 SCENE_TOML = """

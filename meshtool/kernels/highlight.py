@@ -1,25 +1,30 @@
 """Highlight test kernels: the largest H . n over a face's normalized interpolated normals.
 
-Pure numpy, arrays in and arrays out, float64. The set of normalized interpolated normals of a
-face with corner normals Na, Nb, Nc is the spherical triangle T spanned by them (the cone of
-their non-negative combinations, cut with the unit sphere), whatever their lengths.
+Arrays in, arrays out, float64. The set of normalized interpolated normals of a face with
+corner normals Na, Nb, Nc is the spherical triangle T spanned by them (the cone of their
+non-negative combinations, cut with the unit sphere), whatever their lengths.
 
+- :func:`prepare_normals` : unit corner normals and the faces answered by 1 (once per mesh).
 - :func:`face_max_hn` : max over T of H . n for one H (or one H per face), closed form
   (PAPER.md, "Specular error").
-- :func:`face_point_cone` : the cone of directions from a face toward a point (a point light
-  or a perspective eye), from the face's bounding sphere.
+- :func:`face_bounding_spheres`, :func:`face_point_cone` : the cone of directions from a face
+  toward a point (a point light or a perspective eye).
 - :func:`face_half_vector_cone` : the cone holding every H = normalize(L + V) over a face.
 - :func:`face_max_hn_cone` : a conservative bound of max H . n when H varies within a cone.
+- :func:`face_max_hn_source` : the last three fused, for one light and one viewer.
 
-Proofs: docs/scene.md.
+Each takes ``backend="auto" | "numpy" | "numba"``: the numpy code here is the reference, the
+compiled kernels (:mod:`meshtool.kernels.highlight_fast`) do the same operations in the same
+order and are used when numba is available. Proofs: docs/scene.md.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unit_corners", "prepare_normals", "face_max_hn", "face_bounding_spheres", "face_point_cone",
-           "face_half_vector_cone", "face_max_hn_cone", "face_max_hn_source", "INSIDE_TOL", "POINTED_TOL"]
+__all__ = ["unit_corners", "prepare_normals", "face_max_hn", "face_bounding_spheres",
+           "face_point_cone", "face_half_vector_cone", "face_max_hn_cone", "face_max_hn_source",
+           "INSIDE_TOL", "POINTED_TOL"]
 
 #: |det(Na, Nb, Nc)| above which the sign test "H inside the cone" is trusted; below it the
 #: arc maximum is raised by the triangle's solid angle / 2 pi (conservative, docs/scene.md).
