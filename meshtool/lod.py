@@ -791,6 +791,10 @@ def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, .
             out.append(MeshStatistics(path=p, levels=(), error=str(exc)))
         except MemoryError:
             out.append(MeshStatistics(path=p, levels=(), error=f"{p}: out of memory"))
+        except Exception as exc:  # noqa: BLE001 - one file's bug must not lose a library's report
+            msg = " ".join(str(exc).split())
+            out.append(MeshStatistics(
+                path=p, levels=(), error=f"{p}: unexpected error: {type(exc).__name__}: {msg}"))
         if progress is not None:
             progress(len(out) - len(missing), len(files), out[-1])
     return tuple(out)

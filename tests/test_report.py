@@ -306,3 +306,30 @@ def test_flag_picture_shows_the_classes(monkeypatch, max_polygons):
     # the view is rotated about the vertical axis, so halves stay left and right (mostly)
     assert green.sum() > 1000 and red.sum() > 1000
     assert np.median(cols[green]) < np.median(cols[red])
+
+
+def test_a_failing_picture_or_bug_does_not_lose_the_report(tmp_path, monkeypatch):
+    from meshtool import lod
+    from meshtool.report import pictures, write_report
+    for s in (1, 2):
+        (tmp_path / f"s{s}.ply").write_bytes(trimesh.exchange.ply.export_ply(
+            trimesh.creation.icosphere(subdivisions=s), encoding="binary"))
+
+    def broken_picture(*a, **k):
+        raise RuntimeError("no\ndisplay")
+    monkeypatch.setattr(pictures, "flag_picture", broken_picture)
+    real = lod.level_statistics
+
+    def buggy(level, **k):
+        if level.mesh.n_faces == 80:
+            raise ZeroDivisionError("boom")
+        return real(level, **k)
+    monkeypatch.setattr(lod, "level_statistics", buggy)
+    res = write_report([tmp_path], tmp_path / "out", ratios=(), refine=(), render=False)
+    p1 = str(tmp_path / "s1.ply")
+    assert res.failures == ((p1, f"{p1}: unexpected error: ZeroDivisionError: boom"),)
+    (m,) = res.document["meshes"]
+    assert m["pictures"]["flags"]["error"] == "RuntimeError: no display"
+    page = res.html_path.read_text()
+    assert "Flag picture failed: RuntimeError: no display." in page
+    assert "unexpected error: ZeroDivisionError: boom" in page

@@ -122,10 +122,16 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         c = arrays["criteria"]
         m = level.mesh
         cls, counts = flag_classes(c.eta, c.bound, m.face_degenerate, ref_t)
-        png, method = flag_picture(m.vertices, m.faces, cls, size=picture_size)
         meta = {"flags": {"level": level.name, "faces": m.n_faces, "threshold": ref_t,
-                          "criteria": ["eta", "bound"], "counts": counts, "method": method}}
-        imgs = {"flags": png}
+                          "criteria": ["eta", "bound"], "counts": counts}}
+        imgs = {}
+        try:
+            png, method = flag_picture(m.vertices, m.faces, cls, size=picture_size)
+            imgs["flags"] = png
+            meta["flags"]["method"] = method
+        except Exception as exc:  # noqa: BLE001 - a picture must not lose the report
+            meta["flags"]["method"] = None
+            meta["flags"]["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
         t1 = time.perf_counter()
         timings["pictures"] += t1 - t0
         if render:

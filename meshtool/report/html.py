@@ -251,6 +251,8 @@ def _pictures(m, images) -> str:
     out = []
     pics = m.get("pictures") or {}
     fl = pics.get("flags")
+    if fl and fl.get("error"):
+        out.append(f'<p class="note">Flag picture failed: {esc(fl["error"])}.</p>')
     if fl and "flags" in images:
         c = fl["counts"]
         cap = (f'Level {esc(fl["level"])}, {fl["faces"]:,} faces, threshold {fl["threshold"]:g} '
