@@ -268,3 +268,36 @@ def test_source_hash_follows_the_content(tmp_path):
     assert a.source_hash == b.source_hash and len(a.source_hash) == 16
     c = Scene.from_dict({**a.to_dict(), "ambient": 0.2})
     assert c.source_hash != a.source_hash
+
+
+def test_real_gltf_materials_follow_the_file(shared_meshes):
+    """SheenChair: per-face materials agree with the file as pygltflib reads it."""
+    import pygltflib
+
+    import meshtool
+    path = shared_meshes / "gltf" / "SheenChair-glTF" / "SheenChair.gltf"
+    mesh = meshtool.load(path)
+    fs = mesh.face_source
+    doc = pygltflib.GLTF2().load(str(path))
+    fm = face_materials(mesh)
+    expected_n = np.empty(mesh.n_faces)
+    for mi, gm in enumerate(doc.meshes):
+        for pi, prim in enumerate(gm.primitives):
+            sel = (fs.face_mesh == mi) & (fs.face_primitive == pi)
+            mat = doc.materials[prim.material]
+            pbr = mat.pbrMetallicRoughness
+            rough = 1.0 if pbr.roughnessFactor is None else pbr.roughnessFactor
+            expected_n[sel] = 2 / max(rough, 0.045) ** 4 - 2
+    np.testing.assert_allclose(fm.shininess, expected_n, rtol=1e-6)
+    assert np.all(fm.source == 3)
+    # a scene naming one mesh and one material: those win, the rest is still derived
+    scene = Scene(materials={"SheenChair_wood": Material(ks=0.0, name="SheenChair_wood"),
+                             "metal": Material(ks=0.9, shininess=128, name="metal")})
+    fm2 = face_materials(mesh, scene)
+    wood = fs.face_mesh == fs.mesh_names.index("SheenChair_wood")
+    metal = np.isin(fs.face_material, [i for i, m in enumerate(fs.materials) if m["name"] == "metal"])
+    assert wood.any() and metal.any()
+    assert np.all(fm2.ks[wood] == 0) and np.all(fm2.source[wood] == 1)
+    assert np.all(fm2.shininess[metal & ~wood] == 128) and np.all(fm2.source[metal & ~wood] == 2)
+    rest = ~wood & ~metal
+    np.testing.assert_array_equal(fm2.shininess[rest], fm.shininess[rest])
