@@ -57,9 +57,12 @@ def str_list(text: str) -> tuple[str, ...]:
               default="angle", show_default=True, help="Normal method, the same for every level.")
 @click.option("--crease-angle-deg", type=float, default=None,
               help="Split corner normals at edges sharper than this (degrees).")
+@click.option("--max-refined-faces", type=int, default=4_000_000, show_default=True,
+              help="Refined levels predicted above this face count are not made.")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), required=True,
               help="Output JSON file (written atomically).")
-def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_deg, json_out):
+def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_deg,
+            max_refined_faces, json_out):
     """Statistics of skip rate over a chain of LOD levels (JSON).
 
     INPUT... are mesh files or folders (searched recursively). Exit code 1 when some inputs
@@ -72,7 +75,8 @@ def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_
 
     opts = dict(ratios=float_list(ratios, "--ratios"), refine=int_list(refine, "--refine"),
                 thresholds=float_list(thresholds, "--thresholds"),
-                criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg)
+                criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
+                max_refined_faces=max_refined_faces)
     try:
         records = lod_statistics_files(inputs, **opts)
     except BadParameterError as exc:
