@@ -306,7 +306,9 @@ def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:
     """Seconds of one frame (project + rasterize + shade ``exact``) of an icosphere.
 
     Level 8 has 1,310,720 faces. The first call (compile or cache load) is not counted;
-    median and min over ``repeats`` frames, with all threads numba uses.
+    median and min over ``repeats`` frames, with all threads numba uses. ``frame_cpu_s`` is
+    the CPU time of the process over the frame, all threads summed (it does not grow when
+    other jobs share the machine, unlike the wall time).
     """
     from numba import get_num_threads
 
@@ -318,8 +320,9 @@ def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:
     cn = np.ascontiguousarray(m.corner_normals, dtype=np.float32)
     verts = np.ascontiguousarray(m.vertices, dtype=np.float32)
     flags = np.ones(m.n_faces, bool)
-    raster, shading, total = [], [], []
+    raster, shading, total, cpu = [], [], [], []
     for r in range(repeats + 1):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         fid, bary, _, proj, _ = rasterize_mesh(m, size=size, dtype=np.float32)
         t1 = time.perf_counter()
@@ -327,14 +330,16 @@ def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:
         t2 = time.perf_counter()
         shade((fid, bary), cn, verts, m.faces, "exact", flags, params)
         t3 = time.perf_counter()
+        c3 = time.process_time()
         if r:
+            cpu.append(c3 - c0)
             raster.append(t1 - t0)
             shading.append(t3 - t2)
             total.append((t1 - t0) + (t3 - t2))
     return {"faces": m.n_faces, "size": list(size), "threads": int(get_num_threads()),
             "covered_pixels": int((fid >= 0).sum()),
             "raster_s": _stats(raster), "shade_exact_s": _stats(shading),
-            "frame_s": _stats(total)}
+            "frame_s": _stats(total), "frame_cpu_s": _stats(cpu)}
 
 
 def _load_shared(rel):
@@ -418,7 +423,7 @@ def main(argv=None) -> int:
         print(f"\nframe: {fr['faces']} faces at {fr['size'][0]}x{fr['size'][1]}, "
               f"{fr['threads']} threads: raster {fr['raster_s']['median']:.3f} s + shade "
               f"{fr['shade_exact_s']['median']:.3f} s = {fr['frame_s']['median']:.3f} s "
-              f"(median; min {fr['frame_s']['min']:.3f} s)")
+              f"(median; min {fr['frame_s']['min']:.3f} s; CPU {fr['frame_cpu_s']['median']:.3f} s)")
     print(f"\nwrote {out / 'shading.json'}, {out / 'shading.md'}, {out / 'shading.png'}")
     return 0
 
