@@ -23,12 +23,7 @@ TEMP_SUFFIX = ".meshtool-tmp"
 
 @pytest.fixture(scope="module")
 def baker():
-    """The bake CLI, skipped until the pipeline and its dependencies have landed."""
-    try:
-        import meshtool.normals  # noqa: F401
-        from meshtool.pipeline import bake_files  # noqa: F401
-    except ImportError as exc:   # pragma: no cover - until landed
-        pytest.skip(f"bake not available yet: {exc!r}")
+    """The bake CLI as a command line (run from the repository root, like the tests)."""
     return [sys.executable, "-m", "meshtool", "bake"]
 
 

@@ -22,35 +22,18 @@ BOUND_S = 10.0                # per case (a hang guard; a case takes millisecond
 
 @pytest.fixture(scope="module")
 def warm(tmp_path_factory):
-    """Load each seed once: skips until the loader lands, and compiles kernels before the
-    hypothesis deadline starts counting."""
+    """Bake each seed once: the valid seeds are ok, and compiled kernels are loaded before
+    the hypothesis deadline starts counting."""
     d = tmp_path_factory.mktemp("warm")
-    try:
-        from meshtool.loading import load  # noqa: F401
-        for key, (name, data, extra) in SEEDS.items():
-            if name.endswith((".glb", ".gltf")) and not _has_gltf():
-                continue
-            sub = d / key
-            sub.mkdir()
-            for other, b in extra.items():
-                (sub / other).write_bytes(b)
-            assert hc.run_case(hc.write(sub, name, data), seconds=120) == "ok", key
-    except (ImportError, NotImplementedError) as exc:   # pragma: no cover - until landed
-        pytest.skip(f"meshtool.load not available yet: {exc!r}")
+    for key, (name, data, extra) in SEEDS.items():
+        sub = d / key
+        sub.mkdir()
+        for other, b in extra.items():
+            (sub / other).write_bytes(b)
+        (sub / "baked").mkdir()
+        assert hc.run_case(hc.write(sub, name, data), seconds=120,
+                           bake_dir=sub / "baked") == "ok", key
     return d
-
-
-def _has_gltf():
-    try:
-        import meshtool.io.gltf_read  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _need_reader(name):
-    if name.endswith((".glb", ".gltf")) and not _has_gltf():   # pragma: no cover
-        pytest.skip("glTF reader not landed yet")
 
 
 def op_strategy(size: int):
@@ -74,7 +57,6 @@ FUZZ_SETTINGS = settings(max_examples=CASES_PER_SEED, deadline=timedelta(seconds
 @pytest.mark.parametrize("key", list(SEEDS))
 def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
     name, data, extra = SEEDS[key]
-    _need_reader(name)
     seen = {}
     counter = iter(range(10**9))
     baked = tmp_path / "baked"
@@ -104,7 +86,6 @@ def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
 def test_every_single_truncation_of_a_binary_file(warm, tmp_path, key):
     """Exhaustive: the file cut after every byte (a small file: a few hundred cases)."""
     name, data, extra = SEEDS[key]
-    _need_reader(name)
     step = max(1, len(data) // 150)
     results = {}
     for cut in range(0, len(data), step):

@@ -18,24 +18,15 @@ EXTS = (".ply", ".obj", ".stl", ".off", ".glb", ".gltf")
 
 
 @pytest.fixture(scope="module")
-def read(tmp_path_factory):
-    """meshtool.io.read_mesh, skipped until the readers have landed."""
+def read():
+    """meshtool.io.read_mesh (a fixture so that cases name what they call)."""
     from meshtool.io import read_mesh
-    p = hc.write(tmp_path_factory.mktemp("probe"), "probe.ply", hc.ply_binary(V, F, N))
-    try:
-        read_mesh(p)
-    except NotImplementedError as exc:   # pragma: no cover - until the io adapters land
-        pytest.skip(f"read_mesh not implemented yet: {exc!r}")
     return read_mesh
 
 
 @pytest.fixture(scope="module")
 def gltf(read):
-    """The glTF reader, skipped until it has landed."""
-    try:
-        import meshtool.io.gltf_read  # noqa: F401
-    except ImportError as exc:   # pragma: no cover - until landed
-        pytest.skip(f"glTF reader not available yet: {exc!r}")
+    """The same reader, for the glTF / GLB cases."""
     return read
 
 

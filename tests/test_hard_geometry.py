@@ -19,14 +19,8 @@ V, F, N = hc.base_mesh()
 
 
 @pytest.fixture(scope="module")
-def load(tmp_path_factory):
-    """meshtool.load, skipped until the readers and normals have landed."""
-    p = hc.write(tmp_path_factory.mktemp("probe"), "probe.ply", hc.ply_binary(V, F, N))
-    try:
-        from meshtool.loading import load
-        load(p)
-    except (ImportError, NotImplementedError) as exc:   # pragma: no cover - until landed
-        pytest.skip(f"meshtool.load not available yet: {exc!r}")
+def load():
+    from meshtool.loading import load
     return load
 
 
@@ -221,7 +215,6 @@ def test_all_three_corner_normals_equal(load, tmp_path):
 
 @pytest.mark.parametrize("qtype, tol", [("int8", 1.5 / 127), ("int16", 1.5 / 32767)])
 def test_quantized_normals_are_decoded_and_made_unit(load, tmp_path, qtype, tol):
-    pytest.importorskip("meshtool.io.gltf_read", reason="glTF reader not landed yet")
     p = hc.write(tmp_path, f"q_{qtype}.glb", hc.glb_bytes(V, F, N, normal_type=qtype))
     mesh = load(p)
     cn = mesh.corner_normals

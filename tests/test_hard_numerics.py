@@ -152,10 +152,7 @@ def test_nan_and_inf_never_skip_even_with_an_infinite_threshold():
 
 @pytest.fixture(scope="module")
 def compute_normals():
-    try:
-        from meshtool.normals import compute_normals
-    except ImportError as exc:   # pragma: no cover - until the normals module lands
-        pytest.skip(f"meshtool.normals not available: {exc}")
+    from meshtool.normals import compute_normals
     return compute_normals
 
 

@@ -139,7 +139,6 @@ def test_bake_cli_refuses_a_mesh_too_big_for_memory_before_reading_it(tmp_path, 
     """The pipeline calls check_file_memory before loading: a sparse PLY whose header and size
     agree on 2e9 faces (26 GB, nothing allocated on disk) fails with one clear error line
     (ResourceError), and the other file of the batch is baked."""
-    pytest.importorskip("meshtool.normals")
     from meshtool.cli import main
     src = tmp_path / "in"
     src.mkdir()

@@ -38,12 +38,7 @@ KNOWN = {
 
 @pytest.fixture(scope="module")
 def load():
-    try:
-        from meshtool.loading import load
-        import meshtool.normals  # noqa: F401
-        import meshtool.io.gltf_read  # noqa: F401
-    except ImportError as exc:   # pragma: no cover - until landed
-        pytest.skip(f"meshtool.load not available yet: {exc!r}")
+    from meshtool.loading import load
     return load
 
 
