@@ -351,6 +351,8 @@ def test_render_views_bad_input():
         render_views(m, methods=("fast",))
     with pytest.raises(BadParameterError, match="size"):
         render_views(m, size=(0, 10))
+    with pytest.raises(BadParameterError, match="at most 8192"):
+        render_views(m, size=(16384, 16384))
     with pytest.raises(BadParameterError, match=r"normalize flags must have shape \(80,\)"):
         render_views(m, normalize=np.ones(3, bool))
     with pytest.raises(BadParameterError, match="no camera 2"):

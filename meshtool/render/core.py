@@ -116,8 +116,9 @@ def _parse_size(size):
         w, h = int(size[0]), int(size[1])
     except (TypeError, ValueError, IndexError):
         raise BadParameterError(f"size must be (width, height), got {size!r}") from None
-    if w < 1 or h < 1 or w * h > 16384 * 16384:
-        raise BadParameterError(f"image size must be positive (and at most 16384^2), got {w}x{h}")
+    if w < 1 or h < 1 or w > 16384 or h > 16384 or w * h > 8192 * 8192:
+        raise BadParameterError(
+            f"image size must be 1..16384 per side and at most 8192^2 pixels, got {w}x{h}")
     return w, h
 
 
