@@ -238,6 +238,11 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
         camera = scene.cameras[camera]
     elif camera is None and scene.cameras:
         camera = scene.cameras[0]
+    if normalize is not None:
+        given = np.asarray(normalize)
+        if given.shape != (mesh.n_faces,):
+            raise BadParameterError(
+                f"normalize flags must have shape ({mesh.n_faces},), got {given.shape}", mesh.path)
 
     t0 = time.perf_counter()
     face_id, bary, _depth, proj, camera = rasterize_mesh(mesh, camera=camera, size=size, dtype=dt)
@@ -256,11 +261,7 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
         flags = face_flags(mesh, scene=None if scene is DEFAULT_SCENE else scene,
                            criterion=criterion, threshold=threshold, criteria=crit)
     else:
-        flags = np.asarray(normalize)
-        if flags.shape != (mesh.n_faces,):
-            raise BadParameterError(
-                f"normalize flags must have shape ({mesh.n_faces},), got {flags.shape}", mesh.path)
-        flags = flags.astype(bool)
+        flags = given.astype(bool)
     flags = np.ascontiguousarray(flags)
 
     intensity = {}
@@ -304,8 +305,8 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
         images["error"], _ = heat_map(err, covered)
     else:
         images["error"] = np.zeros(ref.shape + (3,), np.uint8)
-    shade_u8 = np.clip(np.asarray(ref, np.float64), 0, 1)
-    col = FLAG_COLOURS[flags[np.where(covered, face_id, 0)].astype(int)] * shade_u8[..., None]
+    lit = np.clip(np.nan_to_num(np.asarray(ref, np.float64)), 0, 1)
+    col = FLAG_COLOURS[flags[np.where(covered, face_id, 0)].astype(int)] * lit[..., None]
     col[~covered] = 0
     images["flags"] = np.rint(col * 255).astype(np.uint8)
 
