@@ -708,6 +708,8 @@ class _Job:
 def _file_result(src, dst, status, t0, stats: dict | None = None, error=None, warnings=(),
                  ) -> FileResult:
     stats = stats or {}
+    if error is not None:     # one line per bad file on the terminal and in summary.json
+        error = str(error).replace("\r", " ").replace("\n", " ")
     return FileResult(
         input=str(src), output=None if dst is None else str(dst), status=status,
         faces=stats.get("faces"), faces_normalize=stats.get("faces_normalize"),
