@@ -265,18 +265,19 @@ def pareto(points):
 
 
 def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path:
-    """Error against time (log axes) for diffuse and specular n = 32, with the Pareto front."""
+    """Error against time (log axes): diffuse max, diffuse mean, specular n = 32 max; Pareto fronts."""
     import matplotlib
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     sets = result["sets"]
     s = next((x for x in sets if x["name"] == (set_name or "all")), sets[-1])
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
-    for ax, (title, key) in zip(axes, [("diffuse", None), ("specular, n = 32", "32")]):
+    fig, axes = plt.subplots(1, 3, figsize=(18, 5.5))
+    panels = [("diffuse", None, "max"), ("diffuse", None, "mean"), ("specular, n = 32", "32", "max")]
+    for ax, (title, key, stat) in zip(axes, panels):
         pts, labels = [], []
         for label, e in s["methods"].items():
-            err = e["diffuse"]["max"] if key is None else e["specular"][key]["max"]
+            err = e["diffuse"][stat] if key is None else e["specular"][key][stat]
             pts.append((e["ns_per_fragment_best"], max(err, floor)))
             labels.append(label)
         for (x, y), label in zip(pts, labels):
@@ -291,10 +292,10 @@ def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("ns per fragment (best of the rounds per chunk, 1 thread)")
-        ax.set_ylabel(f"max relative error ({floor:g} = exact)")
+        ax.set_ylabel(f"{stat} relative error ({floor:g} = exact)")
         ax.set_title(f"{title}: {s['name']}, {s['n_fragments']} fragments")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="lower left", fontsize=8)
+        ax.legend(loc="center right", fontsize=8)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
