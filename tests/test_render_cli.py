@@ -145,3 +145,24 @@ shininess = 16
                             "point_lights": 1, "directional_lights": 0}
     assert "specular guard" in rep["flags"]
     assert rep["bound_check"]["n_violations"] == 0
+
+
+def test_render_reports_pixels_breaking_the_bound(tmp_path, capsys, monkeypatch):
+    """If the bound were wrong (here: halved), the command names the pixels and exits 1."""
+    import dataclasses
+
+    import meshtool.criteria as crit
+
+    real = crit.face_criteria
+
+    def halved(cn, **kw):
+        c = real(cn, **kw)
+        return dataclasses.replace(c, bound=c.bound * 0.5)
+
+    monkeypatch.setattr(crit, "face_criteria", halved)
+    p = tmp_path / "s.ply"
+    _sphere_ply(p, level=1)
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--size", "32x32",
+                 "--method", "none"]) == 1
+    err = capsys.readouterr().err
+    assert "bound check FAILED" in err and "pixel (row " in err and "> bound" in err
