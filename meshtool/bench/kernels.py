@@ -150,8 +150,7 @@ def run(sizes=(1_000_000, 5_000_000), *, repeats: int = 7, dtypes=("float32", "f
         log(f"mesh: {len(cn64):,} faces ({time.perf_counter() - t0:.1f} s to build)")
         record["accuracy"][str(len(cn64))] = _accuracy(cn64)
         for dt in dtypes:
-            cn = np.ascontiguousarray(cn64.astype(dt))
-            k = fast._consts(cn.dtype)
+            cn, _, k = fast._prepare(cn64.astype(dt))
             outs = tuple(np.empty(len(cn), dtype=cn.dtype) for _ in range(5))
             for name in names:                         # compile / load cache, touch pages
                 _call(fast, name, cn, outs, k)

@@ -10,7 +10,12 @@ tests allow 2 ulps).
 The kernels are written branch-free (every candidate is computed and the result selected),
 with IEEE division (``error_model="numpy"``), so that LLVM can vectorize the per-face loop;
 they are ``njit(cache=True, parallel=True)`` with ``prange`` over faces, and compile once
-per dtype on first use (cached on disk afterwards).
+per dtype on first use (cached on disk afterwards; inputs are passed as read-only views so
+that writable and read-only arrays share one signature).
+
+With numba's default ``workqueue`` threading layer these kernels must not be called from
+several Python threads at once (numba aborts the process); use processes, as
+:func:`meshtool.bake_files` does, or ``NUMBA_THREADING_LAYER=omp``.
 
 numba is imported only here; :mod:`meshtool.criteria` imports this module lazily.
 """
@@ -296,9 +301,19 @@ def _ceiling_kernel(cn, out):
 
 # ----------------------------------------------------------------------------- public
 
+def _readonly(corner_normals):
+    """C-contiguous, read-only view: one compiled signature per dtype whether or not the
+    caller's array is writable (``Mesh`` arrays are read-only; numba types them apart)."""
+    cn = np.ascontiguousarray(_as_corners(corner_normals)).view()
+    cn.setflags(write=False)
+    return cn
+
+
 def _prepare(corner_normals):
-    cn = np.ascontiguousarray(_as_corners(corner_normals))
-    return cn, np.empty(cn.shape[0], dtype=cn.dtype), _consts(cn.dtype)
+    cn = _readonly(corner_normals)
+    k = _consts(cn.dtype)
+    k.setflags(write=False)
+    return cn, np.empty(cn.shape[0], dtype=cn.dtype), k
 
 
 def _run(kernel, corner_normals):
@@ -351,7 +366,7 @@ def face_read_ceiling(corner_normals) -> np.ndarray:
 
     Used by the kernels benchmark as the throughput no per-face criterion can beat.
     """
-    cn = np.ascontiguousarray(_as_corners(corner_normals))
+    cn = _readonly(corner_normals)
     out = np.empty(cn.shape[0], dtype=cn.dtype)
     _ceiling_kernel(cn, out)
     return out
