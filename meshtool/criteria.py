@@ -54,7 +54,8 @@ def face_criteria(corner_normals, *, shininess=None) -> FaceCriteria:
     -------
     FaceCriteria
         Fields are (F,) arrays of the input dtype (other dtypes are computed in float64);
-        undefined faces (a non-finite or zero-length corner normal) hold +inf.
+        undefined faces (a corner normal that is NaN, infinite, zero or of a length outside
+        [2**-60, 2**60]) hold +inf, so they always normalize.
 
     Raises
     ------
@@ -70,7 +71,10 @@ def face_criteria(corner_normals, *, shininess=None) -> FaceCriteria:
     """
     cn = _ref._as_corners(corner_normals)
     if shininess is not None:
-        n = np.asarray(shininess, dtype=np.float64)
+        try:
+            n = np.asarray(shininess, dtype=np.float64)
+        except (TypeError, ValueError):
+            n = np.array(np.nan)
         if not (np.all(np.isfinite(n)) and np.all(n >= 0)) or n.ndim > 1 or (
                 n.ndim == 1 and len(n) != len(cn)):
             raise BadParameterError(

@@ -329,6 +329,8 @@ def test_bad_input_raises_bad_parameter():
         meshtool.face_criteria(np.zeros((1, 3, 3)), shininess=-1)
     with pytest.raises(BadParameterError, match="shininess"):
         meshtool.face_criteria(np.zeros((1, 3, 3)), shininess=np.nan)
+    with pytest.raises(BadParameterError, match="shininess"):
+        meshtool.face_criteria(np.zeros((1, 3, 3)), shininess="shiny")
 
 
 def test_empty_and_integer_input():
