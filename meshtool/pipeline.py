@@ -494,7 +494,8 @@ def ply_vertex_properties(vertex_attributes: dict, n_vertices: int) -> dict:
             names = [f"{key}_{i}" for i in range(a.shape[1])]
             cols = [a[:, i] for i in range(a.shape[1])]
         for nm, col in zip(names, cols):
-            if nm in reserved or nm in out or not nm.isidentifier():
+            # PLY headers are ASCII: a non-ASCII name (e.g. a corrupt input's) is dropped
+            if nm in reserved or nm in out or not (nm.isascii() and nm.isidentifier()):
                 continue
             out[nm] = np.ascontiguousarray(col)
     return out
