@@ -128,3 +128,17 @@ def test_ply_outputs_of_hard_geometry_have_a_defined_flag_per_face(tmp_path):
         assert (flags[~np.isfinite(eta)] == 1).all(), name
     deg = PlyData.read(str(out / "deg.ply"))["face"]
     assert np.asarray(deg["normalize"])[-1] == 1.0                # the zero-area face
+
+
+def test_non_ascii_vertex_property_name_is_dropped_not_a_crash(tmp_path):
+    """Found by the long fuzz run: a corrupt PLY whose ``nz`` became ``n\\xff`` was read with a
+    vertex attribute named 'nÿ', and the PLY writer's ASCII header raised UnicodeEncodeError."""
+    from plyfile import PlyData
+    data = hc.ply_binary(V, F, N).replace(b"property float nz", b"property float n\xff")
+    src = hc.write(tmp_path / "in", "odd.ply", data)
+    out = _bake(src, tmp_path / "out")
+    ply = PlyData.read(str(out / "odd.ply"))
+    names = [p.name for p in ply["vertex"].properties]
+    assert names[:6] == ["x", "y", "z", "nx", "ny", "nz"]
+    assert all(n.isascii() for n in names)
+    assert ply["face"].count == len(F)
