@@ -166,3 +166,26 @@ def test_render_reports_pixels_breaking_the_bound(tmp_path, capsys, monkeypatch)
                  "--method", "none"]) == 1
     err = capsys.readouterr().err
     assert "bound check FAILED" in err and "pixel (row " in err and "> bound" in err
+
+
+def test_render_baked_gltf_split_layout(tmp_path, shared_meshes):
+    """Flags of a glTF baked in the split layout are read per primitive."""
+    from meshtool.render.flags import load_for_render
+
+    src = shared_meshes / "gltf" / "Suzanne-glTF" / "Suzanne.gltf"
+    if not src.is_file():
+        pytest.skip("Suzanne glTF not in the shared set")
+    assert main(["bake", str(src), "-o", str(tmp_path / "baked"), "-q"]) == 0
+    summary = json.loads((tmp_path / "baked" / "summary.json").read_text())
+    baked = tmp_path / "baked" / "Suzanne.gltf"
+    mesh, flags = load_for_render(baked)
+    assert flags is not None and flags.shape == (mesh.n_faces,)
+    rec = summary["files"][0]
+    assert int(flags.sum()) == rec["faces_normalize"] and 0 < (~flags).sum() < len(flags)
+    out = tmp_path / "r.png"
+    assert main(["render", str(baked), "-o", str(out), "--size", "48x48", "--compare"]) == 0
+    rep = json.loads(out.with_suffix(".json").read_text())
+    assert rep["flags"] == "file"
+    assert rep["metrics"]["skip_rate"] == pytest.approx(rec["skip_rate"])
+    _, none = load_for_render(src)
+    assert none is None                               # an unbaked glTF has no flags

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
 
-__all__ = ["read_baked_flags", "load_for_render", "load_mesh"]
+__all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh"]
 
 
 def load_mesh(path, *, normals: str = "auto"):
@@ -85,16 +85,79 @@ def read_baked_flags(path) -> np.ndarray | None:
     return ~(v == 0.0)
 
 
-def load_for_render(path, *, normals: str = "auto"):
-    """Load a mesh with :func:`meshtool.load`.
+def _gltf_json(path: Path) -> dict:
+    import json
+    import struct
 
-    With baked flags (a PLY with a ``normalize`` face property) the file's normals are used
-    (``normals="file"``): the flags are valid only for the normals they were baked from.
-    Returns ``(mesh, flags or None)``.
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise BadFileError(f"cannot read file: {exc.strerror or exc}", path) from exc
+    try:
+        if data[:4] == b"glTF":
+            (n,) = struct.unpack("<I", data[12:16])
+            if data[16:20] != b"JSON":
+                raise ValueError("first GLB chunk is not JSON")
+            data = data[20:20 + n]
+        doc = json.loads(data.decode("utf-8"))
+    except (ValueError, struct.error, UnicodeDecodeError) as exc:
+        raise BadFileError(f"invalid glTF: {exc}", path) from exc
+    return doc if isinstance(doc, dict) else {}
+
+
+def _gltf_primitive_flags(path) -> dict:
+    """{(mesh index, primitive index): flag} of a split-layout glTF ({} when none)."""
+    p = Path(path)
+    if p.suffix.lower() not in (".gltf", ".glb"):
+        return {}
+    doc = _gltf_json(p)
+    table = {}
+    for mi, m in enumerate(doc.get("meshes") or []):
+        prims = m.get("primitives") if isinstance(m, dict) else None
+        for pi, prim in enumerate(prims or []):
+            ex = prim.get("extras") if isinstance(prim, dict) else None
+            mt = ex.get("meshtool") if isinstance(ex, dict) else None
+            flag = mt.get("normalize") if isinstance(mt, dict) else None
+            if isinstance(flag, bool):
+                table[(mi, pi)] = flag
+    return table
+
+
+def read_gltf_flags(path, mesh) -> np.ndarray | None:
+    """Flags of a glTF baked in the "split" layout, (F,) bool in ``mesh``'s face order, or None.
+
+    Every primitive of the split layout carries ``extras.meshtool.normalize`` (SCHEMA.md); the
+    face's primitive (``mesh.face_source``) gives its flag. None when the file is not such a
+    glTF (no primitive with the flag). A primitive without the flag counts as normalize = 1.
+    """
+    src = getattr(mesh, "face_source", None)
+    table = _gltf_primitive_flags(path)
+    if not table or src is None:
+        return None
+    fm = np.asarray(src.face_mesh, dtype=np.int64)
+    fp = np.asarray(src.face_primitive, dtype=np.int64)
+    flags = np.ones(len(fm), dtype=bool)
+    for (mi, pi), flag in table.items():
+        if not flag:
+            flags[(fm == mi) & (fp == pi)] = False
+    return flags
+
+
+def load_for_render(path, *, normals: str = "auto"):
+    """Load a mesh with :func:`meshtool.load`, and the flags baked into it, if any.
+
+    With baked flags (a PLY with a ``normalize`` face property, or a glTF in the "split"
+    layout) the file's normals are used (``normals="file"``): the flags are valid only for the
+    normals they were baked from. Returns ``(mesh, flags or None)``.
     """
     flags = read_baked_flags(path)
-    mesh = load_mesh(path, normals="file" if flags is not None else normals)
-    if flags is not None and len(flags) != mesh.n_faces:
-        raise MeshtoolError(
-            f"normalize property has {len(flags)} values for {mesh.n_faces} faces", path)
-    return mesh, flags
+    if flags is not None:
+        mesh = load_mesh(path, normals="file")
+        if len(flags) != mesh.n_faces:
+            raise MeshtoolError(
+                f"normalize property has {len(flags)} values for {mesh.n_faces} faces", path)
+        return mesh, flags
+    if _gltf_primitive_flags(path):
+        mesh = load_mesh(path, normals="file")
+        return mesh, read_gltf_flags(path, mesh)
+    return load_mesh(path, normals=normals), None
