@@ -26,8 +26,12 @@ JS = Path(__file__).resolve().parent / "js"
 ASSETS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", ".glb")]
 LAYOUTS = ("split", "portable")
 THRESHOLD = 0.005
-#: Assets too big for the unwelded layout in a fast test (1M faces -> 3M vertices, 100 MB).
-BIG = {"MetalRoughSpheresNoTextures.glb"}
+#: The unwelded layout is checked on the small assets that cover its cases (quantized, morph
+#: targets, skin, sparse, strips/fans, non-indexed, several primitives); the big ones
+#: (MetalRoughSpheres: 1M faces -> 3M vertices, 100 MB) only in the split layout.
+BIG = {"MetalRoughSpheresNoTextures.glb", "ToyCar.gltf", "SheenChair.gltf",
+       "NormalTangentTest.glb"}
+CASES = [(p, lay) for p in ASSETS for lay in LAYOUTS if not (lay == "portable" and p.name in BIG)]
 
 #: Problems the INPUT files already have, which the output keeps (input codes, per asset):
 #: Lantern references Lantern_baseColor.png, which is absent from the data set (IO_ERROR). The
@@ -67,14 +71,11 @@ def baked(tmp_path_factory):
     root = Path(str(ASSETS[0]).split("/gltf/")[0]) / "gltf"
     outdir = tmp_path_factory.mktemp("gltf_out")
     results = {}
-    for src in ASSETS:
-        for layout in LAYOUTS:
-            if layout == "portable" and src.name in BIG:
-                continue
-            dst = outdir / layout / src.relative_to(root)
-            stats, warnings = bake_gltf_file(src, dst, BakeParameters(threshold=THRESHOLD),
-                                             fmt=src.suffix[1:].lower(), layout=layout)
-            results[(src, layout)] = (dst, stats, warnings)
+    for src, layout in CASES:
+        dst = outdir / layout / src.relative_to(root)
+        stats, warnings = bake_gltf_file(src, dst, BakeParameters(threshold=THRESHOLD),
+                                         fmt=src.suffix[1:].lower(), layout=layout)
+        results[(src, layout)] = (dst, stats, warnings)
     return results
 
 
@@ -84,11 +85,8 @@ def reports(baked):
     return validate(paths)
 
 
-@pytest.mark.parametrize("layout", LAYOUTS)
-@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+@pytest.mark.parametrize("src,layout", CASES, ids=lambda x: getattr(x, "name", x))
 def test_validator_zero_errors_and_warnings(src, layout, baked, reports):
-    if (src, layout) not in baked:
-        pytest.skip(f"{src.name} is not baked in the {layout} layout in the fast suite")
     dst = baked[(src, layout)][0]
     rin, rout = reports[str(src)], reports[str(dst)]
     assert rout["fatal"] is None
@@ -101,12 +99,9 @@ def test_validator_zero_errors_and_warnings(src, layout, baked, reports):
         assert any("Lantern_baseColor.png" in w for w in baked[(src, layout)][2])
 
 
-@pytest.mark.parametrize("layout", LAYOUTS)
-@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+@pytest.mark.parametrize("src,layout", CASES, ids=lambda x: getattr(x, "name", x))
 def test_trimesh_reads_output(src, layout, baked):
     import trimesh
-    if (src, layout) not in baked:
-        pytest.skip(f"{src.name} is not baked in the {layout} layout in the fast suite")
     dst, stats, _ = baked[(src, layout)]
     scene = trimesh.load(str(dst), force="scene", process=False)
     assert len(scene.geometry) >= 1 or stats["faces"] == 0
