@@ -168,16 +168,19 @@ def test_render_reports_pixels_breaking_the_bound(tmp_path, capsys, monkeypatch)
     assert "bound check FAILED" in err and "pixel (row " in err and "> bound" in err
 
 
-def test_render_baked_gltf_split_layout(tmp_path, shared_meshes):
-    """Flags of a glTF baked in the split layout are read per primitive."""
+@pytest.mark.parametrize("layout,ext", [("split", "gltf"), ("portable", "glb")])
+def test_render_baked_gltf(tmp_path, shared_meshes, layout, ext):
+    """Flags of a baked glTF: per primitive (split) or from _NORMALIZE (portable)."""
     from meshtool.render.flags import load_for_render
 
     src = shared_meshes / "gltf" / "Suzanne-glTF" / "Suzanne.gltf"
     if not src.is_file():
         pytest.skip("Suzanne glTF not in the shared set")
-    assert main(["bake", str(src), "-o", str(tmp_path / "baked"), "-q"]) == 0
+    fmt = "same" if ext == "gltf" else "glb"
+    assert main(["bake", str(src), "-o", str(tmp_path / "baked"), "-q", "--gltf-layout", layout,
+                 "--format", fmt]) == 0
     summary = json.loads((tmp_path / "baked" / "summary.json").read_text())
-    baked = tmp_path / "baked" / "Suzanne.gltf"
+    baked = tmp_path / "baked" / f"Suzanne.{ext}"
     mesh, flags = load_for_render(baked)
     assert flags is not None and flags.shape == (mesh.n_faces,)
     rec = summary["files"][0]

@@ -105,41 +105,68 @@ def _gltf_json(path: Path) -> dict:
     return doc if isinstance(doc, dict) else {}
 
 
-def _gltf_primitive_flags(path) -> dict:
-    """{(mesh index, primitive index): flag} of a split-layout glTF ({} when none)."""
+def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
+    """{(mesh index, primitive index): flag} of a baked glTF ({} when none).
+
+    Split layout: the flag is the primitive's ``extras.meshtool.normalize`` (bool). Portable
+    layout: with ``values=True``, the (n,) bool per local face read from the unwelded
+    ``_NORMALIZE`` vertex attribute (one value per corner, the first corner's is used), else
+    True as a placeholder.
+    """
     p = Path(path)
     if p.suffix.lower() not in (".gltf", ".glb"):
         return {}
     doc = _gltf_json(p)
     table = {}
+    src = None
     for mi, m in enumerate(doc.get("meshes") or []):
         prims = m.get("primitives") if isinstance(m, dict) else None
         for pi, prim in enumerate(prims or []):
             ex = prim.get("extras") if isinstance(prim, dict) else None
             mt = ex.get("meshtool") if isinstance(ex, dict) else None
-            flag = mt.get("normalize") if isinstance(mt, dict) else None
+            if not isinstance(mt, dict):
+                continue
+            flag = mt.get("normalize")
+            acc = (prim.get("attributes") or {}).get("_NORMALIZE")
             if isinstance(flag, bool):
                 table[(mi, pi)] = flag
+            elif mt.get("layout") == "portable" and isinstance(acc, int):
+                if not values:
+                    table[(mi, pi)] = True
+                    continue
+                from ..io.gltf_write import accessor_values, load_gltf
+                src = load_gltf(p) if src is None else src
+                v = np.asarray(accessor_values(src, acc), dtype=np.float64).reshape(-1)
+                table[(mi, pi)] = ~(v[0::3] == 0.0)
     return table
 
 
 def read_gltf_flags(path, mesh) -> np.ndarray | None:
-    """Flags of a glTF baked in the "split" layout, (F,) bool in ``mesh``'s face order, or None.
+    """Flags of a glTF baked by meshtool, (F,) bool in ``mesh``'s face order, or None.
 
-    Every primitive of the split layout carries ``extras.meshtool.normalize`` (SCHEMA.md); the
-    face's primitive (``mesh.face_source``) gives its flag. None when the file is not such a
-    glTF (no primitive with the flag). A primitive without the flag counts as normalize = 1.
+    Split layout: every primitive carries ``extras.meshtool.normalize`` (SCHEMA.md) and the
+    face's primitive (``mesh.face_source``) gives its flag. Portable layout: the unwelded
+    ``_NORMALIZE`` vertex attribute, per local face. None when the file is not a meshtool
+    bake; faces of primitives without flags count as normalize = 1.
     """
     src = getattr(mesh, "face_source", None)
-    table = _gltf_primitive_flags(path)
+    table = _gltf_primitive_flags(path, values=True)
     if not table or src is None:
         return None
     fm = np.asarray(src.face_mesh, dtype=np.int64)
     fp = np.asarray(src.face_primitive, dtype=np.int64)
+    fl = np.asarray(src.face_local, dtype=np.int64)
     flags = np.ones(len(fm), dtype=bool)
     for (mi, pi), flag in table.items():
-        if not flag:
-            flags[(fm == mi) & (fp == pi)] = False
+        sel = (fm == mi) & (fp == pi)
+        if isinstance(flag, np.ndarray):
+            local = fl[sel]
+            ok = (local >= 0) & (local < len(flag))
+            vals = np.ones(len(local), dtype=bool)          # unknown -> normalize
+            vals[ok] = flag[local[ok]]
+            flags[sel] = vals
+        elif not flag:
+            flags[sel] = False
     return flags
 
 
