@@ -344,3 +344,18 @@ def test_save_of_a_loaded_gltf_rewrites_the_file(tmp_path):
     doc = load_gltf(out).doc
     assert doc["meshes"][0]["extras"]["meshtool"]["primitives"][0]["faces"] == 12
     assert doc["asset"]["extras"]["meshtool"]["input"]["name"] == "Box.glb"
+
+
+def test_triangles_match_the_reader_on_every_asset():
+    """Our primitive triangles equal meshtool.io.gltf_read's (strips and fans included)."""
+    from meshtool.io.gltf_read import open_gltf, primitive_triangles
+    for src in ASSETS:
+        ours = load_gltf(src)
+        g = open_gltf(src)
+        for mi, mesh in enumerate(ours.doc.get("meshes", [])):
+            for pi, prim in enumerate(mesh["primitives"]):
+                t = primitive_triangles_local(ours, prim)
+                if t is None:
+                    continue
+                ref = primitive_triangles(g, g.meshes[mi].primitives[pi])
+                np.testing.assert_array_equal(t, ref, err_msg=f"{src.name} {mi} {pi}")

@@ -239,6 +239,8 @@ def accessor_values(src: GltfSource, index: int, *, raw: bool = False) -> np.nda
 def primitive_triangles_local(src: GltfSource, prim: dict) -> np.ndarray | None:
     """Triangles of a primitive as (T, 3) int64 local vertex indices (strips/fans converted).
 
+    Strips: triangle i is ``(v_i, v_{i+1+i%2}, v_{i+2-i%2})``; fans: ``(v_{i+1}, v_{i+2}, v_0)``
+    (the glTF 2.0 specification, as :func:`meshtool.io.gltf_read.primitive_triangles`).
     Returns None for points and lines.
     """
     mode = prim.get("mode", 4)
@@ -258,12 +260,9 @@ def primitive_triangles_local(src: GltfSource, prim: dict) -> np.ndarray | None:
     if n <= 0:
         return np.zeros((0, 3), dtype=np.int64)
     i = np.arange(n)
-    if mode == 5:   # strip: odd triangles flip winding
-        even = (i % 2) == 0
-        a = np.where(even, idx[i], idx[i + 1])
-        b = np.where(even, idx[i + 1], idx[i])
-        return np.stack([a, b, idx[i + 2]], axis=1)
-    return np.stack([np.full(n, idx[0]), idx[i + 1], idx[i + 2]], axis=1)   # fan
+    if mode == 5:   # strip (glTF 2.0 spec, 3.7.2.1): (v_i, v_{i+1+i%2}, v_{i+2-i%2})
+        return np.stack([idx[i], idx[i + 1 + i % 2], idx[i + 2 - i % 2]], axis=1)
+    return np.stack([idx[i + 1], idx[i + 2], np.full(n, idx[0])], axis=1)   # fan (spec)
 
 
 def _local_matrix(node: dict) -> np.ndarray:
@@ -438,7 +437,27 @@ def _mesh_space_normals(src: GltfSource, pos_acc, nrm_acc, tris_list, params, wa
         raise BadParameterError(
             "crease-split normals need one normal per corner, which glTF output does not "
             "support yet; bake without --crease-angle or with --format ply", src.path)
+    vn, n_bad = unit_placeholder(m.vertex_normals)
+    if n_bad:   # the flags are then decided for the normals that are written
+        m = m.replace(vertex_normals=vn, corner_normals=vn[m.faces])
+        warnings.append(f"{n_bad} vertices without a defined normal are written with NORMAL "
+                        "(0, 0, 1) (glTF requires unit normals)")
     return vertices, m
+
+
+def unit_placeholder(vertex_normals):
+    """Vertex normals with non-finite rows replaced by (0, 0, 1), and how many were replaced.
+
+    A vertex used only by degenerate faces has no normal (NaN, its faces always normalize);
+    glTF's NORMAL must be unit, so a placeholder is written there.
+    """
+    vn = np.asarray(vertex_normals)
+    bad = ~np.isfinite(vn).all(axis=1)
+    if not bad.any():
+        return vn, 0
+    vn = vn.copy()
+    vn[bad] = (0.0, 0.0, 1.0)
+    return vn, int(bad.sum())
 
 
 def _decide(vertices, tris, vn64, params, scene, face_source):
@@ -848,6 +867,7 @@ def save_gltf(mesh, result, path, *, fmt="glb", layout="split", record=None):
     if vn32 is None:
         faces, src_v, vn32 = split_corners(mesh.faces, result.corner_normals)
         vertices = mesh.vertices[src_v]
+    vn32 = unit_placeholder(vn32)[0]      # NaN rows (their faces normalize) -> (0, 0, 1)
     if len(faces) == 0:
         raise BadMeshError("no faces to write", path)
     pos = np.ascontiguousarray(vertices, dtype=np.float32)
