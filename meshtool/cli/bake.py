@@ -23,13 +23,13 @@ def _echo_err(msg: str) -> None:
               help="Output folder; outputs mirror the inputs' relative paths.")
 @click.option("--criterion", type=click.Choice(list(CRITERIA)), default="eta", show_default=True,
               help="Value compared with the threshold (eta = paper eq. 1; bound = exact worst error).")
-@click.option("--threshold", type=float, default=None,
+@click.option("--threshold", type=float, default=None, metavar="T",
               help="A face may skip normalization where its criterion is at most this "
                    "[default: the scene's diffuse budget with --scene, else 0.005].")
 @click.option("--normals", type=click.Choice(["auto", "file", "area", "angle", "uniform"]),
               default="auto", show_default=True,
               help="auto: authored normals where present, else angle-weighted.")
-@click.option("--crease-angle", "crease_angle_deg", type=float, default=None,
+@click.option("--crease-angle", "crease_angle_deg", type=float, default=None, metavar="DEG",
               help="Split computed normals at edges sharper than DEG degrees.")
 @click.option("--format", "fmt", type=click.Choice(["same", "ply", "glb", "gltf"]), default="same",
               show_default=True, help="same: glTF in, glTF out; everything else to binary PLY.")
@@ -38,7 +38,7 @@ def _echo_err(msg: str) -> None:
               help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE.")
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file (lights, cameras, materials) for the specular guard.")
-@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None,
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
               help="Worker processes (default: the number of cores).")
 @click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
 @click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
