@@ -29,8 +29,9 @@ def _chromium(tmp_path, *args, timeout=90):
 def page(tmp_path_factory):
     from meshtool.report import write_report
     root = tmp_path_factory.mktemp("browser")
-    for s in (1, 3):
-        (root / f"sphere{s}.ply").write_bytes(trimesh.exchange.ply.export_ply(
+    # file order (b, sphere1, sphere3) is not face order (320, 80, 1280): sorting shows
+    for name, s in (("sphere1", 1), ("sphere3", 3), ("b", 2)):
+        (root / f"{name}.ply").write_bytes(trimesh.exchange.ply.export_ply(
             trimesh.creation.icosphere(subdivisions=s), encoding="binary"))
     res = write_report([root], root / "out", ratios=(1 / 2,), refine=(1,),
                        thresholds=(0.0025, 0.005, 0.01))
@@ -46,7 +47,7 @@ def test_page_runs_without_script_errors(page, tmp_path):
     console = [ln for ln in out.stderr.splitlines() if "CONSOLE" in ln]
     assert not [ln for ln in console if "Uncaught" in ln or "Error" in ln], console
     n = out.stdout.count("<img")
-    assert n >= 3 + 2 * 3
+    assert n >= 3 + 3 * 3
     assert f'data-images-shown="{n}/{n}"' in out.stdout      # every image decoded
 
 
@@ -65,3 +66,19 @@ def test_screenshot_shows_the_images(page, tmp_path):
     # and pictures bring hundreds more
     assert non_white > 0.03, non_white
     assert colours > 200, colours
+
+
+@pytest.mark.parametrize("column, order", [(1, "desc"), (1, "asc"), (0, "desc")])
+def test_library_table_sorts_in_the_browser(page, tmp_path, column, order):
+    import re
+    root, html = page
+    out = _chromium(tmp_path, "--dump-dom", html.resolve().as_uri() + f"#sort=library:{column}:{order}")
+    assert out.returncode == 0, out.stderr[-2000:]
+    table = re.search(r'<table id="library".*?</table>', out.stdout, re.S).group(0)
+    rows = re.findall(r"<tr>(.*?)</tr>", table, re.S)
+    cells = [re.findall(r'data-value="([^"]*)"', r) for r in rows[1:]]      # after the header
+    keys = [float(c[column]) if column else c[column] for c in cells]
+    assert len(keys) == 3
+    assert keys == sorted(keys, reverse=(order == "desc"))
+    if column == 1:
+        assert keys == ([80, 320, 1280] if order == "asc" else [1280, 320, 80])

@@ -29,6 +29,9 @@ figcaption{font-size:0.8em;color:#555;max-width:420px} .note{color:#8a5a00} .fai
 """
 
 JS = """
+// Click a column header of a sortable table to sort by it (again: the other way). Values come
+// from data-value (numbers numerically, text alphabetically); empty cells go last.
+// index.html#sort=TABLE_ID:COLUMN:asc|desc sorts on opening (e.g. #sort=library:1:desc).
 document.querySelectorAll('table.sortable').forEach(function(table){
   table.querySelectorAll('th').forEach(function(th, col){
     th.addEventListener('click', function(){
@@ -36,15 +39,25 @@ document.querySelectorAll('table.sortable').forEach(function(table){
       var asc = th.getAttribute('data-sort') !== 'asc';
       table.querySelectorAll('th').forEach(function(h){h.removeAttribute('data-sort');});
       th.setAttribute('data-sort', asc ? 'asc' : 'desc');
-      function key(r){var c = r.cells[col]; var v = c.getAttribute('data-value');
-        var x = parseFloat(v); return isNaN(x) ? (v || c.textContent) : x;}
+      function key(r){var c = r.cells[col], v = c.getAttribute('data-value');
+        if (v === null) v = c.textContent;
+        if (v === '') return null;
+        var x = Number(v); return isNaN(x) ? v : x;}
       rows.sort(function(a, b){var x = key(a), y = key(b);
-        var d = (typeof x === 'number' && typeof y === 'number') ? x - y : String(x).localeCompare(String(y));
+        if (x === null || y === null) return (x === null) - (y === null);
+        var d = (typeof x === 'number' && typeof y === 'number') ? x - y
+                : String(x).localeCompare(String(y));
         return asc ? d : -d;});
       rows.forEach(function(r){body.appendChild(r);});
     });
   });
 });
+(function(){
+  var m = /^#sort=([A-Za-z0-9_-]+):([0-9]+):(asc|desc)$/.exec(location.hash);
+  var t = m && document.getElementById(m[1]);
+  var th = t && t.tHead && t.tHead.rows[0].cells[Number(m[2])];
+  if (th) { th.click(); if (m[3] === 'desc') th.click(); }
+})();
 window.addEventListener('load', function(){
   var ok = Array.prototype.filter.call(document.images, function(i){
     return i.complete && i.naturalWidth > 0;}).length;
