@@ -92,11 +92,6 @@ def test_glb_with_bad_authored_normals_bakes_to_a_valid_glb(tmp_path, layout):
     assert _errors(reports["q8.glb"]) == [] and _errors(reports["q16.glb"]) == []
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a vertex used only by degenerate faces has no defined normal: compute_normals leaves it "
-    "NaN (its faces get +inf criteria and normalize = 1, correct), and the glTF writer stores "
-    "that NaN in the NORMAL accessor: glTF-Validator ACCESSOR_INVALID_FLOAT (9 errors). The "
-    "writer should store a unit placeholder there (those faces normalize anyway)."))
 @pytest.mark.parametrize("layout", ["split", "portable"])
 def test_glb_with_degenerate_only_vertices_bakes_to_a_valid_glb(tmp_path, layout):
     v, f = _degenerate_only_vertices()
@@ -106,6 +101,10 @@ def test_glb_with_degenerate_only_vertices_bakes_to_a_valid_glb(tmp_path, layout
     assert _errors(_validate([src / "deg.glb"])["deg.glb"]) == []     # a valid input
     rep = _validate([out / "deg.glb"])["deg.glb"]
     assert rep["fatal"] is None and _errors(rep) == [], _errors(rep)[:3]
+    # the placeholder (0, 0, 1) is written there; the zero-area face normalizes
+    summary = json.loads((out / "summary.json").read_text())["files"][0]
+    assert any("written with NORMAL (0, 0, 1)" in w for w in summary["warnings"])
+    assert summary["faces_normalize"] >= 1
 
 
 def test_ply_outputs_of_hard_geometry_have_a_defined_flag_per_face(tmp_path):
@@ -142,3 +141,12 @@ def test_non_ascii_vertex_property_name_is_dropped_not_a_crash(tmp_path):
     assert names[:6] == ["x", "y", "z", "nx", "ny", "nz"]
     assert all(n.isascii() for n in names)
     assert ply["face"].count == len(F)
+
+
+def test_ply_with_degenerate_only_vertices_bakes_to_a_valid_glb(tmp_path):
+    """The Mesh -> glTF path (``--format glb`` from a PLY) writes the placeholder too."""
+    v, f = _degenerate_only_vertices()
+    src = hc.write(tmp_path / "in", "deg.ply", hc.ply_ascii(v, f))
+    out = _bake(src, tmp_path / "out", "--format", "glb")
+    rep = _validate([out / "deg.glb"])["deg.glb"]
+    assert rep["fatal"] is None and _errors(rep) == [], _errors(rep)[:3]
