@@ -305,6 +305,17 @@ def _check_options(ratios, refine, thresholds, criteria):
             tuple(sorted(set(thresholds))), criteria)
 
 
+#: Normal methods a chain accepts (``file`` cannot hold for simplified or refined levels).
+CHAIN_NORMALS = ("angle", "area", "uniform", "auto")
+
+
+def _check_normals(normals):
+    if normals not in CHAIN_NORMALS:
+        raise BadParameterError(
+            f"unknown normals method {normals!r} for a LOD chain; choose from "
+            + ", ".join(CHAIN_NORMALS))
+
+
 def ratio_name(ratio: float) -> str:
     """``0.5 -> "1/2"``, ``0.03125 -> "1/32"``, ``0.3 -> "0.3"``."""
     inv = 1.0 / ratio
@@ -444,7 +455,7 @@ def face_max_corner_angle_deg(corner_normals: np.ndarray) -> np.ndarray:
     return np.degrees(out)
 
 
-def _distribution(values: np.ndarray, edges, *, log: bool) -> Distribution:
+def _distribution(values: np.ndarray, edges) -> Distribution:
     v = np.asarray(values, dtype=np.float64)
     finite = np.isfinite(v)
     x = v[finite]
@@ -551,6 +562,7 @@ def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAU
         The mesh cannot be read, or an option is invalid.
     """
     ratios, refine, _, _ = _check_options(ratios, refine, (), ())
+    _check_normals(normals)
     seconds = {"load": 0.0, "weld": 0.0, "simplify": 0.0, "subdivide": 0.0, "normals": 0.0}
     loaded = not isinstance(mesh, Mesh)
     if loaded:
@@ -677,9 +689,9 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
     with np.errstate(all="ignore"):
         pos = np.isfinite(eta) & np.isfinite(b64) & (eta >= RATIO_MIN_ETA)
         ratio = b64[pos] / eta[pos]
-    dists = {"eta": _distribution(eta, LOG_HIST_EDGES, log=True),
-             "bound": _distribution(b64, LOG_HIST_EDGES, log=True),
-             "bound_over_eta": _distribution(ratio, RATIO_HIST_EDGES, log=False)}
+    dists = {"eta": _distribution(eta, LOG_HIST_EDGES),
+             "bound": _distribution(b64, LOG_HIST_EDGES),
+             "bound_over_eta": _distribution(ratio, RATIO_HIST_EDGES)}
     t2 = time.perf_counter()
     sec = dict(level.seconds)
     sec.update(criteria=t1 - t0, statistics=t2 - t1)
@@ -778,6 +790,7 @@ def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, .
     _check_options(options.get("ratios", DEFAULT_RATIOS), options.get("refine", DEFAULT_REFINE),
                    options.get("thresholds", DEFAULT_THRESHOLDS),
                    options.get("criteria", DEFAULT_CRITERIA))
+    _check_normals(options.get("normals", "angle"))
     files, missing = expand_inputs(inputs)
     out = [MeshStatistics(path=p, levels=(), error=reason) for p, reason in missing]
     for p in files:

@@ -186,6 +186,8 @@ def test_degenerate_face_never_skips():
     (dict(thresholds=(float("nan"),)), "thresholds must be finite and >= 0, got nan"),
     (dict(criteria=("eta", "nope")), "unknown criterion 'nope'; choose from eta, eta-quadratic, "
                                      "eta-linear, bound"),
+    (dict(normals="file"), "unknown normals method 'file' for a LOD chain; choose from angle, "
+                           "area, uniform, auto"),
 ])
 def test_bad_options(kw, msg):
     with pytest.raises(BadParameterError) as err:
