@@ -343,6 +343,47 @@ def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:
             "frame_s": _stats(total), "frame_cpu_s": _stats(cpu)}
 
 
+def _gl_sets(meshes, size, repeats, thresholds, criterion):
+    """The GL measurement of every mesh (adaptive with the flags at the middle threshold)."""
+    from ..criteria import face_criteria
+    from ..guard import decide_normalize
+    from .shading_gl import gl_available, gl_measure
+
+    renderer = gl_available()
+    if renderer is None:
+        return {"renderer": None, "note": "moderngl with an EGL context is not available"}
+    t = sorted(thresholds)[len(thresholds) // 2] if thresholds else 0.005
+    sets = []
+    for name, mesh in meshes:
+        flags = decide_normalize(face_criteria(mesh.corner_normals), criterion=criterion,
+                                 threshold=t, face_degenerate=mesh.face_degenerate).normalize
+        r = gl_measure(mesh, flags=flags, size=size, rounds=max(3, repeats))
+        for e in r["methods"].values():
+            e.pop("image")
+        r["name"] = name
+        r["adaptive_threshold"] = t
+        r["adaptive_skip_rate_faces"] = float(np.mean(~np.asarray(flags, bool)))
+        sets.append(r)
+    return {"renderer": renderer, "sets": sets,
+            "note": "software rasterizer (Mesa llvmpipe) on the CPU" if "llvmpipe" in renderer
+            else "GPU"}
+
+
+def gl_table(gl) -> str:
+    """Markdown: per mesh, ns per covered pixel and error of each shader (GL measurement)."""
+    if not gl.get("sets"):
+        return f"GL: not measured ({gl.get('note')})"
+    labels = list(gl["sets"][0]["methods"])
+    lines = [f"GL renderer: {gl['renderer']} ({gl['note']}); ns per covered pixel, min of rounds"
+             " (overhead vs none) / max diffuse error", "",
+             "| set | pixels | " + " | ".join(labels) + " |", "|" + "---|" * (2 + len(labels))]
+    for s in gl["sets"]:
+        cells = [f"{s['methods'][m]['ns_per_pixel']['min']:.2f} ({s['methods'][m]['overhead_ns']:+.2f})"
+                 f" / {_fmt(s['methods'][m]['diffuse']['max'])}" for m in labels]
+        lines.append(f"| {s['name']} | {s['covered_pixels']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _load_shared(rel):
     from ..render.flags import load_mesh
     p = SHARED_DIR / rel
@@ -367,6 +408,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="bench_out", help="output folder")
     ap.add_argument("--quick", action="store_true",
                     help="tiny run (64x64, 3 rounds, no shared meshes)")
+    ap.add_argument("--gl", action="store_true",
+                    help="also time the same methods as GLSL shaders (moderngl + EGL; on a GPU "
+                         "where there is one, else Mesa llvmpipe on the CPU): shading_gl.json")
     ap.add_argument("--frame", action="store_true",
                     help="also time a 1024x1024 frame of a 1.3M-face icosphere (raster + shade)")
     a = ap.parse_args(argv)
@@ -409,6 +453,7 @@ def main(argv=None) -> int:
                   criterion=a.criterion)
     if a.frame:
         res["frame"] = frame_timing()
+    gl = _gl_sets(meshes, (w, h), a.repeats, thresholds, a.criterion) if a.gl else None
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "shading.json").write_text(json.dumps(res, indent=1) + "\n")
@@ -425,6 +470,10 @@ def main(argv=None) -> int:
               f"{fr['threads']} threads: raster {fr['raster_s']['median']:.3f} s + shade "
               f"{fr['shade_exact_s']['median']:.3f} s = {fr['frame_s']['median']:.3f} s "
               f"(median; min {fr['frame_s']['min']:.3f} s; CPU {fr['frame_cpu_s']['median']:.3f} s)")
+    if gl is not None:
+        (out / "shading_gl.json").write_text(json.dumps(gl, indent=1) + "\n")
+        print()
+        print(gl_table(gl))
     print(f"\nwrote {out / 'shading.json'}, {out / 'shading.md'}, {out / 'shading.png'}")
     return 0
 

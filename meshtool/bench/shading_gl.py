@@ -1,0 +1,203 @@
+"""The same per-fragment methods as GLSL shaders, timed through OpenGL (moderngl, EGL).
+
+Optional: needs ``moderngl`` and an EGL driver. On a machine with a GPU (NVIDIA / AMD EGL)
+this measures the GPU; without one, Mesa's llvmpipe runs the shaders on the CPU (a software
+rasterizer: the figures then say nothing about GPUs, only that the shaders agree).
+
+The mesh is drawn unwelded (three vertices per face, the corner normals as the smooth
+``normal`` attribute, so the hardware interpolates them perspective-correctly), into a
+1-channel float32 framebuffer with a depth buffer, both windings drawn. The fragment shader
+applies one method and writes ``max(N.L, 0)`` (diffuse, one directional light). The slerp
+shader also gets the three corner normals (flat) and the barycentrics. Timing: a
+``GL_TIME_ELAPSED`` query around ``draws`` draws, in interleaved rounds over the methods;
+``ns per pixel`` = time / (draws x covered pixels); the depth buffer is laid down first by a
+depth-only pass so that each covered pixel is shaded once per draw (``depth_func = "<="``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["gl_available", "gl_measure", "FRAGMENT_METHODS", "fragment_source"]
+
+#: GLSL body of each method: from ``vec3 n`` (interpolated) to ``vec3 m`` (shading normal).
+FRAGMENT_METHODS = {
+    "exact": "vec3 m = n / sqrt(dot(n, n));",
+    "rsqrt": "vec3 m = n * inversesqrt(dot(n, n));",
+    "taylor": "float d = dot(n, n) - 1.0; vec3 m = n * (1.0 - d * 0.5 + 0.375 * (d * d));",
+    "newton": "vec3 m = n * ((3.0 - dot(n, n)) * 0.5);",
+    "none": "vec3 m = n;",
+    "slerp": "vec3 a = slerp(c0, c1, (b.x + b.y) > 0.0 ? b.y / (b.x + b.y) : 0.0);\n"
+             "    vec3 m = (b.x + b.y) > 0.0 ? slerp(a, c2, b.z) : c2;",
+    "adaptive": "vec3 m = flag > 0.5 ? n / sqrt(dot(n, n)) : n;",
+}
+
+VERTEX = """
+#version 330
+uniform mat4 mvp;
+in vec3 in_pos; in vec3 in_normal; in vec3 in_bary; in vec3 in_c0; in vec3 in_c1; in vec3 in_c2;
+in float in_flag;
+out vec3 n_v; out vec3 b_v; flat out vec3 c0_v; flat out vec3 c1_v; flat out vec3 c2_v;
+flat out float flag_v;
+void main() {
+    gl_Position = mvp * vec4(in_pos, 1.0);
+    n_v = in_normal; b_v = in_bary; c0_v = in_c0; c1_v = in_c1; c2_v = in_c2; flag_v = in_flag;
+}
+"""
+
+FRAGMENT = """
+#version 330
+uniform vec3 light;
+in vec3 n_v; in vec3 b_v; flat in vec3 c0_v; flat in vec3 c1_v; flat in vec3 c2_v;
+flat in float flag_v;
+out float result;
+vec3 slerp(vec3 a, vec3 b, float t) {
+    float th = 2.0 * atan(length(a - b), length(a + b));
+    float s = sin(th);
+    if (s < 1e-6) return (1.0 - t) * a + t * b;
+    return (sin((1.0 - t) * th) * a + sin(t * th) * b) / s;
+}
+void main() {
+    vec3 n = n_v; vec3 b = b_v; vec3 c0 = c0_v; vec3 c1 = c1_v; vec3 c2 = c2_v;
+    float flag = flag_v;
+    METHOD
+    result = max(dot(m, light), 0.0);
+}
+"""
+
+
+def fragment_source(method: str) -> str:
+    """The fragment shader of one method (GLSL 3.30)."""
+    return FRAGMENT.replace("METHOD", FRAGMENT_METHODS[method])
+
+
+def gl_available() -> str | None:
+    """The GL renderer string when moderngl can open an EGL context, else None."""
+    try:
+        import moderngl
+        ctx = moderngl.create_standalone_context(backend="egl")
+    except Exception:  # noqa: BLE001 - no moderngl, no EGL, no driver: all mean "not here"
+        return None
+    try:
+        return str(ctx.info.get("GL_RENDERER"))
+    finally:
+        ctx.release()
+
+
+def _mvp(cam, size, radius_center):
+    c, r = radius_center
+    f = cam.target - cam.position
+    f = f / np.linalg.norm(f)
+    s = np.cross(f, cam.up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = s, u, -f
+    view[:3, 3] = -view[:3, :3] @ cam.position
+    dc = float((c - cam.position) @ f)
+    near = max(dc - 1.01 * r, 1e-4 * max(dc, r))
+    far = dc + 1.01 * r
+    t = np.tan(np.radians(cam.fov_deg) / 2)
+    w, h = size
+    proj = np.zeros((4, 4))
+    proj[0, 0] = 1 / (t * w / h)
+    proj[1, 1] = 1 / t
+    proj[2, 2] = -(far + near) / (far - near)
+    proj[2, 3] = -2 * far * near / (far - near)
+    proj[3, 2] = -1
+    return proj @ view
+
+
+def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METHODS),
+               draws: int = 10, rounds: int = 5, light=None) -> dict:
+    """Time and read back each method's shader on ``mesh``; returns a record (see module doc).
+
+    Returns
+    -------
+    dict with ``renderer``, ``covered_pixels``, and per method ``ns_per_pixel`` (median, min
+    over rounds), ``overhead_ns`` (minus ``none``), ``diffuse`` error against ``exact`` (max,
+    mean relative over pixels whose exact value is at least 0.5 / 255), and ``image`` (the
+    (H, W) float32 result, not JSON).
+    """
+    import moderngl
+
+    from ..render.camera import _bounding_sphere, fit_camera
+    from ..scene import DEFAULT_SCENE
+
+    w, h = size
+    cam = fit_camera(mesh.vertices, size=size)
+    mvp = _mvp(cam, size, _bounding_sphere(mesh.vertices))
+    if light is None:
+        light = -np.asarray(DEFAULT_SCENE.lights[0].direction, dtype=np.float64)
+    light = np.asarray(light, np.float64) / np.linalg.norm(light)
+    f = mesh.faces
+    n_faces = len(f)
+    cn = np.asarray(mesh.corner_normals, np.float32)
+    pos = np.asarray(mesh.vertices, np.float32)[f].reshape(-1, 3)
+    nrm = cn.reshape(-1, 3)
+    bary = np.tile(np.eye(3, dtype=np.float32), (n_faces, 1))
+    corners = [np.repeat(cn[:, k], 3, axis=0) for k in range(3)]
+    fl = np.ones(n_faces, np.float32) if flags is None else np.asarray(flags, np.float32)
+    flag = np.repeat(fl, 3)[:, None]
+    vdata = np.hstack([pos, nrm, bary, *corners, flag]).astype(np.float32)
+
+    ctx = moderngl.create_standalone_context(backend="egl")
+    try:
+        renderer = str(ctx.info.get("GL_RENDERER"))
+        vbo = ctx.buffer(vdata.tobytes())
+        color = ctx.renderbuffer((w, h), components=1, dtype="f4")
+        depth = ctx.depth_renderbuffer((w, h))
+        fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
+        fbo.use()
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
+        layout = "3f 3f 3f 3f 3f 3f 1f"
+        names = ["in_pos", "in_normal", "in_bary", "in_c0", "in_c1", "in_c2", "in_flag"]
+        progs, vaos = {}, {}
+        for m in ("none",) + tuple(x for x in methods if x != "none"):
+            prog = ctx.program(vertex_shader=VERTEX, fragment_shader=fragment_source(m))
+            prog["mvp"].write(mvp.T.astype("f4").tobytes())
+            prog["light"].value = tuple(float(x) for x in light)
+            progs[m] = prog
+            vaos[m] = ctx.vertex_array(prog, [(vbo, layout, *names)], skip_errors=True)
+        # depth pre-pass, then shade with depth_func <= (each pixel shaded once per draw)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.depth_func = "<"
+        vaos["none"].render(moderngl.TRIANGLES)
+        ctx.depth_func = "<="
+        images = {}
+        for m, vao in vaos.items():
+            vao.render(moderngl.TRIANGLES)
+            ctx.finish()
+            images[m] = np.frombuffer(fbo.read(components=1, dtype="f4"),
+                                      dtype=np.float32).reshape(h, w)[::-1].copy()
+        depth_img = np.frombuffer(fbo.read(attachment=-1, components=1, dtype="f4"), np.float32)
+        covered = int(np.count_nonzero(depth_img < 1.0))
+        times = {m: [] for m in vaos}
+        order = list(vaos)
+        for r in range(rounds):
+            k = r % len(order)
+            for m in order[k:] + order[:k]:
+                q = ctx.query(time=True)
+                with q:
+                    for _ in range(draws):
+                        vaos[m].render(moderngl.TRIANGLES)
+                ctx.finish()
+                times[m].append(q.elapsed / max(draws * covered, 1))
+    finally:
+        ctx.release()
+    ref = images["exact"].astype(np.float64) if "exact" in images else None
+    out = {"renderer": renderer, "size": [w, h], "faces": int(n_faces),
+           "covered_pixels": covered, "draws": draws, "rounds": rounds, "methods": {}}
+    base = np.asarray(times["none"])
+    for m in vaos:
+        t = np.asarray(times[m])
+        entry = {"ns_per_pixel": {"median": float(np.median(t)), "min": float(t.min())},
+                 "overhead_ns": float(np.median(t - base)), "image": images[m]}
+        if ref is not None:
+            vis = ref >= 0.5 / 255
+            e = np.abs(images[m][vis] - ref[vis]) / ref[vis]
+            entry["diffuse"] = {"max": float(e.max()) if e.size else 0.0,
+                                "mean": float(e.mean()) if e.size else 0.0}
+        out["methods"][m] = entry
+    return out

@@ -1,0 +1,59 @@
+"""The GLSL versions of the methods (moderngl + EGL) agree with the CPU renderer.
+
+Skipped where moderngl cannot open an EGL context. Accuracy only, never timings.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from meshtool.bench.shading import sphere_mesh
+from meshtool.bench.shading_gl import gl_available, gl_measure
+from meshtool.render import render_views
+from meshtool.scene import DEFAULT_SCENE, Material, Scene
+
+RENDERER = gl_available()
+pytestmark = pytest.mark.skipif(RENDERER is None, reason="no moderngl / EGL context")
+
+
+@pytest.fixture(scope="module")
+def sphere_runs():
+    m = sphere_mesh(3)
+    half = np.zeros(m.n_faces, bool)
+    half[::2] = True
+    r = gl_measure(m, flags=half, size=(48, 48), draws=1, rounds=1)
+    return m, half, r
+
+
+def test_gl_exact_matches_cpu_renderer(sphere_runs):
+    m, _, r = sphere_runs
+    scene = Scene(lights=DEFAULT_SCENE.lights, ambient=0.0, default_material=Material(kd=1.0))
+    rr = render_views(m, scene=scene, size=(48, 48), methods=("exact", "none"))
+    for meth in ("exact", "none"):
+        cpu = rr.intensity[meth]
+        gl = r["methods"][meth]["image"]
+        both = (cpu > 0) & (gl > 0)
+        # same camera and pixel-centre sampling: coverage differs at most on edge pixels
+        assert abs(int((cpu > 0).sum()) - int((gl > 0).sum())) <= 0.01 * (cpu > 0).sum()
+        diff = np.abs(cpu - gl)[both]
+        assert np.median(diff) < 1e-6 and diff.max() < 5e-4      # float32 interpolation
+
+
+def test_gl_errors_are_the_methods(sphere_runs):
+    from meshtool.criteria import face_criteria
+
+    m, half, r = sphere_runs
+    e = {k: v["diffuse"]["max"] for k, v in r["methods"].items()}
+    assert e["exact"] == 0 and e["rsqrt"] < 1e-5
+    assert e["taylor"] <= e["newton"] < e["none"]
+    assert 0 < e["none"] <= face_criteria(m.corner_normals).bound.max() + 1e-5
+    assert 0 < e["slerp"] < 0.05
+    # adaptive: exact on flagged faces, none elsewhere, per pixel
+    ad = r["methods"]["adaptive"]["image"]
+    ex = r["methods"]["exact"]["image"]
+    no = r["methods"]["none"]["image"]
+    assert np.all((ad == ex) | (ad == no))
+    assert np.count_nonzero(ad != ex) > 0 and np.count_nonzero(ad != no) > 0
+    for v in r["methods"].values():
+        assert v["ns_per_pixel"]["min"] > 0
