@@ -57,7 +57,8 @@ def _json_safe(obj):
                    "else 0.005).")
 @click.option("--flags", "flags_mode", type=click.Choice(["auto", "file", "compute"]),
               default="auto", show_default=True,
-              help="auto: a baked PLY's normalize property if present, else computed.")
+              help="auto: the flags baked into the file (PLY normalize property, glTF split or "
+                   "portable layout) if present, else computed.")
 @click.option("--compare", is_flag=True,
               help="Write reference | method | error heat map (+ colour bar) to OUT.png and the "
                    "error metrics to OUT.json.")
