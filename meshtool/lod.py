@@ -442,16 +442,19 @@ def face_max_corner_angle_deg(corner_normals: np.ndarray) -> np.ndarray:
         ``max over corner pairs of atan2(|Na x Nb|, Na . Nb)`` (accurate at small angles, no
         unit-length assumption); NaN where a corner normal is not finite or zero.
     """
+    from .kernels.criteria import undefined_faces
     cn = np.asarray(corner_normals, dtype=np.float64)
+    t = np.ascontiguousarray(cn.transpose(1, 2, 0))          # (corner, xyz, F): rows contiguous
     out = np.zeros(len(cn))
     with np.errstate(all="ignore"):
         for i, j in ((0, 1), (0, 2), (1, 2)):
-            a, b = cn[:, i], cn[:, j]
-            s = np.linalg.norm(np.cross(a, b), axis=1)
-            c = np.einsum("fk,fk->f", a, b)
-            out = np.maximum(out, np.arctan2(s, c))
-        from .kernels.criteria import undefined_faces
-        out[undefined_faces(cn)] = np.nan
+            (ax, ay, az), (bx, by, bz) = t[i], t[j]
+            cx = ay * bz - az * by
+            cy = az * bx - ax * bz
+            cz = ax * by - ay * bx
+            s = np.sqrt(cx * cx + cy * cy + cz * cz)
+            out = np.maximum(out, np.arctan2(s, ax * bx + ay * by + az * bz))
+    out[undefined_faces(cn)] = np.nan
     return np.degrees(out)
 
 
