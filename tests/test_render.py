@@ -459,3 +459,49 @@ def test_jittered_grid_covers_every_pixel_exactly_once(seed):
     assert (_coverage(pts, faces) >= 0).all()
     if seed == 0:
         assert on_vertex > 0                       # the case that matters is exercised
+
+
+def _expected_coverage_exact(tri):
+    """Pixel centres inside a screen triangle, with the top-left rule, in exact rationals."""
+    from fractions import Fraction as Q
+
+    (ax, ay), (bx, by), (cx, cy) = [(Q(x), Q(y)) for x, y in tri]
+
+    def edge(px, py, qx, qy, x, y):
+        return (qx - px) * (y - py) - (qy - py) * (x - px)
+
+    area = edge(ax, ay, bx, by, cx, cy)
+    if area == 0:
+        return np.zeros((8, 8), bool)
+    if area < 0:
+        bx, by, cx, cy = cx, cy, bx, by
+
+    def top_left(px, py, qx, qy):
+        return qy - py < 0 or (qy == py and qx - px > 0)
+
+    out = np.zeros((8, 8), bool)
+    for i in range(8):
+        for j in range(8):
+            x, y = Q(2 * j + 1, 2), Q(2 * i + 1, 2)
+            ok = True
+            for (px, py, qx, qy) in ((bx, by, cx, cy), (cx, cy, ax, ay), (ax, ay, bx, by)):
+                e = edge(px, py, qx, qy, x, y)
+                if e < 0 or (e == 0 and not top_left(px, py, qx, qy)):
+                    ok = False
+                    break
+            out[i, j] = ok
+    return out
+
+
+def test_random_triangles_cover_exactly_the_rational_reference():
+    """Random triangles with vertices on a 1/8-pixel grid (edge and vertex ties are common):
+    the rasterizer's coverage equals an exact rational evaluation of the rules."""
+    rng = np.random.default_rng(11)
+    n_ties = 0
+    for _ in range(60):
+        tri = [tuple(rng.integers(0, 65, 2) / 8.0) for _ in range(3)]
+        expected = _expected_coverage_exact(tri)
+        got = _coverage(tri, [[0, 1, 2]]) >= 0
+        np.testing.assert_array_equal(got, expected, err_msg=str(tri))
+        n_ties += sum(1 for x, y in tri if x % 1 == 0.5 or y % 1 == 0.5)
+    assert n_ties > 10
