@@ -783,8 +783,35 @@ def _bake_one(job: _Job) -> FileResult:
                             warnings=(traceback.format_exc(),))
 
 
-def _worker_init() -> None:
+def _exit_with(parent_pid: int) -> None:
+    """Exit this worker (and its fork server) once the batch process is gone (e.g. kill -9):
+    a killed batch must not leave workers baking on, or idle, behind it."""
+    import signal
+    import threading
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                server = os.getppid()
+                if server not in (1, parent_pid):
+                    try:
+                        os.kill(server, signal.SIGTERM)
+                    except OSError:
+                        pass
+                os._exit(1)
+            except OSError:
+                pass
+
+    threading.Thread(target=watch, name="meshtool-parent-watch", daemon=True).start()
+
+
+def _worker_init(parent_pid: int | None = None) -> None:
     """Worker processes of a batch: one compute thread each (the pool is the parallelism)."""
+    if parent_pid is not None:
+        _exit_with(parent_pid)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
     try:
@@ -928,7 +955,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         ctx.set_forkserver_preload(["meshtool.pipeline", "meshtool.loading", "meshtool.guard",
                                     "meshtool.io.ply_write", "meshtool.kernels.criteria_fast"])
         with cf.ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs_list)), mp_context=ctx,
-                                    initializer=_worker_init) as ex:
+                                    initializer=_worker_init, initargs=(os.getpid(),)) as ex:
             futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}
             for fut in cf.as_completed(futs):
                 i = futs[fut]
