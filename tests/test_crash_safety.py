@@ -110,6 +110,68 @@ def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(ba
     assert all(status[n] == "baked" for n in counts if n not in before)
 
 
+def _descendants(pid: int) -> set:
+    """Process ids below ``pid`` (children, grandchildren, ...), from /proc."""
+    parent = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            parent[int(d.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, frontier = set(), {pid}
+    while frontier:
+        frontier = {c for c, p in parent.items() if p in frontier} - out
+        out |= frontier
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path):
+    """--jobs 2: killing the batch process must not leave its pool workers (and their fork
+    server) running or idle: they exit within seconds, the outputs are complete, the rerun
+    finishes."""
+    counts = _library(tmp_path / "in", 12, grid=70)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "2",
+                                     "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    kids: set = set()
+    try:
+        t_end = time.monotonic() + 120
+        while time.monotonic() < t_end and proc.poll() is None:
+            kids |= _descendants(proc.pid)
+            if out.exists() and _outputs(out)[0]:
+                break
+            time.sleep(0.01)
+        kids |= _descendants(proc.pid)
+        assert proc.poll() is None, "the batch finished before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+        t_end = time.monotonic() + 15
+        while time.monotonic() < t_end and any(_alive(k) for k in kids):
+            time.sleep(0.1)
+        left = sorted(k for k in kids if _alive(k))
+        assert len(kids) >= 2 and not left, f"workers left behind: {left}"
+    finally:
+        for k in kids:                        # never leave our own processes behind
+            if _alive(k):
+                os.kill(k, signal.SIGKILL)
+    _check_complete(out, counts)
+    res = _run(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1"])
+    assert res.returncode == 0, res.stderr
+    outs, temps = _check_complete(out, counts)
+    assert sorted(p.name for p in outs) == sorted(counts) and temps == []
+
+
 KILL_AT = r"""
 import os, signal, sys
 import meshtool.io.atomic as atomic
