@@ -275,7 +275,11 @@ def _jsonable(obj):
         return int(obj)
     if isinstance(obj, np.bool_):
         return bool(obj)
-    return obj
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if obj is None or isinstance(obj, (str, int, bool)):
+        return obj
+    return str(obj)                      # anything else (a path, an enum) as its text
 
 
 # --------------------------------------------------------------------------------------------
