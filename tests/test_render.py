@@ -292,17 +292,12 @@ def test_bound_check_detects_a_broken_bound():
 
 
 def _shared(name):
+    import meshtool
+
     p = SHARED_MESHES / name
     if not p.is_file():
         pytest.skip(f"{p} not present")
-    try:
-        import meshtool
-        return meshtool.load(p)
-    except Exception:   # loader not available yet: trimesh, angle-weighted vertex normals
-        import trimesh
-        t = trimesh.load(p, force="mesh", process=False)
-        vn = np.asarray(t.vertex_normals)
-        return _mesh(t.vertices, t.faces, vn[np.asarray(t.faces)])
+    return meshtool.load(p)
 
 
 @pytest.mark.parametrize("name", ["obj/odedstein/torus.obj", "obj/trimesh/fandisk.obj",
