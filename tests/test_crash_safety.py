@@ -172,6 +172,29 @@ def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path):
     assert sorted(p.name for p in outs) == sorted(counts) and temps == []
 
 
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_ctrl_c_stops_cleanly(baker, tmp_path, jobs):
+    """SIGINT to the process group (Ctrl-C in a terminal): exit 130, "aborted", no traceback,
+    complete outputs only, no temporary file left."""
+    counts = _library(tmp_path / "in", 10, grid=70)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", jobs,
+                                     "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and proc.poll() is None:
+        if out.exists() and _outputs(out)[0]:
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "the batch finished before Ctrl-C"
+    os.killpg(proc.pid, signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().endswith("aborted"), err
+    outs, temps = _check_complete(out, counts)
+    assert 0 < len(outs) < len(counts) and temps == []
+
+
 KILL_AT = r"""
 import os, signal, sys
 import meshtool.io.atomic as atomic
