@@ -808,17 +808,24 @@ def _exit_with(parent_pid: int) -> None:
     threading.Thread(target=watch, name="meshtool-parent-watch", daemon=True).start()
 
 
-def _worker_init(parent_pid: int | None = None) -> None:
-    """Worker processes of a batch: one compute thread each (the pool is the parallelism)."""
+def _set_threads(n: int) -> int | None:
+    """Let compiled (numba) kernels use at most ``n`` threads here; returns the previous count."""
+    try:
+        import numba
+        before = numba.get_num_threads()
+        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+        return before
+    except Exception:  # pragma: no cover - numba missing
+        return None
+
+
+def _worker_init(parent_pid: int | None = None, threads: int = 1) -> None:
+    """A batch worker process: ``threads`` compute threads (the pool is the parallelism)."""
     if parent_pid is not None:
         _exit_with(parent_pid)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
-    try:
-        import numba
-        numba.set_num_threads(1)
-    except Exception:  # pragma: no cover - numba missing or its threads already running
-        pass
+        os.environ[var] = str(threads)
+    _set_threads(threads)
 
 
 def _with_params(result: BakeResult, params: BakeParameters) -> BakeResult:
@@ -943,10 +950,15 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                                   scene_path)))
     n_jobs = jobs or os.cpu_count() or 1
     if n_jobs <= 1 or len(jobs_list) <= 1:
-        for i, job in jobs_list:
-            results[i] = _bake_one(job)
-            if progress:
-                progress(results[i])
+        before = _set_threads(n_jobs)    # --jobs N = N cores in all, compiled kernels too
+        try:
+            for i, job in jobs_list:
+                results[i] = _bake_one(job)
+                if progress:
+                    progress(results[i])
+        finally:
+            if before:
+                _set_threads(before)
     else:
         import concurrent.futures as cf
         import multiprocessing as mp
@@ -954,8 +966,10 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         # workers fork from a server that has imported the whole bake path once
         ctx.set_forkserver_preload(["meshtool.pipeline", "meshtool.loading", "meshtool.guard",
                                     "meshtool.io.ply_write", "meshtool.kernels.criteria_fast"])
-        with cf.ProcessPoolExecutor(max_workers=min(n_jobs, len(jobs_list)), mp_context=ctx,
-                                    initializer=_worker_init, initargs=(os.getpid(),)) as ex:
+        n_workers = min(n_jobs, len(jobs_list))
+        with cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
+                                    initializer=_worker_init,
+                                    initargs=(os.getpid(), max(1, n_jobs // n_workers))) as ex:
             futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}
             for fut in cf.as_completed(futs):
                 i = futs[fut]
