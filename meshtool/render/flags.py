@@ -12,40 +12,15 @@ __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh"
 
 
 def load_mesh(path, *, normals: str = "auto"):
-    """:func:`meshtool.load`; while the loader is not installed, trimesh (angle-weighted normals).
+    """:func:`meshtool.load` (imported here, so that this module stays cheap to import).
 
     Raises
     ------
     MeshtoolError
         The file cannot be read.
     """
-    try:
-        from ..loading import load
-    except ImportError:
-        load = None
-    if load is not None:
-        return load(path, normals=normals)
-    return _load_trimesh(path)
-
-
-def _load_trimesh(path):
-    from ..mesh import Mesh
-
-    p = Path(path)
-    if not p.is_file():
-        raise BadFileError("no such file", p)
-    try:
-        import trimesh
-        t = trimesh.load(str(p), force="mesh", process=False)
-        t.merge_vertices(merge_tex=True, merge_norm=True)   # weld by position, keep faces
-        faces = np.asarray(t.faces, dtype=np.int64)
-        vn = np.asarray(t.vertex_normals, dtype=np.float64)
-    except Exception as exc:  # noqa: BLE001 - trimesh raises many types
-        raise BadFileError(f"cannot read mesh: {exc}", p) from exc
-    if len(faces) == 0:
-        raise BadFileError("mesh has no faces", p)
-    return Mesh(vertices=np.asarray(t.vertices), faces=faces, corner_normals=vn[faces],
-                vertex_normals=vn, normals_source="angle", path=str(p), format=p.suffix[1:].lower())
+    from ..loading import load
+    return load(path, normals=normals)
 
 
 def read_baked_flags(path) -> np.ndarray | None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .shade import ADAPTIVE, EXACT, METHOD_CODE, NEWTON, NONE, RSQRT, SLERP, TAYLOR, normal_at
+from .shade import EXACT, METHOD_CODE, NEWTON, NONE, RSQRT, SLERP, TAYLOR, normal_at
 
 __all__ = ["gather_fragments", "fragment_diffuse", "fragment_normals"]
 
