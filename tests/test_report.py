@@ -333,3 +333,28 @@ def test_a_failing_picture_or_bug_does_not_lose_the_report(tmp_path, monkeypatch
     page = res.html_path.read_text()
     assert "Flag picture failed: RuntimeError: no display." in page
     assert "unexpected error: ZeroDivisionError: boom" in page
+
+
+def test_unwritable_output_is_an_error_with_the_path(tmp_path, capsys):
+    from meshtool.cli import main
+    from meshtool.errors import MeshtoolError
+    from meshtool.report import write_report
+    mesh = tmp_path / "s.ply"
+    mesh.write_bytes(trimesh.exchange.ply.export_ply(
+        trimesh.creation.icosphere(subdivisions=1), encoding="binary"))
+    blocker = tmp_path / "out"
+    blocker.write_text("a file where the folder should go")
+    fast = dict(ratios=(), refine=(), pictures=False, render=False)
+    with pytest.raises(MeshtoolError) as err:
+        write_report([mesh], blocker / "sub", **fast)
+    assert str(err.value) == f"{blocker / 'sub'}: cannot write: Not a directory"
+    assert blocker.read_text() == "a file where the folder should go"
+    rc = main(["report", str(mesh), "-o", str(blocker / "sub"), "--ratios", "", "--refine", "",
+               "--no-pictures", "--no-render"])
+    assert rc == 1
+    assert f"Error: {blocker / 'sub'}: cannot write: Not a directory" in capsys.readouterr().err
+    assert main(["report", str(mesh), "-o", str(blocker)]) == 2     # click: "is a file"
+    rc = main(["lod", str(mesh), "--ratios", "", "--refine", "",
+               "--json", str(blocker / "lod.json")])
+    assert rc == 1
+    assert f"Error: {blocker / 'lod.json'}: cannot write: File exists" in capsys.readouterr().err

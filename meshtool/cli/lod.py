@@ -82,7 +82,10 @@ def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_
     except BadParameterError as exc:
         raise click.BadParameter(str(exc)) from exc
     doc = lod_document(records, opts)
-    write_json_atomic(json_out, doc)
+    try:
+        write_json_atomic(json_out, doc)
+    except OSError as exc:
+        raise click.ClickException(f"{json_out}: cannot write: {exc.strerror or exc}") from exc
     failed = [r for r in records if r.error]
     for r in records:
         if r.error:

@@ -39,7 +39,7 @@ def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, cr
     self-contained page) and OUT/report.json (every number of the page). Exit code 1 when
     some inputs failed (the page lists them with their reason).
     """
-    from ..errors import BadParameterError
+    from ..errors import BadParameterError, MeshtoolError
     from ..report import write_report
 
     def progress(i, n, rec):
@@ -56,6 +56,8 @@ def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, cr
             render=not no_render, max_refined_faces=max_refined_faces, progress=progress)
     except BadParameterError as exc:
         raise click.BadParameter(str(exc)) from exc
+    except MeshtoolError as exc:
+        raise click.ClickException(str(exc)) from exc
     for _, reason in res.failures:
         click.echo(f"failed: {reason}", err=True)
     n = len(res.document["meshes"])

@@ -76,9 +76,11 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     BadParameterError
         An option is invalid. Files that cannot be read do not raise: they are listed as
         failures in the page and the JSON.
+    MeshtoolError
+        The output folder or files cannot be written (``"PATH: cannot write: reason"``).
     """
     from .. import lod
-    from ..errors import BadParameterError
+    from ..errors import BadParameterError, MeshtoolError
     from . import data, html, plots
     from .atomic import write_json_atomic, write_text_atomic
     from .pictures import flag_classes, flag_picture, render_pictures
@@ -172,14 +174,20 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         images[m["id"]] = imgs
     timings["plots"] = time.perf_counter() - t0
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     # the page shows the timings table, so the document's timings are final before rendering
     timings["total_before_write"] = time.perf_counter() - t_start
     doc["timings"] = dict(timings)
     page = html.render_page(doc, figures, images)
-    json_path = write_json_atomic(out_dir / "report.json", doc)
-    html_path = write_text_atomic(out_dir / "index.html", page)
+    target = out_dir
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        target = out_dir / "report.json"
+        json_path = write_json_atomic(target, doc)
+        target = out_dir / "index.html"
+        html_path = write_text_atomic(target, page)
+    except OSError as exc:
+        raise MeshtoolError(f"cannot write: {exc.strerror or exc}", target) from exc
     seconds = dict(timings, write=time.perf_counter() - t0)
     failures = tuple((f["path"], f["reason"]) for f in doc["failures"])
     return ReportResult(html_path=html_path, json_path=json_path, document=doc,
