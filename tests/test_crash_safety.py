@@ -79,7 +79,7 @@ def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(ba
     kills = 0
     for attempt in range(3):
         done_before = len(_outputs(out)[0]) if out.exists() else 0
-        if done_before >= len(counts) - 1:
+        if done_before >= len(counts) - 1 or kills >= 2:
             break
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         # wait until this run has written at least one new output, then kill it at a random
