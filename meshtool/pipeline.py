@@ -467,7 +467,8 @@ def ply_vertex_properties(vertex_attributes: dict, n_vertices: int) -> dict:
     Colours (``color``, ``colors``, ``rgba``, ``vertex_colors``; (V, 3|4)) become
     ``red green blue [alpha]`` (uchar when integer, else float), texture coordinates
     (``texcoord``, ``uv``, ``texcoord_0``; (V, 2)) become ``s t``; other (V, k) arrays
-    become ``NAME_0 .. NAME_k-1``; 1-D arrays keep their name. Names that would clash with
+    become ``NAME_0 .. NAME_k-1``; 1-D arrays keep their name. Floats are written as float32
+    (like the positions), 64-bit integers as int32. Names that would clash with
     ``x y z nx ny nz`` are dropped.
     """
     out: dict = {}
@@ -478,7 +479,7 @@ def ply_vertex_properties(vertex_attributes: dict, n_vertices: int) -> dict:
             continue
         if a.dtype == np.int64 or a.dtype == np.uint64:
             a = a.astype(np.int32)
-        if a.dtype == np.float16:
+        if a.dtype.kind == "f" and a.dtype != np.float32:   # float32 like the positions
             a = a.astype(np.float32)
         lk = str(key).lower()
         if a.ndim == 1:

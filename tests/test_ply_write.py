@@ -162,6 +162,9 @@ def test_vertex_property_flattening():
                                    "weird": np.zeros((n, 2), np.float32), "x": np.zeros(n),
                                    "bad": np.zeros(n + 1)}, n)
     assert list(props) == ["red", "green", "blue", "s", "t", "weird_0", "weird_1"]
+    assert props["red"].dtype == np.uint8 and props["s"].dtype == np.float32
+    gl = ply_vertex_properties({"TEXCOORD_0": np.zeros((n, 2)), "TEXCOORD_1": np.zeros((n, 2))}, n)
+    assert list(gl) == ["s", "t", "TEXCOORD_1_0", "TEXCOORD_1_1"]
 
 
 def test_save_refuses_to_overwrite_its_input(tmp_path, baked):
