@@ -66,6 +66,11 @@ def test_skip_rate_grows_with_density_and_reaches_one(sphere_report):
         assert all(a <= b + 1e-12 for a, b in zip(area, area[1:])), (c, area)
     # the coarsest sphere (edge angles near 32 deg, eta near 0.1) never skips with eta
     assert _rate(meshes[0]["levels"][0], "eta", THRESHOLD)["skip_rate"] == 0.0
+    # the page's headline: sparsest bin (80 faces) against densest (20,480), one sphere each
+    h = sphere_report["doc"]["library"]["headline"]
+    assert h["sparsest"]["levels"] == h["densest"]["levels"] == 1
+    assert h["skip_rate"]["eta"] == {"sparsest": 0.0, "densest": 1.0}
+    assert h["skip_rate"]["bound"] == {"sparsest": 0.0, "densest": 1.0}
 
 
 def test_corrupt_file_still_gives_a_report(sphere_report):

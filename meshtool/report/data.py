@@ -123,6 +123,24 @@ def _display_names(paths) -> dict:
     return {p: os.path.relpath(a, root) for p, a in zip(paths, absolute)}
 
 
+def _library(meshes, criteria, thresholds, ref_t) -> dict:
+    """The pooled aggregate and its headline: the sparsest and the densest bin compared."""
+    agg = aggregate_bins(meshes, criteria, thresholds)
+    out = {"bin_edges": list(AGG_BIN_EDGES), "aggregate": agg, "headline": None}
+    if len(agg) >= 2:
+        tk = repr(float(ref_t))
+        out["headline"] = {
+            "threshold": ref_t,
+            "sparsest": {"faces_lo": agg[0]["faces_lo"], "faces_hi": agg[0]["faces_hi"],
+                         "levels": agg[0]["levels"]},
+            "densest": {"faces_lo": agg[-1]["faces_lo"], "faces_hi": agg[-1]["faces_hi"],
+                        "levels": agg[-1]["levels"]},
+            "skip_rate": {c: {"sparsest": agg[0]["rates"][c][tk]["skip_rate"],
+                              "densest": agg[-1]["rates"][c][tk]["skip_rate"]}
+                          for c in criteria}}
+    return out
+
+
 def report_document(records: Sequence, parameters: dict, *, pictures: dict | None = None,
                     renderer: dict | None = None, timings: dict | None = None) -> dict:
     """The content of ``report.json``.
@@ -163,8 +181,7 @@ def report_document(records: Sequence, parameters: dict, *, pictures: dict | Non
         "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "parameters": params,
         "meshes": meshes, "failures": failures,
-        "library": {"bin_edges": list(AGG_BIN_EDGES),
-                    "aggregate": aggregate_bins(meshes, criteria, thresholds)},
+        "library": _library(meshes, criteria, thresholds, ref_t),
         "renderer": _jsonable(renderer or {"available": False, "note": ""}),
         "timings": _jsonable(timings or {}),
     }

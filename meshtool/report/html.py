@@ -286,6 +286,28 @@ def _pictures(m, images) -> str:
     return "".join(out)
 
 
+def _headline(doc) -> str:
+    """The claim in one table: pooled skip rate in the sparsest and the densest face bin."""
+    h = doc["library"].get("headline")
+    if not h:
+        return ""
+    base = ("library", "headline")
+    rows = []
+    for c, r in h["skip_rate"].items():
+        rows.append(f'<tr><th class="t" scope="row">{esc(CRIT_SHORT.get(c, c))}</th>'
+                    + cell(r["sparsest"], _ptr(*base, "skip_rate", c, "sparsest"), "pct")
+                    + cell(r["densest"], _ptr(*base, "skip_rate", c, "densest"), "pct") + "</tr>")
+    sp, de = h["sparsest"], h["densest"]
+    span = lambda b: f'{b["faces_lo"]:,.0f} to {b["faces_hi"]:,.0f} faces' if b["faces_hi"] \
+        else f'{b["faces_lo"]:,.0f} faces or more'
+    return (f'<p><b>Skip rate at threshold {h["threshold"]:g}, every level of every mesh pooled: '
+            f'sparsest levels ({span(sp)}, {sp["levels"]} levels) against densest '
+            f'({span(de)}, {de["levels"]} levels).</b></p>'
+            '<table id="headline"><thead><tr><th class="t">criterion</th>'
+            "<th>sparsest</th><th>densest</th></tr></thead><tbody>" + "".join(rows)
+            + "</tbody></table>")
+
+
 def render_page(doc: dict, figures: dict, images: dict) -> str:
     """The whole page.
 
@@ -317,6 +339,7 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
               f'<p class="note">Shading simulator: {esc(doc["renderer"].get("note", ""))}.</p>'),
              f'<p>Thresholds: {esc(", ".join(f"{x:g}" for x in p["thresholds"]))}; '
              f"plots and tables use {t:g} unless they say otherwise.</p>",
+             _headline(doc),
              "<h2 id=\"library-section\">Library</h2>",
              f'<figure>{img_tag(figures["skip"], "skip rate against face count")}'
              "<figcaption>Skip rate against face count per criterion: one line per mesh "
