@@ -18,6 +18,7 @@ from meshtool.guard import skip_allowed
 from meshtool.io.gltf_write import (accessor_values, bake_gltf_file, load_gltf,
                                     primitive_triangles_local, read_gltf_record)
 from meshtool.kernels.geometry import face_degenerate
+from meshtool.errors import BadParameterError
 from meshtool.pipeline import BakeParameters
 
 pytest.importorskip("meshtool.normals", reason="normals (compute_normals) not available yet")
@@ -359,3 +360,30 @@ def test_triangles_match_the_reader_on_every_asset():
                     continue
                 ref = primitive_triangles(g, g.meshes[mi].primitives[pi])
                 np.testing.assert_array_equal(t, ref, err_msg=f"{src.name} {mi} {pi}")
+
+
+def test_crease_split_normals_portable_only(tmp_path):
+    src = next((p for p in ASSETS if p.name == "pins.glb"), None)      # welded CAD, no NORMAL
+    if src is None:
+        pytest.skip("pins.glb not in the shared set")
+    params = BakeParameters(normals="angle", crease_angle_deg=30.0)
+    with pytest.raises(BadParameterError, match="portable"):
+        bake_gltf_file(src, tmp_path / "s.glb", params, fmt="glb", layout="split")
+    dst = tmp_path / "p.glb"
+    stats, _ = bake_gltf_file(src, dst, params, fmt="glb", layout="portable")
+    plain, _ = bake_gltf_file(src, tmp_path / "q.glb", BakeParameters(normals="angle"),
+                              fmt="glb", layout="portable")
+    assert stats["faces"] == plain["faces"]
+    assert stats["faces_normalize"] < plain["faces_normalize"]     # split at the hard edges
+    out = load_gltf(dst)
+    doc_in = load_gltf(src).doc
+    for mi, mesh in enumerate(out.doc["meshes"]):
+        for prim in mesh["primitives"]:
+            normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
+            flag = accessor_values(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
+            pos = accessor_values(out, prim["attributes"]["POSITION"])
+            n = len(normals) // 3
+            t = np.arange(3 * n).reshape(n, 3)
+            expect = recompute(doc_in, mi, prim["extras"]["meshtool"], t, normals, pos)
+            np.testing.assert_array_equal(flag[::3] == 1.0, expect)
+    assert validate([dst])[str(dst)]["numErrors"] == 0

@@ -422,8 +422,13 @@ class _Materials:
         return self.clones[index]
 
 
-def _mesh_space_normals(src: GltfSource, pos_acc, nrm_acc, tris_list, params, warnings):
-    """Unit float64 vertex normals of one vertex set (POSITION, NORMAL) in mesh space."""
+def _mesh_space_normals(src: GltfSource, pos_acc, nrm_acc, tris_list, params, warnings,
+                        per_corner_ok=False):
+    """Normals of one vertex set (POSITION, NORMAL) in mesh space, as a Mesh.
+
+    Unit float64 vertex normals; with crease-split normals (``per_corner_ok``, the portable
+    layout) ``vertex_normals`` is None and ``corner_normals`` follows ``tris_list`` in order.
+    """
     from .base import RawMesh
     from ..normals import compute_normals
     vertices = accessor_values(src, pos_acc)
@@ -434,9 +439,18 @@ def _mesh_space_normals(src: GltfSource, pos_acc, nrm_acc, tris_list, params, wa
     m = compute_normals(raw, normals=params.normals, crease_angle_deg=params.crease_angle_deg)
     warnings.extend(m.warnings)
     if m.vertex_normals is None:
+        if per_corner_ok:
+            cn = np.asarray(m.corner_normals)
+            bad = ~np.isfinite(cn).all(axis=2)
+            if bad.any():   # undefined corners (their faces normalize): a unit placeholder
+                cn = cn.copy()
+                cn[bad] = (0.0, 0.0, 1.0)
+                m = m.replace(corner_normals=cn)
+            return vertices, m
         raise BadParameterError(
-            "crease-split normals need one normal per corner, which glTF output does not "
-            "support yet; bake without --crease-angle or with --format ply", src.path)
+            "crease-split normals need one normal per corner, which the split glTF layout "
+            "(shared vertex accessors) cannot hold; use --gltf-layout portable or --format ply",
+            src.path)
     vn, n_bad = unit_placeholder(m.vertex_normals)
     if n_bad:   # the flags are then decided for the normals that are written
         m = m.replace(vertex_normals=vn, corner_normals=vn[m.faces])
@@ -460,33 +474,43 @@ def unit_placeholder(vertex_normals):
     return vn, int(bad.sum())
 
 
-def _decide(vertices, tris, vn64, params, scene, face_source):
-    """bake() on one primitive in mesh space."""
+def _decide(vertices, tris, vn64, params, scene, face_source, cn64=None):
+    """bake() on one primitive in mesh space (per-vertex ``vn64`` or per-corner ``cn64``)."""
     from ..mesh import Mesh
     from ..pipeline import bake
-    pm = Mesh(vertices=vertices, faces=tris, corner_normals=vn64[tris], vertex_normals=vn64,
-              face_source=face_source)
+    if cn64 is not None:
+        pm = Mesh(vertices=vertices, faces=tris, corner_normals=cn64, vertex_normals=None,
+                  face_source=face_source)
+    else:
+        pm = Mesh(vertices=vertices, faces=tris, corner_normals=vn64[tris], vertex_normals=vn64,
+                  face_source=face_source)
     return bake(pm, criterion=params.criterion, threshold=params.threshold, scene=scene)
 
 
-def _decide_instances(vertices, tris, vn64, params, scene, face_source, matrices):
+def _decide_instances(vertices, tris, vn64, params, scene, face_source, matrices, cn64=None):
     """With a scene: the flags of one primitive over all its node instances in world space.
 
     A face normalizes (or may show a highlight) when it does so under any instance. eta and
     bound are the mesh-space values of the stored normals.
     """
     from dataclasses import replace
-    base = _decide(vertices, tris, vn64, params, None, face_source)
+    base = _decide(vertices, tris, vn64, params, None, face_source, cn64)
     normalize = np.zeros(len(tris), dtype=bool)
     highlight = None
     effects: dict = {}
     for m in matrices:
         m3 = m[:3, :3]
         vw = vertices @ m3.T + m[:3, 3]
-        nw = vn64 @ np.linalg.inv(m3)          # rows: n @ M^-1 = (M^-T n)^T
+        inv = np.linalg.inv(m3)
         with np.errstate(invalid="ignore", divide="ignore"):
-            nw = nw / np.linalg.norm(nw, axis=1, keepdims=True)
-        r = _decide(vw, tris, nw, params, scene, face_source)
+            if cn64 is None:
+                nw = vn64 @ inv                # rows: n @ M^-1 = (M^-T n)^T
+                nw = nw / np.linalg.norm(nw, axis=1, keepdims=True)
+                r = _decide(vw, tris, nw, params, scene, face_source)
+            else:
+                cw = cn64 @ inv
+                cw = cw / np.linalg.norm(cw, axis=2, keepdims=True)
+                r = _decide(vw, tris, None, params, scene, face_source, cw)
         normalize |= r.normalize
         if r.highlight is not None:
             highlight = r.highlight.copy() if highlight is None else highlight | r.highlight
@@ -582,15 +606,25 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
     areas_of: dict = {}
     for (pos_acc, nrm_acc), g in groups.items():
         vertices, gm = _mesh_space_normals(src, pos_acc, nrm_acc, list(g["tri_keys"].values()),
-                                           params, warnings)
-        vn32 = np.ascontiguousarray(gm.vertex_normals, dtype=np.float32)
-        vn64 = vn32.astype(np.float64)
+                                           params, warnings, per_corner_ok=layout == "portable")
+        corner_of = {}              # crease split: each index list's slice of corner normals
+        if gm.vertex_normals is None:
+            vn32 = vn64 = None
+            off = 0
+            for tkey, tt in g["tri_keys"].items():
+                corner_of[tkey] = np.asarray(gm.corner_normals[off:off + len(tt)],
+                                             dtype=np.float32).astype(np.float64)
+                off += len(tt)
+        else:
+            vn32 = np.ascontiguousarray(gm.vertex_normals, dtype=np.float32)
+            vn64 = vn32.astype(np.float64)
         normal_acc = None
         if layout == "split":
             normal_acc = _normal_accessor(src, out, nrm_acc, vn32)
         for mi, pi in g["prims"]:
             t = tris[(mi, pi)]
             prim = doc["meshes"][mi]["primitives"][pi]
+            cn64 = corner_of.get((prim.get("indices"), prim.get("mode", 4)))
             nodes = mesh_nodes.get(mi, [-1])
             fsrc = FaceSource(face_node=np.full(len(t), nodes[0]), face_mesh=np.full(len(t), mi),
                               face_primitive=np.full(len(t), pi), face_local=np.arange(len(t)),
@@ -605,10 +639,10 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
             if rkey not in decided:
                 inst = [world[n] for n in nodes if n in world]
                 if scene is None or not inst:
-                    decided[rkey] = _decide(vertices, t, vn64, params, scene, fsrc)
+                    decided[rkey] = _decide(vertices, t, vn64, params, scene, fsrc, cn64)
                 else:   # lights and cameras live in world space: decide per instance, OR them
                     decided[rkey] = _decide_instances(vertices, t, vn64, params, scene, fsrc,
-                                                      inst)
+                                                      inst, cn64)
             r = decided[rkey]
             normalize = r.normalize.copy()
             if mi in bad_meshes:
@@ -754,7 +788,9 @@ def _portable_primitive(src, out, prim, tris, normalize, r, vn32, pi):
         if name == "NORMAL":
             continue
         attrs[name] = gather(acc, name == "POSITION")
-    attrs["NORMAL"] = out.accessor(vn32[flat], "VEC3", target=_ARRAY_BUFFER)
+    # the normals the flags were computed from, one per corner
+    corners = r.corner_normals.reshape(-1, 3) if r.corner_normals is not None else r.vertex_normals[flat]
+    attrs["NORMAL"] = out.accessor(corners, "VEC3", target=_ARRAY_BUFFER)
     eta = np.minimum(r.eta, _FLT_MAX).astype(np.float32)          # +inf -> FLT_MAX (valid)
     attrs["_ETA"] = out.accessor(np.repeat(eta, 3), "SCALAR", target=_ARRAY_BUFFER)
     attrs["_NORMALIZE"] = out.accessor(np.repeat(normalize.astype(np.float32), 3), "SCALAR",
