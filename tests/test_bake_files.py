@@ -78,3 +78,27 @@ def test_summary_json_is_strict_and_complete(tmp_path):
     assert doc["schema"] == "meshtool/1" and doc["totals"]["failed"] == 1
     assert [f["status"] for f in doc["files"]] == [r.status for r in results]
     assert all(f["error"] is None for f in doc["files"] if f["status"] == "baked")
+
+
+def test_stale_temporaries_of_dead_runs_only_are_removed(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from meshtool.io.atomic import TEMP_SUFFIX, atomic_path, remove_stale_temps
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    (tmp_path / "sub").mkdir()
+    stale = tmp_path / "sub" / f".a.ply.{dead}.x1y2z3{TEMP_SUFFIX}"
+    live = tmp_path / f".b.ply.{os.getpid()}.q9w8e7{TEMP_SUFFIX}"
+    stale.write_bytes(b"partial")
+    live.write_bytes(b"being written")
+    assert remove_stale_temps(tmp_path) == 1
+    assert not stale.exists() and live.exists()
+    # a failed write leaves nothing and keeps the old file
+    (tmp_path / "c.ply").write_bytes(b"old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(tmp_path / "c.ply") as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("killed")
+    assert (tmp_path / "c.ply").read_bytes() == b"old"
+    assert [p.name for p in tmp_path.glob(f"*{TEMP_SUFFIX}")] == [live.name]
