@@ -152,6 +152,8 @@ def _face_rows(rows, path):
             counts[i] = n
             parts.append(" ".join(t[1:1 + n]))
         flat = parse_numbers(" ".join(parts), np.int64)
+        if len(flat) != int(counts.sum()):     # a stray token ('-') is skipped by the parser
+            raise ValueError("corner count mismatch")
     except ValueError:
         raise BadFileError("OFF face records must be integers 'n i1 ... in'", path) from None
     return counts, flat
