@@ -162,6 +162,16 @@ def test_off_header_lies(read, tmp_path):
            BadFileError)
 
 
+@pytest.mark.parametrize("bad", [b"3 0 1 -\n", b"3 0 1 x\n", b"3 0 1 2.5\n"])
+def test_off_face_record_with_a_stray_token(read, tmp_path, bad):
+    """Found by the long fuzz run: '3 0 1 -' parsed to one corner short and surfaced as
+    "cannot read OFF file (ValueError: cannot reshape array ...)"."""
+    lines = hc.off_ascii(V, F).split(b"\n")
+    lines[2 + len(V)] = bad.strip()
+    err = _error(read, hc.write(tmp_path, "stray.off", b"\n".join(lines)), BadFileError)
+    assert "OFF face records must be integers" in str(err), str(err)
+
+
 def test_binary_stl_count_lies(read, tmp_path):
     for count in (len(F) + 1, 2**32 - 1):
         p = hc.write(tmp_path, f"lie{count}.stl", hc.stl_binary(V, F, count=count))
