@@ -52,6 +52,8 @@ def _rows(lines, what, path, min_cols):
         for i, r in enumerate(rows):
             for t in r[:k]:
                 try:
+                    if "_" in t:          # Python's float() takes '1_0', the C parser does not
+                        raise ValueError(t)
                     float(t)
                 except ValueError:
                     raise BadFileError(f"OBJ {what} record {i + 1}: not a number: {t[:40]!r}",
