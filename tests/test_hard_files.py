@@ -172,6 +172,15 @@ def test_off_face_record_with_a_stray_token(read, tmp_path, bad):
     assert "OFF face records must be integers" in str(err), str(err)
 
 
+def test_obj_number_with_an_underscore_names_the_record(read, tmp_path):
+    """Found by the long fuzz run: '-0.45_7' is a number to Python's float() but not to the
+    C parser, which surfaced as "cannot read OBJ file (ValueError: string or file could not
+    be read to its end ...)"."""
+    data = hc.obj_text(V, F, N).replace(b"\nvn ", b"\nvn 1_0 ", 1)
+    err = _error(read, hc.write(tmp_path, "under.obj", data), BadFileError)
+    assert "not a number: '1_0'" in str(err), str(err)
+
+
 def test_binary_stl_count_lies(read, tmp_path):
     for count in (len(F) + 1, 2**32 - 1):
         p = hc.write(tmp_path, f"lie{count}.stl", hc.stl_binary(V, F, count=count))
