@@ -10,7 +10,7 @@ so that :func:`check_file_memory` decides before anything big is allocated.
 
 Examples
 --------
->>> estimate_bytes(1_000_000, 500_000) == 1_000_000 * BYTES_PER_FACE + 500_000 * BYTES_PER_VERTEX
+>>> estimate_bytes(1_000_000, 500_000) - estimate_bytes(0, 0) == 500_000_000
 True
 >>> check_memory(10, 10, "tiny.ply", budget_bytes=10**9) > 0
 True
@@ -33,12 +33,13 @@ __all__ = ["BYTES_PER_FACE", "BYTES_PER_VERTEX", "FIXED_BYTES", "estimate_bytes"
 BYTES_PER_FACE = 400
 #: Peak RSS per vertex (positions, normals, the writer's copies), rounded up.
 BYTES_PER_VERTEX = 200
-#: Slack for the interpreter and libraries, not counted against the budget.
-FIXED_BYTES = 0
+#: The interpreter and the libraries a bake imports (measured: 164 MiB on 2 faces), rounded up.
+FIXED_BYTES = 200 * 2**20
 
 
 def estimate_bytes(n_faces: int, n_vertices: int) -> int:
-    """Estimated peak memory of baking a mesh, in bytes: ``F * BYTES_PER_FACE + V * BYTES_PER_VERTEX``."""
+    """Estimated peak memory of baking a mesh, in bytes:
+    ``F * BYTES_PER_FACE + V * BYTES_PER_VERTEX + FIXED_BYTES``."""
     return int(n_faces) * BYTES_PER_FACE + int(n_vertices) * BYTES_PER_VERTEX + FIXED_BYTES
 
 
@@ -107,7 +108,8 @@ def check_memory(n_faces: int, n_vertices: int, path=None, *, budget_bytes: int 
         what = "memory budget" if budget_bytes is not None else "available memory"
         raise ResourceError(
             f"mesh of {int(n_faces):,} faces and {int(n_vertices):,} vertices needs about "
-            f"{_gib(need)} ({BYTES_PER_FACE} bytes per face, {BYTES_PER_VERTEX} per vertex), "
+            f"{_gib(need)} ({BYTES_PER_FACE} bytes per face, {BYTES_PER_VERTEX} per vertex, "
+            f"{FIXED_BYTES // 2**20} MiB fixed), "
             f"more than the {what} of {_gib(budget)}; not processed", path)
     return need
 

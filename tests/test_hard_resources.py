@@ -20,7 +20,8 @@ V, F, N = hc.base_mesh()
 
 
 def test_estimate_is_linear_in_faces_and_vertices():
-    assert estimate_bytes(0, 0) == estimate_bytes(0, 0)
+    from meshtool.resources import FIXED_BYTES
+    assert estimate_bytes(0, 0) == FIXED_BYTES > 0
     assert estimate_bytes(2_000_000, 0) - estimate_bytes(1_000_000, 0) == 1_000_000 * BYTES_PER_FACE
     assert estimate_bytes(0, 10) - estimate_bytes(0, 0) == 10 * BYTES_PER_VERTEX
 
