@@ -4,7 +4,6 @@ names the file, never another exception and never a hang. Files are generated in
 from __future__ import annotations
 
 import json
-import struct
 
 import numpy as np
 import pytest

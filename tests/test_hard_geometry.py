@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from meshtool.criteria import face_criteria
-from meshtool.errors import BadMeshError, MeshtoolError
+from meshtool.errors import BadMeshError
 from meshtool.guard import decide_normalize
 
 import hardcases as hc

@@ -4,9 +4,7 @@ anything big is read; header counts are peeked without reading the file."""
 from __future__ import annotations
 
 import os
-import struct
 
-import numpy as np
 import pytest
 
 from meshtool.errors import MeshtoolError, ResourceError
