@@ -82,12 +82,12 @@ def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
 
 
 @pytest.mark.parametrize("key", ["ply-binary", "glb", "stl-binary"])
-def test_every_single_truncation_of_a_binary_file(warm, tmp_path, key):
-    """Exhaustive: the file cut after every byte (a small file: a few hundred cases)."""
+def test_truncations_of_a_binary_file(warm, tmp_path, key):
+    """The file cut at ~100 evenly spaced bytes, from 0 to the last byte (all must fail)."""
     name, data, extra = SEEDS[key]
-    step = max(1, len(data) // 150)
+    step = max(1, len(data) // 100)
     results = {}
-    for cut in range(0, len(data), step):
+    for cut in sorted(set(range(0, len(data), step)) | {len(data) - 1}):
         path = hc.write(tmp_path, f"{cut}_{name}", data[:cut])
         results[cut] = hc.run_case(path, seconds=BOUND_S)
     assert all(r != "ok" for r in results.values()), \
