@@ -1,24 +1,18 @@
-"""Small geometric kernels on (V, 3) vertices and (F, 3) faces."""
+"""Small geometric kernels on (V, 3) vertices and (F, 3) faces.
+
+Each has a plain numpy reference (``*_reference``) and a compiled version (numba, cached,
+imported lazily) that the public function calls; the tests hold one to the other.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["face_areas", "face_degenerate", "face_areas_reference", "face_degenerate_reference"]
 
-def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Triangle areas.
 
-    Parameters
-    ----------
-    vertices : (V, 3) float array
-    faces : (F, 3) int array
-
-    Returns
-    -------
-    (F,) float64
-        Areas; computed relative to the first corner (no cancellation from a far-away origin)
-        and with a scale factor so that tiny or huge coordinates neither underflow nor overflow.
-    """
+def face_areas_reference(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Numpy reference of :func:`face_areas`."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
     if len(f) == 0:
@@ -34,6 +28,89 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(area), area, 0.0)
 
 
+def face_degenerate_reference(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Numpy reference of :func:`face_degenerate`."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if len(f) == 0:
+        return np.zeros(0, dtype=bool)
+    rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    finite = np.isfinite(v[f]).all(axis=(1, 2))
+    return rep | ~finite | (face_areas_reference(v, f) <= 0.0)
+
+
+_COMPILED = None
+
+
+def _compiled():
+    global _COMPILED
+    if _COMPILED is None:
+        import numba as nb
+
+        @nb.njit(cache=True, nogil=True)
+        def area_and_degenerate(v, f, area, degen):  # pragma: no cover - compiled
+            for i in range(f.shape[0]):
+                ia, ib, ic = f[i, 0], f[i, 1], f[i, 2]
+                e1x = v[ib, 0] - v[ia, 0]
+                e1y = v[ib, 1] - v[ia, 1]
+                e1z = v[ib, 2] - v[ia, 2]
+                e2x = v[ic, 0] - v[ia, 0]
+                e2y = v[ic, 1] - v[ia, 1]
+                e2z = v[ic, 2] - v[ia, 2]
+                s = max(abs(e1x), abs(e1y), abs(e1z), abs(e2x), abs(e2y), abs(e2z))
+                if not (s > 0.0):
+                    s = 1.0
+                e1x /= s
+                e1y /= s
+                e1z /= s
+                e2x /= s
+                e2y /= s
+                e2z /= s
+                cx = e1y * e2z - e1z * e2y
+                cy = e1z * e2x - e1x * e2z
+                cz = e1x * e2y - e1y * e2x
+                a = 0.5 * np.sqrt(cx * cx + cy * cy + cz * cz) * s * s
+                if not np.isfinite(a):
+                    a = 0.0
+                area[i] = a
+                finite = True
+                for k in range(3):
+                    for j in range(3):
+                        if not np.isfinite(v[f[i, k], j]):
+                            finite = False
+                degen[i] = (ia == ib) or (ib == ic) or (ia == ic) or (not finite) or a <= 0.0
+        _COMPILED = area_and_degenerate
+    return _COMPILED
+
+
+def _area_and_degenerate(vertices, faces):
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    area = np.empty(len(f))
+    degen = np.empty(len(f), dtype=np.bool_)
+    if len(f):
+        _compiled()(v, f, area, degen)
+    return area, degen
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Triangle areas.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+    faces : (F, 3) int array, indices in range
+
+    Returns
+    -------
+    (F,) float64
+        Areas; computed relative to the first corner (no cancellation from a far-away origin)
+        and with the edges scaled by their largest component, so that tiny (1e-30) or huge
+        (1e30) coordinates neither underflow nor overflow. Non-finite results are 0.
+    """
+    return _area_and_degenerate(vertices, faces)[0]
+
+
 def face_degenerate(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Faces that are degenerate: a repeated vertex index, zero area, or non-finite positions.
 
@@ -41,10 +118,4 @@ def face_degenerate(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     -------
     (F,) bool
     """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if len(f) == 0:
-        return np.zeros(0, dtype=bool)
-    rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
-    finite = np.isfinite(v[f]).all(axis=(1, 2))
-    return rep | ~finite | (face_areas(v, f) <= 0.0)
+    return _area_and_degenerate(vertices, faces)[1]

@@ -103,11 +103,46 @@ def prepare(vertices, faces) -> PreparedMesh:
     v = np.ascontiguousarray(np.where(finite[:, None], v, 0.0))
     if len(f) == 0:
         return PreparedMesh(v, f, np.zeros(0, dtype=bool))
+    return PreparedMesh(v, f, _valid_faces(v, finite, f))
+
+
+def _valid_faces_reference(v, finite, f):
     i0, i1, i2 = f[:, 0], f[:, 1], f[:, 2]
     valid = (i0 != i1) & (i1 != i2) & (i0 != i2) & finite[i0] & finite[i1] & finite[i2]
     c = _cross(v, f)
-    valid &= (c[:, 0] != 0) | (c[:, 1] != 0) | (c[:, 2] != 0)
-    return PreparedMesh(v, f, valid)
+    return valid & ((c[:, 0] != 0) | (c[:, 1] != 0) | (c[:, 2] != 0))
+
+
+_VALID_KERNEL = None
+
+
+def _valid_faces(v, finite, f):
+    """(F,) bool: distinct indices, finite corners, non-zero edge cross product (compiled)."""
+    global _VALID_KERNEL
+    if _VALID_KERNEL is None:
+        import numba as nb
+
+        @nb.njit(cache=True, nogil=True)
+        def kernel(v, finite, f, out):  # pragma: no cover - compiled
+            for i in range(f.shape[0]):
+                a, b, c = f[i, 0], f[i, 1], f[i, 2]
+                ok = a != b and b != c and a != c and finite[a] and finite[b] and finite[c]
+                if ok:
+                    e1x = v[b, 0] - v[a, 0]
+                    e1y = v[b, 1] - v[a, 1]
+                    e1z = v[b, 2] - v[a, 2]
+                    e2x = v[c, 0] - v[a, 0]
+                    e2y = v[c, 1] - v[a, 1]
+                    e2z = v[c, 2] - v[a, 2]
+                    cx = e1y * e2z - e1z * e2y
+                    cy = e1z * e2x - e1x * e2z
+                    cz = e1x * e2y - e1y * e2x
+                    ok = cx != 0 or cy != 0 or cz != 0
+                out[i] = ok
+        _VALID_KERNEL = kernel
+    out = np.empty(len(f), dtype=np.bool_)
+    _VALID_KERNEL(v, np.ascontiguousarray(finite), f, out)
+    return out
 
 
 def _cross(v, f):

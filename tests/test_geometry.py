@@ -1,0 +1,57 @@
+"""Geometry kernels: compiled == numpy reference; analytic areas; scale robustness."""
+
+import numpy as np
+import pytest
+
+from meshtool.kernels.geometry import (face_areas, face_areas_reference, face_degenerate,
+                                       face_degenerate_reference)
+
+
+def _random_mesh(rng, nv=200, nf=1000):
+    v = rng.normal(size=(nv, 3))
+    f = rng.integers(0, nv, size=(nf, 3))
+    f[:20, 1] = f[:20, 0]                       # repeated index
+    v[5] = np.nan                               # a NaN vertex
+    v[6] = np.inf
+    f[20:30, 2] = 5
+    f[30:35, 0] = 6
+    v[7:10] = v[10]                             # three equal positions -> zero area
+    f[40] = (7, 8, 9)
+    return v, f
+
+
+def test_compiled_matches_reference():
+    rng = np.random.default_rng(1)
+    v, f = _random_mesh(rng)
+    np.testing.assert_allclose(face_areas(v, f), face_areas_reference(v, f), rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(face_degenerate(v, f), face_degenerate_reference(v, f))
+    d = face_degenerate(v, f)
+    assert d[:20].all() and d[20:35].all() and d[40]
+
+
+def test_right_triangle_area_and_extreme_scales():
+    v = np.array([[0, 0, 0], [3.0, 0, 0], [0, 4.0, 0]])
+    f = np.array([[0, 1, 2]])
+    assert face_areas(v, f)[0] == 6.0
+    for s in (1e-30, 1e30):
+        assert face_areas(v * s, f)[0] == pytest.approx(6.0 * s * s, rel=1e-12)
+        assert not face_degenerate(v * s, f)[0]
+    # far from the origin: area relative to the first corner keeps the digits
+    assert face_areas(v + 1e6, f)[0] == pytest.approx(6.0, rel=1e-9)
+
+
+def test_empty():
+    assert face_areas(np.zeros((0, 3)), np.zeros((0, 3), int)).shape == (0,)
+    assert face_degenerate(np.zeros((0, 3)), np.zeros((0, 3), int)).shape == (0,)
+
+
+def test_valid_faces_compiled_matches_reference():
+    from meshtool.kernels.normals import _valid_faces, _valid_faces_reference, normalized_positions
+    rng = np.random.default_rng(2)
+    v, f = _random_mesh(rng)
+    v = normalized_positions(v)
+    finite = np.isfinite(v).all(axis=1)
+    v = np.where(finite[:, None], v, 0.0)
+    got = _valid_faces(v, finite, f)
+    np.testing.assert_array_equal(got, _valid_faces_reference(v, finite, f))
+    assert not got[:20].any() and not got[40]
