@@ -23,6 +23,7 @@ numba is imported only here; :mod:`meshtool.criteria` imports this module lazily
 from __future__ import annotations
 
 import numpy as np
+from meshtool.kernels import jit as _jit_config  # noqa: F401  (threading layer)
 from numba import njit, prange, types
 from numba.extending import overload
 

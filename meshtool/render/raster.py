@@ -20,6 +20,7 @@ order, so the result does not depend on the number of threads.
 from __future__ import annotations
 
 import numpy as np
+from meshtool.kernels import jit as _jit_config  # noqa: F401  (threading layer)
 from numba import njit, prange, get_num_threads
 
 __all__ = ["rasterize", "project_vertices", "bounding_sphere"]

@@ -14,6 +14,7 @@ fragment's world position is never interpolated and the light vectors are the co
 from __future__ import annotations
 
 import numpy as np
+from meshtool.kernels import jit as _jit_config  # noqa: F401  (threading layer)
 from numba import njit, prange
 
 __all__ = ["shade", "diffuse_pair", "METHOD_CODE"]

@@ -1,0 +1,12 @@
+"""One place that configures numba for meshtool's parallel kernels (import before using them).
+
+numba tries the TBB threading layer first and warns when the installed TBB is too old; meshtool
+prefers OpenMP, then numba's own workqueue, so no such warning reaches a user. The layer is
+chosen at the first parallel launch, so this only has to run before that.
+"""
+
+import numba
+
+if not getattr(numba.config, "_meshtool_configured", False):
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+    numba.config._meshtool_configured = True
