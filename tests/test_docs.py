@@ -1,0 +1,47 @@
+"""The README is what a new user runs: its commands and its API example must work."""
+
+import re
+import shutil
+from pathlib import Path
+
+from meshtool.cli import COMMANDS
+
+REPO = Path(__file__).resolve().parent.parent
+README = (REPO / "README.md").read_text(encoding="utf-8")
+
+
+def _blocks(lang):
+    return re.findall(rf"```{lang}\n(.*?)```", README, flags=re.S)
+
+
+def test_readme_opens_with_the_two_commands_and_ci_runs_the_second():
+    blocks = re.findall(r"```(\w*)\n(.*?)```", README, flags=re.S)
+    (lang1, main_job), (lang2, tests) = blocks[:2]
+    assert "scripts/setup.sh" in main_job and "meshtool bake data/default.ply" in main_job
+    assert "meshtool report data/default.ply" in main_job
+    assert tests.strip() == "bash scripts/test.sh"
+    ci = (REPO / ".ci" / "run").read_text()
+    assert "bash scripts/test.sh" in ci
+    assert "pytest" in (REPO / "scripts" / "test.sh").read_text()
+
+
+def test_every_command_is_documented_in_the_readme():
+    for name in COMMANDS:
+        assert f"meshtool {name}" in README, name
+
+
+def test_readme_api_example_runs(tmp_path, monkeypatch):
+    (code,) = _blocks("python")
+    shutil.copy(REPO / "data" / "default.ply", tmp_path / "default.ply")
+    (tmp_path / "assets").mkdir()
+    shutil.copy(REPO / "data" / "default.ply", tmp_path / "assets" / "a.ply")
+    (tmp_path / "lights.toml").write_text(
+        '[[lights]]\ntype = "directional"\ndirection = [0, 0, -1]\n')
+    code = code.replace("data/default.ply", str(tmp_path / "default.ply"))
+    monkeypatch.chdir(tmp_path)
+    ns = {}
+    exec(compile(code, "README.md", "exec"), ns)
+    assert (tmp_path / "out" / "default.ply").is_file()
+    assert ns["result"].normalize.shape == (ns["mesh"].n_faces,)
+    assert [r.status for r in ns["results"]] == ["baked"]
+    assert (tmp_path / "baked" / "summary.json").is_file()
