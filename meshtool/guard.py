@@ -26,7 +26,7 @@ import numpy as np
 
 from .criteria import FaceCriteria
 
-__all__ = ["Decision", "decide_normalize", "skip_allowed"]
+__all__ = ["Decision", "decide_normalize", "skip_allowed", "merge_effects"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,6 +53,34 @@ class Decision:
     normalize: np.ndarray
     highlight: np.ndarray | None = None
     effects: dict = field(default_factory=dict)
+
+
+#: Counts of the scene, not of the faces: the same for every part of one asset (max, not sum).
+_SCENE_COUNTS = ("n_lights", "n_cameras")
+
+
+def merge_effects(parts) -> dict:
+    """One :attr:`Decision.effects` for an asset decided in parts (e.g. glTF primitives).
+
+    Seconds and face / pair counts add up; ``n_lights`` and ``n_cameras`` (the scene's) take
+    the largest; ``rule`` lists the distinct rules applied, in first-seen order, joined by
+    ``"+"`` (e.g. ``"none+highlight_test"``). Counts stay ints.
+    """
+    out: dict = {}
+    rules: list = []
+    for eff in parts:
+        for k, v in (eff or {}).items():
+            if k == "rule":
+                rules.extend(r for r in str(v).split("+") if r not in rules)
+            elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                continue
+            elif k in _SCENE_COUNTS:
+                out[k] = max(out.get(k, v), v)
+            else:
+                out[k] = out.get(k, 0) + v
+    if rules:
+        out["rule"] = "+".join(rules)
+    return out
 
 
 def skip_allowed(value: np.ndarray, threshold: float) -> np.ndarray:

@@ -414,3 +414,31 @@ def test_light_or_eye_on_the_face_is_conservative_not_an_error():
                         default_material=SHINY)):
         d = _decide(_mesh(TILTED), scene)
         assert d.highlight.tolist() == [True] and d.normalize.tolist() == [True]
+
+
+def test_merge_effects_adds_face_counts_and_keeps_scene_counts():
+    from meshtool.guard import merge_effects
+    a = {"diffuse": 0.5, "n_specular_faces": 3, "n_lights": 2, "n_cameras": 1,
+         "n_varying_h": 2, "rule": "highlight_test"}
+    b = {"diffuse": 0.25, "n_specular_faces": 4, "n_lights": 2, "n_cameras": 1,
+         "n_varying_h": 2, "rule": "none"}
+    m = merge_effects([a, b, {}])
+    assert m == {"diffuse": 0.75, "n_specular_faces": 7, "n_lights": 2, "n_cameras": 1,
+                 "n_varying_h": 4, "rule": "highlight_test+none"}
+    assert isinstance(m["n_specular_faces"], int)
+    assert merge_effects([m, a])["rule"] == "highlight_test+none"
+
+
+def test_gltf_of_several_primitives_reports_the_scene_once(shared_meshes, tmp_path):
+    """A glTF baked primitive by primitive: lights and cameras of the scene are counted once."""
+    from meshtool.io.gltf_write import bake_gltf_file
+    from meshtool.pipeline import BakeParameters
+    src = shared_meshes / "gltf" / "OrientationTest-glTF-Binary" / "OrientationTest.glb"
+    scene = Scene(lights=(DirectionalLight(direction=(0, 0, -1)), PointLight(position=(0, 9, 9))),
+                  cameras=(Camera(position=(0, 0, 30), target=(0, 0, 0)),),
+                  default_material=Material(kd=0.7, ks=0.5, shininess=64))
+    stats, _ = bake_gltf_file(src, tmp_path / "o.glb", BakeParameters(), fmt="glb", scene=scene)
+    eff = stats["effects"]
+    assert eff["n_lights"] == 2 and eff["n_cameras"] == 1
+    assert "highlight_test" in eff["rule"].split("+")
+    assert eff["n_highlight_faces"] == stats["faces_highlight"]

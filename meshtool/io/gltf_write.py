@@ -35,6 +35,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from ..errors import BadFileError, BadMeshError, BadParameterError, UnsupportedFormatError
+from ..guard import merge_effects
 
 __all__ = ["load_gltf", "save_gltf", "bake_gltf_file", "read_gltf_record", "GltfSource",
            "accessor_values", "primitive_triangles_local", "node_world_matrices",
@@ -514,9 +515,7 @@ def _decide_instances(vertices, tris, vn64, params, scene, face_source, matrices
         normalize |= r.normalize
         if r.highlight is not None:
             highlight = r.highlight.copy() if highlight is None else highlight | r.highlight
-        for k, v in r.stats.effects.items():
-            if isinstance(v, (int, float)):
-                effects[k] = effects.get(k, 0.0) + v
+        effects = merge_effects((effects, r.stats.effects))
     stats = replace(base.stats, faces_normalize=int(normalize.sum()),
                     faces_skip=int(len(tris) - normalize.sum()),
                     faces_highlight=None if highlight is None else int(highlight.sum()),
@@ -659,9 +658,7 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
             totals["area_skip"] += float(areas[~normalize].sum())
             if r.highlight is not None:
                 totals["faces_highlight"] = (totals["faces_highlight"] or 0) + int(r.highlight.sum())
-            for k, v in r.stats.effects.items():
-                if isinstance(v, (int, float)):
-                    totals["effects"][k] = totals["effects"].get(k, 0.0) + v
+            totals["effects"] = merge_effects((totals["effects"], r.stats.effects))
     # rewrite the meshes
     index_cache: dict = {}
     for mi, mesh in enumerate(out.doc.get("meshes", [])):
