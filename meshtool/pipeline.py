@@ -256,7 +256,11 @@ def stored_normals(mesh: Mesh) -> tuple[np.ndarray | None, np.ndarray | None]:
 
 def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
                          criterion: str = "eta"):
-    """Per-face criteria from float32 normals, evaluated in float64 (chunked gather).
+    """Per-face criteria from float32 normals, evaluated in float64.
+
+    ``eta`` and ``bound`` come from one compiled pass that reads the normals through the
+    faces (no (F, 3, 3) gather); another criterion is evaluated on corner normals gathered in
+    chunks of :data:`CHUNK_FACES` faces.
 
     Parameters
     ----------
@@ -273,29 +277,26 @@ def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
         the other fields are None.
     """
     from .criteria import CRITERIA, FaceCriteria
-    from .kernels import criteria as ref
-    mod = _criteria_module()
+    from .kernels.bake_stats import face_eta_bound_stored
     field_name = CRITERIA[criterion]
     faces = np.asarray(faces)
     n = len(faces)
-    eta = np.empty(n)
-    bound = np.empty(n)
-    extra = None if field_name in ("eta", "bound") else np.empty(n)
-    extra_fn = None
-    if extra is not None:
+    # eta and bound in one compiled pass that reads the float32 normals through the faces
+    eta, bound = face_eta_bound_stored(faces, vertex_normals32, corner_normals32)
+    extra = None
+    if field_name not in ("eta", "bound"):   # another criterion: gathered in chunks
+        from .kernels import criteria as ref
+        mod = _criteria_module()
         extra_fn = getattr(mod, "face_" + field_name, None) or getattr(ref, "face_" + field_name)
-    vn64 = None if vertex_normals32 is None else vertex_normals32.astype(np.float64)
-    buf = np.empty((min(n, CHUNK_FACES), 3, 3))
-    for s in range(0, n, CHUNK_FACES):
-        e = min(n, s + CHUNK_FACES)
-        cn = buf[: e - s]
-        if vn64 is not None:
-            np.take(vn64, faces[s:e], axis=0, out=cn)
-        else:
-            cn[...] = corner_normals32[s:e]
-        eta[s:e] = mod.face_eta(cn)
-        bound[s:e] = mod.face_bound(cn)
-        if extra is not None:
+        extra = np.empty(n)
+        buf = np.empty((min(n, CHUNK_FACES), 3, 3))
+        for s in range(0, n, CHUNK_FACES):
+            e = min(n, s + CHUNK_FACES)
+            cn = buf[: e - s]
+            if vertex_normals32 is not None:
+                cn[...] = vertex_normals32[faces[s:e]]
+            else:
+                cn[...] = corner_normals32[s:e]
             extra[s:e] = extra_fn(cn)
     kw = {"eta": eta, "bound": bound, "eta_naive": None, "eta_linear": None,
           "eta_quadratic": None}

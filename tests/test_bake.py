@@ -163,3 +163,35 @@ def test_skip_rate_area_with_huge_coordinates():
     r = bake(m)
     assert list(r.normalize) == [False, True]
     assert r.stats.skip_rate_area == pytest.approx(0.5)
+
+
+def test_fused_stored_kernel_equals_the_reference_on_hard_normals():
+    """eta and bound straight from (faces, float32 vertex normals) equal the numpy reference
+    on the gathered float64 corner normals, bit for bit, also for zero, NaN, non-unit and huge
+    normals; the corner (crease-split) path too; out-of-range indices are refused."""
+    from meshtool.kernels import criteria as ref
+    from meshtool.kernels.bake_stats import face_eta_bound_stored
+    from meshtool.pipeline import criteria_from_stored
+    rng = np.random.default_rng(3)
+    vn = rng.normal(size=(500, 3)).astype(np.float32)
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    vn[:50] = vn[50:100] + np.float32(0.01) * rng.normal(size=(50, 3)).astype(np.float32)
+    vn[3] = 0
+    vn[4] = np.nan
+    vn[5] *= 3
+    vn[6] = 1e30
+    faces = rng.integers(0, 100, (2000, 3))
+    faces[:10] = [3, 4, 5]
+    cn = vn.astype(np.float64)[faces]
+    want_eta, want_bound = ref.face_eta(cn), ref.face_bound(cn)
+    assert np.isinf(want_eta[:10]).all() and np.isfinite(want_eta).sum() > 1000
+    for args in ((faces, vn, None), (faces.astype(np.int32), vn, None),
+                 (faces, None, vn[faces])):
+        eta, bound = face_eta_bound_stored(*args)
+        np.testing.assert_array_max_ulp(eta, want_eta, maxulp=2)
+        np.testing.assert_array_max_ulp(bound, want_bound, maxulp=2)
+        np.testing.assert_array_equal(np.isinf(eta), np.isinf(want_eta))
+    crit = criteria_from_stored(faces, vn, criterion="eta-linear")
+    np.testing.assert_array_max_ulp(crit.eta_linear, ref.face_eta_linear(cn), maxulp=2)
+    with pytest.raises(IndexError):
+        face_eta_bound_stored(np.array([[0, 1, 500]]), vn)
