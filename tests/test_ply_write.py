@@ -53,6 +53,25 @@ def test_bytes_equal_trimesh_export_ply(baked):
     assert ours == theirs
 
 
+def test_written_in_blocks_equals_one_buffer(tmp_path, baked, monkeypatch):
+    """write_ply packs WRITE_ROWS records at a time: the file is the same bytes as ply_bytes
+    (vertex properties, float64 face properties cast to float32, a last partial block)."""
+    from meshtool.io import ply_write
+    m, r = baked
+    vprops = ply_vertex_properties(m.vertex_attributes, m.n_vertices)
+    props = {"eta": r.eta, "normalize": r.normalize.astype(np.float32)}
+    rec = {"schema": "test"}
+    one = b"".join(bytes(c) for c in ply_bytes(m.vertices, m.faces, r.vertex_normals,
+                                                face_properties=props,
+                                                vertex_properties=vprops, record=rec))
+    monkeypatch.setattr(ply_write, "WRITE_ROWS", 97)
+    assert m.n_faces % 97 and m.n_vertices % 97
+    ply_write.write_ply(tmp_path / "b.ply", m.vertices, m.faces, r.vertex_normals,
+                        face_properties=props, vertex_properties=vprops, record=rec)
+    assert (tmp_path / "b.ply").read_bytes() == one
+    assert one.endswith(np.float32(1.0 if r.normalize[-1] else 0.0).tobytes())
+
+
 def test_plyfile_reads_schema_and_values(tmp_path, baked):
     import plyfile
     m, r = baked

@@ -41,6 +41,69 @@ def _ply_type(dtype) -> str:
     return _PLY_TYPES[dt]
 
 
+def _header(vertices, faces, face_properties, vertex_properties, record):
+    """The header bytes, the packed record dtypes and the checked vertex and face properties."""
+    n_v, n_f = len(vertices), len(faces)
+    vprops = {k: np.asarray(a) for k, a in (vertex_properties or {}).items()}
+    header = ["ply\n", "format binary_little_endian 1.0\n"]
+    if record is not None:
+        text = json.dumps(record, separators=(",", ":"), sort_keys=True, allow_nan=False)
+        if "\n" in text or "\r" in text:  # pragma: no cover - json.dumps escapes them
+            raise ValueError("record must serialise to one line")
+        # one JSON document cut into comment lines: MeshLab's header parser rejects long lines
+        header += [RECORD_PREFIX + text[i:i + RECORD_LINE] + "\n"
+                   for i in range(0, len(text), RECORD_LINE)]
+    header += [f"element vertex {n_v}\n", "property float x\n", "property float y\n",
+               "property float z\n", "property float nx\n", "property float ny\n",
+               "property float nz\n"]
+    vdtype = [("vertex", "<f4", (3,)), ("normals", "<f4", (3,))]
+    for name, arr in vprops.items():
+        if arr.shape != (n_v,):
+            raise BadMeshError(f"vertex property {name!r} must have shape ({n_v},), got {arr.shape}")
+        header.append(f"property {_ply_type(arr.dtype)} {name}\n")
+        vdtype.append((name, arr.dtype.newbyteorder("<")))
+    header += [f"element face {n_f}\n", "property list uchar int vertex_indices\n"]
+    fdtype = [("count", "<u1"), ("index", "<i4", (3,))]
+    for name in face_properties:
+        header.append(f"property float {name}\n")
+        fdtype.append((name, "<f4"))
+    header.append("end_header\n")
+
+    if n_f and faces.max(initial=0) > np.iinfo(np.int32).max:  # pragma: no cover
+        raise BadMeshError("vertex index does not fit PLY int")
+    fprops = {k: np.asarray(a) for k, a in face_properties.items()}
+    for name, arr in fprops.items():
+        if arr.shape != (n_f,):
+            raise BadMeshError(f"face property {name!r} must have shape ({n_f},), got {arr.shape}")
+    return "".join(header).encode("ascii"), np.dtype(vdtype), np.dtype(fdtype), vprops, fprops
+
+
+def _blocks(vertices, faces, vertex_normals, face_properties, vprops, vdtype, fdtype,
+            rows: int | None):
+    """The element blocks, ``rows`` records at a time (one reused buffer per element), or
+    each element in one block when ``rows`` is None."""
+    n_v, n_f = len(vertices), len(faces)
+    step = max(1, rows or max(n_v, n_f, 1))
+    vpack = np.empty(min(n_v, step) if rows else 0, dtype=vdtype)
+    for s in range(0, n_v, step):
+        e = min(n_v, s + step)
+        pack = vpack[: e - s] if rows else np.empty(e - s, dtype=vdtype)
+        pack["vertex"] = vertices[s:e]
+        pack["normals"] = vertex_normals[s:e]
+        for name, arr in vprops.items():
+            pack[name] = arr[s:e]
+        yield memoryview(pack).cast("B")
+    fpack = np.empty(min(n_f, step) if rows else 0, dtype=fdtype)
+    for s in range(0, n_f, step):
+        e = min(n_f, s + step)
+        pack = fpack[: e - s] if rows else np.empty(e - s, dtype=fdtype)
+        pack["count"] = 3
+        pack["index"] = faces[s:e]
+        for name, arr in face_properties.items():
+            pack[name] = arr[s:e]          # cast to float32 as astype does
+        yield memoryview(pack).cast("B")
+
+
 def ply_bytes(vertices, faces, vertex_normals, *, face_properties: dict,
               vertex_properties: dict | None = None, record: dict | None = None) -> list:
     """Encode a baked mesh as binary little-endian PLY.
@@ -66,64 +129,31 @@ def ply_bytes(vertices, faces, vertex_normals, *, face_properties: dict,
     list of bytes
         Header and element blocks (write them in order; ``b"".join`` for one buffer).
     """
-    vertices = np.asarray(vertices)
-    faces = np.asarray(faces)
-    n_v, n_f = len(vertices), len(faces)
-    vprops = dict(vertex_properties or {})
-    header = ["ply\n", "format binary_little_endian 1.0\n"]
-    if record is not None:
-        text = json.dumps(record, separators=(",", ":"), sort_keys=True, allow_nan=False)
-        if "\n" in text or "\r" in text:  # pragma: no cover - json.dumps escapes them
-            raise ValueError("record must serialise to one line")
-        # one JSON document cut into comment lines: MeshLab's header parser rejects long lines
-        header += [RECORD_PREFIX + text[i:i + RECORD_LINE] + "\n"
-                   for i in range(0, len(text), RECORD_LINE)]
-    header += [f"element vertex {n_v}\n", "property float x\n", "property float y\n",
-               "property float z\n", "property float nx\n", "property float ny\n",
-               "property float nz\n"]
-    vdtype = [("vertex", "<f4", (3,)), ("normals", "<f4", (3,))]
-    for name, arr in vprops.items():
-        arr = np.asarray(arr)
-        if arr.shape != (n_v,):
-            raise BadMeshError(f"vertex property {name!r} must have shape ({n_v},), got {arr.shape}")
-        header.append(f"property {_ply_type(arr.dtype)} {name}\n")
-        vdtype.append((name, arr.dtype.newbyteorder("<")))
-    header += [f"element face {n_f}\n", "property list uchar int vertex_indices\n"]
-    fdtype = [("count", "<u1"), ("index", "<i4", (3,))]
-    for name in face_properties:
-        header.append(f"property float {name}\n")
-        fdtype.append((name, "<f4"))
-    header.append("end_header\n")
+    vertices, faces = np.asarray(vertices), np.asarray(faces)
+    head, vdtype, fdtype, vprops, fprops = _header(vertices, faces, face_properties,
+                                                   vertex_properties, record)
+    return [head, *_blocks(vertices, faces, vertex_normals, fprops, vprops, vdtype, fdtype,
+                           None)]
 
-    vpack = np.empty(n_v, dtype=vdtype)
-    vpack["vertex"] = vertices
-    vpack["normals"] = vertex_normals
-    for name, arr in vprops.items():
-        vpack[name] = arr
-    fpack = np.empty(n_f, dtype=fdtype)
-    fpack["count"] = 3
-    if n_f and faces.max(initial=0) > np.iinfo(np.int32).max:  # pragma: no cover
-        raise BadMeshError("vertex index does not fit PLY int")
-    fpack["index"] = faces
-    for name, arr in face_properties.items():
-        arr = np.asarray(arr)
-        if arr.shape != (n_f,):
-            raise BadMeshError(f"face property {name!r} must have shape ({n_f},), got {arr.shape}")
-        fpack[name] = arr.astype(np.float32, copy=False)
-    return ["".join(header).encode("ascii"), memoryview(vpack).cast("B"),
-            memoryview(fpack).cast("B")]
+
+#: Records per block when writing a file (bounds the packed copies: ~29 MiB of faces).
+WRITE_ROWS = 1 << 20
 
 
 def write_ply(path, vertices, faces, vertex_normals, *, face_properties: dict,
               vertex_properties: dict | None = None, record: dict | None = None) -> None:
-    """Write :func:`ply_bytes` to ``path`` atomically (temporary file, fsync, rename)."""
+    """Write :func:`ply_bytes` to ``path`` atomically (temporary file, fsync, rename), packing
+    :data:`WRITE_ROWS` records at a time."""
     from .atomic import atomic_path
-    chunks = ply_bytes(vertices, faces, vertex_normals, face_properties=face_properties,
-                       vertex_properties=vertex_properties, record=record)
+    vertices, faces = np.asarray(vertices), np.asarray(faces)
+    head, vdtype, fdtype, vprops, fprops = _header(vertices, faces, face_properties,
+                                                   vertex_properties, record)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            for c in chunks:
-                fh.write(c)
+            fh.write(head)
+            for block in _blocks(vertices, faces, vertex_normals, fprops, vprops, vdtype,
+                                 fdtype, WRITE_ROWS):
+                fh.write(block)
 
 
 def read_ply_record(path) -> dict | None:
