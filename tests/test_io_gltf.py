@@ -16,7 +16,8 @@ import pytest
 from meshtool.errors import BadFileError, UnsupportedFormatError
 from meshtool.io import read_mesh
 from meshtool.io.gltf_read import (node_world_matrices, open_gltf, primitive_triangles,
-                                   read_accessor)
+                                   read_accessor, world_normals)
+from meshtool.normals import compute_normals
 
 TRI = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float32)
 
@@ -116,14 +117,52 @@ def test_node_trs_hierarchy_and_instances(tmp_path):
 
 
 def test_non_uniform_scale_normals_inverse_transpose(tmp_path):
-    """scale (1, 2, 0.5): normal (0, 0, 1) -> inv(S).T n = (0, 0, 2) (not normalized); the
-    face normal of the scaled triangle is along z, so the direction is right."""
+    """scale (1, 2, 0.5): normal (0, 0, 1) -> inv(S).T n = (0, 0, 2), given the file's length
+    1 back: (0, 0, 1); the face normal of the scaled triangle is along z, so the direction is
+    right."""
     a = _triangle_asset(scale=[1, 2, 0.5])
     raw = read_mesh(a.write(tmp_path / "s.gltf"))
-    np.testing.assert_allclose(raw.normals, [[0, 0, 2]] * 3)
+    np.testing.assert_allclose(raw.normals, [[0, 0, 1]] * 3)
     np.testing.assert_allclose(raw.vertices, [[0, 0, 0], [1, 0, 0], [0, 2, 0]])
     assert raw.face_source.node_similarity == {0: False}
     assert any("not a rotation times a uniform scale" in w for w in raw.warnings)
+
+
+@pytest.mark.parametrize("scale", [[1e-3] * 3, [0.5] * 3, [40, 40, 40], [1, 2, 0.5]])
+def test_node_scale_does_not_make_file_normals_non_unit(tmp_path, scale):
+    """Corner normals of lengths 1 (tilted), 0.5 and 0 in the file. Whatever the node's scale
+    (uniform 1e-3 or 40; 0.5, which makes inv(S).T of the 0.5-long normal exactly unit;
+    non-uniform), the warnings count the file's normals: 1 not unit, 1 zero. World normals
+    point along inv(M3).T n with the file's length."""
+    a = Asset()
+    pos = a.add(TRI, 5126, "VEC3")
+    file_n = np.array([[0.6, 0, 0.8], [0, 0, 0.5], [0, 0, 0]], np.float32)
+    a.mesh({"attributes": {"POSITION": pos, "NORMAL": a.add(file_n, 5126, "VEC3")}})
+    a.node(mesh=0, scale=scale)
+    raw = read_mesh(a.write(tmp_path / "n.gltf"))
+    f64 = file_n.astype(np.float64)
+    w = f64 / np.array(scale)
+    w[:2] *= (np.linalg.norm(f64[:2], axis=1) / np.linalg.norm(w[:2], axis=1))[:, None]
+    np.testing.assert_allclose(raw.normals, w, rtol=1e-14, atol=0)
+    mesh = compute_normals(raw)
+    assert mesh.normals_source == "file+angle"
+    unit = [x for x in mesh.warnings if "not unit length" in x]
+    zero = [x for x in mesh.warnings if "zero or NaN" in x]
+    assert len(unit) == 1 and unit[0].startswith("1 "), mesh.warnings
+    assert len(zero) == 1 and zero[0].startswith("1 "), mesh.warnings
+    np.testing.assert_allclose(mesh.corner_normals[0, 2], [0, 0, 1])   # repaired (angle)
+
+
+def test_world_normals_edge_cases():
+    """Tiny and huge node scales (inv(M3) near overflow), NaN and zero normals, a singular
+    matrix."""
+    n = np.array([[0, 0, 2.0], [np.nan, 0, 1], [0, 0, 0], [3, 4, 0]])
+    length = np.linalg.norm(n, axis=1)
+    for s in (1e-300, 1e300, 1.0):
+        got = world_normals(n, length, np.eye(3) / s)
+        np.testing.assert_array_equal(got[[0, 2, 3]], n[[0, 2, 3]])
+        assert np.isnan(got[1]).all()
+    assert np.isnan(world_normals(n, length, None)).all()
 
 
 def test_matrix_node_and_mirror(tmp_path):
@@ -247,10 +286,19 @@ def test_quantized_normals_decode_near_unit(shared_meshes, name):
     length = np.linalg.norm(n, axis=1)
     # each component is off by at most 0.5/127, so |n| is within sqrt(3) * 0.5 / 127 of 1
     assert np.all(np.abs(length - 1) < np.sqrt(3) * 0.5 / d + 1e-12)
-    # world-space normals of the loaded mesh point the same way (node scale may change length)
+    # world-space normals point along inv(M3).T n and keep the file's length (Lantern's node
+    # scales by 0.00157, AnimatedMorphCube's by 3.6e-4: inv(M3).T alone makes them 638 and
+    # 2740 long), so no "not unit length" warning: these normals are fine
     out = read_mesh(path)
     m3 = node_world_matrices(gltf)[int(out.face_source.face_node[0])][:3, :3]
-    np.testing.assert_allclose(out.normals[:len(n)], n @ np.linalg.inv(m3), rtol=1e-12, atol=1e-15)
+    w = n @ np.linalg.inv(m3)
+    assert not np.allclose(np.linalg.norm(w, axis=1), 1, atol=0.1)
+    w *= (length / np.linalg.norm(w, axis=1))[:, None]
+    np.testing.assert_allclose(out.normals[:len(n)], w, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(out.normals[:len(n)], axis=1), length, rtol=1e-14)
+    mesh = compute_normals(out)
+    assert mesh.normals_source == "file"
+    assert not [x for x in mesh.warnings if "unit length" in x], mesh.warnings
 
 
 def test_sparse_accessor_differs_where_indices_say(shared_meshes):
@@ -432,6 +480,42 @@ def test_morph_target_default_weights(tmp_path):
     a.doc["meshes"][0]["weights"] = [0.5, 0]
     raw = read_mesh(a.write(tmp_path / "morph.gltf"))
     np.testing.assert_array_equal(raw.vertices, TRI + [0, 0, 1])
-    np.testing.assert_array_equal(raw.normals, [[0, 0.5, 1]] * 3)
+    # direction of the morphed normal, length of the file's base NORMAL (1): a sum with
+    # target displacements is not a normal whose length the file vouches for
+    np.testing.assert_allclose(raw.normals, [[0, 0.5 / np.sqrt(1.25), 1 / np.sqrt(1.25)]] * 3,
+                               rtol=1e-15)
     a.doc["nodes"][0]["weights"] = [0, 0]                 # node weights override the mesh's
     np.testing.assert_array_equal(read_mesh(a.write(tmp_path / "m2.gltf")).vertices, TRI)
+
+
+@pytest.mark.parametrize("name", ["Lantern-glTF-Quantized/Lantern.gltf",
+                                  "AnimatedMorphCube-glTF-Quantized/AnimatedMorphCube.gltf",
+                                  "VertexColorTest-glTF-Binary/VertexColorTest.glb",
+                                  "assimp/BoxBadNormals.glb"])
+def test_not_unit_warning_counts_the_files_normals(shared_meshes, name):
+    """The "not unit length" count is that of the NORMAL accessors' own lengths (decoded, mesh
+    space), whatever the node transforms: Lantern (node scale 0.00157, int8 normals within
+    0.55 % of unit), AnimatedMorphCube (scale 3.6e-4, int16), VertexColorTest (non-uniform
+    scale) have none; BoxBadNormals has 4 zero and 4 more non-unit ones (MANIFEST.md: "4
+    zero-length authored normals; 8 non-unit authored normals", the 8 counting the zeros)."""
+    path = shared_meshes / "gltf" / name
+    gltf = open_gltf(path)
+    lengths = []
+    for node in gltf.nodes:                   # every node with a mesh is in the default scene
+        if node.mesh is not None:
+            for prim in gltf.meshes[node.mesh].primitives:
+                n = read_accessor(gltf, prim.attributes.NORMAL)
+                lengths.append(np.linalg.norm(n, axis=1))
+    lengths = np.concatenate(lengths)
+    zero = int(np.count_nonzero(lengths == 0))
+    off = int(np.count_nonzero(np.abs(lengths - 1) > 1e-2)) - zero
+    if name.startswith("assimp"):
+        assert (zero, off) == (4, 4)
+    else:
+        assert (zero, off) == (0, 0)
+    mesh = compute_normals(read_mesh(path))
+    unit = [w for w in mesh.warnings if "not unit length" in w]
+    zeros = [w for w in mesh.warnings if "zero or NaN" in w]
+    assert [w.split()[0] for w in unit] == ([str(off)] if off else [])
+    assert [w.split()[0] for w in zeros] == ([str(zero)] if zero else [])
+    assert np.allclose(np.linalg.norm(mesh.corner_normals, axis=2), 1, atol=1e-12)

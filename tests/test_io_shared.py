@@ -101,19 +101,148 @@ def test_regr01_non_utf8_obj_loads(shared_meshes):
     assert any("0xE6" in w for w in raw.warnings)
 
 
-#: Triangle-only files that trimesh (process=False) reads in file order: same corners, same order.
-SAME_ORDER_AS_TRIMESH = [
-    "obj/assimp/WusonOBJ.obj", "obj/common-3d-test-models/spot.obj",
-    "obj/geometry-central/hourglass_ico.obj", "obj/odedstein/spot_low_resolution.obj",
-    "obj/odedstein/torus.obj", "obj/odedstein/wingnut.obj", "obj/trimesh/capsule/capsule.obj",
-    "obj/trimesh/fandisk.obj", "obj/trimesh/groups.obj", "obj/trimesh/joined_tetrahedra.obj",
-    "off/assimp/Wuson.off", "off/cgal/all_degen.off", "off/pmp/hemisphere.off",
-    "ply/assimp/Wuson.ply", "ply/assimp/cube_binary.ply", "ply/geometry-central/lego.ply",
-    "ply/geometry-central/spot.ply", "ply/trimesh/cycloidal.ply",
-    "stl/assimp/3DSMaxExport.STL", "stl/assimp/triangle_with_two_solids.stl",
-    "stl/pmp/icosahedron_ascii.stl", "stl/thingi10k/73342.stl", "stl/trimesh/torus.STL",
-    "stl/trimesh/20mm-xyz-cube.stl",
-]
+NON_GLTF = [p for p in FILES if p.suffix.lower() not in (".gltf", ".glb")]
+
+#: Where trimesh 5.2 (``load(path, process=False, force="mesh")``) does not give meshtool's
+#: triangles in meshtool's order, and how (docs/io.md). Every other non-glTF file: "same".
+TRIMESH_DIFFERS = {
+    # triangulate_quads: the file's triangles first, then the first triangle of every quad,
+    # then the second triangle of every quad
+    "obj/geometry-central/moebius.obj": "quads late", "obj/trimesh/quadknot.obj": "quads late",
+    "off/cgal/non_manifold_face_graph.off": "quads late", "off/pmp/fandisk_quads.off": "quads late",
+    "off/trimesh/comments.off": "quads late", "ply/assimp/cube.ply": "quads late",
+    "ply/trimesh/suzanne.ply": "quads late",
+    # usemtl: faces grouped by material, the material seen last in the file first
+    "obj/assimp/regr01/regr01.obj": "by material",
+    # OBJ with polygons of 5 or more corners: order kept, other diagonals (fans)
+    "obj/assimp/concave_polygon/concave_polygon.obj": "same polygons",
+    "obj/odedstein/spot_control_mesh.obj": "same polygons",
+    "obj/odedstein/sword-quad-dominant.obj": "same polygons",
+    "off/pmp/beetle.off": "fails",                      # binary OFF
+}
+#: The same for pymeshlab 2025.7 (``MeshSet().load_new_mesh(path)``).
+PYMESHLAB_DIFFERS = {
+    "obj/assimp/concave_polygon/concave_polygon.obj": "same polygons",
+    "obj/odedstein/spot_control_mesh.obj": "same polygons",
+    "obj/odedstein/sword-quad-dominant.obj": "same polygons",
+    "off/pmp/fandisk_quads.off": "same polygons", "ply/trimesh/suzanne.ply": "same polygons",
+    "off/pmp/beetle.off": "fails", "off/trimesh/comments.off": "fails",
+    "ply/assimp/Wuson.ply": "fails",                    # the stray header line
+    "stl/assimp/triangle_with_two_solids.stl": "first solid",
+    "stl/thingi10k/73342.stl": "no zero-area", "stl/thingi10k/90225.stl": "no zero-area",
+}
+
+
+def _rel(path):
+    return str(path.relative_to(SHARED_MESHES)).replace("\\", "/")
+
+
+def _vector_areas(corners):
+    return np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+
+
+def _assert_same_polygons(raw, other, order):
+    """``other[k]`` is a triangle of the polygon of meshtool's face ``order[k]``: every polygon
+    gets as many triangles and the same vector area (independent of the diagonals)."""
+    ours = raw.vertices[raw.faces]
+    assert other.shape == ours.shape
+    poly = raw.face_polygon if raw.face_polygon is not None else np.arange(len(ours))
+    n = int(poly.max()) + 1
+    np.testing.assert_array_equal(np.bincount(poly[order], minlength=n), np.bincount(poly, minlength=n))
+    a = np.zeros((n, 3))
+    b = np.zeros((n, 3))
+    np.add.at(a, poly, _vector_areas(ours))
+    np.add.at(b, poly[order], _vector_areas(other))
+    scale = max(1.0, float(np.abs(ours).max()))
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-6 * scale ** 2)
+
+
+def _quads_late_order(raw):
+    """trimesh's order: one-triangle polygons, then first, then second triangles of quads."""
+    poly = raw.face_polygon
+    size = np.bincount(poly)[poly]
+    first = np.r_[True, poly[1:] != poly[:-1]]
+    assert set(size.tolist()) <= {1, 2}
+    return np.r_[np.flatnonzero(size == 1), np.flatnonzero((size == 2) & first),
+                 np.flatnonzero((size == 2) & ~first)]
+
+
+def _by_material_order(path):
+    material, face_material = None, []
+    for line in path.read_bytes().decode("latin-1").splitlines():
+        if line.startswith("usemtl"):
+            material = line.split()[1]
+        elif line.startswith("f "):
+            face_material.append(material)
+    face_material = np.array(face_material)
+    seen = list(dict.fromkeys(face_material.tolist()))
+    return np.concatenate([np.flatnonzero(face_material == m) for m in seen[::-1]])
+
+
+def _check_other_reader(path, expected, load_other):
+    """Compare another reader's triangles with meshtool's as ``expected`` says."""
+    raw = read_mesh(path)
+    ours = raw.vertices[raw.faces]
+    if expected == "fails":
+        with pytest.raises(Exception):
+            load_other(path)
+        return
+    other = load_other(path)
+    scale = max(1.0, float(np.abs(ours).max()))
+    if expected == "same":
+        np.testing.assert_allclose(other, ours, rtol=0, atol=1e-6 * scale)
+    elif expected == "same polygons":
+        assert np.abs(other - ours).max() > 1e-6 * scale      # some other diagonal
+        _assert_same_polygons(raw, other, np.arange(len(ours)))
+    elif expected in ("quads late", "by material"):
+        order = _quads_late_order(raw) if expected == "quads late" else _by_material_order(path)
+        assert (order != np.arange(len(order))).any()
+        _assert_same_polygons(raw, other, order)
+    elif expected == "no zero-area":
+        keep = np.linalg.norm(_vector_areas(ours), axis=1) > 0
+        assert not keep.all()
+        np.testing.assert_allclose(other, ours[keep], rtol=0, atol=1e-6 * scale)
+    elif expected == "first solid":
+        assert len(other) < len(ours)
+        np.testing.assert_allclose(other, ours[:len(other)], rtol=0, atol=1e-6 * scale)
+    else:
+        raise AssertionError(expected)
+
+
+def _trimesh_corners(path):
+    import trimesh
+    ref = trimesh.load(path, process=False, force="mesh")
+    return np.asarray(ref.vertices)[np.asarray(ref.faces)]
+
+
+def _pymeshlab_corners(path):
+    import pymeshlab
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(path))
+    m = ms.current_mesh()
+    return m.vertex_matrix()[m.face_matrix()]
+
+
+@pytest.mark.parametrize("path", NON_GLTF, ids=_rel)
+def test_face_order_against_trimesh(path):
+    """meshtool reads what trimesh reads, in the same order, except where TRIMESH_DIFFERS says
+    how trimesh reorders (the evidence for not using its PLY / OBJ / OFF readers)."""
+    pytest.importorskip("trimesh")
+    _check_other_reader(path, TRIMESH_DIFFERS.get(_rel(path), "same"), _trimesh_corners)
+
+
+@pytest.mark.parametrize("path", NON_GLTF, ids=_rel)
+def test_face_order_against_pymeshlab(path):
+    pytest.importorskip("pymeshlab")
+    _check_other_reader(path, PYMESHLAB_DIFFERS.get(_rel(path), "same"), _pymeshlab_corners)
+
+
+def test_difference_tables_name_shared_files():
+    names = {_rel(p) for p in NON_GLTF}
+    if names:
+        assert set(TRIMESH_DIFFERS) <= names and set(PYMESHLAB_DIFFERS) <= names
+
+
 #: glTF scenes: trimesh flattens nodes in another order, so the triangle sets are compared.
 #: (Not here: MeshPrimitiveModes, where trimesh skips the fan, and SimpleSparseAccessor,
 #: where trimesh ignores the sparse substitution; both are checked against the bytes in
@@ -124,15 +253,6 @@ SAME_SET_AS_TRIMESH = [
     "gltf/VertexColorTest-glTF-Binary/VertexColorTest.glb", "gltf/SheenChair-glTF/SheenChair.gltf",
     "gltf/AnimatedMorphCube-glTF-Quantized/AnimatedMorphCube.gltf", "gltf/Fox-glTF-Binary/Fox.glb",
 ]
-
-
-@pytest.mark.parametrize("rel", SAME_ORDER_AS_TRIMESH)
-def test_same_faces_in_same_order_as_trimesh(shared_meshes, rel):
-    trimesh = pytest.importorskip("trimesh")
-    raw = read_mesh(shared_meshes / rel)
-    ref = trimesh.load(shared_meshes / rel, process=False, force="mesh")
-    np.testing.assert_array_equal(raw.vertices[raw.faces],
-                                  np.asarray(ref.vertices)[np.asarray(ref.faces)])
 
 
 @pytest.mark.parametrize("rel", SAME_SET_AS_TRIMESH)

@@ -21,7 +21,9 @@ class RawMesh:
         Triangles in file order (polygons triangulated in place, strips/fans converted).
     normals : (V, 3) float64 or None
         Authored vertex normals exactly as decoded (not yet unit length; may hold zeros/NaN);
-        for glTF in world space (transformed by the inverse-transpose of the node matrix).
+        for glTF in world space (transformed by the inverse-transpose of the node matrix,
+        then given back the length they have in the file, so a node's scale is not mistaken
+        for non-unit normals).
         None when the file has none (STL facet normals are not vertex normals: None).
     vertex_attributes : dict[str, ndarray]
         Other per-vertex arrays worth keeping for writers (e.g. ``"red"``, ``"texcoord"``),

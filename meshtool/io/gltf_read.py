@@ -11,6 +11,7 @@ Public helpers (stable; the glTF writer uses them):
 * :func:`primitive_triangles` - (T, 3) triangle-list indices of a primitive, the order
   ``FaceSource.face_local`` counts in;
 * :func:`node_world_matrices` - world matrices of the default scene's nodes;
+* :func:`world_normals` - mesh-space normals to world space, keeping the file's lengths;
 * :func:`read_gltf` - the flattened :class:`~meshtool.io.base.RawMesh`.
 
 Every error is a :class:`~meshtool.errors.MeshtoolError` naming the file.
@@ -32,7 +33,7 @@ from ..mesh import FaceSource
 from .base import RawMesh, read_bytes
 
 __all__ = ["open_gltf", "read_accessor", "primitive_triangles", "node_world_matrices",
-           "read_gltf", "buffer_bytes", "TRIANGLE_MODES"]
+           "world_normals", "read_gltf", "buffer_bytes", "TRIANGLE_MODES"]
 
 #: glTF primitive modes meshtool reads as faces (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN).
 TRIANGLE_MODES = (4, 5, 6)
@@ -527,15 +528,55 @@ def _materials(gltf) -> tuple:
     return tuple(out)
 
 
+def _row_lengths(a):
+    """(N,) Euclidean lengths of the rows of an (N, 3) float64 array (NaN rows give NaN)."""
+    with np.errstate(all="ignore"):
+        return np.sqrt(np.einsum("ij,ij->i", a, a))
+
+
+def world_normals(nrm, file_length, normal_matrix):
+    """Mesh-space normals to world space, keeping the length the file gave them.
+
+    Parameters
+    ----------
+    nrm : (N, 3) float64
+        Normals in mesh space (dequantized, morph targets applied).
+    file_length : (N,) float64
+        Length of each normal as stored in the file (mesh space, dequantized, before
+        morphing): the length :func:`meshtool.normals.compute_normals` checks, so that a
+        node's scale (``inv(M3).T`` scales normals by 1/s) is not taken for a bad normal.
+    normal_matrix : (3, 3) float64 or None
+        ``inv(M3).T`` of the node's world matrix; None when M3 is singular (normals NaN).
+
+    Returns
+    -------
+    (N, 3) float64
+        Direction ``normal_matrix @ n``, length ``file_length``; zero normals stay zero and
+        NaN ones NaN (both are repaired, with a count, by ``compute_normals``).
+    """
+    if normal_matrix is None:
+        return np.full_like(nrm, np.nan)
+    top = float(np.max(np.abs(normal_matrix)))
+    with np.errstate(all="ignore"):
+        w = nrm @ (normal_matrix / top).T if np.isfinite(top) and top > 0 else \
+            np.full_like(nrm, np.nan)
+        length = _row_lengths(w)
+        ok = np.isfinite(length) & (length > 0)
+        scale = np.divide(file_length, length, out=np.ones_like(length), where=ok)
+        return w * scale[:, None]
+
+
 def read_gltf(path) -> RawMesh:
     """Flatten every triangle primitive of the default scene into one world-space RawMesh.
 
     Each node with a mesh adds a copy of its mesh's triangle primitives (instances repeat),
     in :func:`node_world_matrices` order, primitives in mesh order, triangles in
     :func:`primitive_triangles` order. Positions get the node's world matrix M; normals
-    ``inv(M3).T`` (not normalized). Under a mirroring transform (det M3 < 0) corners 1 and 2
-    of each triangle are swapped so the world-space winding stays counter-clockwise for
-    front faces (``face_local`` still names the primitive's triangle). Morph targets are
+    ``inv(M3).T`` with the length the file gave them (:func:`world_normals`: a scaled node
+    does not make them look non-unit; not normalized). Under a mirroring transform
+    (det M3 < 0) corners 1 and 2 of each triangle are swapped so the world-space winding
+    stays counter-clockwise for front faces (``face_local`` still names the primitive's
+    triangle). Morph targets are
     applied with the node's (else the mesh's) default weights. Points and lines are skipped
     (counted in ``warnings``). ``vertex_attributes`` keeps ``TEXCOORD_n`` and ``COLOR_n``
     where every emitted primitive has them with the same width.
@@ -620,6 +661,7 @@ def read_gltf(path) -> RawMesh:
                 raise BadFileError(f"mesh {node.mesh} primitive {prim_index} NORMAL has "
                                    f"{nrm.shape[0]} x {nrm.shape[1]} values for {len(pos)} "
                                    "positions", p)
+            nrm_length = None if nrm is None else _row_lengths(nrm)   # the file's, mesh space
             if weights and prim.targets and any(w for w in weights):
                 pos = pos.copy()
                 nrm = None if nrm is None else nrm.copy()
@@ -637,8 +679,7 @@ def read_gltf(path) -> RawMesh:
             verts.append(pos @ m3.T + m[:3, 3])
             if nrm is not None:
                 any_normals = True
-                norms.append(nrm @ normal_matrix.T if normal_matrix is not None
-                             else np.full_like(nrm, np.nan))
+                norms.append(world_normals(nrm, nrm_length, normal_matrix))
             else:
                 norms.append(np.full((len(pos), 3), np.nan))
             t = tri + n_vert
