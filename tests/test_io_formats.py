@@ -358,3 +358,22 @@ def test_ply_binary_varying_lists_fast_path_equals_row_walk(endian):
         np.testing.assert_array_equal(got, want)
     with pytest.raises(BadFileError, match="truncated"):
         ply_read._binary_one_list(data[:-20], 4, el, endian, "x.ply")
+
+
+def test_binary_ply_mixed_lists_trimesh_cannot(tmp_path):
+    """A binary PLY with a triangle and then a quad: meshtool reads the triangle, then the
+    quad's two triangles in its place; trimesh's binary PLY reader refuses the file (one of
+    the reasons for meshtool's own reader, docs/io.md)."""
+    trimesh = pytest.importorskip("trimesh")
+    header = (b"ply\nformat binary_little_endian 1.0\nelement vertex 5\nproperty float x\n"
+              b"property float y\nproperty float z\nelement face 2\n"
+              b"property list uchar int vertex_indices\nend_header\n")
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]], "<f4")
+    body = v.tobytes() + struct.pack("<B3i", 3, 0, 1, 4) + struct.pack("<B4i", 4, 0, 1, 2, 3)
+    path = tmp_path / "mixed.ply"
+    path.write_bytes(header + body)
+    raw = read_mesh(path)
+    assert raw.faces.tolist() == [[0, 1, 4], [0, 1, 2], [0, 2, 3]]
+    assert raw.face_polygon.tolist() == [0, 1, 1]
+    with pytest.raises(ValueError, match="unexpected length"):
+        trimesh.load(path, process=False, force="mesh")
