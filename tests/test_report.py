@@ -35,11 +35,16 @@ def sphere_report(tmp_path_factory):
     (src / "corrupt.ply").write_bytes(CORRUPT)
     (src / "readme.txt").write_text("not a mesh")
     out = root / "report"
+    # the shading benchmark, tiny: its numbers go into the page through --bench
+    from meshtool.bench.shading import measure, sphere_mesh
+    bench = root / "shading.json"
+    bench.write_text(json.dumps(measure([("icosphere-2", sphere_mesh(2))], size=(24, 24),
+                                        repeats=1, thresholds=(0.005,))))
     rc = main(["report", str(src), "-o", str(out), "--ratios", "", "--refine", "",
-               "--thresholds", "0.0025,0.005,0.01"])
+               "--thresholds", "0.0025,0.005,0.01", "--bench", str(bench)])
     doc = json.loads((out / "report.json").read_text())
     page = (out / "index.html").read_text()
-    return {"rc": rc, "doc": doc, "page": page, "out": out, "src": src}
+    return {"rc": rc, "doc": doc, "page": page, "out": out, "src": src, "bench": bench}
 
 
 def _by_faces(doc):
@@ -187,12 +192,46 @@ def test_every_table_value_comes_from_the_json(sphere_report):
     assert sum(int(r[3]["text"]) for r in agg) == 5      # every level pooled exactly once
 
 
+def test_bench_and_renderer_tables(sphere_report):
+    doc, page = sphere_report["doc"], sphere_report["page"]
+    parsed = _parse(page)
+    bench = json.loads(sphere_report["bench"].read_text())
+    assert doc["bench"]["source"] == str(sphere_report["bench"])
+    (s,) = bench["sets"]
+    # the file's numbers, keys a method lacks (skip rates of non-adaptive methods) as null
+    got = doc["bench"]["shading"]["sets"][0]["methods"]
+    for name, e in s["methods"].items():
+        assert {k: v for k, v in got[name].items() if k in e} == e
+        assert all(got[name][k] is None for k in set(got[name]) - set(e))
+    assert got["exact"]["skip_rate_fragments"] is None
+    rows = parsed.tables["bench-shading"]
+    assert len(rows) == len(s["methods"]) == 7              # 6 methods + adaptive@0.005
+    assert rows[0][0]["attrs"]["data-path"] == "/bench/shading/sets/0/methods/exact/ns_per_fragment_best"
+    assert "shading error against time" in [i["alt"] for i in parsed.images]
+    if doc["renderer"]["available"]:
+        for m in doc["meshes"]:
+            r = parsed.tables[f"render-{m['id']}"]
+            assert [row[5]["text"] for row in r] == ["\u2013", "0"]  # exact: none; adaptive: 0
+
+
+@pytest.mark.parametrize("content, why", [("{", "not JSON"), ('{"benchmark": "bake"}',
+                                                               "not the output of")])
+def test_bad_bench_file_names_the_file(tmp_path, content, why):
+    from meshtool.errors import MeshtoolError
+    from meshtool.report import write_report
+    p = tmp_path / "b.json"
+    p.write_text(content)
+    with pytest.raises(MeshtoolError) as e:
+        write_report([tmp_path / "none"], tmp_path / "out", pictures=False, bench=p)
+    assert str(e.value).startswith(f"{p}: ") and why in str(e.value)
+
+
 def test_page_is_self_contained(sphere_report):
     parsed = _parse(sphere_report["page"])
     assert parsed.scripts and all("src" not in s for s in parsed.scripts)
     assert all(r.startswith("#") for r in parsed.refs), parsed.refs
     assert "http://" not in sphere_report["page"] and "https://" not in sphere_report["page"]
-    assert len(parsed.images) >= 3 + 5 * 3
+    assert len(parsed.images) >= 4 + 5 * 3
     for img in parsed.images:
         assert img["src"].startswith("data:image/png;base64,")
         png = base64.b64decode(img["src"].split(",", 1)[1], validate=True)

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "measure", "format_table", "plot", "sphere_mesh", "DEFAULT_SHARED"]
+__all__ = ["main", "measure", "format_table", "plot", "figure", "sphere_mesh", "DEFAULT_SHARED"]
 
 TIMED = ("exact", "rsqrt", "taylor", "newton", "slerp", "none")
 SHININESS = (8, 32, 128)
@@ -265,14 +265,28 @@ def pareto(points):
 
 
 def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path:
-    """Error against time (log axes): diffuse max, diffuse mean, specular n = 32 max; Pareto fronts."""
+    """Write :func:`figure` as a PNG to ``path``."""
+    import matplotlib.pyplot as plt
+    fig = figure(result, set_name, floor)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure(result, set_name: str | None = None, floor: float = 1e-9, figsize=(18, 5.5)):
+    """Error against time (log axes): diffuse max, diffuse mean, specular n = 32 max; Pareto fronts.
+
+    A matplotlib figure of one set (default ``all``, else the last); errors below ``floor``
+    (exact) are drawn at ``floor``; ``figsize`` in inches.
+    """
     import matplotlib
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     sets = result["sets"]
     s = next((x for x in sets if x["name"] == (set_name or "all")), sets[-1])
-    fig, axes = plt.subplots(1, 3, figsize=(18, 5.5))
+    fig, axes = plt.subplots(1, 3, figsize=figsize)
     panels = [("diffuse", None, "max"), ("diffuse", None, "mean"), ("specular, n = 32", "32", "max")]
     for ax, (title, key, stat) in zip(axes, panels):
         pts, labels = [], []
@@ -297,10 +311,7 @@ def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(loc="center right", fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:

@@ -31,8 +31,10 @@ __all__ = ["command"]
               help="Refined levels predicted above this face count are not made.")
 @click.option("--no-pictures", is_flag=True, help="Leave out the faces-by-flag pictures.")
 @click.option("--no-render", is_flag=True, help="Leave out the shading simulator's images.")
+@click.option("--bench", "bench", type=click.Path(dir_okay=False), default=None,
+              help="shading.json of `meshtool bench shading`: add its plot and table.")
 def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, criteria, normals,
-            crease_angle_deg, max_refined_faces, no_pictures, no_render):
+            crease_angle_deg, max_refined_faces, no_pictures, no_render, bench):
     """HTML + JSON report of skip rate against mesh density.
 
     INPUT... are mesh files or folders (searched recursively). Writes OUT/index.html (one
@@ -53,7 +55,8 @@ def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, cr
             refine=int_list(refine, "--refine"), thresholds=float_list(thresholds, "--thresholds"),
             criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
             reference_threshold=reference_threshold, pictures=not no_pictures,
-            render=not no_render, max_refined_faces=max_refined_faces, progress=progress)
+            render=not no_render, max_refined_faces=max_refined_faces, bench=bench,
+            progress=progress)
     except BadParameterError as exc:
         raise click.BadParameter(str(exc)) from exc
     except MeshtoolError as exc:

@@ -46,7 +46,8 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                  crease_angle_deg: float | None = None,
                  reference_threshold: float | None = None, pictures: bool = True,
                  render: bool = True, picture_size: tuple[int, int] = (360, 360),
-                 max_refined_faces: int | None = None, progress=None) -> ReportResult:
+                 max_refined_faces: int | None = None, bench=None,
+                 progress=None) -> ReportResult:
     """Write ``out_dir/index.html`` and ``out_dir/report.json`` for meshes (files or folders).
 
     Parameters
@@ -64,6 +65,10 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     render : bool
         Also add the shading simulator's images when :mod:`meshtool.render` is available.
     picture_size : (W, H) pixels
+    bench : path or dict, optional
+        The shading benchmark's ``shading.json`` (``meshtool bench shading --out DIR``), or its
+        content: the page gets its error-against-time plot and table, ``report.json`` its
+        numbers under ``"bench"``.
     progress : callable, optional
         ``progress(i, n, record)`` after each mesh (see :func:`meshtool.lod.lod_statistics_files`).
 
@@ -108,6 +113,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
             f"reference_threshold {ref_t:g} is not one of the thresholds "
             + ", ".join(f"{t:g}" for t in ts))
 
+    bench_doc = _read_bench(bench)
     timings = {"chains_and_statistics": 0.0, "pictures": 0.0, "render": 0.0}
     pics_meta, pics_png = {}, {}
     renderer = None
@@ -137,13 +143,15 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         t1 = time.perf_counter()
         timings["pictures"] += t1 - t0
         if render:
-            from ..guard import skip_allowed
-            normalize = ~(skip_allowed(c.eta, ref_t) & ~m.face_degenerate)
+            from ..guard import decide_normalize
+            # the flags exactly as `meshtool bake --threshold ref_t` (no scene) decides them
+            normalize = decide_normalize(c, criterion="eta", threshold=ref_t,
+                                         face_degenerate=m.face_degenerate, mesh=m).normalize
             rimgs, info = render_pictures(m, normalize, size=picture_size)
             imgs.update({f"render_{k}": v for k, v in rimgs.items()})
             meta["render"] = {"available": info["available"], "note": info["note"],
                               "criterion": "eta", "threshold": ref_t,
-                              "metrics": info.get("metrics", {})}
+                              "metrics": _same_keys(info.get("metrics", {}))}
             if renderer is None or (info["available"] and not renderer["available"]):
                 renderer = {"available": info["available"], "note": info["note"]}
             timings["render"] += time.perf_counter() - t1
@@ -163,9 +171,13 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     doc = data.report_document(records, params, pictures=pics_meta,
                                renderer=renderer or {"available": False, "note": "no mesh was read"},
                                timings=timings)
+    if bench_doc is not None:
+        doc["bench"] = bench_doc
     figures = {"skip": plots.library_skip_figure(doc),
                "false_skip": plots.library_false_skip_figure(doc),
                "conservative": plots.library_conservative_figure(doc)}
+    if bench_doc is not None:
+        figures["bench_shading"] = plots.bench_shading_figure(bench_doc["shading"])
     images = {}
     for m in doc["meshes"]:
         imgs = dict(pics_png.get(m["path"], {}))
@@ -192,3 +204,37 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     failures = tuple((f["path"], f["reason"]) for f in doc["failures"])
     return ReportResult(html_path=html_path, json_path=json_path, document=doc,
                         failures=failures, seconds=seconds)
+
+
+def _read_bench(bench):
+    """``{"source": str, "shading": dict}`` from a shading.json path or its content (None: None)."""
+    import json
+
+    from ..errors import BadFileError, BadParameterError
+    if bench is None:
+        return None
+    source = None
+    if isinstance(bench, (str, os.PathLike)):
+        source = str(bench)
+        try:
+            bench = json.loads(Path(bench).read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise BadFileError(f"cannot read the benchmark: {exc.strerror or exc}", source) from exc
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise BadFileError(f"benchmark is not JSON: {exc}", source) from exc
+    ok = (isinstance(bench, dict) and bench.get("benchmark") == "shading"
+          and isinstance(bench.get("sets"), list) and bench["sets"]
+          and all(isinstance(s, dict) and isinstance(s.get("methods"), dict) for s in bench["sets"]))
+    if not ok:
+        raise BadParameterError("benchmark is not the output of `meshtool bench shading` "
+                                "(shading.json: 'benchmark': 'shading' with its 'sets')", source)
+    bench = dict(bench, sets=[dict(x, methods=_same_keys(x["methods"])) for x in bench["sets"]])
+    return {"source": source, "shading": bench}
+
+
+def _same_keys(records: dict) -> dict:
+    """``{name: dict}`` with every key of any record in each (absent ones None), so that a
+    table column of them always has a JSON value to point at (e.g. ``skip_rate`` of the
+    methods other than adaptive)."""
+    keys = list(dict.fromkeys(k for r in records.values() for k in r))
+    return {name: {k: r.get(k) for k in keys} for name, r in records.items()}

@@ -20,7 +20,7 @@ h1{font-size:1.5em;margin-bottom:0.2em} h2{margin-top:2em;border-bottom:1px soli
 h3{margin-top:1.4em;font-size:1.05em}
 table{border-collapse:collapse;margin:0.6em 0;font-size:0.82em}
 th,td{border:1px solid #ddd;padding:2px 6px;text-align:right;white-space:nowrap}
-th{background:#f3f3f3;position:sticky;top:0} td.t,th.t{text-align:left}
+th{background:#f3f3f3;position:sticky;top:0;white-space:normal;vertical-align:bottom;min-width:3.5em} td.t,th.t{text-align:left}
 table.sortable th{cursor:pointer} table.sortable th:hover{background:#e4e4f4}
 tr:nth-child(even) td{background:#fafafa}
 img{max-width:100%;border:1px solid #eee} figure{display:inline-block;margin:6px;vertical-align:top}
@@ -277,13 +277,97 @@ def _pictures(m, images) -> str:
     names = {"exact": "reference (exact normalization)", "adaptive": "adaptive (baked flags)",
              "error": "error heat map", "flags": "renderer: faces by flag"}
     rend = pics.get("render") or {}
+    met = (rend.get("metrics") or {}).get("adaptive") or {}
+    t = rend.get("threshold")
+    vmax = met.get("max_rel_error")
+    notes = {
+        "exact": "Software renderer, default light and camera, ambient + Lambert diffuse, "
+                 "every pixel renormalized (sqrt and divide).",
+        "adaptive": (f"Renormalized only on the faces the bake flags at threshold {t:g} "
+                     "(eta, no scene); no normalization elsewhere." if t is not None else ""),
+        "error": ("Relative error |I - I_ref| / I_ref of adaptive against the reference, "
+                  "linear colour scale (inferno) from 0 (black) to its largest value, "
+                  f"{vmax:.3g} (yellow)." if vmax is not None else ""),
+        "flags": "Orange: the face normalizes (normalize = 1); blue: it skips.",
+    }
     for key, label in names.items():
         if f"render_{key}" in images:
+            cap = f"<b>{esc(label)}</b>. {esc(notes[key])}" if notes[key] else esc(label)
             out.append(f'<figure>{img_tag(images[f"render_{key}"], label)}'
-                       f"<figcaption>{esc(label)}</figcaption></figure>")
+                       f"<figcaption>{cap}</figcaption></figure>")
     if rend and not rend.get("available", False):
         out.append(f'<p class="note">Shading simulator: {esc(rend.get("note", ""))}.</p>')
     return "".join(out)
+
+
+def _render_table(i, m) -> str:
+    """The renderer's error metrics of each method against the reference (report.json)."""
+    metrics = ((m.get("pictures") or {}).get("render") or {}).get("metrics") or {}
+    if not metrics:
+        return ""
+    head = ["~method", "max rel. error", "mean rel. error", "pixels off by >= 1/2 level (%)",
+            "8-bit pixels that differ (%)", "PSNR (dB)", "pixels breaking the bound",
+            "faces skipping (%)", "shading (ms)"]
+    rows = []
+    for name, e in metrics.items():
+        b = ("meshes", i, "pictures", "render", "metrics", name)
+        rows.append("<tr>" + "".join([
+            f'<th class="t" scope="row">{esc(name)}</th>',
+            cell(e.get("max_rel_error"), _ptr(*b, "max_rel_error")),
+            cell(e.get("mean_rel_error"), _ptr(*b, "mean_rel_error")),
+            cell(e.get("frac_half_level"), _ptr(*b, "frac_half_level"), "pct"),
+            cell(e.get("frac_8bit_differs"), _ptr(*b, "frac_8bit_differs"), "pct"),
+            cell(e.get("psnr_db"), _ptr(*b, "psnr_db"), "deg"),
+            cell(e.get("bound_violations"), _ptr(*b, "bound_violations"), "int"),
+            cell(e.get("skip_rate"), _ptr(*b, "skip_rate"), "pct"),
+            cell(e.get("ms"), _ptr(*b, "ms"), "deg")]) + "</tr>")
+    return ("<p>Renderer, each method against the reference over the same pixels; a pixel "
+            "breaks the bound when its measured diffuse error of skipping exceeds its face's "
+            "<code>bound</code>.</p>"
+            f'<div class="wrap"><table id="render-{m["id"]}">{_th(head)}<tbody>'
+            + "".join(rows) + "</tbody></table></div>")
+
+
+def _bench(doc, figures) -> str:
+    """The shading benchmark (``--bench shading.json``): its plot and its pooled set's table."""
+    b = doc.get("bench")
+    if not b:
+        return ""
+    res = b["shading"]
+    k = next((j for j, x in enumerate(res["sets"]) if x.get("name") == "all"), len(res["sets"]) - 1)
+    s = res["sets"][k]
+    head = ["~method", "ns per fragment (best)", "overhead vs none (ns)", "diffuse max",
+            "diffuse mean", "specular n=8 max", "n=32 max", "n=128 max", "fragments skipping (%)"]
+    rows = []
+    for name, e in s["methods"].items():
+        base = ("bench", "shading", "sets", k, "methods", name)
+        spec = e.get("specular") or {}
+        rows.append("<tr>" + "".join([
+            f'<th class="t" scope="row">{esc(name)}</th>',
+            cell(e.get("ns_per_fragment_best"), _ptr(*base, "ns_per_fragment_best"), "deg"),
+            cell(e.get("overhead_best_ns"), _ptr(*base, "overhead_best_ns"), "deg"),
+            cell((e.get("diffuse") or {}).get("max"), _ptr(*base, "diffuse", "max")),
+            cell((e.get("diffuse") or {}).get("mean"), _ptr(*base, "diffuse", "mean"))]
+            + [cell((spec.get(n) or {}).get("max"), _ptr(*base, "specular", n, "max"))
+               for n in ("8", "32", "128")]
+            + [cell(e.get("skip_rate_fragments"), _ptr(*base, "skip_rate_fragments"), "pct")])
+            + "</tr>")
+    mach = res.get("machine") or {}
+    src = f' (<code>{esc(b["source"])}</code>)' if b.get("source") else ""
+    parts = ['<h2 id="bench-section">Shading benchmark</h2>',
+             f"<p>Per-fragment cost and error of each normalization method{src}: set "
+             f'<code>{esc(s.get("name"))}</code>, {s.get("n_fragments", 0):,} fragments of '
+             f'{s.get("n_faces", 0):,} faces, one thread on {esc(mach.get("processor", "?"))}. '
+             "Errors are relative intensity errors against exact normalization on the "
+             "fragments where the term is visible; timings are measurements of that run, not "
+             "of this page.</p>"]
+    if "bench_shading" in figures:
+        parts.append(f'<figure>{img_tag(figures["bench_shading"], "shading error against time")}'
+                     "<figcaption>Error against time per fragment (log axes), Pareto front "
+                     "dashed; squares: adaptive at each threshold.</figcaption></figure>")
+    parts.append(f'<div class="wrap"><table id="bench-shading">{_th(head)}<tbody>'
+                 + "".join(rows) + "</tbody></table></div>")
+    return "".join(parts)
 
 
 def _headline(doc) -> str:
@@ -316,7 +400,8 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
     doc : dict
         The report document (``report.json``).
     figures : dict[str, bytes]
-        Library plots: ``"skip"``, ``"false_skip"``, ``"conservative"``.
+        Library plots: ``"skip"``, ``"false_skip"``, ``"conservative"``; ``"bench_shading"``
+        with a benchmark in ``doc["bench"]``.
     images : dict[str, dict[str, bytes]]
         Per mesh id: ``"skip"``, ``"dist"`` plots and pictures (``"flags"``, ``"render_*"``).
     """
@@ -345,13 +430,13 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
              "<figcaption>Skip rate against face count per criterion: one line per mesh "
              "(its levels), black: the library pooled by face count.</figcaption></figure>",
              _aggregate_table(doc), _library_table(doc),
-             "<h3>Failures</h3>", _failures(doc),
              f'<figure>{img_tag(figures["false_skip"], "false-skip rates")}'
              "<figcaption>False skips of the approximations (the linear form is expected to "
              "show many).</figcaption></figure>",
              f'<figure>{img_tag(figures["conservative"], "bound over eta")}'
              "<figcaption>How conservative eq. (1) is against the exact bound.</figcaption>"
-             "</figure>"]
+             "</figure>",
+             "<h3>Failures</h3>", _failures(doc)]
     for i, m in enumerate(doc["meshes"]):
         imgs = images.get(m["id"], {})
         parts.append(f'<h2 id="{m["id"]}">{esc(m["name"])}</h2>')
@@ -359,6 +444,7 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
         for note in m.get("notes", []):
             parts.append(f'<p class="note">{esc(note)}</p>')
         parts.append(_pictures(m, imgs))
+        parts.append(_render_table(i, m))
         parts.append(_levels_table(doc, i, m))
         parts.append(_rates_table(doc, i, m))
         if "skip" in imgs:
@@ -369,5 +455,6 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
             parts.append(f'<figure>{img_tag(imgs["dist"], "distributions per level")}'
                          "<figcaption>Distribution of eta, bound and bound / eta per level."
                          "</figcaption></figure>")
+    parts.append(_bench(doc, figures))
     parts += ["<h2>Time</h2>", _timings_table(doc), f"<script>{JS}</script>", "</body></html>"]
     return "\n".join(parts)

@@ -212,3 +212,10 @@ def mesh_distribution_figure(doc: dict, mesh: dict) -> bytes:
     axes[2].set_title("how conservative eta is")
     _legend(axes[0], loc="upper left", fontsize=6, title="level (faces)")
     return png_bytes(fig, tight=True)
+
+
+def bench_shading_figure(result: dict) -> bytes:
+    """The shading benchmark's error against time (:func:`meshtool.bench.shading.figure`)."""
+    _plt()
+    from ..bench.shading import figure
+    return png_bytes(figure(result, figsize=(11.5, 4.2)), tight=True)
