@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from conftest import SHARED_MESHES, shared_mesh_files
+import meshtool
 from meshtool.io import read_mesh
+from meshtool.normals import compute_normals
 
 #: path (relative to the mesh folder) -> (faces meshtool reads, why it differs from MANIFEST)
 DIFFERENT = {
@@ -44,6 +46,9 @@ def _key(rel: str, table: dict) -> str:
 
 
 FILES = shared_mesh_files()
+#: parametrize list: the files, or one skipped case that says why there are none
+_ABSENT = [pytest.param(None, id="absent", marks=pytest.mark.skip(
+    reason=f"shared mesh set not found at {SHARED_MESHES}"))]
 
 
 @pytest.fixture(scope="module")
@@ -51,12 +56,25 @@ def manifest(shared_meshes):
     return _manifest_faces(shared_meshes)
 
 
-@pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(SHARED_MESHES)))
+@pytest.mark.parametrize("path", FILES or _ABSENT, ids=lambda p: str(p.relative_to(SHARED_MESHES)))
 def test_shared_file_loads_with_manifest_face_count(path, manifest):
+    """What ``meshtool.load`` does (reader, then normals) and ``face_criteria`` on every file of the set: the
+    MANIFEST's face count, unit corner normals where defined, no NaN in any criterion. (No
+    file of the set fails; a failure would have to be a MeshtoolError "PATH: reason",
+    tests/test_io_errors.py and tests/test_fuzz_readers.py hold the readers to that.)"""
     rel = str(path.relative_to(SHARED_MESHES)).replace("\\", "/")
     raw = read_mesh(path)
+    mesh = compute_normals(raw)                # = meshtool.load(path), without a second read
     expected = DIFFERENT[rel][0] if rel in DIFFERENT else manifest[_key(rel, manifest)]
-    assert len(raw.faces) == expected
+    assert len(raw.faces) == mesh.n_faces == expected
+    assert mesh.corner_normals.shape == (expected, 3, 3)
+    cn = mesh.corner_normals
+    ok = np.isfinite(cn).all(axis=(1, 2))
+    np.testing.assert_allclose(np.linalg.norm(cn[ok], axis=2), 1, atol=1e-12)
+    crit = meshtool.face_criteria(cn.astype(np.float32))
+    for name in ("eta", "eta_naive", "eta_linear", "eta_quadratic", "bound"):
+        assert not np.isnan(crit.get(name)).any(), name
+    assert np.isinf(crit.bound[~ok]).all()
     assert raw.faces.min() >= 0 and raw.faces.max() < len(raw.vertices)
     assert raw.path == str(path)
     assert raw.format == path.suffix.lower()[1:]
@@ -223,7 +241,7 @@ def _pymeshlab_corners(path):
     return m.vertex_matrix()[m.face_matrix()]
 
 
-@pytest.mark.parametrize("path", NON_GLTF, ids=_rel)
+@pytest.mark.parametrize("path", NON_GLTF or _ABSENT, ids=_rel)
 def test_face_order_against_trimesh(path):
     """meshtool reads what trimesh reads, in the same order, except where TRIMESH_DIFFERS says
     how trimesh reorders (the evidence for not using its PLY / OBJ / OFF readers)."""
@@ -231,16 +249,15 @@ def test_face_order_against_trimesh(path):
     _check_other_reader(path, TRIMESH_DIFFERS.get(_rel(path), "same"), _trimesh_corners)
 
 
-@pytest.mark.parametrize("path", NON_GLTF, ids=_rel)
+@pytest.mark.parametrize("path", NON_GLTF or _ABSENT, ids=_rel)
 def test_face_order_against_pymeshlab(path):
     pytest.importorskip("pymeshlab")
     _check_other_reader(path, PYMESHLAB_DIFFERS.get(_rel(path), "same"), _pymeshlab_corners)
 
 
-def test_difference_tables_name_shared_files():
+def test_difference_tables_name_shared_files(shared_meshes):
     names = {_rel(p) for p in NON_GLTF}
-    if names:
-        assert set(TRIMESH_DIFFERS) <= names and set(PYMESHLAB_DIFFERS) <= names
+    assert set(TRIMESH_DIFFERS) <= names and set(PYMESHLAB_DIFFERS) <= names
 
 
 #: glTF scenes: trimesh flattens nodes in another order, so the triangle sets are compared.
