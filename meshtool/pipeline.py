@@ -967,7 +967,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         ctx = mp.get_context("forkserver")
         # workers fork from a server that has imported the whole bake path once
         ctx.set_forkserver_preload(["meshtool.pipeline", "meshtool.loading", "meshtool.guard",
-                                    "meshtool.io.ply_write", "meshtool.kernels.criteria_fast"])
+                                    "meshtool.io.ply_write", "meshtool.kernels.bake_stats"])
         n_workers = min(n_jobs, len(jobs_list))
         with cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
                                     initializer=_worker_init,
