@@ -58,6 +58,7 @@ def test_edge_term_at_0_2_rad_is_paper_value():
     na = np.array([0.0, 0.0, 1.0])
     nb = np.array([0.0, np.sin(0.2), np.cos(0.2)])
     assert round(float(ref.edge_error(na, nb)), 6) == 0.004996
+    assert ref.edge_error(na, nb) < 0.005                       # the paper's "< 0.5 %"
     assert ref.edge_error(na, nb) == pytest.approx(edge_term(np.cos(0.2)), rel=1e-12)
     # a face with two equal corners: two edges at 0.2 rad, one of length 0
     cn = np.stack([na, nb, na])[None]
@@ -85,10 +86,18 @@ def test_chebyshev_interpolation_gives_paper_coefficients():
         # paper's (0.2837 - 0.2912 d; 0.2919 - 0.3408 d + 0.0496 d^2)
         lsq = np.polynomial.polynomial.polyfit(dense, edge_term(dense), deg)
         assert rounded(lsq) != coef
-        # nor does the truncated Chebyshev series (0.2861 - 0.2918 d; 0.2923 - 0.3417 d + 0.0499 d^2)
+        assert rounded(lsq) == {1: [0.284, -0.291], 2: [0.292, -0.341, 0.05]}[deg]
+        # the least-squares fit in the Chebyshev weight 1 / sqrt(1 - x^2) (discretely: a fit
+        # at 2,000 Chebyshev nodes; it is the truncated Chebyshev series) is the issue's
+        # "0.286 / -0.292": not the paper's either
+        many = (np.cos((2 * np.arange(2000) + 1) * np.pi / 4000) + 1) / 2
+        wlsq = np.polynomial.Chebyshev.fit(many, edge_term(many), deg, domain=[0, 1])
+        wlsq = wlsq.convert(kind=np.polynomial.Polynomial).coef
+        assert rounded(wlsq) == {1: [0.286, -0.292], 2: [0.292, -0.342, 0.05]}[deg]
         series = np.polynomial.Chebyshev.interpolate(edge_term, 40, domain=[0, 1])
         trunc = series.truncate(deg + 1).convert(kind=np.polynomial.Polynomial).coef
-        assert rounded(trunc) != coef
+        np.testing.assert_allclose(trunc, wlsq, atol=1e-12)
+        assert rounded(wlsq) != coef
     # the paper's per-face constants
     assert round(3 * 0.285, 3) == 0.855 and round(3 * 0.292, 3) == 0.876
 
@@ -135,8 +144,11 @@ def brute_bound(cn, m=80):
     return np.concatenate(out), np.concatenate(pmin)
 
 
-@pytest.mark.parametrize("module", ["ref", "fast"])
-def test_bound_equals_dense_barycentric_sampling(module):
+@pytest.mark.parametrize("module, dtype", [("ref", np.float64), ("fast", np.float64),
+                                           ("ref", np.float32), ("fast", np.float32)])
+def test_bound_equals_dense_barycentric_sampling(module, dtype):
+    """float32: the kernels on float32 normals against the float64 sampling of the same
+    (float32) numbers, allowing a few float32 roundings on top of the grid resolution."""
     mod = ref if module == "ref" else pytest.importorskip("meshtool.kernels.criteria_fast")
     rng = np.random.default_rng(7)
     parts = []
@@ -146,10 +158,12 @@ def test_bound_equals_dense_barycentric_sampling(module):
             cn[:30, 1] = cn[:30, 0]                  # two equal corners
             cn[30:40, 1:] = cn[30:40, :1]            # all three equal
             parts.append(cn)
-    cn = np.concatenate(parts)
+    cn = np.concatenate(parts).astype(dtype)
     m = 80
     h = 1 / m
     bound = mod.face_bound(cn)
+    assert bound.dtype == dtype
+    cn = cn.astype(np.float64)
     sampled, pgrid = brute_bound(cn, m)
     d = np.stack([ref._pair_sq(cn, i, j) for i, j in ref.EDGES], axis=1)
     # never below the sampled error; above it at most by the grid resolution: the optimum
@@ -158,8 +172,11 @@ def test_bound_equals_dense_barycentric_sampling(module):
     # <= 2 sum D) |p_grid|^2 - |p*|^2 <= 2 h^2 sum D
     tol = np.minimum(2 * h * np.sqrt(d.max(axis=1)),
                      2 * h * h * d.sum(axis=1) / np.maximum(pgrid, 1e-300))
-    assert np.all(bound >= sampled - 1e-13)
-    assert np.all(bound - sampled <= tol + 1e-13)
+    # float32: below the exact value by at most a few float32 roundings (measured: 2.5e-7
+    # relative at most)
+    slack = 1e-13 if dtype == np.float64 else 4 * np.finfo(np.float32).eps * sampled + 1e-9
+    assert np.all(bound >= sampled - slack)
+    assert np.all(bound - sampled <= tol + slack)
     assert np.median((bound - sampled) / np.maximum(bound, 1e-300)) < 1e-3
     assert np.all(np.isfinite(bound))
 
@@ -256,14 +273,20 @@ def test_invariant_under_rotation_and_corner_permutation(seed, spread, perm, uni
     rng = np.random.default_rng(seed)
     cn = random_faces(rng, 64, spread, unit)
     q = rotation(rng)
-    base = meshtool.face_criteria(cn)
-    rot = meshtool.face_criteria(cn @ q.T)
-    per = meshtool.face_criteria(cn[:, list(perm)])
-    rev = meshtool.face_criteria(cn[:, ::-1])          # reversed winding
-    for name in ("eta", "eta_quadratic", "bound", "eta_linear"):
+    base = meshtool.face_criteria(cn, shininess=32)
+    rot = meshtool.face_criteria(cn @ q.T, shininess=32)
+    per = meshtool.face_criteria(cn[:, list(perm)], shininess=32)
+    rev = meshtool.face_criteria(cn[:, ::-1], shininess=32)          # reversed winding
+    for name in ("eta", "eta_quadratic", "bound", "eta_linear", "specular"):
         b = base.get(name)
         for other in (rot, per, rev):
             np.testing.assert_allclose(other.get(name), b, rtol=1e-8, atol=1e-15)
+    # eta_naive cancels (1 - sqrt((1 + d) / 2)): a rotation changes the rounding of d, so
+    # only to eps / eta_naive relative; the corner order does not matter at all
+    for other in (rot, per, rev):
+        np.testing.assert_allclose(other.eta_naive, base.eta_naive, rtol=1e-6, atol=1e-15)
+    for other in (per, rev):
+        np.testing.assert_allclose(other.eta_naive, base.eta_naive, rtol=4e-16, atol=0)
     for other in (per, rev):
         np.testing.assert_allclose(other.eta, base.eta, rtol=4e-16, atol=0)
 
