@@ -113,24 +113,14 @@ def test_crease_on_a_smooth_sphere_changes_nothing_much():
 
 # ----------------------------------------------------------------------------- authored
 
-BUNNY = Path(__file__).resolve().parent.parent / ".venv/lib/python3.11/site-packages/pymeshlab/tests/sample_meshes/bunny.obj"
-
-
 def test_bunny_authored_normals_are_made_unit():
-    pymeshlab_dir = None
-    try:
-        import pymeshlab
-        pymeshlab_dir = Path(pymeshlab.__file__).parent
-    except ImportError:
-        pass
-    path = pymeshlab_dir / "tests/sample_meshes/bunny.obj" if pymeshlab_dir else BUNNY
+    """pymeshlab's sample bunny.obj (installed with pymeshlab) stores normals 4 to 6 long."""
+    pymeshlab = pytest.importorskip("pymeshlab")
+    path = Path(pymeshlab.__file__).parent / "tests/sample_meshes/bunny.obj"
     if not path.is_file():
         pytest.skip(f"{path} not found")
     from meshtool.io import read_mesh
-    try:
-        r = read_mesh(path)
-    except NotImplementedError:      # pragma: no cover - before the OBJ reader landed
-        pytest.skip("read_mesh not available")
+    r = read_mesh(path)
     lengths = np.linalg.norm(r.normals, axis=1)
     assert lengths.min() > 3.5 and lengths.max() < 6.5          # 4-6 long in the file
     mesh = compute_normals(r)
@@ -314,3 +304,52 @@ def test_unit_rows_kernel():
     np.testing.assert_allclose(u[0], [0.6, 0.8, 0], atol=1e-15)
     np.testing.assert_allclose(u[3], [2 ** -0.5, 2 ** -0.5, 0], atol=1e-15)
     assert ok.tolist() == [True, False, False, True] and np.isnan(u[1:3]).all()
+
+
+def _brute_crease_corner_normals(v, f, crease_deg):
+    """The crease rule written out per corner: the area-weighted sum of the face normals of
+    the faces around the corner's vertex whose normal is within the crease angle of this
+    face's normal (libigl's per_corner_normals), unit length."""
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])   # 2 x area x unit normal
+    unit = fn / np.linalg.norm(fn, axis=1, keepdims=True)
+    around = [[] for _ in range(len(v))]
+    for i, face in enumerate(f):
+        for x in face:
+            around[x].append(i)
+    cos_t = np.cos(np.radians(crease_deg))
+    out = np.empty((len(f), 3, 3))
+    for i, face in enumerate(f):
+        for k, x in enumerate(face):
+            js = np.array(around[x])
+            near = js[unit[js] @ unit[i] >= cos_t]
+            s = fn[near].sum(axis=0)
+            out[i, k] = s / np.linalg.norm(s)
+    return out
+
+
+@pytest.mark.parametrize("crease", [30.0, 60.0])
+def test_crease_normals_match_libigl_and_the_rule_on_fandisk(shared_meshes, crease):
+    """obj/trimesh/fandisk.obj (CAD part, 480 hard edges > 30 deg): meshtool's crease corner
+    normals equal libigl's per_corner_normals on the file's own positions (meshtool centres
+    and rescales first) and the rule written out corner by corner; vertex normals equal
+    libigl's per_vertex_normals for each weighting."""
+    igl = pytest.importorskip("igl")
+    from meshtool.io import read_mesh
+    r = read_mesh(shared_meshes / "obj/trimesh/fandisk.obj")
+    r.normals = None                                # compute, do not use the file's
+    v, f = r.vertices, r.faces
+    mesh = compute_normals(r, crease_angle_deg=crease)
+    assert mesh.normals_source == "area+crease" and not mesh.face_degenerate.any()
+    want = igl.per_corner_normals(v, f, crease).reshape(-1, 3, 3)
+    np.testing.assert_allclose(mesh.corner_normals, want, atol=1e-12)
+    np.testing.assert_allclose(mesh.corner_normals, _brute_crease_corner_normals(v, f, crease),
+                               atol=1e-12)
+    # the crease splits something here: corners of one vertex differ
+    smooth = compute_normals(r, normals="area").corner_normals
+    assert np.abs(mesh.corner_normals - smooth).max() > 0.5
+    for weighting, code in (("area", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA),
+                            ("angle", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE),
+                            ("uniform", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_UNIFORM)):
+        m = compute_normals(r, normals=weighting)
+        np.testing.assert_allclose(m.vertex_normals, igl.per_vertex_normals(v, f, code),
+                                   atol=1e-12)
