@@ -27,12 +27,10 @@ JS = Path(__file__).resolve().parent / "js"
 ASSETS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", ".glb")]
 LAYOUTS = ("split", "portable")
 THRESHOLD = 0.005
-#: The unwelded layout is checked on the small assets that cover its cases (quantized, morph
-#: targets, skin, sparse, strips/fans, non-indexed, several primitives); the big ones
-#: (MetalRoughSpheres: 1M faces -> 3M vertices, 100 MB) only in the split layout.
-BIG = {"MetalRoughSpheresNoTextures.glb", "ToyCar.gltf", "SheenChair.gltf",
-       "NormalTangentTest.glb"}
-CASES = [(p, lay) for p in ASSETS for lay in LAYOUTS if not (lay == "portable" and p.name in BIG)]
+#: Every asset in both layouts, MetalRoughSpheres (1M faces) included: its unwelded output (3M
+#: vertices, 107 MB) costs ~1.6 s to bake and ~2 s in the validator, and is the one case of the
+#: portable layout at scale (vertex counts beyond 16-bit indices, 102 meshes).
+CASES = [(p, lay) for p in ASSETS for lay in LAYOUTS]
 
 #: Problems the INPUT files already have, which the output keeps (input codes, per asset):
 #: Lantern references Lantern_baseColor.png, which is absent from the data set (IO_ERROR). The
@@ -80,24 +78,70 @@ def baked(tmp_path_factory):
     return results
 
 
+def _tampered_normals(glb: Path, dst: Path) -> Path:
+    """A copy of a baked GLB whose first meshtool NORMAL accessor is scaled by 1.5 (not unit)."""
+    import struct
+    data = bytearray(glb.read_bytes())
+    (jlen,) = struct.unpack_from("<I", data, 12)
+    doc = json.loads(data[20:20 + jlen])
+    bin0 = 20 + jlen + 8
+    prim = next(p for m in doc["meshes"] for p in m["primitives"]
+                if (p.get("extras") or {}).get("meshtool"))
+    acc = doc["accessors"][prim["attributes"]["NORMAL"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    assert acc["componentType"] == 5126 and view.get("byteStride", 12) == 12
+    at = bin0 + view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    n = np.frombuffer(bytes(data[at:at + 12 * acc["count"]]), "<f4")
+    data[at:at + 12 * acc["count"]] = (n * np.float32(1.5)).astype("<f4").tobytes()
+    dst.write_bytes(bytes(data))
+    return dst
+
+
 @pytest.fixture(scope="module")
-def reports(baked):
+def reports(baked, tmp_path_factory):
     paths = list(ASSETS) + [dst for dst, _, _ in baked.values()]
+    box = [src for src, lay in baked if src.name == "Box.glb" and lay == "split"]
+    if box:   # one deliberately broken output, validated in the same run (the check can fail)
+        paths.append(_tampered_normals(baked[(box[0], "split")][0],
+                                       tmp_path_factory.mktemp("tampered") / "Box.glb"))
     return validate(paths)
+
+
+def _new_problems(rin, rout) -> list:
+    """Errors and warnings of an output beyond its input's own (empty = as clean as the input)."""
+    if rout["fatal"] is not None:
+        return [rout["fatal"]]
+    new = _codes(rout) - _codes(rin)
+    if new:
+        return [m for m in rout["messages"] if m["code"] in new]
+    if not _codes(rin) and (rout["numErrors"] or rout["numWarnings"]):
+        return rout["messages"]
+    return []
 
 
 @pytest.mark.parametrize("src,layout", CASES, ids=lambda x: getattr(x, "name", x))
 def test_validator_zero_errors_and_warnings(src, layout, baked, reports):
     dst = baked[(src, layout)][0]
     rin, rout = reports[str(src)], reports[str(dst)]
-    assert rout["fatal"] is None
-    new = _codes(rout) - _codes(rin)
-    assert not new, [m for m in rout["messages"] if m["code"] in new][:5]
+    assert rout["numErrors"] is not None        # the validator really read the output
+    assert not _new_problems(rin, rout), _new_problems(rin, rout)[:5]
     if not _codes(rin):
         assert rout["numErrors"] == 0 and rout["numWarnings"] == 0, rout["messages"][:5]
     if src.name == "Lantern.gltf":      # the missing image: kept, reported, nothing else wrong
         assert _codes(rout) == {"IO_ERROR"}
         assert any("Lantern_baseColor.png" in w for w in baked[(src, layout)][2])
+
+
+def test_validator_catches_a_new_problem(baked, reports):
+    """The same check on a baked output with non-unit normals: the validator reports it."""
+    tampered = [k for k in reports if k.endswith("tampered0/Box.glb")]
+    if not tampered:
+        pytest.skip("Box.glb not in the shared set")
+    src = next(s for s in ASSETS if s.name == "Box.glb")
+    rin, rout = reports[str(src)], reports[tampered[0]]
+    assert not _codes(rin) and not _new_problems(rin, reports[str(baked[(src, "split")][0])])
+    problems = _new_problems(rin, rout)
+    assert {m["code"] for m in problems} >= {"ACCESSOR_VECTOR3_NON_UNIT"}, problems[:3]
 
 
 @pytest.mark.parametrize("src,layout", CASES, ids=lambda x: getattr(x, "name", x))
@@ -285,6 +329,47 @@ def test_portable_layout_attributes(baked):
     expect = recompute(load_gltf(src).doc, 0, prim["extras"]["meshtool"], t, normals, pos)
     np.testing.assert_array_equal(flag[::3] == 1.0, expect)
     assert 0 < expect.sum() < n
+
+
+@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+def test_portable_flags_equal_recomputation_from_stored_normals(src, baked):
+    """Unwelded layout: per corner NORMAL, _ETA constant over each face and equal to eq. (1)
+    from the stored normals, _NORMALIZE equal to the guard's decision recomputed from them."""
+    dst, stats, _ = baked[(src, "portable")]
+    out = load_gltf(dst)
+    doc_in = load_gltf(src).doc
+    n_faces = n_norm = 0
+    for mi, mesh in enumerate(out.doc.get("meshes", [])):
+        info = (mesh.get("extras") or {}).get("meshtool")
+        if info is None:
+            continue
+        for prim in mesh["primitives"]:
+            mt = (prim.get("extras") or {}).get("meshtool")
+            if mt is None:
+                continue
+            assert mt["layout"] == "portable" and "indices" not in prim
+            n_faces += mt["faces"]
+            n_norm += mt["faces_normalize"]
+            if mi >= 12:      # MetalRoughSpheres: 102 meshes; recompute the first 12, count all
+                continue
+            eta = accessor_values(out, prim["attributes"]["_ETA"], raw=True).ravel()
+            flag = accessor_values(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
+            normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
+            assert normals.dtype == np.float32 and len(eta) == len(flag) == 3 * mt["faces"]
+            k = mt["faces"]
+            assert np.all(eta.reshape(k, 3) == eta[::3, None])
+            assert np.all(flag.reshape(k, 3) == flag[::3, None])
+            t = np.arange(3 * k).reshape(k, 3)
+            crit = face_criteria(normals.astype(np.float64)[t])
+            np.testing.assert_array_equal(
+                eta[::3], np.minimum(crit.eta, np.finfo(np.float32).max).astype(np.float32))
+            pos = accessor_values(out, prim["attributes"]["POSITION"])
+            expect = recompute(doc_in, mi, mt, t, normals, pos)
+            if info["transform_warning"]:
+                expect[:] = True
+            np.testing.assert_array_equal(flag[::3] == 1.0, expect)
+            assert int(expect.sum()) == mt["faces_normalize"]
+    assert n_faces == stats["faces"] and n_norm == stats["faces_normalize"]
 
 
 def test_record_and_glb_conversion(tmp_path):
