@@ -203,62 +203,83 @@ def _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k):
     return under if under >= over else over
 
 
+@njit(inline="always", **_JIT)
+def _corners(cn, i):
+    """The nine numbers of face ``i``: Na, Nb, Nc."""
+    return (cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2], cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2],
+            cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2])
+
+
+@njit(inline="always", **_JIT)
+def _ok_face(cn, i):
+    ax, ay, az, bx, by, bz, cx, cy, cz = _corners(cn, i)
+    return _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
+
+
+# per face: the edge term summed over the three edges (ab + ac) + bc, as the reference does
+# (inlined: the loads of one face's numbers are shared by every form in _four_kernel)
+
+@njit(inline="always", **_JIT)
+def _eta_face(cn, i, k):
+    ax, ay, az, bx, by, bz, cx, cy, cz = _corners(cn, i)
+    return ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
+            + _edge(bx, by, bz, cx, cy, cz, k))
+
+
+@njit(inline="always", **_JIT)
+def _naive_face(cn, i, k):
+    ax, ay, az, bx, by, bz, cx, cy, cz = _corners(cn, i)
+    return ((_naive_edge(ax, ay, az, bx, by, bz, k) + _naive_edge(ax, ay, az, cx, cy, cz, k))
+            + _naive_edge(bx, by, bz, cx, cy, cz, k))
+
+
+@njit(inline="always", **_JIT)
+def _lin_face(cn, i, k):
+    ax, ay, az, bx, by, bz, cx, cy, cz = _corners(cn, i)
+    return ((_lin_edge(ax, ay, az, bx, by, bz, k) + _lin_edge(ax, ay, az, cx, cy, cz, k))
+            + _lin_edge(bx, by, bz, cx, cy, cz, k))
+
+
+@njit(inline="always", **_JIT)
+def _quad_face(cn, i, k):
+    ax, ay, az, bx, by, bz, cx, cy, cz = _corners(cn, i)
+    return ((_quad_edge(ax, ay, az, bx, by, bz, k) + _quad_edge(ax, ay, az, cx, cy, cz, k))
+            + _quad_edge(bx, by, bz, cx, cy, cz, k))
+
+
 # ----------------------------------------------------------------------------- kernels
+# One explicit loop per criterion: a kernel factory (one closure per edge function) would
+# say it once, but numba caches closures under one index name, so every process would
+# compile them again (checked with numba 0.6x: no cache hits).
 
 @njit(parallel=True, **_JIT)
 def _eta_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
-        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
-        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
-        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
-        v = ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
-             + _edge(bx, by, bz, cx, cy, cz, k))
-        out[i] = v if ok else k[9]
+        out[i] = _eta_face(cn, i, k) if _ok_face(cn, i) else k[9]
 
 
 @njit(parallel=True, **_JIT)
 def _naive_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
-        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
-        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
-        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
-        v = ((_naive_edge(ax, ay, az, bx, by, bz, k) + _naive_edge(ax, ay, az, cx, cy, cz, k))
-             + _naive_edge(bx, by, bz, cx, cy, cz, k))
-        out[i] = v if ok else k[9]
+        out[i] = _naive_face(cn, i, k) if _ok_face(cn, i) else k[9]
 
 
 @njit(parallel=True, **_JIT)
 def _linear_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
-        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
-        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
-        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
-        v = ((_lin_edge(ax, ay, az, bx, by, bz, k) + _lin_edge(ax, ay, az, cx, cy, cz, k))
-             + _lin_edge(bx, by, bz, cx, cy, cz, k))
-        out[i] = v if ok else k[9]
+        out[i] = _lin_face(cn, i, k) if _ok_face(cn, i) else k[9]
 
 
 @njit(parallel=True, **_JIT)
 def _quadratic_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
-        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
-        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
-        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
-        v = ((_quad_edge(ax, ay, az, bx, by, bz, k) + _quad_edge(ax, ay, az, cx, cy, cz, k))
-             + _quad_edge(bx, by, bz, cx, cy, cz, k))
-        out[i] = v if ok else k[9]
+        out[i] = _quad_face(cn, i, k) if _ok_face(cn, i) else k[9]
 
 
 @njit(parallel=True, **_JIT)
 def _bound_kernel(cn, out, k):
     for i in prange(cn.shape[0]):
-        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
-        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
-        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
+        ax, ay, az, bx, by, bz, cx, cy, cz = _corners(cn, i)
         na, nb, nc = _nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz)
         v = _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k)
         out[i] = v if _ok(na, nb, nc) else k[9]
@@ -269,22 +290,11 @@ def _four_kernel(cn, eta, naive, lin, quad, k):
     """eta, eta_naive, eta_linear, eta_quadratic in one pass (the bound has its own kernel:
     inlining it here too would double its compile time for no gain in throughput)."""
     for i in prange(cn.shape[0]):
-        ax, ay, az = cn[i, 0, 0], cn[i, 0, 1], cn[i, 0, 2]
-        bx, by, bz = cn[i, 1, 0], cn[i, 1, 1], cn[i, 1, 2]
-        cx, cy, cz = cn[i, 2, 0], cn[i, 2, 1], cn[i, 2, 2]
-        ok = _ok(_nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz))
-        v = ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
-             + _edge(bx, by, bz, cx, cy, cz, k))
-        eta[i] = v if ok else k[9]
-        v = ((_naive_edge(ax, ay, az, bx, by, bz, k) + _naive_edge(ax, ay, az, cx, cy, cz, k))
-             + _naive_edge(bx, by, bz, cx, cy, cz, k))
-        naive[i] = v if ok else k[9]
-        v = ((_lin_edge(ax, ay, az, bx, by, bz, k) + _lin_edge(ax, ay, az, cx, cy, cz, k))
-             + _lin_edge(bx, by, bz, cx, cy, cz, k))
-        lin[i] = v if ok else k[9]
-        v = ((_quad_edge(ax, ay, az, bx, by, bz, k) + _quad_edge(ax, ay, az, cx, cy, cz, k))
-             + _quad_edge(bx, by, bz, cx, cy, cz, k))
-        quad[i] = v if ok else k[9]
+        ok = _ok_face(cn, i)
+        eta[i] = _eta_face(cn, i, k) if ok else k[9]
+        naive[i] = _naive_face(cn, i, k) if ok else k[9]
+        lin[i] = _lin_face(cn, i, k) if ok else k[9]
+        quad[i] = _quad_face(cn, i, k) if ok else k[9]
 
 
 def _all_kernel(cn, eta, naive, lin, quad, bound, k):
