@@ -411,11 +411,10 @@ def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStat
     n = mesh.n_faces
     n_norm = int(np.count_nonzero(normalize))
     skip = ~normalize
-    from .kernels.bake_stats import area_sums
-    total, skip_area = area_sums(mesh.vertices, mesh.faces, skip)
-    if not (math.isfinite(total) and total > 0) and n:   # huge coordinates: scale-robust path
-        areas = mesh.face_areas()
-        total, skip_area = float(areas.sum()), float(areas[skip].sum())
+    areas = mesh.face_areas()        # compiled, scale-robust (no overflow at 1e100)
+    total = float(areas.sum())
+    skip_area = float(np.dot(areas, skip)) if n else 0.0
+    del areas
     finite = np.isfinite(eta)
     eta_f = eta[finite]
     return BakeStats(

@@ -141,17 +141,18 @@ def test_bake_accepts_a_path(tmp_path):
     assert r.stats.faces == m.n_faces
 
 
-def test_area_sums_against_scale_robust_areas():
-    from meshtool.kernels.bake_stats import area_sums
-    from meshtool.kernels.geometry import face_areas
+def test_skip_rate_area_is_the_skipped_share_of_the_area():
+    from meshtool.kernels.geometry import face_areas_reference
     rng = np.random.default_rng(3)
     v = rng.normal(size=(50, 3))
     f = rng.integers(0, 50, size=(200, 3))
-    skip = rng.random(200) < 0.4
-    ref = face_areas(v, f)
-    total, skipped = area_sums(v, f, skip)
-    assert total == pytest.approx(ref.sum(), rel=1e-12)
-    assert skipped == pytest.approx(ref[skip].sum(), rel=1e-12)
+    n = _unit(rng.normal(size=(50, 3)) * 0.05 + [0, 0, 1])
+    m = Mesh(vertices=v, faces=f, corner_normals=n[f], vertex_normals=n)
+    r = bake(m, threshold=0.002)
+    skip = ~r.normalize
+    assert 0 < skip.sum() < 200
+    ref = face_areas_reference(v, f)
+    assert r.stats.skip_rate_area == pytest.approx(ref[skip].sum() / ref.sum(), rel=1e-12)
 
 
 def test_skip_rate_area_with_huge_coordinates():

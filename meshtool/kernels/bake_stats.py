@@ -1,5 +1,5 @@
-"""Bake kernels without per-face temporaries (numba): the criteria straight from the stored
-normals, and the per-mesh sums the statistics need."""
+"""Bake kernel without per-face temporaries (numba): the criteria straight from the stored
+normals."""
 
 from __future__ import annotations
 
@@ -10,67 +10,7 @@ try:
 except ImportError:  # pragma: no cover
     _nb = None
 
-__all__ = ["area_sums", "face_eta_bound_stored"]
-
-
-def _area_sums_py(vertices, faces, skip):
-    a = vertices[faces[:, 0]]
-    e1 = vertices[faces[:, 1]] - a
-    e2 = vertices[faces[:, 2]] - a
-    c = np.cross(e1, e2)
-    area = 0.5 * np.sqrt(np.einsum("ij,ij->i", c, c))
-    area = np.where(np.isfinite(area), area, 0.0)
-    return float(area.sum()), float(area[skip].sum())
-
-
-if _nb is not None:
-    @_nb.njit(cache=True, nogil=True)
-    def _area_sums_nb(vertices, faces, skip):  # pragma: no cover - compiled
-        total = 0.0
-        skipped = 0.0
-        for i in range(faces.shape[0]):
-            a, b, c = faces[i, 0], faces[i, 1], faces[i, 2]
-            e1x = vertices[b, 0] - vertices[a, 0]
-            e1y = vertices[b, 1] - vertices[a, 1]
-            e1z = vertices[b, 2] - vertices[a, 2]
-            e2x = vertices[c, 0] - vertices[a, 0]
-            e2y = vertices[c, 1] - vertices[a, 1]
-            e2z = vertices[c, 2] - vertices[a, 2]
-            cx = e1y * e2z - e1z * e2y
-            cy = e1z * e2x - e1x * e2z
-            cz = e1x * e2y - e1y * e2x
-            area = 0.5 * np.sqrt(cx * cx + cy * cy + cz * cz)
-            if not np.isfinite(area):
-                area = 0.0
-            total += area
-            if skip[i]:
-                skipped += area
-        return total, skipped
-
-
-def area_sums(vertices, faces, skip) -> tuple[float, float]:
-    """Total surface area and the area of the faces in ``skip``.
-
-    Parameters
-    ----------
-    vertices : (V, 3) float64
-    faces : (F, 3) int64
-    skip : (F,) bool
-
-    Returns
-    -------
-    total, skipped : float
-        Sums of the triangle areas ``|e1 x e2| / 2``; a non-finite area counts as 0. Callers
-        that need robustness to coordinates beyond ~1e150 use
-        :func:`meshtool.kernels.geometry.face_areas` (scale-robust) instead.
-    """
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces, dtype=np.int64)
-    s = np.ascontiguousarray(skip, dtype=np.bool_)
-    if _nb is None or len(f) == 0:
-        return _area_sums_py(v, f, s)
-    t, k = _area_sums_nb(v, f, s)
-    return float(t), float(k)
+__all__ = ["face_eta_bound_stored"]
 
 
 if _nb is not None:
@@ -141,8 +81,7 @@ def face_eta_bound_stored(faces, vertex_normals32=None, corner_normals32=None):
     k = _consts(np.float64)
     k.setflags(write=False)
     if vertex_normals32 is not None:
-        f = np.asarray(faces)
-        f = _readonly(f, np.int64 if f.dtype.itemsize > 4 else np.int32)
+        f = _readonly(faces, np.int64)      # one signature (Mesh faces are int64 already)
         n = f.shape[0]
         if f.size and (f.min() < 0 or f.max() >= len(vertex_normals32)):   # no bounds checks
             raise IndexError(f"face vertex indices out of range [0, {len(vertex_normals32)})")
