@@ -187,16 +187,25 @@ def recompute(doc_in, mi, mt, t, normals, positions):
                             face_degenerate=face_degenerate(positions, t), mesh=mesh).normalize
 
 
-@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
-def test_split_flags_equal_recomputation_from_stored_normals(src, baked):
-    dst, stats, _ = baked[(src, "split")]
-    out = load_gltf(dst)
-    doc_in = load_gltf(src).doc
-    n_faces = n_norm = 0
+def _outputs(baked, src, layout):
+    """(output GltfSource, input document, bake statistics) of one baked case."""
+    dst, stats, _ = baked[(src, layout)]
+    return load_gltf(dst), load_gltf(src).doc, stats
+
+
+def _baked_meshes(out):
+    """(mesh index, mesh, its extras.meshtool) of every mesh meshtool baked."""
     for mi, mesh in enumerate(out.doc.get("meshes", [])):
         info = (mesh.get("extras") or {}).get("meshtool")
-        if info is None:
-            continue
+        if info is not None:
+            yield mi, mesh, info
+
+
+@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+def test_split_flags_equal_recomputation_from_stored_normals(src, baked):
+    out, doc_in, stats = _outputs(baked, src, "split")
+    n_faces = n_norm = 0
+    for mi, mesh, info in _baked_meshes(out):
         counted = [(p["faces"], p["faces_normalize"]) for p in info["primitives"] if p["faces"]]
         if mi >= 12:          # MetalRoughSpheres: 102 meshes; recompute the first 12, count all
             n_faces += sum(f for f, _ in counted)
@@ -335,14 +344,9 @@ def test_portable_layout_attributes(baked):
 def test_portable_flags_equal_recomputation_from_stored_normals(src, baked):
     """Unwelded layout: per corner NORMAL, _ETA constant over each face and equal to eq. (1)
     from the stored normals, _NORMALIZE equal to the guard's decision recomputed from them."""
-    dst, stats, _ = baked[(src, "portable")]
-    out = load_gltf(dst)
-    doc_in = load_gltf(src).doc
+    out, doc_in, stats = _outputs(baked, src, "portable")
     n_faces = n_norm = 0
-    for mi, mesh in enumerate(out.doc.get("meshes", [])):
-        info = (mesh.get("extras") or {}).get("meshtool")
-        if info is None:
-            continue
+    for mi, mesh, info in _baked_meshes(out):
         for prim in mesh["primitives"]:
             mt = (prim.get("extras") or {}).get("meshtool")
             if mt is None:

@@ -64,7 +64,6 @@ def write_input_ply(path, n_faces: int, *, seed: int = 0) -> int:
     """
     import numpy as np
     from ..bench.kernels import bumpy_sphere
-    from ..io.ply_write import ply_bytes
     v, f = bumpy_sphere(n_faces, seed=seed)
     # positions only: the bake computes the normals (angle weighted), as for a scan
     header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
@@ -74,7 +73,6 @@ def write_input_ply(path, n_faces: int, *, seed: int = 0) -> int:
     fp = np.empty(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
     fp["n"] = 3
     fp["i"] = f
-    del ply_bytes
     with open(path, "wb") as fh:
         fh.write(header.encode("ascii"))
         fh.write(vp.tobytes())
