@@ -107,3 +107,20 @@ def test_mesh_summary_counts_degenerate_and_undefined():
     assert s["criteria"]["eta"]["infinite"] == 1
     assert s["criteria"]["eta"]["skip_faces"] == len(f) - 2     # degenerate never skip
     assert any("non-finite" in w for w in s["warnings"])
+
+
+def test_bundled_default_mesh_summary():
+    """``meshtool info data/default.ply`` (the bundled mesh of the README) prints its per-face
+    summary: face and vertex counts of the file and one row per criterion whose median is
+    the API's."""
+    from pathlib import Path
+    path = Path(__file__).resolve().parent.parent / "data" / "default.ply"
+    out = run_info(path)
+    assert out.returncode == 0, out.stderr
+    mesh = meshtool.load(path)
+    crit = meshtool.face_criteria(mesh.corner_normals)
+    assert f"{mesh.n_faces:,} faces, {len(mesh.vertices):,} vertices" in out.stdout
+    rows = {line.split()[0]: line.split() for line in out.stdout.splitlines()[2:] if line.strip()}
+    for name in ("eta", "eta-quadratic", "eta-linear", "bound"):
+        p50 = float(rows[name][3])
+        assert p50 == pytest.approx(float(np.median(crit.get(name))), rel=5e-3), name
