@@ -101,10 +101,15 @@ def _tampered_normals(glb: Path, dst: Path) -> Path:
 def reports(baked, tmp_path_factory):
     paths = list(ASSETS) + [dst for dst, _, _ in baked.values()]
     box = [src for src, lay in baked if src.name == "Box.glb" and lay == "split"]
+    tampered = None
     if box:   # one deliberately broken output, validated in the same run (the check can fail)
-        paths.append(_tampered_normals(baked[(box[0], "split")][0],
-                                       tmp_path_factory.mktemp("tampered") / "Box.glb"))
-    return validate(paths)
+        tampered = _tampered_normals(baked[(box[0], "split")][0],
+                                     tmp_path_factory.mktemp("tampered") / "Box.glb")
+        paths.append(tampered)
+    out = validate(paths)
+    if tampered is not None:
+        out["tampered Box.glb"] = out[str(tampered)]
+    return out
 
 
 def _new_problems(rin, rout) -> list:
@@ -134,11 +139,8 @@ def test_validator_zero_errors_and_warnings(src, layout, baked, reports):
 
 def test_validator_catches_a_new_problem(baked, reports):
     """The same check on a baked output with non-unit normals: the validator reports it."""
-    tampered = [k for k in reports if k.endswith("tampered0/Box.glb")]
-    if not tampered:
-        pytest.skip("Box.glb not in the shared set")
-    src = next(s for s in ASSETS if s.name == "Box.glb")
-    rin, rout = reports[str(src)], reports[tampered[0]]
+    src = _asset("Box.glb")
+    rin, rout = reports[str(src)], reports["tampered Box.glb"]
     assert not _codes(rin) and not _new_problems(rin, reports[str(baked[(src, "split")][0])])
     problems = _new_problems(rin, rout)
     assert {m["code"] for m in problems} >= {"ACCESSOR_VECTOR3_NON_UNIT"}, problems[:3]
@@ -275,17 +277,28 @@ def test_split_preserves_attribute_values(baked):
                                           accessor_values(b, i, raw=True))
 
 
-def test_non_uniform_scale_warns_and_sets_all_flags(tmp_path):
-    srcs = [p for p in ASSETS if p.name == "SimpleMeshes.gltf"]
-    if not srcs:
-        pytest.skip("SimpleMeshes.gltf not in the shared set")
-    src = srcs[0]
+def _asset(name) -> Path:
+    """The shared asset of that file name (the test skips when the set lacks it)."""
+    src = next((p for p in ASSETS if p.name == name), None)
+    if src is None:
+        pytest.skip(f"{name} not in the shared set")
+    return src
+
+
+def _with_node0(src, work: Path, **node0) -> Path:
+    """A copy of a .gltf asset (buffers and images beside it) with node 0's fields changed."""
     doc = json.loads(src.read_text())
-    doc["nodes"][0]["scale"] = [1.0, 2.0, 0.5]
-    for b in doc["buffers"]:
-        shutil.copy(src.parent / b["uri"], tmp_path / b["uri"])
-    work = tmp_path / "scaled.gltf"
+    doc["nodes"][0].update(node0)
+    for item in doc["buffers"] + doc.get("images", []):
+        if "uri" in item:
+            shutil.copy(src.parent / item["uri"], work.parent / item["uri"])
     work.write_text(json.dumps(doc))
+    return work
+
+
+def test_non_uniform_scale_warns_and_sets_all_flags(tmp_path):
+    src = _asset("SimpleMeshes.gltf")
+    work = _with_node0(src, tmp_path / "scaled.gltf", scale=[1.0, 2.0, 0.5])
     # a flat mesh: without the warning every face would skip
     dst = tmp_path / "out" / "scaled.gltf"
     stats, warnings = bake_gltf_file(work, dst, BakeParameters(), fmt="gltf")
@@ -300,19 +313,9 @@ def test_non_uniform_scale_warns_and_sets_all_flags(tmp_path):
 
 
 def test_rotation_and_uniform_scale_keep_flags(tmp_path):
-    srcs = [p for p in ASSETS if p.name == "Suzanne.gltf"]
-    if not srcs:
-        pytest.skip("Suzanne.gltf not in the shared set")
-    src = srcs[0]
-    doc = json.loads(src.read_text())
-    doc["nodes"][0]["rotation"] = [0.2, 0.3, 0.1, float(np.sqrt(1 - 0.14))]
-    doc["nodes"][0]["scale"] = [3.0, 3.0, 3.0]
-    for b in doc["buffers"]:
-        shutil.copy(src.parent / b["uri"], tmp_path / b["uri"])
-    for im in doc.get("images", []):
-        shutil.copy(src.parent / im["uri"], tmp_path / im["uri"])
-    work = tmp_path / "rot.gltf"
-    work.write_text(json.dumps(doc))
+    src = _asset("Suzanne.gltf")
+    work = _with_node0(src, tmp_path / "rot.gltf",
+                       rotation=[0.2, 0.3, 0.1, float(np.sqrt(1 - 0.14))], scale=[3.0, 3.0, 3.0])
     a, wa = bake_gltf_file(src, tmp_path / "a" / "a.gltf", BakeParameters(), fmt="gltf")
     b, wb = bake_gltf_file(work, tmp_path / "b" / "b.gltf", BakeParameters(), fmt="gltf")
     assert not [w for w in wb if "uniform scale" in w]
@@ -377,9 +380,7 @@ def test_portable_flags_equal_recomputation_from_stored_normals(src, baked):
 
 
 def test_record_and_glb_conversion(tmp_path):
-    src = next((p for p in ASSETS if p.name == "SheenChair.gltf"), None)
-    if src is None:
-        pytest.skip("SheenChair.gltf not in the shared set")
+    src = _asset("SheenChair.gltf")
     dst = tmp_path / "chair.glb"
     stats, _ = bake_gltf_file(src, dst, BakeParameters(), fmt="glb",
                               record_extra={"input": {"name": src.name}})
@@ -425,9 +426,7 @@ def test_mesh_to_glb_and_gltf_valid_and_flags_from_stored_normals(tmp_path):
 
 def test_save_of_a_loaded_gltf_rewrites_the_file(tmp_path):
     import meshtool
-    src = next((p for p in ASSETS if p.name == "Box.glb"), None)
-    if src is None:
-        pytest.skip("Box.glb not in the shared set")
+    src = _asset("Box.glb")
     m = meshtool.load(src)
     r = meshtool.bake(m)
     out = meshtool.save(m, r, tmp_path / "box.glb")
@@ -452,9 +451,7 @@ def test_triangles_match_the_reader_on_every_asset():
 
 
 def test_crease_split_normals_portable_only(tmp_path):
-    src = next((p for p in ASSETS if p.name == "pins.glb"), None)      # welded CAD, no NORMAL
-    if src is None:
-        pytest.skip("pins.glb not in the shared set")
+    src = _asset("pins.glb")      # welded CAD, no NORMAL
     params = BakeParameters(normals="angle", crease_angle_deg=30.0)
     with pytest.raises(BadParameterError, match="portable"):
         bake_gltf_file(src, tmp_path / "s.glb", params, fmt="glb", layout="split")
