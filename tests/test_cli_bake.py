@@ -178,3 +178,31 @@ def test_gltf_input_and_transform_warning(shared_meshes, tmp_path):
     (res,) = bake_files([box], tmp_path / "ply", format="ply", jobs=1)
     assert res.status == "baked", res.error
     assert _read_ply(tmp_path / "ply" / "Box.ply")["face"].count == 12
+
+
+def test_internal_error_is_one_line_and_a_traceback_only_with_verbose(tmp_path, monkeypatch):
+    """A bug (not a MeshtoolError) in one file: `error: PATH: internal error: TYPE: msg`, exit 1,
+    the other file baked; the traceback only with --verbose (in-process, jobs 1)."""
+    from click.testing import CliRunner
+
+    from meshtool import pipeline
+    from meshtool.cli.bake import command
+    _sphere(tmp_path / "good.ply", 1)
+    _sphere(tmp_path / "bug.ply", 1)
+    real = pipeline.bake
+
+    def buggy(mesh, **kw):
+        if mesh.path and mesh.path.endswith("bug.ply"):
+            raise RuntimeError("boom")
+        return real(mesh, **kw)
+
+    monkeypatch.setattr(pipeline, "bake", buggy)
+    for flags, traceback in (([], False), (["-v"], True)):
+        r = CliRunner().invoke(command, [str(tmp_path / "good.ply"), str(tmp_path / "bug.ply"),
+                                         "-o", str(tmp_path / "out"), "-j", "1", "--overwrite",
+                                         *flags])
+        assert r.exit_code == 1, r.output
+        errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
+        assert errors == [f"error: {tmp_path / 'bug.ply'}: internal error: RuntimeError: boom"]
+        assert ("Traceback" in r.stderr) is traceback
+        assert (tmp_path / "out" / "good.ply").is_file() and not (tmp_path / "out" / "bug.ply").exists()
