@@ -500,3 +500,34 @@ def test_random_triangles_cover_exactly_the_rational_reference():
         np.testing.assert_array_equal(got, expected, err_msg=str(tri))
         n_ties += sum(1 for x, y in tri if x % 1 == 0.5 or y % 1 == 0.5)
     assert n_ties > 10
+
+
+def test_writable_and_readonly_inputs_share_one_compiled_kernel():
+    """numba types read-only arrays apart: the wrappers pass read-only views, so a caller's
+    writable arrays do not compile the kernels a second time (seconds each, cold)."""
+    from meshtool.render import raster, shade
+    from meshtool.render.core import shading_params
+    from meshtool.scene import DEFAULT_SCENE
+    m = _mesh([_world(*p) for p in TRI], [[0, 1, 2]])
+    face_id, bary, _, proj, _ = rasterize_mesh(m, camera=TOP, size=(8, 8))
+    params = shading_params(m, DEFAULT_SCENE, proj, np.float32)
+    cn = np.ascontiguousarray(m.corner_normals, np.float32)
+    v = np.ascontiguousarray(m.vertices, np.float32)
+    images, counts = [], []
+    for writable in (True, False):
+        args = [face_id.copy(), bary.copy(), cn.copy(), v.copy(), np.array(m.faces)]
+        for a in args:
+            a.flags.writeable = writable
+        images.append(shade.shade((args[0], args[1]), *args[2:], "exact",
+                                  np.zeros(1, bool), params))
+        raster.rasterize(proj.screen.copy(), proj.visible.copy(), args[4], (8, 8))
+        counts.append((len(shade._shade.signatures), len(raster._raster.signatures)))
+    assert counts[0] == counts[1]
+    # every compiled version (of this whole run) takes read-only inputs; outputs are writable
+    from numba.core.types import Array
+    for kernel, n_out in ((shade._shade, 1), (raster._raster, 3), (shade._diffuse_pair, 3)):
+        for sig in kernel.signatures:
+            arrays = [t for t in sig if isinstance(t, Array)]
+            assert not any(t.mutable for t in arrays[:-n_out]), (kernel, sig)
+            assert all(t.mutable for t in arrays[-n_out:]), (kernel, sig)
+    assert np.array_equal(images[0], images[1]) and images[0].max() > 0

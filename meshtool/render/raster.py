@@ -23,10 +23,10 @@ import numpy as np
 from meshtool.kernels import jit as _jit_config  # noqa: F401  (threading layer)
 from numba import njit, prange, get_num_threads
 
-__all__ = ["rasterize", "project_vertices", "bounding_sphere"]
+__all__ = ["rasterize", "project_vertices", "bounding_sphere", "readonly"]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _edge(ax, ay, bx, by, px, py):
     # canonical order of the end points: E(a, b, p) == -E(b, a, p) bit for bit
     if ax < bx or (ax == bx and ay < by):
@@ -34,7 +34,7 @@ def _edge(ax, ay, bx, by, px, py):
     return -((ax - bx) * (py - by) - (ay - by) * (px - bx))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _top_left(ax, ay, bx, by):
     dy = by - ay
     return dy < 0.0 or (dy == 0.0 and bx - ax > 0.0)
@@ -189,6 +189,17 @@ def bounding_sphere(v):
     return c, np.sqrt(r2)
 
 
+def readonly(*arrays):
+    """Read-only C-contiguous views: numba types a read-only array apart from a writable one,
+    so inputs of either kind would each compile the whole kernel again (seconds, cold)."""
+    out = []
+    for a in arrays:
+        v = np.ascontiguousarray(a).view()
+        v.flags.writeable = False
+        out.append(v)
+    return out
+
+
 def rasterize(screen, visible, faces, size, *, dtype=np.float32):
     """Rasterize once: which face covers each pixel centre, with its barycentric weights.
 
@@ -214,6 +225,6 @@ def rasterize(screen, visible, faces, size, *, dtype=np.float32):
     bary = np.zeros((h, w, 3), dtype=dtype)
     depth = np.full((h, w), np.inf)
     n_bands = max(1, min(get_num_threads(), h))
-    _raster(np.ascontiguousarray(screen, dtype=np.float64), np.ascontiguousarray(visible),
-            np.ascontiguousarray(faces, dtype=np.int64), w, h, n_bands, face_id, bary, depth)
+    _raster(*readonly(np.asarray(screen, dtype=np.float64), visible,
+                      np.asarray(faces, dtype=np.int64)), w, h, n_bands, face_id, bary, depth)
     return face_id, bary, depth

@@ -17,6 +17,8 @@ import numpy as np
 from meshtool.kernels import jit as _jit_config  # noqa: F401  (threading layer)
 from numba import njit, prange
 
+from .raster import readonly as _ro
+
 __all__ = ["shade", "diffuse_pair", "METHOD_CODE"]
 
 EXACT, RSQRT, TAYLOR, NEWTON, SLERP, NONE, ADAPTIVE = range(7)
@@ -80,6 +82,32 @@ def normal_at(method, cn, f, l0, l1, l2, flag, k):
     return nx * r, ny * r, nz * r
 
 
+@njit(cache=True, inline="always")
+def _position(vertices, faces, f, l0, l1, l2):
+    """Interpolated position of a fragment of face f (barycentrics l0, l1, l2)."""
+    a = faces[f, 0]
+    b = faces[f, 1]
+    e = faces[f, 2]
+    return (l0 * vertices[a, 0] + l1 * vertices[b, 0] + l2 * vertices[e, 0],
+            l0 * vertices[a, 1] + l1 * vertices[b, 1] + l2 * vertices[e, 1],
+            l0 * vertices[a, 2] + l1 * vertices[b, 2] + l2 * vertices[e, 2])
+
+
+@njit(cache=True, inline="always")
+def _light(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz):
+    """Unit vector toward light j and its intensity: directional lights first, then point
+    lights (toward their position from the fragment at px, py, pz)."""
+    n_dir = dir_l.shape[0]
+    if j < n_dir:
+        return dir_l[j, 0], dir_l[j, 1], dir_l[j, 2], dir_i[j]
+    q = j - n_dir
+    lx = pt_pos[q, 0] - px
+    ly = pt_pos[q, 1] - py
+    lz = pt_pos[q, 2] - pz
+    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
+    return lx / ll, ly / ll, lz / ll, pt_i[q]
+
+
 @njit(cache=True, parallel=True)
 def _shade(face_id, bary, cn, vertices, faces, method, flags, kd, ks, shin, ambient,
            dir_l, dir_i, pt_pos, pt_i, eye, view, ortho, has_spec, k, out):
@@ -104,12 +132,7 @@ def _shade(face_id, bary, cn, vertices, faces, method, flags, kd, ks, shin, ambi
             py = zero
             pz = zero
             if need_pos:
-                a = faces[f, 0]
-                b = faces[f, 1]
-                e = faces[f, 2]
-                px = l0 * vertices[a, 0] + l1 * vertices[b, 0] + l2 * vertices[e, 0]
-                py = l0 * vertices[a, 1] + l1 * vertices[b, 1] + l2 * vertices[e, 1]
-                pz = l0 * vertices[a, 2] + l1 * vertices[b, 2] + l2 * vertices[e, 2]
+                px, py, pz = _position(vertices, faces, f, l0, l1, l2)
             vx = view[0]
             vy = view[1]
             vz = view[2]
@@ -122,21 +145,7 @@ def _shade(face_id, bary, cn, vertices, faces, method, flags, kd, ks, shin, ambi
                 vy /= vl
                 vz /= vl
             for j in range(n_dir + n_pt):
-                if j < n_dir:
-                    lx = dir_l[j, 0]
-                    ly = dir_l[j, 1]
-                    lz = dir_l[j, 2]
-                    li = dir_i[j]
-                else:
-                    q = j - n_dir
-                    lx = pt_pos[q, 0] - px
-                    ly = pt_pos[q, 1] - py
-                    lz = pt_pos[q, 2] - pz
-                    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
-                    lx /= ll
-                    ly /= ll
-                    lz /= ll
-                    li = pt_i[q]
+                lx, ly, lz, li = _light(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz)
                 d = nx * lx + ny * ly + nz * lz
                 if d > zero:
                     acc += li * (kdf * d)
@@ -173,31 +182,12 @@ def _diffuse_pair(face_id, bary, cn, vertices, faces, kd, dir_l, dir_i, pt_pos, 
             py = zero
             pz = zero
             if n_pt > 0:
-                a = faces[f, 0]
-                b = faces[f, 1]
-                e = faces[f, 2]
-                px = l0 * vertices[a, 0] + l1 * vertices[b, 0] + l2 * vertices[e, 0]
-                py = l0 * vertices[a, 1] + l1 * vertices[b, 1] + l2 * vertices[e, 1]
-                pz = l0 * vertices[a, 2] + l1 * vertices[b, 2] + l2 * vertices[e, 2]
+                px, py, pz = _position(vertices, faces, f, l0, l1, l2)
             se = zero
             sn = zero
             sa = zero
             for j in range(n_dir + n_pt):
-                if j < n_dir:
-                    lx = dir_l[j, 0]
-                    ly = dir_l[j, 1]
-                    lz = dir_l[j, 2]
-                    li = dir_i[j]
-                else:
-                    q = j - n_dir
-                    lx = pt_pos[q, 0] - px
-                    ly = pt_pos[q, 1] - py
-                    lz = pt_pos[q, 2] - pz
-                    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
-                    lx /= ll
-                    ly /= ll
-                    lz /= ll
-                    li = pt_i[q]
+                lx, ly, lz, li = _light(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz)
                 de = ex * lx + ey * ly + ez * lz
                 if de > zero:
                     se += li * (kd[f] * de)
@@ -226,9 +216,9 @@ def shade(coverage, cn, vertices, faces, method: str, flags, params, out=None):
     if out is None:
         out = np.zeros(face_id.shape, dtype=dt)
     p = params
-    _shade(face_id, bary, cn, vertices, faces, METHOD_CODE[method], flags, p.kd, p.ks,
-           p.shininess, dt.type(p.ambient), p.dir_l, p.dir_i, p.pt_pos, p.pt_i, p.eye, p.view,
-           p.orthographic, p.has_specular, constants(dt), out)
+    _shade(*_ro(face_id, bary, cn, vertices, faces), METHOD_CODE[method], *_ro(flags, p.kd, p.ks,
+           p.shininess), dt.type(p.ambient), *_ro(p.dir_l, p.dir_i, p.pt_pos, p.pt_i, p.eye,
+           p.view), p.orthographic, p.has_specular, *_ro(constants(dt)), out)
     return out
 
 
@@ -245,6 +235,6 @@ def diffuse_pair(coverage, cn, vertices, faces, params):
     d_none = np.zeros(shape, dt)
     d_abs = np.zeros(shape, dt)
     p = params
-    _diffuse_pair(face_id, bary, cn, vertices, faces, p.kd, p.dir_l, p.dir_i, p.pt_pos, p.pt_i,
-                  constants(dt), d_exact, d_none, d_abs)
+    _diffuse_pair(*_ro(face_id, bary, cn, vertices, faces, p.kd, p.dir_l, p.dir_i, p.pt_pos,
+                      p.pt_i, constants(dt)), d_exact, d_none, d_abs)
     return d_exact, d_none, d_abs
