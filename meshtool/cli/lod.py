@@ -6,7 +6,7 @@ from fractions import Fraction
 
 import click
 
-__all__ = ["command", "float_list", "int_list", "str_list"]
+__all__ = ["command", "chain_options", "chain_kwargs", "float_list", "int_list", "str_list"]
 
 
 def _items(text: str):
@@ -43,22 +43,43 @@ def str_list(text: str) -> tuple[str, ...]:
     return tuple(_items(text))
 
 
+def chain_options(f):
+    """The LOD chain and statistics options shared by ``lod`` and ``report``."""
+    options = [
+        click.option("--ratios", default="1/2,1/4,1/8,1/16,1/32", show_default=True,
+                     help="Face ratios of the simplified levels, comma separated ('' for none)."),
+        click.option("--refine", default="1,2", show_default=True,
+                     help="Loop subdivision steps of the refined levels, comma separated "
+                          "('' for none)."),
+        click.option("--thresholds", default="0.001,0.0025,0.005,0.01,0.02", show_default=True,
+                     help="Error budgets (relative diffuse error), comma separated."),
+        click.option("--criteria", default="eta,eta-quadratic,eta-linear,bound",
+                     show_default=True, help="Criteria to measure, comma separated."),
+        click.option("--normals", type=click.Choice(["angle", "area", "uniform", "auto"]),
+                     default="angle", show_default=True,
+                     help="Normal method, the same for every level."),
+        click.option("--crease-angle-deg", type=float, default=None,
+                     help="Split corner normals at edges sharper than this (degrees)."),
+        click.option("--max-refined-faces", type=int, default=4_000_000, show_default=True,
+                     help="Refined levels predicted above this face count are not made."),
+    ]
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
+def chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg,
+                 max_refined_faces) -> dict:
+    """The :func:`chain_options` values as keyword arguments of :func:`meshtool.lod.lod_statistics`."""
+    return dict(ratios=float_list(ratios, "--ratios"), refine=int_list(refine, "--refine"),
+                thresholds=float_list(thresholds, "--thresholds"),
+                criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
+                max_refined_faces=max_refined_faces)
+
+
 @click.command(name="lod")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path())
-@click.option("--ratios", default="1/2,1/4,1/8,1/16,1/32", show_default=True,
-              help="Face ratios of the simplified levels, comma separated ('' for none).")
-@click.option("--refine", default="1,2", show_default=True,
-              help="Loop subdivision steps of the refined levels, comma separated ('' for none).")
-@click.option("--thresholds", default="0.001,0.0025,0.005,0.01,0.02", show_default=True,
-              help="Error budgets (relative diffuse error), comma separated.")
-@click.option("--criteria", default="eta,eta-quadratic,eta-linear,bound", show_default=True,
-              help="Criteria to measure, comma separated.")
-@click.option("--normals", type=click.Choice(["angle", "area", "uniform", "auto"]),
-              default="angle", show_default=True, help="Normal method, the same for every level.")
-@click.option("--crease-angle-deg", type=float, default=None,
-              help="Split corner normals at edges sharper than this (degrees).")
-@click.option("--max-refined-faces", type=int, default=4_000_000, show_default=True,
-              help="Refined levels predicted above this face count are not made.")
+@chain_options
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), required=True,
               help="Output JSON file (written atomically).")
 def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_deg,
@@ -73,10 +94,8 @@ def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_
     from ..report.atomic import write_json_atomic
     from ..report.data import lod_document
 
-    opts = dict(ratios=float_list(ratios, "--ratios"), refine=int_list(refine, "--refine"),
-                thresholds=float_list(thresholds, "--thresholds"),
-                criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
-                max_refined_faces=max_refined_faces)
+    opts = chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg,
+                        max_refined_faces)
     try:
         records = lod_statistics_files(inputs, **opts)
     except BadParameterError as exc:

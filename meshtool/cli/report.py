@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .lod import float_list, int_list, str_list
+from .lod import chain_kwargs, chain_options
 
 __all__ = ["command"]
 
@@ -13,22 +13,9 @@ __all__ = ["command"]
 @click.argument("inputs", nargs=-1, required=True, type=click.Path())
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), required=True,
               help="Output folder: index.html and report.json are written there.")
-@click.option("--ratios", default="1/2,1/4,1/8,1/16,1/32", show_default=True,
-              help="Face ratios of the simplified levels, comma separated ('' for none).")
-@click.option("--refine", default="1,2", show_default=True,
-              help="Loop subdivision steps of the refined levels, comma separated ('' for none).")
-@click.option("--thresholds", default="0.001,0.0025,0.005,0.01,0.02", show_default=True,
-              help="Error budgets (relative diffuse error), comma separated.")
+@chain_options
 @click.option("--reference-threshold", type=float, default=None,
               help="Threshold of the plots and main tables (default: the middle one).")
-@click.option("--criteria", default="eta,eta-quadratic,eta-linear,bound", show_default=True,
-              help="Criteria to measure, comma separated.")
-@click.option("--normals", type=click.Choice(["angle", "area", "uniform", "auto"]),
-              default="angle", show_default=True, help="Normal method, the same for every level.")
-@click.option("--crease-angle-deg", type=float, default=None,
-              help="Split corner normals at edges sharper than this (degrees).")
-@click.option("--max-refined-faces", type=int, default=4_000_000, show_default=True,
-              help="Refined levels predicted above this face count are not made.")
 @click.option("--no-pictures", is_flag=True, help="Leave out the faces-by-flag pictures.")
 @click.option("--no-render", is_flag=True, help="Leave out the shading simulator's images.")
 @click.option("--bench", "bench", type=click.Path(dir_okay=False), default=None,
@@ -51,12 +38,10 @@ def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, cr
 
     try:
         res = write_report(
-            inputs, out_dir, ratios=float_list(ratios, "--ratios"),
-            refine=int_list(refine, "--refine"), thresholds=float_list(thresholds, "--thresholds"),
-            criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
+            inputs, out_dir, **chain_kwargs(ratios, refine, thresholds, criteria, normals,
+                                            crease_angle_deg, max_refined_faces),
             reference_threshold=reference_threshold, pictures=not no_pictures,
-            render=not no_render, max_refined_faces=max_refined_faces, bench=bench,
-            progress=progress)
+            render=not no_render, bench=bench, progress=progress)
     except BadParameterError as exc:
         raise click.BadParameter(str(exc)) from exc
     except MeshtoolError as exc:

@@ -25,6 +25,8 @@ def _diffuse_one(method, cnf, i, bary, flag, L, k):
 
 @njit(cache=True)
 def _fragment_diffuse(method, cnf, bary, flags, L, k, out, lo, hi):
+    # one loop per method with the method a constant: each compiles to its own specialised
+    # loop, so the timing is that of the method, not of a branch per fragment
     if method == EXACT:
         for i in range(lo, hi):
             out[i] = _diffuse_one(EXACT, cnf, i, bary, True, L, k)
