@@ -85,13 +85,21 @@ def _env():
     return {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
 
-def _timed(cmd) -> float:
+def _timed_cpu(cmd) -> tuple[float, float]:
+    """(wall seconds, CPU seconds: user + system) of one child process."""
+    import resource
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env(), text=True)
     dt = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(map(str, cmd))} failed ({r.returncode}): {r.stderr[-2000:]}")
-    return dt
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def _timed(cmd) -> float:
+    return _timed_cpu(cmd)[0]
 
 
 def _bake_cmd(inputs, out, jobs=1):
@@ -102,16 +110,24 @@ def _bake_cmd(inputs, out, jobs=1):
 def bench_io(work: Path, n_faces: int, repeats: int) -> dict:
     src = work / "io_input.ply"
     n = write_input_ply(src, n_faces)
-    bake_t, bare_t = [], []
+    bake_t, bare_t, bake_c, bare_c = [], [], [], []
     bare_cmd = [sys.executable, "-c", _BARE_IO, str(src), str(work / "io_bare.ply")]
     _timed(_bake_cmd([src], work / "io_out"))            # warm: numba cache, page cache
     _timed(bare_cmd)
     for _ in range(repeats):
-        bake_t.append(_timed(_bake_cmd([src], work / "io_out")))
-        bare_t.append(_timed(bare_cmd))
+        for cmd, wall, cpu in ((_bake_cmd([src], work / "io_out"), bake_t, bake_c),
+                               (bare_cmd, bare_t, bare_c)):
+            w, c = _timed_cpu(cmd)
+            wall.append(w)
+            cpu.append(c)
     b, io = statistics.median(bake_t), statistics.median(bare_t)
+    bc, ioc = statistics.median(bake_c), statistics.median(bare_c)
+    # both processes run one compute thread (--jobs 1), so their CPU seconds are the wall
+    # time a quiet machine would show; on a loaded one they are the steadier comparison
     return {"faces": n, "bake_s": b, "bare_io_s": io, "ratio": b / io, "target_ratio": 1.5,
+            "bake_cpu_s": bc, "bare_io_cpu_s": ioc, "cpu_ratio": bc / ioc,
             "bake_runs_s": bake_t, "bare_io_runs_s": bare_t,
+            "bake_runs_cpu_s": bake_c, "bare_io_runs_cpu_s": bare_c,
             "output_bytes": (work / "io_out" / "io_input.ply").stat().st_size,
             "bare_output_bytes": (work / "io_bare.ply").stat().st_size}
 
@@ -159,7 +175,7 @@ def run(*, faces=1_000_000, big_faces=5_000_000, folder=(20, 100_000), repeats=3
     work = Path(workdir)
     work.mkdir(parents=True, exist_ok=True)
     res = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
-                       "cpu_count": os.cpu_count()}}
+                       "cpu_count": os.cpu_count(), "loadavg_start": list(os.getloadavg())}}
     try:
         if "io" not in skip:
             res["io"] = bench_io(work, faces, repeats)
@@ -170,14 +186,20 @@ def run(*, faces=1_000_000, big_faces=5_000_000, folder=(20, 100_000), repeats=3
     finally:
         if tmp is not None:
             tmp.cleanup()
+    res["machine"]["loadavg_end"] = list(os.getloadavg())   # other jobs inflate wall times
     return res
 
 
 def _print(res: dict) -> None:
+    m = res.get("machine", {})
+    if "loadavg_end" in m:
+        print(f"machine {m['cpu_count']} cores, load average {m['loadavg_start'][0]:.1f} at the "
+              f"start, {m['loadavg_end'][0]:.1f} at the end")
     if "io" in res:
         r = res["io"]
         print(f"io     {r['faces']:,} faces: bake {r['bake_s']:.2f} s, bare trimesh I/O "
-              f"{r['bare_io_s']:.2f} s -> {r['ratio']:.2f}x (target <= {r['target_ratio']}x)")
+              f"{r['bare_io_s']:.2f} s -> {r['ratio']:.2f}x (target <= {r['target_ratio']}x); "
+              f"CPU {r['bake_cpu_s']:.2f} s vs {r['bare_io_cpu_s']:.2f} s -> {r['cpu_ratio']:.2f}x")
     if "jobs" in res:
         r = res["jobs"]
         print(f"jobs   {r['meshes']} meshes, {r['faces_total']:,} faces: --jobs 1 {r['jobs1_s']:.2f} s, "
