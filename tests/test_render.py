@@ -531,3 +531,17 @@ def test_writable_and_readonly_inputs_share_one_compiled_kernel():
             assert not any(t.mutable for t in arrays[:-n_out]), (kernel, sig)
             assert all(t.mutable for t in arrays[-n_out:]), (kernel, sig)
     assert np.array_equal(images[0], images[1]) and images[0].max() > 0
+
+
+def test_bound_never_exceeded_on_the_bundled_input():
+    """data/default.ply, the README's input, under a directional and a point light."""
+    import meshtool
+    from pathlib import Path
+    m = meshtool.load(Path(__file__).resolve().parents[1] / "data" / "default.ply")
+    scene = Scene(lights=(DirectionalLight(direction=(0.3, -0.5, -1.0)),
+                          PointLight(position=(2.0, 3.0, 4.0), intensity=0.5)))
+    rr = render_views(m, scene=scene, size=(96, 96), methods=("exact", "none", "adaptive"))
+    assert rr.bound_check.n_checked > 3000
+    assert rr.bound_check.ok, rr.bound_check.summary()
+    assert rr.metrics["none"]["bound_violations"] == 0
+    assert rr.metrics["adaptive"]["bound_violations"] == 0
