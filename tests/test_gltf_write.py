@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import copy
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -50,7 +51,10 @@ def _validator():
 def validate(paths):
     node = _validator()
     if node is None:
-        pytest.skip("node or the gltf-validator npm package is missing (cd tests/js && npm install)")
+        msg = "node or the gltf-validator npm package is missing (cd tests/js && npm install)"
+        if os.environ.get("CI"):     # scripts/setup.sh --test installs it: in CI a real failure
+            pytest.fail(msg)
+        pytest.skip(msg)
     out = subprocess.run([node, str(JS / "validate.mjs"), *map(str, paths)], capture_output=True,
                          text=True, timeout=300, cwd=JS)
     assert out.returncode == 0, out.stderr
