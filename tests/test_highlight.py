@@ -233,28 +233,21 @@ def test_varying_h_bound_is_conservative(light_kind, camera_kind):
     lam = _bary_grid(12)
     pos = np.einsum("sc,fck->fsk", lam, tri)                         # positions on the face
     normals = _unit(np.einsum("sc,fck->fsk", lam, cn))               # normals of the face's T
-    if light_kind == "point":
-        light = near_points()
-        l_axis, l_half = np.empty((f, 3)), np.empty(f)
-        for i in range(f):
-            a, h = face_point_cone(centers[i:i + 1], radii[i:i + 1], light[i])
-            l_axis[i], l_half[i] = a[0], h[0]
-        lp = _unit(light[:, None, :] - pos)
-    else:
-        l_axis = np.broadcast_to(_unit(rng.normal(size=3)), (f, 3))
-        l_half = 0.0
-        lp = np.broadcast_to(l_axis[:, None, :], pos.shape)
-    if camera_kind == "perspective":
-        eye = near_points()
-        v_axis, v_half = np.empty((f, 3)), np.empty(f)
-        for i in range(f):
-            a, h = face_point_cone(centers[i:i + 1], radii[i:i + 1], eye[i])
-            v_axis[i], v_half[i] = a[0], h[0]
-        vp = _unit(eye[:, None, :] - pos)
-    else:
-        v_axis = np.broadcast_to(_unit(rng.normal(size=3)), (f, 3))
-        v_half = 0.0
-        vp = np.broadcast_to(v_axis[:, None, :], pos.shape)
+    def source(near):
+        """(cone axis, cone half-angle, unit vectors from the sampled positions) of a point
+        near each face (near=True) or of one distant direction."""
+        if near:
+            point = near_points()
+            axis, half = np.empty((f, 3)), np.empty(f)
+            for i in range(f):
+                a, h = face_point_cone(centers[i:i + 1], radii[i:i + 1], point[i])
+                axis[i], half[i] = a[0], h[0]
+            return axis, half, _unit(point[:, None, :] - pos)
+        axis = np.broadcast_to(_unit(rng.normal(size=3)), (f, 3))
+        return axis, 0.0, np.broadcast_to(axis[:, None, :], pos.shape)
+
+    l_axis, l_half, lp = source(light_kind == "point")
+    v_axis, v_half, vp = source(camera_kind == "perspective")
     h_axis, h_half = face_half_vector_cone(l_axis, l_half, v_axis, v_half)
     bound = face_max_hn_cone(cn, h_axis, h_half)
     with np.errstate(all="ignore"):

@@ -85,12 +85,9 @@ def gl_available() -> str | None:
 
 
 def _mvp(cam, size, radius_center):
+    from ..render.camera import _basis
     c, r = radius_center
-    f = cam.target - cam.position
-    f = f / np.linalg.norm(f)
-    s = np.cross(f, cam.up)
-    s /= np.linalg.norm(s)
-    u = np.cross(s, f)
+    f, s, u = _basis(cam)                  # the software renderer's camera frame
     view = np.eye(4)
     view[0, :3], view[1, :3], view[2, :3] = s, u, -f
     view[:3, 3] = -view[:3, :3] @ cam.position
