@@ -545,3 +545,33 @@ def test_bound_never_exceeded_on_the_bundled_input():
     assert rr.bound_check.ok, rr.bound_check.summary()
     assert rr.metrics["none"]["bound_violations"] == 0
     assert rr.metrics["adaptive"]["bound_violations"] == 0
+
+
+def test_renderer_uses_the_bakes_materials_and_flags(shared_meshes):
+    """The adaptive image shows what a baked file holds: the bake's flags (same scene, same
+    threshold) and the guard's per-face materials, incl. those derived from glTF PBR."""
+    import meshtool
+    from meshtool.pipeline import bake
+    from meshtool.render.core import shading_params
+    from meshtool.scene import DEFAULT_SCENE, face_materials
+    scene = Scene(lights=(DirectionalLight(direction=(0.3, -0.5, -1.0)),
+                          PointLight(position=(2.0, 3.0, 4.0))),
+                  cameras=(Camera(position=(0.0, 0.5, 4.0), target=(0.0, 0.0, 0.0)),),
+                  default_material=Material(kd=0.7, ks=0.4, shininess=64))
+    for rel in ("gltf/Suzanne-glTF/Suzanne.gltf", "ply/geometry-central/spot.ply"):
+        m = meshtool.load(shared_meshes / rel)
+        for sc in (None, scene):
+            rr = render_views(m, scene=sc, size=(24, 24), threshold=0.002, check=False)
+            baked = bake(m, scene=sc, threshold=0.002)
+            assert np.array_equal(rr.normalize, baked.normalize), (rel, sc)
+            params = shading_params(m, DEFAULT_SCENE if sc is None else sc, _proj(m), np.float64)
+            fm = face_materials(m, sc)
+            assert np.array_equal(params.kd, fm.kd) and np.array_equal(params.ks, fm.ks)
+            assert np.array_equal(params.shininess, fm.shininess)
+            if rel.endswith(".gltf") and sc is None:
+                assert (fm.source == 3).all() and (fm.ks > 0).all()   # derived from PBR
+                assert baked.highlight is not None                     # guard saw specular
+
+
+def _proj(m):
+    return project(m.vertices, fit_camera(m.vertices, size=(24, 24)), (24, 24))

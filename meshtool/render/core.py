@@ -95,20 +95,18 @@ def shading_params(mesh, scene: Scene, proj, dtype) -> ShadingParams:
         orthographic=bool(proj.orthographic), has_specular=has_spec)
 
 
-def face_flags(mesh, *, scene=None, criterion: str = "eta", threshold: float | None = None,
-               criteria=None):
-    """normalize flags (F,) bool computed as the bake would (guard.decide_normalize).
+def face_flags(mesh, *, scene=None, criterion: str = "eta", threshold: float | None = None):
+    """normalize flags (F,) bool exactly as :func:`meshtool.pipeline.bake` decides them.
 
-    ``threshold`` None: the scene's diffuse budget, else 0.005 (the guard's default);
-    ``criteria``: ``face_criteria(mesh.corner_normals)`` when already computed.
+    The bake's own call, so the flags are those a baked file would hold: criteria of the
+    stored (float32) normals, the guard with ``scene`` and the mesh's materials
+    (:func:`meshtool.guard.decide_normalize`). ``threshold`` None: the scene's diffuse
+    budget, else 0.005.
     """
-    from ..criteria import face_criteria
-    from ..guard import decide_normalize
+    from ..pipeline import bake
 
-    crit = face_criteria(mesh.corner_normals) if criteria is None else criteria
-    dec = decide_normalize(crit, criterion=criterion, threshold=threshold,
-                           face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh)
-    return np.asarray(dec.normalize, dtype=bool)
+    return np.asarray(bake(mesh, criterion=criterion, threshold=threshold, scene=scene).normalize,
+                      dtype=bool)
 
 
 def _parse_size(size):
@@ -194,9 +192,9 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     ----------
     mesh : meshtool.mesh.Mesh
     normalize : (F,) bool, optional
-        Flags for ``adaptive`` (e.g. read from a baked file); computed with
-        ``guard.decide_normalize(criterion, threshold, scene, mesh)`` when None (threshold
-        None: the scene's diffuse budget, else 0.005).
+        Flags for ``adaptive`` (e.g. read from a baked file); when None, those
+        ``pipeline.bake(mesh, criterion, threshold, scene)`` computes (:func:`face_flags`;
+        threshold None: the scene's diffuse budget, else 0.005).
     scene : Scene, optional
         Lights, cameras, materials; :data:`meshtool.scene.DEFAULT_SCENE` when None.
     size : (W, H)
@@ -254,12 +252,12 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     params = shading_params(mesh, scene, proj, dt)
 
     crit = None
-    if normalize is None or check:
+    if check:
         from ..criteria import face_criteria
         crit = face_criteria(mesh.corner_normals)
     if normalize is None:
         flags = face_flags(mesh, scene=None if scene is DEFAULT_SCENE else scene,
-                           criterion=criterion, threshold=threshold, criteria=crit)
+                           criterion=criterion, threshold=threshold)
     else:
         flags = given.astype(bool)
     flags = np.ascontiguousarray(flags)
