@@ -77,7 +77,8 @@ def test_first_command_of_the_docs_with_a_progress_bar_on_a_terminal(tmp_path):
     try:
         p = subprocess.Popen([sys.executable, "-m", "meshtool", "bake", "data/default.ply",
                               "-o", "out/", "--jobs", "1"], cwd=tmp_path, stdout=subprocess.PIPE,
-                             stderr=slave, text=True)
+                             stderr=slave, text=True,
+                             env={**os.environ, "TERM": "xterm-256color", "COLUMNS": "120"})
         os.close(slave)
         stdout, _ = p.communicate(timeout=120)
         reader.join(timeout=10)
