@@ -284,7 +284,9 @@ def _pictures(m, images) -> str:
         "exact": "Software renderer, default light and camera, ambient + Lambert diffuse, "
                  "every pixel renormalized (sqrt and divide).",
         "adaptive": (f"Renormalized only on the faces the bake flags at threshold {t:g} "
-                     "(eta, no scene); no normalization elsewhere." if t is not None else ""),
+                     "(eta, no scene; faces with a specular material, e.g. derived from glTF "
+                     "metallic-roughness, also need the specular budget); no normalization "
+                     "elsewhere." if t is not None else ""),
         "error": ("Relative error |I - I_ref| / I_ref of adaptive against the reference, "
                   "linear colour scale (inferno) from 0 (black) to its largest value, "
                   f"{vmax:.3g} (yellow)." if vmax is not None else ""),
