@@ -133,7 +133,7 @@ def _raster(screen, visible, faces, width, height, n_bands, face_id, bary, depth
                     bary[r, col, kc] = pc / q
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def project_vertices(v, eye, right, up, fwd, ortho, sx_scale, sy_scale, z_a, z_b, near, width,
                      height, screen, visible):
     """Fill screen (V, 4) = (x px, y px, z ndc, 1/w) and visible (V,) for one camera.
@@ -141,8 +141,10 @@ def project_vertices(v, eye, right, up, fwd, ortho, sx_scale, sy_scale, z_a, z_b
     Eye coordinates ``xe = (v - eye).right``, ``ye = .up``, ``ze = .fwd``. Orthographic:
     ``x = (xe sx_scale + 1) W / 2``, ``y = (1 - ye sy_scale) H / 2``, ``z = z_a + z_b ze``.
     Perspective: the same with ``xe / ze``, ``ye / ze`` and ``z = z_a + z_b / ze``, ``1/w = 1/ze``.
+    One thread: memory bound, it was no faster on two (12 vs 17 ms for 655k vertices) and
+    the parallel version took a second longer to compile.
     """
-    for i in prange(v.shape[0]):
+    for i in range(v.shape[0]):
         rx = v[i, 0] - eye[0]
         ry = v[i, 1] - eye[1]
         rz = v[i, 2] - eye[2]
