@@ -1,5 +1,5 @@
-"""Bake kernel without per-face temporaries (numba): the criteria straight from the stored
-normals."""
+"""The bake's criteria straight from the stored float32 normals, without per-face temporaries
+(compiled kernels in :mod:`meshtool.kernels.criteria_fast`)."""
 
 from __future__ import annotations
 
@@ -14,37 +14,9 @@ __all__ = ["face_eta_bound_stored"]
 
 
 if _nb is not None:
-    from numba import prange as _prange
-
-    from .criteria_fast import _bound, _consts, _edge, _nsq64, _ok
-
-    _EB = dict(cache=True, error_model="numpy", parallel=True)
-
-    @_nb.njit(inline="always", cache=True, error_model="numpy")
-    def _eb_face(ax, ay, az, bx, by, bz, cx, cy, cz, k):  # pragma: no cover - compiled
-        na, nb, nc = _nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz)
-        ok = _ok(na, nb, nc)
-        eta = ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
-               + _edge(bx, by, bz, cx, cy, cz, k))
-        bound = _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k)
-        return (eta if ok else k[9]), (bound if ok else k[9])
-
-    @_nb.njit(**_EB)
-    def _eb_vertex_kernel(vn, faces, eta, bound, k):  # pragma: no cover - compiled
-        for i in _prange(faces.shape[0]):
-            a, b, c = faces[i, 0], faces[i, 1], faces[i, 2]
-            eta[i], bound[i] = _eb_face(
-                np.float64(vn[a, 0]), np.float64(vn[a, 1]), np.float64(vn[a, 2]),
-                np.float64(vn[b, 0]), np.float64(vn[b, 1]), np.float64(vn[b, 2]),
-                np.float64(vn[c, 0]), np.float64(vn[c, 1]), np.float64(vn[c, 2]), k)
-
-    @_nb.njit(**_EB)
-    def _eb_corner_kernel(cn, eta, bound, k):  # pragma: no cover - compiled
-        for i in _prange(cn.shape[0]):
-            eta[i], bound[i] = _eb_face(
-                np.float64(cn[i, 0, 0]), np.float64(cn[i, 0, 1]), np.float64(cn[i, 0, 2]),
-                np.float64(cn[i, 1, 0]), np.float64(cn[i, 1, 1]), np.float64(cn[i, 1, 2]),
-                np.float64(cn[i, 2, 0]), np.float64(cn[i, 2, 1]), np.float64(cn[i, 2, 2]), k)
+    # the compiled kernels live in criteria_fast, beside the helpers they inline (numba's cache
+    # only notices changes to a kernel's own file)
+    from .criteria_fast import _consts, _stored_corner_kernel, _stored_vertex_kernel
 
 
 def _readonly(a, dtype):
@@ -87,10 +59,10 @@ def face_eta_bound_stored(faces, vertex_normals32=None, corner_normals32=None):
             raise IndexError(f"face vertex indices out of range [0, {len(vertex_normals32)})")
         eta, bound = np.empty(n), np.empty(n)
         if n:
-            _eb_vertex_kernel(_readonly(vertex_normals32, np.float32), f, eta, bound, k)
+            _stored_vertex_kernel(_readonly(vertex_normals32, np.float32), f, eta, bound, k)
         return eta, bound
     cn = _readonly(corner_normals32, np.float32).reshape(-1, 3, 3)
     eta, bound = np.empty(cn.shape[0]), np.empty(cn.shape[0])
     if cn.shape[0]:
-        _eb_corner_kernel(cn, eta, bound, k)
+        _stored_corner_kernel(cn, eta, bound, k)
     return eta, bound

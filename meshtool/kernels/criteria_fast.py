@@ -381,3 +381,39 @@ def face_read_ceiling(corner_normals) -> np.ndarray:
     out = np.empty(cn.shape[0], dtype=cn.dtype)
     _ceiling_kernel(cn, out)
     return out
+
+
+# ----------------------------------------------------------------------------- the bake's pass
+# eta and the bound straight from the float32 normals as stored, widened to float64 per face
+# (meshtool.kernels.bake_stats.face_eta_bound_stored). They live here, beside the helpers they
+# inline, because numba's cache is invalidated only by changes to the kernel's own file.
+
+@njit(inline="always", **_JIT)
+def _eta_bound9(ax, ay, az, bx, by, bz, cx, cy, cz, k):
+    na, nb, nc = _nsq64(ax, ay, az), _nsq64(bx, by, bz), _nsq64(cx, cy, cz)
+    ok = _ok(na, nb, nc)
+    eta = ((_edge(ax, ay, az, bx, by, bz, k) + _edge(ax, ay, az, cx, cy, cz, k))
+           + _edge(bx, by, bz, cx, cy, cz, k))
+    bound = _bound(ax, ay, az, bx, by, bz, cx, cy, cz, na, nb, nc, k)
+    return (eta if ok else k[9]), (bound if ok else k[9])
+
+
+@njit(parallel=True, **_JIT)
+def _stored_vertex_kernel(vn, faces, eta, bound, k):
+    """(V, 3) float32 normals read through (F, 3) int64 faces; float64 out."""
+    for i in prange(faces.shape[0]):
+        a, b, c = faces[i, 0], faces[i, 1], faces[i, 2]
+        eta[i], bound[i] = _eta_bound9(
+            np.float64(vn[a, 0]), np.float64(vn[a, 1]), np.float64(vn[a, 2]),
+            np.float64(vn[b, 0]), np.float64(vn[b, 1]), np.float64(vn[b, 2]),
+            np.float64(vn[c, 0]), np.float64(vn[c, 1]), np.float64(vn[c, 2]), k)
+
+
+@njit(parallel=True, **_JIT)
+def _stored_corner_kernel(cn, eta, bound, k):
+    """(F, 3, 3) float32 corner normals; float64 out."""
+    for i in prange(cn.shape[0]):
+        eta[i], bound[i] = _eta_bound9(
+            np.float64(cn[i, 0, 0]), np.float64(cn[i, 0, 1]), np.float64(cn[i, 0, 2]),
+            np.float64(cn[i, 1, 0]), np.float64(cn[i, 1, 1]), np.float64(cn[i, 1, 2]),
+            np.float64(cn[i, 2, 0]), np.float64(cn[i, 2, 1]), np.float64(cn[i, 2, 2]), k)
