@@ -270,9 +270,10 @@ def _highlight_test(mesh, corner_normals, scene, idx, ks, shininess, effects):
                                            prepared=prepared)
                 t_var += time.perf_counter() - t1
                 n_var += 1
-            with np.errstate(all="ignore"):
-                term = ks * float(light.intensity) * np.power(np.maximum(hn, 0.0), shininess)
-            total += np.where(np.isfinite(term), term, np.inf)
+            with np.errstate(all="ignore"):   # max(N.H, 0)^n is 0 for N.H <= 0, also n = 0
+                term = np.where(hn <= 0, 0.0,
+                                ks * float(light.intensity) * np.power(hn, shininess))
+            total += np.where(np.isfinite(term), term, np.inf)   # NaN: possible
         possible |= (total > 0) & (total >= level)
     if n_const:
         effects["highlight_constant_h"] = t_const

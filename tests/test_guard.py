@@ -91,6 +91,20 @@ def test_face_that_faces_away_from_every_light_is_not_vetoed():
     assert d.normalize.tolist() == [False] and d.highlight.tolist() == [False]
 
 
+@pytest.mark.parametrize("shininess", [0.0, 64.0])
+def test_no_highlight_where_h_dot_n_is_negative_even_with_exponent_zero(shininess):
+    """max(N.H, 0)^n is 0 for N.H <= 0 (the renderer adds nothing there), also for n = 0
+    (glTF roughness 1 derives n = 0), not 0^0 = 1."""
+    below = Camera(position=[0.3, 0.3, -5], target=[0.3, 0.3, 0], projection="orthographic")
+    below_persp = Camera(position=[0.3, 0.3, -3], target=[0.3, 0.3, 0])
+    for light, cam in ((DirectionalLight(direction=[0, 0, 1]), below),
+                       (PointLight(position=[0.3, 0.3, -4]), below_persp)):
+        scene = Scene(lights=(light,), cameras=(cam,),
+                      default_material=Material(ks=0.5, shininess=shininess))
+        d = _decide(_mesh(TILTED), scene)
+        assert d.highlight.tolist() == [False] and d.normalize.tolist() == [False]
+
+
 def test_highlight_with_small_enough_specular_error_may_skip():
     # n = 1: specular error 1 - (1 - b) = b = 0.0008 <= 0.005
     scene = Scene(lights=(SUN_OVERHEAD,), cameras=(OVERHEAD_ORTHO,),
