@@ -166,13 +166,16 @@ def test_skip_rate_area_with_huge_coordinates():
     assert r.stats.skip_rate_area == pytest.approx(0.5)
 
 
-def test_fused_stored_kernel_equals_the_reference_on_hard_normals():
+@pytest.mark.parametrize("serial_faces", [1 << 16, 0], ids=["one-thread", "pool"])
+def test_fused_stored_kernel_equals_the_reference_on_hard_normals(serial_faces, monkeypatch):
     """eta and bound straight from (faces, float32 vertex normals) equal the numpy reference
     on the gathered float64 corner normals, bit for bit, also for zero, NaN, non-unit and huge
     normals; the corner (crease-split) path too; out-of-range indices are refused."""
     from meshtool.kernels import criteria as ref
+    from meshtool.kernels import bake_stats
     from meshtool.kernels.bake_stats import face_eta_bound_stored
     from meshtool.pipeline import criteria_from_stored
+    monkeypatch.setattr(bake_stats, "SERIAL_FACES", serial_faces)
     rng = np.random.default_rng(3)
     vn = rng.normal(size=(500, 3)).astype(np.float32)
     vn /= np.linalg.norm(vn, axis=1, keepdims=True)
