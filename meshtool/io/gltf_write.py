@@ -602,6 +602,8 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
               "area": 0.0, "area_skip": 0.0, "faces_highlight": None, "effects": {}}
     per_prim: dict = {}
     decided: dict = {}
+    materials = _material_info(doc)                 # once per file, not once per primitive
+    mesh_names = tuple(m.get("name", "") for m in doc.get("meshes", []))
     areas_of: dict = {}
     for (pos_acc, nrm_acc), g in groups.items():
         vertices, gm = _mesh_space_normals(src, pos_acc, nrm_acc, list(g["tri_keys"].values()),
@@ -629,8 +631,7 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
                               face_primitive=np.full(len(t), pi), face_local=np.arange(len(t)),
                               face_material=np.full(len(t), prim.get("material", -1)),
                               node_similarity={n: is_similarity(world[n]) for n in nodes if n in world},
-                              materials=_material_info(doc),
-                              mesh_names=tuple(m.get("name", "") for m in doc.get("meshes", [])))
+                              materials=materials, mesh_names=mesh_names)
             # same vertices, faces and material (the guard derives specular materials from
             # glTF metallic-roughness): same flags; with a scene, per mesh too (mesh names)
             rkey = (pos_acc, nrm_acc, prim.get("indices"), prim.get("mode", 4),
