@@ -33,8 +33,11 @@ def page(tmp_path_factory):
     for name, s in (("sphere1", 1), ("sphere3", 3), ("b", 2)):
         (root / f"{name}.ply").write_bytes(trimesh.exchange.ply.export_ply(
             trimesh.creation.icosphere(subdivisions=s), encoding="binary"))
+    from meshtool.bench.shading import measure, sphere_mesh
+    bench = measure([("icosphere-2", sphere_mesh(2))], size=(24, 24), repeats=1,
+                    thresholds=(0.005,))
     res = write_report([root], root / "out", ratios=(1 / 2,), refine=(1,),
-                       thresholds=(0.0025, 0.005, 0.01))
+                       thresholds=(0.0025, 0.005, 0.01), bench=bench)
     return root, res.html_path
 
 
@@ -47,7 +50,8 @@ def test_page_runs_without_script_errors(page, tmp_path):
     console = [ln for ln in out.stderr.splitlines() if "CONSOLE" in ln]
     assert not [ln for ln in console if "Uncaught" in ln or "Error" in ln], console
     n = out.stdout.count("<img")
-    assert n >= 3 + 3 * 3
+    assert n >= 4 + 3 * 3                                  # library, bench, per mesh
+    assert 'alt="shading error against time"' in out.stdout
     assert f'data-images-shown="{n}/{n}"' in out.stdout      # every image decoded
 
 
