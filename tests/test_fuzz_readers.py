@@ -77,8 +77,30 @@ def test_mutated_files_give_a_mesh_or_a_meshtool_error(warm, tmp_path, key):
 
     case()
     assert sum(seen.values()) >= CASES_PER_SEED // 2
-    # the mutations are not all harmless and not all fatal: both outcomes occur
-    assert len(seen) >= 2, seen
+    # which mutations happen to stay loadable depends on the examples hypothesis draws (they
+    # differ between a lone run and a full xdist run); that the harness does report "ok" for
+    # a harmless mutation is checked deterministically in test_a_harmless_mutation_bakes.
+
+
+@pytest.mark.parametrize("key", ["ply-binary", "stl-binary", "glb", "glb-quantized", "obj"])
+def test_a_harmless_mutation_bakes(warm, tmp_path, key):
+    """The lowest mantissa bit of the first vertex's x flipped (or a comment appended to the
+    OBJ): the file stays valid, so the fuzz harness (load, flags, bake, save, read back) must
+    report "ok"."""
+    import numpy as np
+    name, data, extra = SEEDS[key]
+    if key == "obj":
+        mutated = data + b"# a comment the reader must ignore\n"
+    else:
+        x0 = np.float32(hc.base_mesh()[0][0, 0]).tobytes()
+        at = data.find(x0)
+        assert at >= 0, "the first vertex's x is stored as float32 in the seed"
+        mutated = hc.mutate(data, [("flip", at, 0)])
+        assert mutated != data
+    baked = tmp_path / "baked"
+    baked.mkdir()
+    got = hc.run_case(hc.write(tmp_path, name, mutated), seconds=BOUND_S, bake_dir=baked)
+    assert got == "ok"
 
 
 @pytest.mark.parametrize("key", ["ply-binary", "glb", "stl-binary"])
