@@ -80,7 +80,8 @@ class Mesh:
         Vertex indices of each triangle, in the order of the file.
     corner_normals : (F, 3, 3) float64
         ``corner_normals[f, k]`` is the unit normal at corner ``k`` of face ``f`` (the layout of
-        libigl's ``per_corner_normals``). These are what the criteria read.
+        libigl's ``per_corner_normals``). These are what the criteria read. May be passed as
+        None when ``vertex_normals`` are given: then it is gathered on first access.
     vertex_normals : (V, 3) float64 or None
         Unit per-vertex normals that ``corner_normals`` were gathered from
         (``corner_normals == vertex_normals[faces]``); None when corners were split at creases.
@@ -128,20 +129,40 @@ class Mesh:
             bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
             raise BadMeshError(
                 f"{bad} face vertex indices out of range [0, {len(v)})", self.path)
-        cn = np.asarray(self.corner_normals)
-        if cn.shape != (len(f), 3, 3):
-            raise BadMeshError(
-                f"corner_normals must have shape ({len(f)}, 3, 3), got {cn.shape}", self.path)
         object.__setattr__(self, "vertices", _frozen(v, np.float64))
         object.__setattr__(self, "faces", _frozen(f, np.int64))
-        object.__setattr__(self, "corner_normals", _frozen(cn))
         object.__setattr__(self, "vertex_normals", _frozen(self.vertex_normals))
+        if self.corner_normals is None:
+            vn = self.vertex_normals
+            if vn is None or vn.shape != (len(v), 3):
+                raise BadMeshError("corner_normals may only be omitted when vertex_normals "
+                                   f"of shape ({len(v)}, 3) are given", self.path)
+            # gathered on first access (__getattr__): a bake that reads vertex normals never
+            # pays the (F, 3, 3) float64 array (72 bytes a face)
+            object.__delattr__(self, "corner_normals")
+        else:
+            cn = np.asarray(self.corner_normals)
+            if cn.shape != (len(f), 3, 3):
+                raise BadMeshError(
+                    f"corner_normals must have shape ({len(f)}, 3, 3), got {cn.shape}", self.path)
+            object.__setattr__(self, "corner_normals", _frozen(cn))
         object.__setattr__(self, "authored_normals", _frozen(self.authored_normals))
         if self.face_degenerate is None:
             from .kernels.geometry import face_degenerate
             object.__setattr__(self, "face_degenerate", face_degenerate(self.vertices, self.faces))
         object.__setattr__(self, "face_degenerate", _frozen(self.face_degenerate, bool))
         object.__setattr__(self, "warnings", tuple(self.warnings))
+
+    def __getattr__(self, name):
+        # only reached for attributes not set on the instance: the lazy corner normals
+        d = self.__dict__
+        if name == "corner_normals" and d.get("vertex_normals") is not None and "faces" in d:
+            f = d["faces"]
+            cn = np.take(d["vertex_normals"], f.ravel(), axis=0).reshape(f.shape[0], 3, 3)
+            cn = _frozen(cn)
+            object.__setattr__(self, "corner_normals", cn)
+            return cn
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def n_faces(self) -> int:

@@ -140,14 +140,14 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         if crease_angle_deg is not None:
             warnings.append(f"crease angle {crease_angle_deg:g} deg ignored: the file's "
                             "normals are used (pass normals='angle' to compute them)")
-        corner = kn.corner_normals_from_vertices(vertex_normals, f)
+        corner = None                       # Mesh gathers vertex_normals[faces] when read
     else:
         weighting = "angle" if normals in ("auto", "file") else normals
         vn = kn.vertex_normals(v, f, weighting, prep=prep)
         if crease_angle_deg is None:
             source = weighting
             vertex_normals = vn
-            corner = kn.corner_normals_from_vertices(vn, f)
+            corner = None
         else:
             source = "area+crease"
             corner = kn.crease_corner_normals(v, f, float(crease_angle_deg),

@@ -72,7 +72,9 @@ def _run(cmd, **kw):
 
 
 def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(baker, tmp_path):
-    counts = _library(tmp_path / "in", 8, grid=70)
+    # enough work after the first output (24 files of ~30-60k faces) that a run is still
+    # going when it is killed, however fast the machine and the warm kernel cache are
+    counts = _library(tmp_path / "in", 24, grid=120)
     out = tmp_path / "out"
     cmd = baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1", "--quiet"]
     rng = np.random.default_rng(2024)

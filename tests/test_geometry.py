@@ -55,3 +55,25 @@ def test_valid_faces_compiled_matches_reference():
     got = _valid_faces(v, finite, f)
     np.testing.assert_array_equal(got, _valid_faces_reference(v, finite, f))
     assert not got[:20].any() and not got[40]
+
+
+def test_mesh_corner_normals_are_gathered_lazily_and_equal_the_vertex_normals():
+    import pickle
+    from meshtool.mesh import Mesh
+    from meshtool.errors import BadMeshError
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(50, 3))
+    f = rng.integers(0, 50, size=(80, 3))
+    vn = v / np.linalg.norm(v, axis=1, keepdims=True)
+    m = Mesh(vertices=v, faces=f, corner_normals=None, vertex_normals=vn)
+    assert "corner_normals" not in m.__dict__            # nothing gathered yet
+    cn = m.corner_normals
+    np.testing.assert_array_equal(cn, vn[f])
+    assert not cn.flags.writeable and m.corner_normals is cn
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(m)).corner_normals, vn[f])
+    try:
+        Mesh(vertices=v, faces=f, corner_normals=None)
+    except BadMeshError as err:
+        assert "vertex_normals" in str(err)
+    else:
+        raise AssertionError("a Mesh without corner or vertex normals was accepted")
