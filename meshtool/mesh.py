@@ -148,8 +148,10 @@ class Mesh:
             object.__setattr__(self, "corner_normals", _frozen(cn))
         object.__setattr__(self, "authored_normals", _frozen(self.authored_normals))
         if self.face_degenerate is None:
-            from .kernels.geometry import face_degenerate
-            object.__setattr__(self, "face_degenerate", face_degenerate(self.vertices, self.faces))
+            from .kernels.geometry import face_areas_and_degenerate
+            area, degenerate = face_areas_and_degenerate(self.vertices, self.faces)
+            object.__setattr__(self, "face_degenerate", degenerate)
+            object.__setattr__(self, "_face_areas", _frozen(area))
         object.__setattr__(self, "face_degenerate", _frozen(self.face_degenerate, bool))
         object.__setattr__(self, "warnings", tuple(self.warnings))
 
@@ -174,8 +176,13 @@ class Mesh:
 
     def face_areas(self) -> np.ndarray:
         """(F,) float64 triangle areas (0 for degenerate faces)."""
+        cached = self.__dict__.get("_face_areas")
+        if cached is not None:           # computed with face_degenerate at construction
+            return cached
         from .kernels.geometry import face_areas
-        return face_areas(self.vertices, self.faces)
+        area = _frozen(face_areas(self.vertices, self.faces))
+        object.__setattr__(self, "_face_areas", area)
+        return area
 
     def replace(self, **changes) -> "Mesh":
         """Return a copy with some fields replaced (validated again)."""

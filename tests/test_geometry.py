@@ -71,9 +71,8 @@ def test_mesh_corner_normals_are_gathered_lazily_and_equal_the_vertex_normals():
     np.testing.assert_array_equal(cn, vn[f])
     assert not cn.flags.writeable and m.corner_normals is cn
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(m)).corner_normals, vn[f])
-    try:
+    with pytest.raises(BadMeshError, match="vertex_normals"):
         Mesh(vertices=v, faces=f, corner_normals=None)
-    except BadMeshError as err:
-        assert "vertex_normals" in str(err)
-    else:
-        raise AssertionError("a Mesh without corner or vertex normals was accepted")
+    # areas come from the construction pass and equal the reference
+    np.testing.assert_allclose(m.face_areas(), face_areas_reference(v, f), rtol=1e-12)
+    assert not m.face_areas().flags.writeable

@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["main", "run", "write_input_ply"]
+__all__ = ["main", "run", "write_input_ply", "write_positions_ply"]
 
 _BARE_IO = r"""
 import sys, numpy as np, trimesh
@@ -54,6 +54,22 @@ print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024, rc)
 """
 
 
+def write_positions_ply(path, vertices, faces) -> None:
+    """Write a binary little-endian PLY of positions (float32) and triangles (int32) only."""
+    import numpy as np
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(vertices)}\n"
+              "property float x\nproperty float y\nproperty float z\n"
+              f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n")
+    vp = np.ascontiguousarray(vertices, dtype="<f4")
+    fp = np.empty(len(faces), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    fp["n"] = 3
+    fp["i"] = faces
+    with open(path, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(vp.tobytes())
+        fh.write(fp.tobytes())
+
+
 def write_input_ply(path, n_faces: int, *, seed: int = 0) -> int:
     """Write a bumpy sphere of about ``n_faces`` faces as binary PLY (positions only).
 
@@ -62,21 +78,10 @@ def write_input_ply(path, n_faces: int, *, seed: int = 0) -> int:
     int
         The number of faces written.
     """
-    import numpy as np
     from ..bench.kernels import bumpy_sphere
     v, f = bumpy_sphere(n_faces, seed=seed)
     # positions only: the bake computes the normals (angle weighted), as for a scan
-    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n")
-    vp = np.ascontiguousarray(v, dtype="<f4")
-    fp = np.empty(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
-    fp["n"] = 3
-    fp["i"] = f
-    with open(path, "wb") as fh:
-        fh.write(header.encode("ascii"))
-        fh.write(vp.tobytes())
-        fh.write(fp.tobytes())
+    write_positions_ply(path, v, f)
     return int(len(f))
 
 

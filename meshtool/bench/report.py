@@ -52,20 +52,6 @@ def bumpy_torus(n_faces: int = 1_000_000, *, major: float = 1.0, minor: float = 
     return verts, faces.astype(np.int64)
 
 
-def _write_ply(path, vertices, faces):
-    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(vertices)}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n")
-    vert = np.asarray(vertices, dtype="<f4")
-    rec = np.empty(len(faces), dtype=[("n", "u1"), ("i", "<i4", 3)])
-    rec["n"] = 3
-    rec["i"] = faces
-    with open(path, "wb") as fh:
-        fh.write(header.encode("ascii"))
-        fh.write(vert.tobytes())
-        fh.write(rec.tobytes())
-
-
 class StageClock:
     """Wall and CPU seconds per stage, by wrapping module functions (exclusive of nested stages).
 
@@ -148,7 +134,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     v, f = bumpy_torus(args.faces)
     mesh_path = os.path.join(out, f"torus_{len(f)}.ply")
-    _write_ply(mesh_path, v, f)
+    from .bake import write_positions_ply
+    write_positions_ply(mesh_path, v, f)
     t_gen = time.perf_counter() - t0
 
     ratios = tuple(0.5 ** k for k in range(1, args.levels))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_areas", "face_degenerate", "face_areas_reference", "face_degenerate_reference"]
+__all__ = ["face_areas", "face_degenerate", "face_areas_and_degenerate", "face_areas_reference", "face_degenerate_reference"]
 
 
 def face_areas_reference(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -83,7 +83,8 @@ def _compiled():
     return _COMPILED
 
 
-def _area_and_degenerate(vertices, faces):
+def face_areas_and_degenerate(vertices, faces):
+    """Both :func:`face_areas` and :func:`face_degenerate` from one pass: ((F,), (F,) bool)."""
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.ascontiguousarray(faces, dtype=np.int64)
     area = np.empty(len(f))
@@ -108,7 +109,7 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         and with the edges scaled by their largest component, so that tiny (1e-30) or huge
         (1e30) coordinates neither underflow nor overflow. Non-finite results are 0.
     """
-    return _area_and_degenerate(vertices, faces)[0]
+    return face_areas_and_degenerate(vertices, faces)[0]
 
 
 def face_degenerate(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -118,4 +119,4 @@ def face_degenerate(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     -------
     (F,) bool
     """
-    return _area_and_degenerate(vertices, faces)[1]
+    return face_areas_and_degenerate(vertices, faces)[1]

@@ -7,6 +7,4 @@ chosen at the first parallel launch, so this only has to run before that.
 
 import numba
 
-if not getattr(numba.config, "_meshtool_configured", False):
-    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
-    numba.config._meshtool_configured = True
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
