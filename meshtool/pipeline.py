@@ -790,12 +790,12 @@ def _exit_with(parent_pid: int) -> None:
     import signal
     import threading
 
+    from .io.atomic import process_running
+
     def watch():
         while True:
             time.sleep(0.5)
-            try:
-                os.kill(parent_pid, 0)
-            except ProcessLookupError:
+            if not process_running(parent_pid):  # gone, or a zombie nobody reaps
                 server = os.getppid()
                 if server not in (1, parent_pid):
                     try:
@@ -803,8 +803,6 @@ def _exit_with(parent_pid: int) -> None:
                     except OSError:
                         pass
                 os._exit(1)
-            except OSError:
-                pass
 
     threading.Thread(target=watch, name="meshtool-parent-watch", daemon=True).start()
 

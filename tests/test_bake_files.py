@@ -80,6 +80,42 @@ def test_summary_json_is_strict_and_complete(tmp_path):
     assert all(f["error"] is None for f in doc["files"] if f["status"] == "baked")
 
 
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_stale_temporaries_of_zombie_and_reused_pids_are_removed(tmp_path):
+    """A SIGKILLed worker whose parent died too stays a zombie where PID 1 does not reap (CI
+    containers): its temporary file is stale. So is one named with a pid that a process
+    started after the file was written now holds. A live writer's file is kept."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from meshtool.io.atomic import TEMP_SUFFIX, remove_stale_temps
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])
+    newer = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end:           # exited, not reaped: state Z
+            st = Path(f"/proc/{zombie.pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            if st == "Z":
+                break
+            time.sleep(0.01)
+        assert st == "Z"
+        z = tmp_path / f".a.ply.{zombie.pid}.k1{TEMP_SUFFIX}"
+        reused = tmp_path / f".b.ply.{newer.pid}.k2{TEMP_SUFFIX}"
+        live = tmp_path / f".c.ply.{newer.pid}.k3{TEMP_SUFFIX}"
+        for f in (z, reused, live):
+            f.write_bytes(b"partial")
+        hour_ago = time.time() - 3600               # written before `newer` started
+        os.utime(reused, (hour_ago, hour_ago))
+        assert remove_stale_temps(tmp_path) == 2
+        assert sorted(p.name for p in tmp_path.iterdir()) == [live.name]
+    finally:
+        newer.send_signal(signal.SIGKILL)
+        newer.wait()
+        zombie.wait()
+
+
 def test_stale_temporaries_of_dead_runs_only_are_removed(tmp_path):
     import os
     import subprocess

@@ -137,36 +137,57 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
+# launches the batch and never reaps it: once killed, the batch stays a zombie (as under a
+# parent that does not wait, or a container's PID 1 that does not reap orphans)
+NO_REAP = """
+import subprocess, sys, time
+proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+print(proc.pid, flush=True)
+time.sleep(600)
+"""
+
+
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
-def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path):
+@pytest.mark.parametrize("reaped", [True, False], ids=["reaped", "zombie"])
+def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path, reaped):
     """--jobs 2: killing the batch process must not leave its pool workers (and their fork
-    server) running or idle: they exit within seconds, the outputs are complete, the rerun
-    finishes."""
+    server) running or idle: they exit within seconds, also when the killed batch is a zombie
+    nobody reaps; the outputs are complete, the rerun finishes."""
     counts = _library(tmp_path / "in", 12, grid=70)
     out = tmp_path / "out"
-    proc = subprocess.Popen(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "2",
-                                     "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    cmd = baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "2", "--quiet"]
+    if reaped:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        batch = proc.pid
+    else:
+        proc = subprocess.Popen([sys.executable, "-c", NO_REAP] + cmd, stdout=subprocess.PIPE,
+                                text=True)
+        batch = int(proc.stdout.readline())
     kids: set = set()
     try:
         t_end = time.monotonic() + 120
-        while time.monotonic() < t_end and proc.poll() is None:
-            kids |= _descendants(proc.pid)
+        while time.monotonic() < t_end and _alive(batch):
+            kids |= _descendants(batch)
             if out.exists() and _outputs(out)[0]:
                 break
             time.sleep(0.01)
-        kids |= _descendants(proc.pid)
-        assert proc.poll() is None, "the batch finished before it could be killed"
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=60)
+        kids |= _descendants(batch)
+        assert _alive(batch), "the batch finished before it could be killed"
+        os.kill(batch, signal.SIGKILL)
+        if reaped:
+            proc.wait(timeout=60)
         t_end = time.monotonic() + 15
         while time.monotonic() < t_end and any(_alive(k) for k in kids):
             time.sleep(0.1)
         left = sorted(k for k in kids if _alive(k))
         assert len(kids) >= 2 and not left, f"workers left behind: {left}"
+        if not reaped:
+            assert not _alive(batch) and Path(f"/proc/{batch}").exists()   # a zombie
     finally:
-        for k in kids:                        # never leave our own processes behind
+        for k in kids | {proc.pid}:          # never leave our own processes behind
             if _alive(k):
                 os.kill(k, signal.SIGKILL)
+        proc.wait(timeout=60)
     _check_complete(out, counts)
     res = _run(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1"])
     assert res.returncode == 0, res.stderr

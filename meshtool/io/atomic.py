@@ -12,7 +12,8 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "TEMP_SUFFIX", "remove_stale_temps"]
+__all__ = ["atomic_path", "atomic_write_bytes", "TEMP_SUFFIX", "remove_stale_temps",
+           "process_running"]
 
 #: Suffix of every temporary file meshtool writes.
 TEMP_SUFFIX = ".meshtool-tmp"
@@ -79,22 +80,50 @@ def atomic_write_bytes(path, data: bytes, *, fsync: bool = True) -> None:
             fh.write(data)
 
 
-def _pid_alive(pid: int) -> bool:
+def _proc_stat(pid: int):
+    """(state, start time in seconds since the epoch) of ``pid`` from Linux ``/proc``, or None
+    where ``/proc`` does not answer (another system, or the process is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        boot = next(float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
+                    if line.startswith("btime "))
+        return fields[0], boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+def process_running(pid: int) -> bool:
+    """Whether process ``pid`` exists and has not exited.
+
+    A zombie (exited, not yet reaped) has exited: a killed worker whose parent died too stays
+    one where nothing reaps orphans (PID 1 of a container is often a shell).
+    """
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except OSError:  # exists, owned by someone else
-        return True
-    return True
+        pass
+    stat = _proc_stat(pid)
+    return stat is None or stat[0] not in ("Z", "X")
+
+
+def _writer_alive(pid: int, mtime: float) -> bool:
+    """Whether process ``pid`` may still be writing a temporary file last modified at ``mtime``:
+    it is running and started before that (else its id was reused, the writer is gone)."""
+    if not process_running(pid):
+        return False
+    stat = _proc_stat(pid)
+    return stat is None or stat[1] <= mtime + 1.0  # 1 s: clock-tick rounding
 
 
 def remove_stale_temps(folder) -> int:
     """Remove temporary files under ``folder`` left by a killed meshtool run.
 
     A temporary file's name carries the id of the process writing it
-    (``.NAME.PID.XXXX.meshtool-tmp``); only files whose process is gone are removed, so a
-    second run writing into the same folder at the same time is not disturbed.
+    (``.NAME.PID.XXXX.meshtool-tmp``); only files whose process is gone (exited, a zombie,
+    or its id since reused by a newer process) are removed, so a second run writing into the
+    same folder at the same time is not disturbed.
 
     Returns
     -------
@@ -108,11 +137,10 @@ def remove_stale_temps(folder) -> int:
     for p in folder.rglob("*" + TEMP_SUFFIX):
         parts = p.name.split(".")
         pid = next((int(x) for x in reversed(parts[:-2]) if x.isdigit()), None)
-        if not p.name.startswith(".") or pid is None or (pid != os.getpid() and _pid_alive(pid)):
-            continue
-        if pid == os.getpid():
+        if not p.name.startswith(".") or pid is None or pid == os.getpid():
             continue
         with contextlib.suppress(OSError):
-            p.unlink()
-            n += 1
+            if not _writer_alive(pid, p.stat().st_mtime):
+                p.unlink()
+                n += 1
     return n
