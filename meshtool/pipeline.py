@@ -792,12 +792,16 @@ def _exit_with(parent_pid: int) -> None:
 
     from .io.atomic import process_running
 
+    server = os.getppid()  # the fork server that started this worker (or the batch itself)
+
     def watch():
         while True:
             time.sleep(0.5)
             if not process_running(parent_pid):  # gone, or a zombie nobody reaps
-                server = os.getppid()
-                if server not in (1, parent_pid):
+                # the fork server only while it is still this worker's parent: once it has
+                # exited, the parent is whatever adopted the orphan (init, a subreaper such as
+                # systemd --user or tini), which must never be signalled
+                if server != parent_pid and os.getppid() == server:
                     try:
                         os.kill(server, signal.SIGTERM)
                     except OSError:

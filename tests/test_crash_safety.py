@@ -138,9 +138,12 @@ def _alive(pid: int) -> bool:
 
 
 # launches the batch and never reaps it: once killed, the batch stays a zombie (as under a
-# parent that does not wait, or a container's PID 1 that does not reap orphans)
+# parent that does not wait, or a container's PID 1 that does not reap orphans). It is also a
+# child subreaper (like systemd --user or tini): the batch's orphaned workers are reparented
+# to it, and none of them may signal it.
 NO_REAP = """
-import subprocess, sys, time
+import ctypes, subprocess, sys, time
+assert ctypes.CDLL(None).prctl(36, 1, 0, 0, 0) == 0     # PR_SET_CHILD_SUBREAPER
 proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 print(proc.pid, flush=True)
 time.sleep(600)
@@ -183,6 +186,7 @@ def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path, r
         assert len(kids) >= 2 and not left, f"workers left behind: {left}"
         if not reaped:
             assert not _alive(batch) and Path(f"/proc/{batch}").exists()   # a zombie
+            assert proc.poll() is None, "a worker signalled the subreaper that adopted it"
     finally:
         for k in kids | {proc.pid}:          # never leave our own processes behind
             if _alive(k):
