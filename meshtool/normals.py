@@ -33,12 +33,12 @@ def _check_raw(raw):
         raise BadMeshError(f"faces must have shape (F, 3), got {f.shape}", path)
     if f.dtype.kind not in "iu":
         raise BadMeshError(f"face indices must be integers, got {f.dtype}", path)
-    f = f.astype(np.int64)
+    f = f.astype(np.int64, copy=False)   # a reader's arrays are used as they are: no copy
     if f.size and (f.min() < 0 or f.max() >= len(v)):
         bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
         raise BadMeshError(f"{bad} face vertex indices out of range [0, {len(v)})", path)
     with np.errstate(all="ignore"):
-        v = v.astype(np.float64)
+        v = v.astype(np.float64, copy=False)
     return v, f
 
 

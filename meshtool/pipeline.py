@@ -533,12 +533,14 @@ def split_corners(faces, corner_normals32):
 
 
 def _ply_face_properties(result: BakeResult) -> dict:
-    eta32 = result.eta.astype(np.float32)
-    quality = np.where(np.isfinite(eta32), eta32, np.finfo(np.float32).max).astype(np.float32)
-    props = {"eta": eta32, "bound": result.bound.astype(np.float32),
-             "normalize": result.normalize.astype(np.float32), "quality": quality}
+    # the writer casts each block to float32 (as astype would): no (F,) float32 copies here.
+    # quality = eta in float32 with +inf (undefined, or beyond float32) as the float32 maximum
+    with np.errstate(over="ignore"):
+        quality = np.fmin(result.eta, np.finfo(np.float32).max, dtype=np.float32)
+    props = {"eta": result.eta, "bound": result.bound, "normalize": result.normalize,
+             "quality": quality}
     if result.highlight is not None:
-        props["highlight"] = result.highlight.astype(np.float32)
+        props["highlight"] = result.highlight
     return props
 
 

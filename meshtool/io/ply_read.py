@@ -161,8 +161,10 @@ def _binary_fixed_lists(data, offset, el, endian):
             k = int(n[0])
             if not bool(np.all(n == k)):
                 return None
-            vals = arr[p.name].reshape(-1) if k else np.zeros(0, p.dtype)
-            res[p.name] = (np.full(el.count, k, dtype=np.int64), vals)
+            # (count, k) view into the file's bytes (no copy: the reader converts it once);
+            # every row has k entries, the counts are a broadcast view
+            vals = arr[p.name] if k else np.zeros(0, p.dtype)
+            res[p.name] = (np.broadcast_to(np.int64(k), (el.count,)), vals)
         else:
             res[p.name] = arr[p.name]
     return res, offset + el.count * dt.itemsize
@@ -442,7 +444,7 @@ def read_ply(path) -> RawMesh:
     if key is None:
         raise BadFileError("PLY face element has no 'vertex_indices' list property", path)
     counts, flat = face[key]
-    flat = flat.astype(np.int64)
+    flat = flat.astype(np.int64).reshape(-1)   # one copy, from a view of the file's bytes
     faces, face_polygon = _polygons_to_triangles(vertices, counts, flat, path, "PLY face")
     for el in elements:
         if el.name not in ("vertex", "face"):
@@ -452,15 +454,16 @@ def read_ply(path) -> RawMesh:
 
 
 def _polygons_to_triangles(vertices, counts, flat, path, what):
-    """Validate polygon corners and triangulate them in place (shared by PLY and OFF)."""
+    """Validate polygon corners and triangulate them in place (shared by PLY and OFF); ``flat``
+    is the reader's own int64 array, handed over (the faces may be a view of it)."""
     counts = np.asarray(counts, dtype=np.int64)
     small = np.flatnonzero(counts < 3)
     if len(small):
         raise BadFileError(f"{len(small)} {what}s with fewer than 3 corners (first: {what} "
                            f"{small[0]} has {counts[small[0]]})", path)
-    bad = np.flatnonzero((flat < 0) | (flat >= len(vertices)))
-    if len(bad):
+    if len(flat) and (int(flat.min()) < 0 or int(flat.max()) >= len(vertices)):
+        bad = np.flatnonzero((flat < 0) | (flat >= len(vertices)))
         poly = int(np.searchsorted(np.cumsum(counts), bad[0], side="right"))
         raise BadFileError(f"{len(bad)} {what} vertex indices outside [0, {len(vertices)}) "
                            f"(first: {what} {poly} uses {flat[bad[0]]})", path)
-    return triangulate_polygons(vertices, counts, flat)
+    return triangulate_polygons(vertices, counts, flat, reuse_flat=True)

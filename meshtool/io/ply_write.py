@@ -99,8 +99,9 @@ def _blocks(vertices, faces, vertex_normals, face_properties, vprops, vdtype, fd
         pack = fpack[: e - s] if rows else np.empty(e - s, dtype=fdtype)
         pack["count"] = 3
         pack["index"] = faces[s:e]
-        for name, arr in face_properties.items():
-            pack[name] = arr[s:e]          # cast to float32 as astype does
+        with np.errstate(over="ignore"):   # beyond float32: inf, as astype gives
+            for name, arr in face_properties.items():
+                pack[name] = arr[s:e]          # cast to float32 as astype does
         yield memoryview(pack).cast("B")
 
 

@@ -17,7 +17,8 @@ __all__ = ["triangulate_polygons", "MAX_EAR_CLIP"]
 MAX_EAR_CLIP = 256
 
 
-def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndarray):
+def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndarray, *,
+                         reuse_flat: bool = False):
     """Triangles of polygon faces, in file order.
 
     Parameters
@@ -28,6 +29,9 @@ def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndar
         Number of corners of each polygon (every count must be >= 3).
     flat : (sum(counts),) int64
         Corner vertex indices of all polygons one after another (indices valid in ``vertices``).
+    reuse_flat : bool
+        The caller hands ``flat`` over: when every polygon is a triangle, ``faces`` is a view
+        of it instead of a copy (a reader's temporary; saves 24 bytes a face).
 
     Returns
     -------
@@ -55,7 +59,8 @@ def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndar
     if n_poly and int(counts.min()) < 3:
         raise ValueError("polygons need at least 3 corners")
     if n_poly and bool(np.all(counts == 3)):
-        return flat.reshape(-1, 3).copy(), np.arange(n_poly, dtype=np.int64)
+        tri = flat.reshape(-1, 3)
+        return tri if reuse_flat else tri.copy(), np.arange(n_poly, dtype=np.int64)
     n_tri = counts - 2
     tri_start = np.zeros(n_poly + 1, dtype=np.int64)
     np.cumsum(n_tri, out=tri_start[1:])
