@@ -13,6 +13,7 @@ that recomputes the criteria from the file's normals gets the same flags (docs/s
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -413,7 +414,7 @@ def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStat
     skip = ~normalize
     areas = mesh.face_areas()        # compiled, scale-robust (no overflow at 1e100)
     total = float(areas.sum())
-    skip_area = float(np.dot(areas, skip)) if n else 0.0
+    skip_area = float(np.add.reduce(areas, where=skip)) if n else 0.0  # no BLAS (np.dot)
     del areas
     finite = np.isfinite(eta)
     eta_f = eta[finite]
@@ -828,9 +829,27 @@ def _worker_init(parent_pid: int | None = None, threads: int = 1) -> None:
     """A batch worker process: ``threads`` compute threads (the pool is the parallelism)."""
     if parent_pid is not None:
         _exit_with(parent_pid)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = str(threads)
+    os.environ["OMP_NUM_THREADS"] = str(threads)
     _set_threads(threads)
+
+
+#: BLAS thread pools: meshtool only calls BLAS on (N, 3) arrays, and OpenBLAS's idle threads
+#: spin after each such call (one np.dot per bake cost ~1 s of CPU over a 20-file batch and
+#: took the second core from the other --jobs 2 worker). Read by OpenBLAS / MKL when numpy is
+#: first imported, so set for the CLI process and the batch's fork server, not in a worker.
+BLAS_SINGLE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _env_defaults(values: dict):
+    """Set environment variables the user has not set, for the duration of the block."""
+    added = [k for k in values if k not in os.environ]
+    os.environ.update({k: values[k] for k in added})
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def _with_params(result: BakeResult, params: BakeParameters) -> BakeResult:
@@ -972,9 +991,10 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         ctx.set_forkserver_preload(["meshtool.pipeline", "meshtool.loading", "meshtool.guard",
                                     "meshtool.io.ply_write", "meshtool.kernels.bake_stats"])
         n_workers = min(n_jobs, len(jobs_list))
-        with cf.ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
-                                    initializer=_worker_init,
-                                    initargs=(os.getpid(), max(1, n_jobs // n_workers))) as ex:
+        # the fork server starts with the first submit and keeps the environment it saw
+        with _env_defaults(BLAS_SINGLE_THREAD), cf.ProcessPoolExecutor(
+                max_workers=n_workers, mp_context=ctx, initializer=_worker_init,
+                initargs=(os.getpid(), max(1, n_jobs // n_workers))) as ex:
             futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}
             for fut in cf.as_completed(futs):
                 i = futs[fut]

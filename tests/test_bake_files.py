@@ -138,3 +138,53 @@ def test_stale_temporaries_of_dead_runs_only_are_removed(tmp_path):
             raise RuntimeError("killed")
     assert (tmp_path / "c.ply").read_bytes() == b"old"
     assert [p.name for p in tmp_path.glob(f"*{TEMP_SUFFIX}")] == [live.name]
+
+
+_BLAS_ENV_SCRIPT = r'''
+import os, sys
+from pathlib import Path
+if __name__ == "__main__":
+    from meshtool.pipeline import bake_files
+    res = bake_files([sys.argv[1]], sys.argv[2], jobs=2)
+    assert all(r.status == "baked" for r in res), res
+    me = str(os.getpid())
+    for d in Path("/proc").iterdir():      # the fork server: a child started for the pool
+        try:
+            stat = (d / "stat").read_text()
+            cmd = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if d.name.isdigit() and stat.rsplit(")", 1)[1].split()[1] == me and b"forkserver" in cmd:
+            env = (d / "environ").read_bytes().split(b"\0")
+            print("server", sorted(e.decode() for e in env if e.split(b"=")[0] in
+                                   (b"OPENBLAS_NUM_THREADS", b"MKL_NUM_THREADS")))
+    print("caller", os.environ.get("OPENBLAS_NUM_THREADS"), os.environ.get("MKL_NUM_THREADS"))
+'''
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc (Linux)")
+@pytest.mark.parametrize("user_value", [None, "3"])
+def test_parallel_batch_starts_its_workers_with_single_threaded_blas(tmp_path, user_value):
+    """OpenBLAS reads its thread count when numpy is imported, i.e. in the fork server the
+    workers come from: that server starts with OPENBLAS/MKL_NUM_THREADS=1 (idle OpenBLAS
+    threads spin and took the second core from the other worker), unless the user set them;
+    the caller's environment is left as it was."""
+    import os
+    import subprocess
+    import sys
+    (tmp_path / "in").mkdir()
+    for k in range(3):
+        _sphere(tmp_path / "in" / f"s{k}.ply", subdiv=2)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    if user_value:
+        env["OPENBLAS_NUM_THREADS"] = user_value
+    script = tmp_path / "run.py"
+    script.write_text(_BLAS_ENV_SCRIPT)
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / "in"), str(tmp_path / "out")],
+                       capture_output=True, text=True, env=env, timeout=300,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert r.returncode == 0, r.stderr
+    want = f"OPENBLAS_NUM_THREADS={user_value or 1}"
+    assert f"server ['MKL_NUM_THREADS=1', '{want}']" in r.stdout, r.stdout
+    assert f"caller {user_value} None" in r.stdout, r.stdout
