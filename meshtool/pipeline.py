@@ -996,20 +996,40 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                 max_workers=n_workers, mp_context=ctx, initializer=_worker_init,
                 initargs=(os.getpid(), max(1, n_jobs // n_workers))) as ex:
             futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}
+            n_returned = 0
             for fut in cf.as_completed(futs):
                 i = futs[fut]
                 try:
                     results[i] = fut.result()
+                    n_returned += 1
                 except Exception as exc:  # worker died (e.g. killed by the OOM killer)
                     src = plan[i][0]
-                    results[i] = FileResult(input=str(src), output=str(plan[i][1]),
-                                            status="failed",
-                                            error=f"{src}: worker failed: {type(exc).__name__}: {exc}")
+                    hint = (_UNGUARDED_HINT if n_returned == 0 and _unguarded_script_possible()
+                            and isinstance(exc, cf.process.BrokenProcessPool) else "")
+                    results[i] = FileResult(
+                        input=str(src), output=str(plan[i][1]), status="failed",
+                        error=f"{src}: worker failed: {type(exc).__name__}: {exc}{hint}")
                 if progress:
                     progress(results[i])
     if summary:
         write_summary(results, outdir, params, layout=gltf_layout)
     return results
+
+
+_UNGUARDED_HINT = (" (if bake_files was called at the top level of a script: every worker runs "
+                   "the script again on start, as Python's multiprocessing does; put the call "
+                   "under `if __name__ == \"__main__\":`, or pass jobs=1)")
+
+
+def _unguarded_script_possible() -> bool:
+    """Whether ``__main__`` is a script file (not ``python -m``, not the meshtool command),
+    which a worker re-imports on start."""
+    import sys
+    main = sys.modules.get("__main__")
+    if main is None or getattr(getattr(main, "__spec__", None), "name", None):
+        return False
+    path = getattr(main, "__file__", None)
+    return bool(path) and os.path.basename(str(path)) != "meshtool"
 
 
 def write_summary(results, outdir, params: BakeParameters | None = None, *,

@@ -188,3 +188,25 @@ def test_parallel_batch_starts_its_workers_with_single_threaded_blas(tmp_path, u
     want = f"OPENBLAS_NUM_THREADS={user_value or 1}"
     assert f"server ['MKL_NUM_THREADS=1', '{want}']" in r.stdout, r.stdout
     assert f"caller {user_value} None" in r.stdout, r.stdout
+
+
+def test_parallel_batch_from_an_unguarded_script_says_what_to_do(tmp_path):
+    """Python's multiprocessing runs a script again in every worker it starts; called at the
+    top level of a script (no ``if __name__ == "__main__":``), bake_files(jobs=2) fails every
+    file, and the error says why and what to do instead of only "BrokenProcessPool"."""
+    import subprocess
+    import sys
+    (tmp_path / "in").mkdir()
+    for k in range(2):
+        _sphere(tmp_path / "in" / f"s{k}.ply")
+    script = tmp_path / "unguarded.py"
+    script.write_text("import sys, meshtool\n"
+                      "res = meshtool.bake_files([sys.argv[1]], sys.argv[2], jobs=2)\n"
+                      "print('STATUS', [r.status for r in res])\n"
+                      "print('ERROR', res[0].error)\n")
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / "in"), str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=300,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert r.returncode == 0, r.stderr
+    assert "STATUS ['failed', 'failed']" in r.stdout, r.stdout
+    assert 'put the call under `if __name__ == "__main__":`, or pass jobs=1' in r.stdout
