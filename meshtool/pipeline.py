@@ -827,10 +827,36 @@ def _set_threads(n: int) -> int | None:
 
 def _worker_init(parent_pid: int | None = None, threads: int = 1) -> None:
     """A batch worker process: ``threads`` compute threads (the pool is the parallelism)."""
+    import signal
     if parent_pid is not None:
         _exit_with(parent_pid)
+    # Ctrl-C reaches the whole process group: the batch process decides (see
+    # _stop_after_running); a worker interrupted anywhere (inside llvmlite, say) would cut a
+    # file short and print noise
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)   # "stop now": the file's temp is removed
     os.environ["OMP_NUM_THREADS"] = str(threads)
     _set_threads(threads)
+
+
+def _exit_on_sigterm(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def _stop_after_running(ex, futs) -> None:
+    """Ctrl-C in a parallel batch: start no more files and wait for the files in progress
+    (their outputs complete); a second Ctrl-C stops the workers at once (SIGTERM: each drops
+    the file it is writing, its temporary file removed, and exits)."""
+    import concurrent.futures as cf
+    running = [f for f in futs if not f.cancel()]   # cancel() fails once a file has started
+    try:
+        cf.wait(running)
+    except KeyboardInterrupt:
+        for proc in list((getattr(ex, "_processes", None) or {}).values()):
+            with contextlib.suppress(Exception):
+                proc.terminate()
+        ex.shutdown(wait=True)    # the pool sees its workers gone and releases its queues
+        raise
 
 
 #: BLAS thread pools: meshtool only calls BLAS on (N, 3) arrays, and OpenBLAS's idle threads
@@ -997,20 +1023,25 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                 initargs=(os.getpid(), max(1, n_jobs // n_workers))) as ex:
             futs = {ex.submit(_bake_one, job): i for i, job in jobs_list}
             n_returned = 0
-            for fut in cf.as_completed(futs):
-                i = futs[fut]
-                try:
-                    results[i] = fut.result()
-                    n_returned += 1
-                except Exception as exc:  # worker died (e.g. killed by the OOM killer)
-                    src = plan[i][0]
-                    hint = (_UNGUARDED_HINT if n_returned == 0 and _unguarded_script_possible()
-                            and isinstance(exc, cf.process.BrokenProcessPool) else "")
-                    results[i] = FileResult(
-                        input=str(src), output=str(plan[i][1]), status="failed",
-                        error=f"{src}: worker failed: {type(exc).__name__}: {exc}{hint}")
-                if progress:
-                    progress(results[i])
+            try:
+                for fut in cf.as_completed(futs):
+                    i = futs[fut]
+                    try:
+                        results[i] = fut.result()
+                        n_returned += 1
+                    except Exception as exc:  # worker died (e.g. killed by the OOM killer)
+                        src = plan[i][0]
+                        hint = (_UNGUARDED_HINT if n_returned == 0
+                                and _unguarded_script_possible()
+                                and isinstance(exc, cf.process.BrokenProcessPool) else "")
+                        results[i] = FileResult(
+                            input=str(src), output=str(plan[i][1]), status="failed",
+                            error=f"{src}: worker failed: {type(exc).__name__}: {exc}{hint}")
+                    if progress:
+                        progress(results[i])
+            except KeyboardInterrupt:
+                _stop_after_running(ex, futs)
+                raise
     if summary:
         write_summary(results, outdir, params, layout=gltf_layout)
     return results

@@ -4,6 +4,7 @@ non-ASCII names, symlinks and read-only output folders behave as a user expects.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -156,7 +157,7 @@ def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path, r
     """--jobs 2: killing the batch process must not leave its pool workers (and their fork
     server) running or idle: they exit within seconds, also when the killed batch is a zombie
     nobody reaps; the outputs are complete, the rerun finishes."""
-    counts = _library(tmp_path / "in", 12, grid=70)
+    counts = _library(tmp_path / "in", 30, grid=100)   # ~0.3 s of work after the first output
     out = tmp_path / "out"
     cmd = baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "2", "--quiet"]
     if reaped:
@@ -199,11 +200,10 @@ def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path, r
     assert sorted(p.name for p in outs) == sorted(counts) and temps == []
 
 
-@pytest.mark.parametrize("jobs", ["1", "2"])
-def test_ctrl_c_stops_cleanly(baker, tmp_path, jobs):
-    """SIGINT to the process group (Ctrl-C in a terminal): exit 130, "aborted", no traceback,
-    complete outputs only, no temporary file left."""
-    counts = _library(tmp_path / "in", 10, grid=70)
+def _interrupted_batch(baker, tmp_path, jobs, presses):
+    """A batch interrupted ``presses`` times with SIGINT to its process group (Ctrl-C in a
+    terminal reaches every process of it) once its first output exists."""
+    counts = _library(tmp_path / "in", 24, grid=100)   # 0.2-0.5 s of work after the first output
     out = tmp_path / "out"
     proc = subprocess.Popen(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", jobs,
                                      "--quiet"], stdout=subprocess.DEVNULL,
@@ -214,12 +214,39 @@ def test_ctrl_c_stops_cleanly(baker, tmp_path, jobs):
             break
         time.sleep(0.01)
     assert proc.poll() is None, "the batch finished before Ctrl-C"
-    os.killpg(proc.pid, signal.SIGINT)
+    for k in range(presses):
+        if k:
+            time.sleep(0.02)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and err.strip().endswith("aborted"), err
+    assert "Traceback" not in err and "Exception" not in err, err
+    assert err.strip().endswith("aborted"), err
+    return counts, out
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_ctrl_c_stops_cleanly(baker, tmp_path, jobs):
+    """Ctrl-C: exit 130, "aborted", no traceback or other noise, complete outputs only, no
+    temporary file left: with --jobs 2 the workers ignore SIGINT and finish the files they
+    have started (a worker interrupted inside llvmlite once printed "Exception ignored")."""
+    counts, out = _interrupted_batch(baker, tmp_path, jobs, presses=1)
     outs, temps = _check_complete(out, counts)
     assert 0 < len(outs) < len(counts) and temps == []
+
+
+def test_second_ctrl_c_stops_a_parallel_batch_at_once(baker, tmp_path):
+    """A second Ctrl-C while the workers finish their files stops them at once: still exit
+    130, "aborted", no noise, only complete outputs and no temporary file (each worker drops
+    the file it is writing); the rerun finishes the rest."""
+    counts, out = _interrupted_batch(baker, tmp_path, "2", presses=2)
+    outs, temps = _check_complete(out, counts)
+    assert 0 < len(outs) < len(counts) and temps == []
+    res = _run(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1"])
+    assert res.returncode == 0, res.stderr
+    outs, temps = _check_complete(out, counts)
+    assert sorted(p.name for p in outs) == sorted(counts) and temps == []
 
 
 KILL_AT = r"""

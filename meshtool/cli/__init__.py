@@ -70,6 +70,10 @@ def main(argv=None) -> int:
         exc.show()
         return 2 if isinstance(exc, click.UsageError) else 1
     except click.Abort:
+        # exiting anyway: another Ctrl-C must not interrupt the interpreter's shutdown
+        # (joining pool threads) with a KeyboardInterrupt traceback
+        import signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         click.echo("aborted", err=True)
         return 130
     return int(rv or 0)
