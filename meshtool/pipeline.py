@@ -834,19 +834,14 @@ def _worker_init(parent_pid: int | None = None, threads: int = 1) -> None:
     # _stop_after_running); a worker interrupted anywhere (inside llvmlite, say) would cut a
     # file short and print noise
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _exit_on_sigterm)   # "stop now": the file's temp is removed
     os.environ["OMP_NUM_THREADS"] = str(threads)
     _set_threads(threads)
 
 
-def _exit_on_sigterm(signum, frame):
-    raise SystemExit(128 + signum)
-
-
 def _stop_after_running(ex, futs) -> None:
     """Ctrl-C in a parallel batch: start no more files and wait for the files in progress
-    (their outputs complete); a second Ctrl-C stops the workers at once (SIGTERM: each drops
-    the file it is writing, its temporary file removed, and exits)."""
+    (their outputs complete); a second Ctrl-C kills the workers at once (the temporary files
+    they were writing stay hidden until the next run removes them)."""
     import concurrent.futures as cf
     running = [f for f in futs if not f.cancel()]   # cancel() fails once a file has started
     try:
@@ -854,7 +849,7 @@ def _stop_after_running(ex, futs) -> None:
     except KeyboardInterrupt:
         for proc in list((getattr(ex, "_processes", None) or {}).values()):
             with contextlib.suppress(Exception):
-                proc.terminate()
+                proc.kill()
         ex.shutdown(wait=True)    # the pool sees its workers gone and releases its queues
         raise
 

@@ -202,7 +202,8 @@ def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path, r
 
 def _interrupted_batch(baker, tmp_path, jobs, presses):
     """A batch interrupted ``presses`` times with SIGINT to its process group (Ctrl-C in a
-    terminal reaches every process of it) once its first output exists."""
+    terminal reaches every process of it) once its first output exists; returns the input
+    face counts, the output folder and stderr."""
     counts = _library(tmp_path / "in", 24, grid=100)   # 0.2-0.5 s of work after the first output
     out = tmp_path / "out"
     proc = subprocess.Popen(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", jobs,
@@ -221,28 +222,29 @@ def _interrupted_batch(baker, tmp_path, jobs, presses):
             os.killpg(proc.pid, signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and "Exception" not in err, err
-    assert err.strip().endswith("aborted"), err
-    return counts, out
+    assert "Traceback" not in err and "aborted" in err, err
+    return counts, out, err
 
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_ctrl_c_stops_cleanly(baker, tmp_path, jobs):
-    """Ctrl-C: exit 130, "aborted", no traceback or other noise, complete outputs only, no
-    temporary file left: with --jobs 2 the workers ignore SIGINT and finish the files they
-    have started (a worker interrupted inside llvmlite once printed "Exception ignored")."""
-    counts, out = _interrupted_batch(baker, tmp_path, jobs, presses=1)
+    """Ctrl-C: exit 130, "aborted" and nothing else, complete outputs only, no temporary file
+    left: with --jobs 2 the workers ignore SIGINT and finish the files they have started (a
+    worker interrupted inside llvmlite once printed "Exception ignored ...")."""
+    counts, out, err = _interrupted_batch(baker, tmp_path, jobs, presses=1)
+    assert err.strip() == "aborted", err
     outs, temps = _check_complete(out, counts)
     assert 0 < len(outs) < len(counts) and temps == []
 
 
 def test_second_ctrl_c_stops_a_parallel_batch_at_once(baker, tmp_path):
-    """A second Ctrl-C while the workers finish their files stops them at once: still exit
-    130, "aborted", no noise, only complete outputs and no temporary file (each worker drops
-    the file it is writing); the rerun finishes the rest."""
-    counts, out = _interrupted_batch(baker, tmp_path, "2", presses=2)
-    outs, temps = _check_complete(out, counts)
-    assert 0 < len(outs) < len(counts) and temps == []
+    """A second Ctrl-C while the workers finish their files kills them: still exit 130 with
+    "aborted" and no traceback (Python's resource_tracker may add a warning about the
+    semaphores of the killed pool, which it removes), only complete visible outputs; the
+    rerun removes the hidden temporary files and finishes the rest."""
+    counts, out, _ = _interrupted_batch(baker, tmp_path, "2", presses=2)
+    outs, _ = _check_complete(out, counts)
+    assert 0 < len(outs) < len(counts)
     res = _run(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1"])
     assert res.returncode == 0, res.stderr
     outs, temps = _check_complete(out, counts)

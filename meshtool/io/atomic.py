@@ -114,7 +114,9 @@ def _writer_alive(pid: int, mtime: float) -> bool:
     if not process_running(pid):
         return False
     stat = _proc_stat(pid)
-    return stat is None or stat[1] <= mtime + 1.0  # 1 s: clock-tick rounding
+    # 5 s of slack: the boot time in /proc/stat is whole seconds, and the wall clock may be
+    # stepped; a reused pid that slips through only leaves a temporary file for a later run
+    return stat is None or stat[1] <= mtime + 5.0
 
 
 def remove_stale_temps(folder) -> int:
