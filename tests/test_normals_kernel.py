@@ -1,6 +1,8 @@
 """The compiled vertex-normal kernel equals a numpy reference and libigl's per_vertex_normals
 (angle weighting against libigl on well-shaped meshes: tests/test_normals.py, fandisk)."""
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -87,3 +89,47 @@ def test_kernel_equals_libigl_on_random_meshes_with_degenerate_faces():
     # an isolated vertex and one touched only by invalid faces get NaN
     got = kn.vertex_normals(v, f, "angle")
     assert np.isnan(got[3]).all()
+
+
+def _prepared_reference(v):
+    out = kn.normalized_positions(v)
+    finite = np.isfinite(v).all(axis=1)
+    return np.where(finite[:, None], out, 0.0), finite
+
+
+@pytest.mark.parametrize("case", ["plain", "translated", "huge", "tiny", "subnormal",
+                                  "some nonfinite", "all nonfinite", "one vertex", "empty",
+                                  "flat"])
+def test_prepared_positions_equal_the_numpy_reference(case):
+    """prepare()'s compiled bounding box gives the positions of normalized_positions (the
+    numpy reference) with non-finite rows set to 0, value for value, and the same rows
+    marked finite."""
+    rng = np.random.default_rng(zlib.crc32(case.encode()))
+    v = rng.normal(size=(5000, 3))
+    if case == "translated":
+        v = v + np.array([1e6, -3e7, 12.5])
+    elif case == "huge":
+        v = v * 1e300
+    elif case == "tiny":
+        v = v * 1e-300
+    elif case == "subnormal":
+        v = v * 1e-310
+    elif case == "some nonfinite":
+        v[rng.choice(len(v), 300, replace=False), rng.integers(0, 3, 300)] = np.nan
+        v[7] = [np.inf, 0, 0]
+        v[8] = [0, -np.inf, 1]
+    elif case == "all nonfinite":
+        v[:] = np.nan
+        v[::2, 0] = np.inf
+    elif case == "one vertex":
+        v = v[:1]
+    elif case == "empty":
+        v = v[:0]
+    elif case == "flat":
+        v[:, 2] = 4.0
+    got, finite = kn._prepared_positions(v)
+    want, want_finite = _prepared_reference(v)
+    assert got.dtype == np.float64 and got.shape == v.shape
+    np.testing.assert_array_equal(finite, want_finite)
+    np.testing.assert_array_equal(got, want)      # == (a signed zero may differ)
+    assert np.isfinite(got).all()

@@ -106,13 +106,57 @@ def prepare(vertices, faces) -> PreparedMesh:
     A face is valid when its three indices differ, its corners are finite and the cross
     product of its edges (after :func:`normalized_positions`) is not zero.
     """
-    v = normalized_positions(vertices)
+    v, finite = _prepared_positions(vertices)
     f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64).reshape(-1, 3))
-    finite = np.isfinite(v).all(axis=1)
-    v = np.ascontiguousarray(np.where(finite[:, None], v, 0.0))
     if len(f) == 0:
         return PreparedMesh(v, f, np.zeros(0, dtype=bool))
     return PreparedMesh(v, f, _valid_faces(v, finite, f))
+
+
+_BBOX_KERNEL = None
+
+
+def _prepared_positions(vertices) -> tuple[np.ndarray, np.ndarray]:
+    """``where(finite, normalized_positions(v), 0)`` and ``finite``, the bounding box of the
+    finite rows found in one compiled pass (numpy's ``min(axis=0)`` on (V, 3) and the
+    boolean copies took ~0.5 s at 2.5M vertices; this takes ~0.06 s). Same values as the
+    reference (tested)."""
+    global _BBOX_KERNEL
+    if _BBOX_KERNEL is None:
+        import numba as nb
+
+        @nb.njit(cache=True, nogil=True)
+        def kernel(v, finite, lo, hi):  # pragma: no cover - compiled
+            n = 0
+            for i in range(v.shape[0]):
+                x, y, z = v[i, 0], v[i, 1], v[i, 2]
+                ok = np.isfinite(x) and np.isfinite(y) and np.isfinite(z)
+                finite[i] = ok
+                if ok:
+                    n += 1
+                    lo[0] = min(lo[0], x)
+                    lo[1] = min(lo[1], y)
+                    lo[2] = min(lo[2], z)
+                    hi[0] = max(hi[0], x)
+                    hi[1] = max(hi[1], y)
+                    hi[2] = max(hi[2], z)
+            return n
+        _BBOX_KERNEL = kernel
+    v = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
+    finite = np.empty(len(v), dtype=np.bool_)
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    n_finite = int(_BBOX_KERNEL(v, finite, lo, hi)) if len(v) else 0
+    if n_finite == 0:
+        return np.zeros_like(v), finite
+    center = lo * 0.5 + hi * 0.5                      # as normalized_positions
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = v - center
+    extent = float(np.maximum(hi - center, center - lo).max())   # = max |out| of finite rows
+    if extent > 0 and np.isfinite(extent):
+        np.ldexp(out, -int(np.frexp(extent)[1]), out=out)
+    if n_finite < len(v):
+        out[~finite] = 0.0
+    return out, finite
 
 
 def _valid_faces_reference(v, finite, f):
