@@ -92,12 +92,9 @@ def _proc_stat(pid: int):
         return None
 
 
-def process_running(pid: int) -> bool:
-    """Whether process ``pid`` exists and has not exited.
-
-    A zombie (exited, not yet reaped) has exited: a killed worker whose parent died too stays
-    one where nothing reaps orphans (PID 1 of a container is often a shell).
-    """
+def _running_since(pid: int):
+    """False when ``pid`` has exited (gone, or a zombie nobody has reaped yet), else its start
+    time in seconds since the epoch (None where ``/proc`` does not tell)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -105,18 +102,27 @@ def process_running(pid: int) -> bool:
     except OSError:  # exists, owned by someone else
         pass
     stat = _proc_stat(pid)
-    return stat is None or stat[0] not in ("Z", "X")
+    if stat is None:
+        return None
+    return False if stat[0] in ("Z", "X") else stat[1]
+
+
+def process_running(pid: int) -> bool:
+    """Whether process ``pid`` exists and has not exited.
+
+    A zombie (exited, not yet reaped) has exited: a killed worker whose parent died too stays
+    one where nothing reaps orphans (PID 1 of a container is often a shell).
+    """
+    return _running_since(pid) is not False
 
 
 def _writer_alive(pid: int, mtime: float) -> bool:
     """Whether process ``pid`` may still be writing a temporary file last modified at ``mtime``:
     it is running and started before that (else its id was reused, the writer is gone)."""
-    if not process_running(pid):
-        return False
-    stat = _proc_stat(pid)
+    started = _running_since(pid)
     # 5 s of slack: the boot time in /proc/stat is whole seconds, and the wall clock may be
     # stepped; a reused pid that slips through only leaves a temporary file for a later run
-    return stat is None or stat[1] <= mtime + 5.0
+    return started is None or (started is not False and started <= mtime + 5.0)
 
 
 def remove_stale_temps(folder) -> int:
