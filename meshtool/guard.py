@@ -168,11 +168,12 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
         return Decision(normalize=~ok, highlight=None, effects=effects)
 
     # --- materials --------------------------------------------------------------------
-    from .scene import Material, Scene, face_materials
+    from .scene import Scene, face_materials, uniform_material
     t0 = time.perf_counter()
-    if scene is None and getattr(mesh, "face_source", None) is None and Material().ks <= 0:
-        # no scene and not glTF: every face has the purely diffuse default material
-        # (face_materials' rule), so nothing specular, without (F,) material arrays
+    one = uniform_material(mesh, scene) if mesh is not None else None
+    if one is not None and one.ks <= 0:
+        # one purely diffuse material for every face (a non-glTF mesh): nothing specular,
+        # decided without (F,) material arrays
         effects.update(materials=time.perf_counter() - t0, n_specular_faces=0, rule="none")
         return Decision(normalize=~ok, highlight=None, effects=effects)
     if mesh is not None:

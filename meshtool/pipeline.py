@@ -854,13 +854,6 @@ def _stop_after_running(ex, futs) -> None:
         raise
 
 
-#: BLAS thread pools: meshtool only calls BLAS on (N, 3) arrays, and OpenBLAS's idle threads
-#: spin after each such call (one np.dot per bake cost ~1 s of CPU over a 20-file batch and
-#: took the second core from the other --jobs 2 worker). Read by OpenBLAS / MKL when numpy is
-#: first imported, so set for the CLI process and the batch's fork server, not in a worker.
-BLAS_SINGLE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
 @contextlib.contextmanager
 def _env_defaults(values: dict):
     """Set environment variables the user has not set, for the duration of the block."""
@@ -1013,6 +1006,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                                     "meshtool.io.ply_write", "meshtool.kernels.bake_stats"])
         n_workers = min(n_jobs, len(jobs_list))
         # the fork server starts with the first submit and keeps the environment it saw
+        from .resources import BLAS_SINGLE_THREAD
         with _env_defaults(BLAS_SINGLE_THREAD), cf.ProcessPoolExecutor(
                 max_workers=n_workers, mp_context=ctx, initializer=_worker_init,
                 initargs=(os.getpid(), max(1, n_jobs // n_workers))) as ex:

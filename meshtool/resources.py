@@ -25,6 +25,12 @@ import struct
 
 from .errors import ResourceError
 
+#: BLAS thread pools: meshtool only calls BLAS on (N, 3) arrays, and OpenBLAS's idle threads
+#: spin after each such call (one np.dot per bake cost ~1 s of CPU over a 20-file batch and
+#: took the second core from the other --jobs 2 worker). OpenBLAS / MKL read these when numpy
+#: is first imported: the CLI sets them at start, a parallel batch for its fork server.
+BLAS_SINGLE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
 __all__ = ["BYTES_PER_FACE", "BYTES_PER_VERTEX", "FIXED_BYTES", "estimate_bytes",
            "available_memory_bytes", "check_memory", "declared_counts", "check_file_memory"]
 

@@ -505,6 +505,24 @@ def _mesh_name(mesh):
     return Path(p).stem if p else None
 
 
+def _named_material(mesh, mats: dict):
+    """The scene material named like a non-glTF mesh (its file stem), or None."""
+    name = _mesh_name(mesh)
+    return mats.get(name) if name is not None else None
+
+
+def uniform_material(mesh, scene: Scene | None = None) -> Material | None:
+    """The material of every face of ``mesh`` when it is one for all of them (any format but
+    glTF: the scene material named like the mesh, else the default; :func:`face_materials`'
+    rule), else None (glTF: per primitive). Lets a caller decide without (F,) arrays."""
+    if getattr(mesh, "face_source", None) is not None:
+        return None
+    named = _named_material(mesh, {} if scene is None else scene.materials)
+    if named is not None:
+        return named
+    return Material() if scene is None else scene.default_material
+
+
 def face_materials(mesh, scene: Scene | None = None) -> FaceMaterials:
     """The material of every face: by mesh name, by glTF material name, derived, or default.
 
@@ -567,7 +585,7 @@ def face_materials(mesh, scene: Scene | None = None) -> FaceMaterials:
                 if sel.any():
                     assign(sel, mats[fs.mesh_names[i]], 1)
     else:
-        name = _mesh_name(mesh)
-        if name is not None and name in mats:
-            assign(slice(None), mats[name], 1)
+        named = _named_material(mesh, mats)
+        if named is not None:
+            assign(slice(None), named, 1)
     return FaceMaterials(kd=kd, ks=ks, shininess=sh, source=src)

@@ -10,7 +10,7 @@ import pytest
 from meshtool.errors import BadFileError, BadParameterError, UnsupportedFormatError
 from meshtool.mesh import FaceSource, Mesh
 from meshtool.scene import (DirectionalLight, Material, PointLight, Scene, face_materials,
-                            load_scene, material_from_pbr)
+                            load_scene, material_from_pbr, uniform_material)
 
 SCENE_TOML = """
 version = "meshtool-scene/1"
@@ -218,6 +218,27 @@ def test_face_materials_by_file_stem_for_non_gltf():
     np.testing.assert_array_equal(fm.source, [1, 1])
     assert not face_materials(mesh, None).has_specular
     assert not face_materials(_tri_mesh(2), s).has_specular
+
+
+def test_uniform_material_is_what_face_materials_gives_every_face():
+    """The one-material shortcut the guard takes for non-glTF meshes follows face_materials:
+    the scene material named like the file, else the default; None for glTF (per primitive)."""
+    named = _tri_mesh(3, path="/x/bunny.ply")
+    other = _tri_mesh(3, path="/x/cube.ply")
+    specular_default = Scene(materials={"bunny": Material(ks=0.0, name="bunny")},
+                             default_material=Material(ks=0.3, shininess=12))
+    for mesh, scene in ((named, None), (named, specular_default), (other, specular_default),
+                        (_tri_mesh(3), None)):
+        one = uniform_material(mesh, scene)
+        fm = face_materials(mesh, scene)
+        np.testing.assert_array_equal(fm.ks, one.ks)
+        np.testing.assert_array_equal(fm.shininess, one.shininess)
+    assert uniform_material(named, specular_default).ks == 0.0      # by name
+    assert uniform_material(other, specular_default).ks == 0.3      # the default
+    fs = FaceSource(face_node=np.zeros(1), face_mesh=[0], face_primitive=np.zeros(1),
+                    face_local=np.arange(1), face_material=[0], materials=({"name": "m"},),
+                    mesh_names=("m",))
+    assert uniform_material(_tri_mesh(1, fs), None) is None
 
 
 # --- the JSON Schema in meshtool/schema/scene.schema.json ---------------------------------

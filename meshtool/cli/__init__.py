@@ -59,9 +59,9 @@ def cli():
 
 def main(argv=None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 some inputs failed, 2 usage error)."""
-    # before numpy is imported: BLAS on one thread (meshtool.pipeline.BLAS_SINGLE_THREAD)
-    for var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+    from ..resources import BLAS_SINGLE_THREAD
+    for var, value in BLAS_SINGLE_THREAD.items():   # before numpy is imported
+        os.environ.setdefault(var, value)
     try:
         rv = cli.main(args=argv, prog_name="meshtool", standalone_mode=False)
     except click.exceptions.Exit as exc:

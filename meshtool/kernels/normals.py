@@ -59,7 +59,8 @@ def normalized_positions(vertices) -> np.ndarray:
     """Vertices centred on the bounding box of the finite ones and scaled to about unit size.
 
     The scale is a power of two (exact), so uniformly scaled copies give bit-identical
-    results. Non-finite vertices are kept as they are (NaN / inf).
+    results. Non-finite vertices are kept as they are (NaN / inf). The numpy reference of
+    what :func:`prepare` computes in one compiled pass (its non-finite rows set to 0).
 
     Parameters
     ----------
