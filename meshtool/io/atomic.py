@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import socket
 import tempfile
+import time
 from pathlib import Path
 
 __all__ = ["atomic_path", "atomic_write_bytes", "TEMP_SUFFIX", "remove_stale_temps",
@@ -17,6 +20,15 @@ __all__ = ["atomic_path", "atomic_write_bytes", "TEMP_SUFFIX", "remove_stale_tem
 
 #: Suffix of every temporary file meshtool writes.
 TEMP_SUFFIX = ".meshtool-tmp"
+
+#: A temporary file written from another host (a shared file system, a cluster's workers) is
+#: only removed once it is this old: its writer's process cannot be asked from here.
+FOREIGN_TEMP_AGE_S = 3600.0
+
+
+def _host_tag() -> str:
+    """This host's name as it appears in temporary file names (no dots)."""
+    return re.sub(r"[^A-Za-z0-9_-]", "_", socket.gethostname())[:64] or "host"
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -50,7 +62,8 @@ def atomic_path(path, *, fsync: bool = True):
     path = Path(path)
     folder = path.parent
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=TEMP_SUFFIX, dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{_host_tag()}~{os.getpid()}.",
+                               suffix=TEMP_SUFFIX, dir=folder)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -125,13 +138,18 @@ def _writer_alive(pid: int, mtime: float) -> bool:
     return started is None or (started is not False and started <= mtime + 5.0)
 
 
-def remove_stale_temps(folder) -> int:
+def remove_stale_temps(folder, *, own: bool = False) -> int:
     """Remove temporary files under ``folder`` left by a killed meshtool run.
 
-    A temporary file's name carries the id of the process writing it
-    (``.NAME.PID.XXXX.meshtool-tmp``); only files whose process is gone (exited, a zombie,
-    or its id since reused by a newer process) are removed, so a second run writing into the
-    same folder at the same time is not disturbed.
+    A temporary file's name carries the host and id of the process writing it
+    (``.NAME.HOST~PID.XXXX.meshtool-tmp``); only files whose process is gone (exited, a
+    zombie, or its id since reused by a newer process) are removed, so a second run writing
+    into the same folder at the same time is not disturbed. A file from another host (a
+    shared file system) is removed once it is :data:`FOREIGN_TEMP_AGE_S` old.
+
+    ``own=True`` also removes this process's own temporary files: for a process that writes
+    one file at a time and is unwinding (Ctrl-C may land after ``mkstemp`` made the file and
+    before :func:`atomic_path` could take charge of it).
 
     Returns
     -------
@@ -142,13 +160,21 @@ def remove_stale_temps(folder) -> int:
     folder = Path(folder)
     if not folder.is_dir():
         return 0
+    here = _host_tag()
     for p in folder.rglob("*" + TEMP_SUFFIX):
         parts = p.name.split(".")
-        pid = next((int(x) for x in reversed(parts[:-2]) if x.isdigit()), None)
-        if not p.name.startswith(".") or pid is None or pid == os.getpid():
+        host, _, pid_text = (parts[-3] if len(parts) >= 4 else "").rpartition("~")
+        if pid_text.isdigit():
+            pid = int(pid_text)
+        else:   # names written before the host was part of them: .NAME.PID.XXXX.meshtool-tmp
+            host, pid = "", next((int(x) for x in reversed(parts[:-2]) if x.isdigit()), None)
+        mine = pid == os.getpid() and host in ("", here)
+        if not p.name.startswith(".") or pid is None or (mine and not own):
             continue
         with contextlib.suppress(OSError):
-            if not _writer_alive(pid, p.stat().st_mtime):
+            mtime = p.stat().st_mtime
+            if mine or (time.time() - mtime > FOREIGN_TEMP_AGE_S if host not in ("", here)
+                        else not _writer_alive(pid, mtime)):
                 p.unlink()
                 n += 1
     return n

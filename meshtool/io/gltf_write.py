@@ -545,8 +545,9 @@ def bake_gltf_file(src_path, dst_path, params, *, fmt="glb", layout="split", sce
     """
     src = load_gltf(src_path)
     out, stats, warnings = bake_gltf(src, params, layout=layout, scene=scene)
+    from .base import record_stats
     record = {"schema": "meshtool/1", "parameters": params.to_json(), "layout": layout,
-              "stats": stats, **(record_extra or {})}
+              "stats": record_stats(stats), **(record_extra or {})}
     _write(src, out, Path(dst_path), fmt, record, warnings)
     return stats, warnings
 
