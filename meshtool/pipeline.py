@@ -455,8 +455,9 @@ def _input_stamp(path) -> dict | None:
 
 
 def _record(result: BakeResult, source=None) -> dict:
+    from .io.base import record_stats
     rec = {"schema": SCHEMA_VERSION, "parameters": result.params.to_json(),
-           "stats": result.stats.to_json()}
+           "stats": record_stats(result.stats.to_json())}
     if source is not None:
         rec["input"] = {"name": os.path.basename(str(source)), **(_input_stamp(source) or {})}
     return _json_safe(rec)
@@ -708,6 +709,7 @@ class _Job:
     layout: str
     overwrite: bool
     scene_path: str | None
+    fresh: bool = False     # the output did not exist when the batch began (executor runs)
 
 
 def _file_result(src, dst, status, t0, stats: dict | None = None, error=None, warnings=(),
@@ -748,7 +750,10 @@ def _bake_one(job: _Job) -> FileResult:
         if not job.overwrite:
             rec = _up_to_date(src, dst, job.params, job.layout)
             if rec is not None:
-                return _file_result(src, dst, "skipped", t0, rec.get("stats"))
+                # an output that did not exist when the batch began was written by an earlier
+                # try of this task (its worker died before it could report): baked, once
+                return _file_result(src, dst, "baked" if job.fresh else "skipped", t0,
+                                    rec.get("stats"))
             if dst.exists() and _read_output_record(dst) is None:
                 raise BadParameterError(
                     f"output {dst} exists and was not written by meshtool "
@@ -785,6 +790,86 @@ def _bake_one(job: _Job) -> FileResult:
         return _file_result(src, dst, "failed", t0,
                             error=f"{src}: internal error: {type(exc).__name__}: {exc}",
                             warnings=(traceback.format_exc(),))
+
+
+def _bake_task(jobs: tuple) -> list:
+    """One executor task: bake ``jobs`` (one file, or a group of small ones) in order.
+
+    Compiled kernels use one thread: the executor's workers are the parallelism.
+    """
+    before = _set_threads(1)
+    try:
+        return [_bake_one(job) for job in jobs]
+    finally:
+        if before:
+            _set_threads(before)
+
+
+#: Executor tasks: files under SMALL_FILE_BYTES are grouped, up to GROUP_BYTES and GROUP_FILES
+#: per task, so that a library of tiny meshes does not pay the per-task cost per file.
+SMALL_FILE_BYTES = 1 << 20
+GROUP_BYTES = 8 << 20
+GROUP_FILES = 32
+
+
+def _group_jobs(jobs_list):
+    """Split ``[(index, job), ...]`` into tasks: one per large file, groups of small files."""
+    tasks, group, group_bytes = [], [], 0
+    for i, job in jobs_list:
+        try:
+            size = os.path.getsize(job.src)
+        except OSError:
+            size = SMALL_FILE_BYTES     # let the task report the error
+        if size >= SMALL_FILE_BYTES:
+            tasks.append([(i, job)])
+            continue
+        if group and (group_bytes + size > GROUP_BYTES or len(group) >= GROUP_FILES):
+            tasks.append(group)
+            group, group_bytes = [], 0
+        group.append((i, job))
+        group_bytes += size
+    if group:
+        tasks.append(group)
+    return tasks
+
+
+def _run_on_executor(executor, jobs_list, plan, results, progress) -> None:
+    """Bake ``jobs_list`` on ``executor`` into ``results`` (see :mod:`meshtool.executors`).
+
+    A task that fails as a whole (its workers died on every try: Dask's ``KilledWorker``)
+    is retried file by file when it held several, so one bad file fails alone; a file that
+    fails on its own is reported with the reason.
+    """
+    from .executors import run_unordered
+    tasks = _group_jobs(jobs_list)
+    while tasks:
+        retry = []
+        payload = [tuple(job for _, job in t) for t in tasks]
+        for k, ok, value in run_unordered(executor, _bake_task, payload, key_prefix="meshtool-bake"):
+            members = tasks[k]
+            if not ok and len(members) > 1:
+                retry.extend([m] for m in members)
+                continue
+            for n, (i, _job) in enumerate(members):
+                if ok:
+                    results[i] = value[n]
+                else:
+                    src = plan[i][0]
+                    results[i] = FileResult(
+                        input=str(src), output=str(plan[i][1]), status="failed",
+                        error=f"{src}: task failed on every try: {_task_error(value)}")
+                if progress:
+                    progress(results[i])
+        tasks = retry
+
+
+def _task_error(exc) -> str:
+    name = type(exc).__name__
+    text = " ".join(str(exc).split())
+    if name == "KilledWorker":
+        return ("the worker running it died each time (Dask KilledWorker; "
+                "distributed.scheduler.allowed-failures sets the tries)")
+    return f"{name}: {text}" if text else name
 
 
 def _exit_with(parent_pid: int) -> None:
@@ -912,7 +997,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                normals: NormalsMode = "auto", crease_angle_deg: float | None = None,
                format: OutFormat = "same", gltf_layout: Literal["split", "portable"] = "split",
                jobs: int | None = None, overwrite: bool = False, scene=None,
-               summary: bool = True, progress=None) -> list[FileResult]:
+               summary: bool = True, progress=None, executor=None) -> list[FileResult]:
     """Bake files and folders into ``outdir`` (mirroring relative paths); a bad file is data.
 
     Parameters
@@ -937,6 +1022,12 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         Write ``outdir/summary.json``.
     progress : callable, optional
         Called with each FileResult as it completes.
+    executor : concurrent.futures.Executor or distributed.Client, optional
+        Run the files there instead (``jobs`` is then not used): one task per file, small
+        files grouped (:func:`_group_jobs`). Inputs, outputs and the scene file must be paths
+        that every worker reaches (docs/distributed.md). A worker that dies is retried by
+        the executor (Dask does); a file written by a try whose worker died before reporting
+        is listed as baked, once.
 
     Returns
     -------
@@ -985,15 +1076,21 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
             continue
         fmt = format if format != "same" else dst.suffix[1:]
         jobs_list.append((i, _Job(str(src), str(dst), params, fmt, gltf_layout, overwrite,
-                                  scene_path)))
+                                  scene_path, fresh=executor is not None and not dst.exists())))
     n_jobs = jobs or os.cpu_count() or 1
-    if n_jobs <= 1 or len(jobs_list) <= 1:
+    if executor is not None:
+        _run_on_executor(executor, jobs_list, plan, results, progress)
+        remove_stale_temps(outdir)    # what workers that died in this run were writing
+    elif n_jobs <= 1 or len(jobs_list) <= 1:
         before = _set_threads(n_jobs)    # --jobs N = N cores in all, compiled kernels too
         try:
             for i, job in jobs_list:
                 results[i] = _bake_one(job)
                 if progress:
                     progress(results[i])
+        except KeyboardInterrupt:
+            remove_stale_temps(outdir, own=True)   # the file this process was writing
+            raise
         finally:
             if before:
                 _set_threads(before)

@@ -11,6 +11,7 @@ import sys
 import click
 
 from ..criteria import CRITERIA
+from ._executor import executor_options, open_executor
 
 
 def _echo_err(msg: str) -> None:
@@ -39,12 +40,14 @@ def _echo_err(msg: str) -> None:
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file (lights, cameras, materials) for the specular guard.")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Worker processes (default: the number of cores).")
+              help="Worker processes (default: the number of cores; with --executor dask and "
+                   "no --scheduler, the LocalCluster's workers).")
+@executor_options
 @click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
 @click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
 @click.option("-v", "--verbose", is_flag=True, help="Print warnings and tracebacks of failures.")
 def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
-            scene, jobs, overwrite, quiet, verbose):
+            scene, jobs, executor, scheduler, overwrite, quiet, verbose):
     """Compute per-face normalize flags and write them into PLY / glTF files.
 
     INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json.
@@ -79,12 +82,13 @@ def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt
             bar.advance(r)
 
     try:
-        if bar:
-            bar.start()
-        results = bake_files(inputs, outdir, criterion=criterion, threshold=threshold,
-                             normals=normals, crease_angle_deg=crease_angle_deg, format=fmt,
-                             gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
-                             scene=scene, progress=on_result)
+        with open_executor(executor, scheduler, jobs, quiet) as pool:
+            if bar:
+                bar.start()
+            results = bake_files(inputs, outdir, criterion=criterion, threshold=threshold,
+                                 normals=normals, crease_angle_deg=crease_angle_deg, format=fmt,
+                                 gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
+                                 scene=scene, progress=on_result, executor=pool)
     except BadParameterError as exc:
         raise click.UsageError(str(exc)) from None
     except MeshtoolError as exc:

@@ -1,0 +1,284 @@
+"""Batches on an executor: a Dask LocalCluster, a thread pool; workers that die.
+
+The per-file work is the same function as in the local pool; these tests check that the
+outputs are the same bytes, that a worker dying at any point of a file loses nothing and
+lists every file once, and that a file whose worker always dies is reported with a reason.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import meshtool
+from meshtool.io.atomic import TEMP_SUFFIX
+from meshtool.pipeline import GROUP_FILES, SMALL_FILE_BYTES, _group_jobs
+
+distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
+                                  "(pip install 'meshtool[dask]')")
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory) -> Path:
+    """A small library: PLY, OBJ, GLB, one file over SMALL_FILE_BYTES, and a corrupt file."""
+    import trimesh
+    root = tmp_path_factory.mktemp("library")
+    (root / "sub").mkdir()
+    shutil.copy(REPO / "data" / "default.ply", root / "default.ply")
+    for k in range(1, 4):
+        trimesh.creation.icosphere(k).export(str(root / f"sphere{k}.ply"))
+    trimesh.creation.cylinder(1.0, 2.0, sections=40).export(str(root / "sub" / "cylinder.obj"))
+    trimesh.creation.capsule(2.0, 1.0, count=[24, 24]).export(str(root / "sub" / "capsule.glb"))
+    big = trimesh.creation.icosphere(6)
+    big.export(str(root / "big.ply"))
+    assert (root / "big.ply").stat().st_size >= SMALL_FILE_BYTES
+    (root / "sub" / "broken.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement")
+    return root
+
+
+@pytest.fixture(scope="module")
+def local_run(library, tmp_path_factory):
+    out = tmp_path_factory.mktemp("local")
+    return out, meshtool.bake_files([library], out, jobs=1)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A LocalCluster with 2 single-threaded worker processes (any free dashboard port)."""
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as c:
+        yield c
+
+
+@contextlib.contextmanager
+def _client(cluster, *plugins):
+    with distributed.Client(cluster) as client:
+        for p in plugins:
+            client.register_plugin(p)
+        try:
+            yield client
+        finally:
+            for p in plugins:   # a plugin stays with the cluster's workers until removed
+                with contextlib.suppress(Exception):
+                    client.unregister_worker_plugin(p.name)
+            client.restart()   # workers that a plugin patched start clean again
+
+
+def _outputs(root: Path) -> dict:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name != "summary.json"}
+
+
+def _summary(root: Path) -> dict:
+    return json.loads((root / "summary.json").read_text())
+
+
+def _no_seconds(files):
+    return [{k: v for k, v in f.items() if k not in ("seconds", "effects", "input", "output")}
+            for f in files]
+
+
+def test_dask_outputs_are_the_bytes_of_the_local_executor(library, local_run, cluster, tmp_path):
+    out_local, res_local = local_run
+    with _client(cluster) as client:
+        res = meshtool.bake_files([library], tmp_path, executor=client)
+    assert [r.status for r in res] == [r.status for r in res_local]
+    status = {Path(r.input).name: r.status for r in res}
+    assert status.pop("broken.ply") == "failed" and set(status.values()) == {"baked"}
+    assert len(status) == 7
+    assert _outputs(tmp_path) == _outputs(out_local)           # byte for byte
+    s, s_local = _summary(tmp_path), _summary(out_local)
+    assert s["totals"] == s_local["totals"]
+    assert _no_seconds(s["files"]) == _no_seconds(s_local["files"])
+    assert [f["input"].endswith("broken.ply") for f in s["files"]].count(True) == 1
+
+
+def test_any_concurrent_futures_executor_gives_the_same_bytes(library, local_run, tmp_path):
+    out_local, res_local = local_run
+    with cf.ThreadPoolExecutor(2) as ex:
+        res = meshtool.bake_files([library], tmp_path, executor=ex)
+    assert [r.status for r in res] == [r.status for r in res_local]
+    assert _outputs(tmp_path) == _outputs(out_local)
+
+
+class DieWhileBaking(distributed.WorkerPlugin):
+    """Make a worker process exit (``os._exit``, like a machine lost) at ``stage`` of the bake
+    of the file named ``name``: once per marker file, or every time when ``marker`` is None.
+
+    Stages: ``before`` (nothing written), ``writing`` (the temporary file is complete, not yet
+    renamed), ``after`` (the output is in place; the worker dies before reporting).
+    """
+
+    def __init__(self, name: str, stage: str, marker: str | None):
+        self.name = f"die-{stage}-{name}"
+        self.file, self.stage, self.marker = name, stage, marker
+
+    def _claim(self) -> bool:
+        if self.marker is None:
+            return True
+        try:
+            os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            return True
+        except FileExistsError:
+            return False
+
+    def setup(self, worker):
+        import meshtool.io.atomic as atomic
+        import meshtool.pipeline as pipeline
+        plugin, bake_one, atomic_path = self, pipeline._bake_one, atomic.atomic_path
+
+        def hit(path) -> bool:
+            return os.path.basename(str(path)).startswith(os.path.splitext(plugin.file)[0] + ".")
+
+        def patched_bake_one(job):
+            if plugin.stage == "before" and hit(job.src) and plugin._claim():
+                os._exit(1)
+            result = bake_one(job)
+            if plugin.stage == "after" and hit(job.src) and plugin._claim():
+                os._exit(1)
+            return result
+
+        @contextlib.contextmanager
+        def patched_atomic_path(path, **kw):
+            with atomic_path(path, **kw) as tmp:
+                yield tmp
+                if plugin.stage == "writing" and hit(path) and plugin._claim():
+                    os._exit(1)
+
+        pipeline._bake_one = patched_bake_one
+        atomic.atomic_path = patched_atomic_path
+
+
+@pytest.mark.parametrize("name", ["sphere2.ply", "big.ply"], ids=["grouped", "alone"])
+@pytest.mark.parametrize("stage", ["before", "writing", "after"])
+def test_a_worker_that_dies_once_loses_nothing(library, local_run, cluster, tmp_path, stage,
+                                               name):
+    out_local, res_local = local_run
+    marker = tmp_path / "died"
+    out = tmp_path / "out"
+    with _client(cluster, DieWhileBaking(name, stage, str(marker))) as client:
+        res = meshtool.bake_files([library], out, executor=client)
+    assert marker.exists(), "the worker was not killed: the test tested nothing"
+    # every file once, with the status of the undisturbed run (the file whose worker died
+    # after writing its output is listed as baked, not as up to date)
+    assert [Path(r.input).name for r in res] == [Path(r.input).name for r in res_local]
+    assert [r.status for r in res] == [r.status for r in res_local]
+    assert _outputs(out) == _outputs(out_local)
+    assert not list(out.rglob("*" + TEMP_SUFFIX)), "a dead worker's temporary file is left"
+    assert len(_summary(out)["files"]) == len(res_local)
+
+
+def test_a_file_whose_worker_always_dies_fails_alone_with_its_reason(library, tmp_path):
+    import dask
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     dashboard_address=":0") as cluster, \
+            _client(cluster, DieWhileBaking("sphere1.ply", "before", None)) as client:
+        res = meshtool.bake_files([library], tmp_path, executor=client)
+    by_name = {Path(r.input).name: r for r in res}
+    bad = by_name.pop("sphere1.ply")
+    assert bad.status == "failed"
+    assert "sphere1.ply" in bad.error and "died" in bad.error and "KilledWorker" in bad.error
+    # its group's other files were retried one by one and baked
+    assert {n: r.status for n, r in by_name.items()} == {
+        n: ("failed" if n == "broken.ply" else "baked") for n in by_name}
+    s = _summary(tmp_path)
+    assert s["totals"]["failed"] == 2 and s["totals"]["files"] == len(res)
+
+
+def test_small_files_are_grouped_and_large_ones_run_alone(tmp_path):
+    from meshtool.pipeline import _Job, BakeParameters
+    sizes = [10, SMALL_FILE_BYTES, 10, 10] + [1] * (GROUP_FILES + 1)
+    jobs = []
+    for i, n in enumerate(sizes):
+        p = tmp_path / f"m{i}.ply"
+        p.write_bytes(b"x" * n)
+        jobs.append((i, _Job(str(p), str(p) + ".out", BakeParameters(), "ply", "split",
+                             False, None)))
+    tasks = [[i for i, _ in t] for t in _group_jobs(jobs)]
+    assert tasks[0] == [1]                       # the large file alone, at once
+    assert tasks[1] == [0, 2, 3] + list(range(4, 4 + GROUP_FILES - 3))
+    assert tasks[2] == list(range(4 + GROUP_FILES - 3, len(sizes)))
+    assert sorted(i for t in tasks for i in t) == list(range(len(sizes)))
+
+
+def test_temporary_files_of_other_hosts_are_kept_until_old(tmp_path):
+    from meshtool.io.atomic import FOREIGN_TEMP_AGE_S, _host_tag, remove_stale_temps
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    mine_dead = tmp_path / f".a.ply.{_host_tag()}~{dead.pid}.k1{TEMP_SUFFIX}"
+    mine_live = tmp_path / f".b.ply.{_host_tag()}~{os.getpid()}.k2{TEMP_SUFFIX}"
+    other_new = tmp_path / f".c.ply.otherhost~{dead.pid}.k3{TEMP_SUFFIX}"
+    other_old = tmp_path / f".d.ply.otherhost~{os.getpid()}.k4{TEMP_SUFFIX}"
+    for p in (mine_dead, mine_live, other_new, other_old):
+        p.write_bytes(b"x")
+    old = time.time() - FOREIGN_TEMP_AGE_S - 10
+    os.utime(other_old, (old, old))
+    assert remove_stale_temps(tmp_path) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([mine_live.name, other_new.name])
+    # a process unwinding after Ctrl-C removes its own too, and still not the other host's
+    assert remove_stale_temps(tmp_path, own=True) == 1
+    assert [p.name for p in tmp_path.iterdir()] == [other_new.name]
+
+
+def test_atomic_writes_name_their_host(tmp_path):
+    from meshtool.io.atomic import _host_tag, atomic_path
+    with atomic_path(tmp_path / "x.bin") as tmp:
+        assert tmp.name.startswith(f".x.bin.{_host_tag()}~{os.getpid()}.")
+        tmp.write_bytes(b"1")
+    assert (tmp_path / "x.bin").read_bytes() == b"1"
+
+
+def test_cli_bakes_on_a_local_dask_cluster_and_prints_the_dashboard(library, local_run, tmp_path):
+    out_local, _ = local_run
+    proc = subprocess.run(
+        [sys.executable, "-m", "meshtool", "bake", str(library), "-o", str(tmp_path),
+         "--executor", "dask", "--jobs", "2"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr          # the corrupt file
+    assert "dask: 2 worker(s), 2 thread(s) at tcp://" in proc.stderr
+    assert "dashboard: http://" in proc.stderr
+    assert "error:" in proc.stderr and "broken.ply" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert _outputs(tmp_path) == _outputs(out_local)
+
+
+def test_cli_dask_errors_are_usage_errors(tmp_path):
+    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="2s")
+    bad = subprocess.run(
+        [sys.executable, "-m", "meshtool", "bake", str(REPO / "data" / "default.ply"), "-o",
+         str(tmp_path / "o"), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9"],
+        capture_output=True, text=True, timeout=120, env=env)
+    assert bad.returncode == 2
+    assert "cannot connect to the Dask scheduler at tcp://127.0.0.1:9" in bad.stderr
+    assert "Traceback" not in bad.stderr and not (tmp_path / "o").exists()
+    local = subprocess.run(
+        [sys.executable, "-m", "meshtool", "bake", str(REPO / "data" / "default.ply"), "-o",
+         str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:9"],
+        capture_output=True, text=True, timeout=120)
+    assert local.returncode == 2 and "--scheduler needs --executor dask" in local.stderr
+
+
+def test_an_external_scheduler_address_is_used(library, local_run, cluster, tmp_path):
+    out_local, _ = local_run
+    proc = subprocess.run(
+        [sys.executable, "-m", "meshtool", "bake", str(library / "default.ply"), "-o",
+         str(tmp_path), "--executor", "dask", "--scheduler", cluster.scheduler_address],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert f"2 worker(s), 2 thread(s) at {cluster.scheduler_address}" in proc.stderr
+    assert (tmp_path / "default.ply").read_bytes() == (out_local / "default.ply").read_bytes()
+    # the cluster is the caller's: the run must not have closed it
+    with distributed.Client(cluster) as c:
+        assert c.submit(np.add, 1, 2).result() == 3
