@@ -22,13 +22,30 @@ from collections.abc import Callable, Iterable, Iterator
 
 from .errors import BadParameterError
 
-__all__ = ["is_dask_client", "run_unordered", "dask_client", "describe"]
+__all__ = ["is_dask_client", "prepare_workers", "run_unordered", "task_error", "dask_client",
+           "describe"]
 
 
 def is_dask_client(obj) -> bool:
     """Whether ``obj`` is a ``distributed.Client`` (without importing dask)."""
     return (type(obj).__module__.split(".")[0] == "distributed"
             and hasattr(obj, "scheduler_info") and hasattr(obj, "submit"))
+
+
+def prepare_workers(executor) -> None:
+    """Load, on each worker's main thread, what must not be loaded first on a task thread.
+
+    pymeshlab (Qt inside) first imported on a thread other than the main one corrupts the
+    heap at process exit. A Dask client (or ``Client.get_executor()``) gets a worker plugin
+    (:mod:`meshtool._dask_plugin`); a thread pool in this process gets the import here.
+    """
+    client = executor if is_dask_client(executor) else getattr(executor, "_client", None)
+    if client is not None and is_dask_client(client):
+        from ._dask_plugin import MainThreadImports
+        client.register_plugin(MainThreadImports())
+    elif isinstance(executor, cf.ThreadPoolExecutor):
+        with contextlib.suppress(ImportError):
+            import pymeshlab  # noqa: F401
 
 
 def run_unordered(executor, fn: Callable, items: Iterable, *,
@@ -57,6 +74,7 @@ def run_unordered(executor, fn: Callable, items: Iterable, *,
     are cancelled.
     """
     items = list(items)
+    prepare_workers(executor)
     if is_dask_client(executor):
         from distributed import as_completed
         run = uuid.uuid4().hex[:8]
@@ -89,6 +107,16 @@ def run_unordered(executor, fn: Callable, items: Iterable, *,
         if not done:
             with contextlib.suppress(Exception):
                 cancel()
+
+
+def task_error(exc: BaseException) -> str:
+    """The reason a task failed as a whole, for a per-file error line."""
+    name = type(exc).__name__
+    if name == "KilledWorker":
+        return ("the worker running it died each time (Dask KilledWorker; "
+                "distributed.scheduler.allowed-failures sets the tries)")
+    text = " ".join(str(exc).split())
+    return f"{name}: {text}" if text else name
 
 
 def describe(client) -> str:

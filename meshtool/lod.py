@@ -777,15 +777,55 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
                           seconds=seconds)
 
 
-def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, ...]:
+def _lod_one(path, options: dict, keep=None) -> MeshStatistics:
+    """:func:`lod_statistics` of one file; a file that fails is a record with ``error``."""
+    k = None if keep is None else (lambda lv, arr: keep(lv, arr, path))
+    try:
+        return replace(lod_statistics(path, keep=k, **options), path=path)
+    except BadParameterError:
+        raise
+    except MeshtoolError as exc:
+        return MeshStatistics(path=path, levels=(), error=str(exc))
+    except MemoryError:
+        return MeshStatistics(path=path, levels=(), error=f"{path}: out of memory")
+    except Exception as exc:  # noqa: BLE001 - one file's bug must not lose a library's report
+        msg = " ".join(str(exc).split())
+        return MeshStatistics(path=path, levels=(),
+                              error=f"{path}: unexpected error: {type(exc).__name__}: {msg}")
+
+
+def _lod_task(args) -> tuple:
+    """One executor task: ``(path, options, keep)`` -> ``(record, keep)`` (compiled kernels on
+    one thread: the executor's workers are the parallelism; ``keep`` is the worker's copy,
+    holding what it kept)."""
+    from .pipeline import _set_threads
+    path, options, keep = args
+    before = _set_threads(1)
+    try:
+        return _lod_one(path, options, keep), keep
+    finally:
+        if before:
+            _set_threads(before)
+
+
+def lod_statistics_files(inputs: Iterable, *, executor=None, **options) -> tuple[MeshStatistics, ...]:
     """:func:`lod_statistics` for files and folders; a file that fails is a record with ``error``.
 
     Parameters
     ----------
     inputs : iterable of paths (files or folders, searched recursively)
+    executor : concurrent.futures.Executor or distributed.Client, optional
+        Run one task per file there (:mod:`meshtool.executors`) instead of in this process;
+        the files must be paths every worker reaches. ``keep`` is then sent to the workers
+        and must have a ``merge(other)`` method that takes a worker's copy back.
     **options
         As for :func:`lod_statistics` (``keep`` is called with a third argument, the path);
         ``progress(i, n, record)``, when given, is called after each file (i from 1 to n).
+
+    Returns
+    -------
+    tuple of MeshStatistics
+        The inputs that do not exist first, then the files in input order.
 
     Raises
     ------
@@ -798,23 +838,30 @@ def lod_statistics_files(inputs: Iterable, **options) -> tuple[MeshStatistics, .
                    options.get("thresholds", DEFAULT_THRESHOLDS),
                    options.get("criteria", DEFAULT_CRITERIA))
     _check_normals(options.get("normals", "angle"))
+    if executor is not None and keep is not None and not hasattr(keep, "merge"):
+        raise BadParameterError("keep= with an executor needs a merge(other) method (the "
+                                "workers' copies come back)")
     files, missing = expand_inputs(inputs)
     out = [MeshStatistics(path=p, levels=(), error=reason) for p, reason in missing]
-    for p in files:
-        k = None if keep is None else (lambda lv, arr, _p=p: keep(lv, arr, _p))
-        try:
-            rec = lod_statistics(p, keep=k, **options)
-            out.append(replace(rec, path=p))
-        except BadParameterError:
-            raise
-        except MeshtoolError as exc:
-            out.append(MeshStatistics(path=p, levels=(), error=str(exc)))
-        except MemoryError:
-            out.append(MeshStatistics(path=p, levels=(), error=f"{p}: out of memory"))
-        except Exception as exc:  # noqa: BLE001 - one file's bug must not lose a library's report
-            msg = " ".join(str(exc).split())
-            out.append(MeshStatistics(
-                path=p, levels=(), error=f"{p}: unexpected error: {type(exc).__name__}: {msg}"))
+    if executor is None:
+        for p in files:
+            out.append(_lod_one(p, options, keep))
+            if progress is not None:
+                progress(len(out) - len(missing), len(files), out[-1])
+        return tuple(out)
+    from .executors import run_unordered, task_error
+    records: list = [None] * len(files)
+    tasks = [(p, options, keep) for p in files]
+    for n, (i, ok, value) in enumerate(run_unordered(executor, _lod_task, tasks,
+                                                     key_prefix="meshtool-lod"), 1):
+        if ok:
+            records[i], kept = value
+            if keep is not None:
+                keep.merge(kept)
+        else:
+            records[i] = MeshStatistics(path=files[i], levels=(),
+                                        error=f"{files[i]}: task failed on every try: "
+                                              f"{task_error(value)}")
         if progress is not None:
-            progress(len(out) - len(missing), len(files), out[-1])
-    return tuple(out)
+            progress(n, len(files), records[i])
+    return tuple(out + records)

@@ -837,39 +837,33 @@ def _run_on_executor(executor, jobs_list, plan, results, progress) -> None:
     """Bake ``jobs_list`` on ``executor`` into ``results`` (see :mod:`meshtool.executors`).
 
     A task that fails as a whole (its workers died on every try: Dask's ``KilledWorker``)
-    is retried file by file when it held several, so one bad file fails alone; a file that
-    fails on its own is reported with the reason.
+    is retried file by file, one file at a time, once the others are done: Dask also counts
+    a death against the tasks that were only waiting on that worker, and a group holds
+    several files. A file that still fails alone is reported with the reason.
     """
-    from .executors import run_unordered
+    from .executors import run_unordered, task_error
+
+    def done(i, value):
+        results[i] = value
+        if progress:
+            progress(value)
+
     tasks = _group_jobs(jobs_list)
-    while tasks:
-        retry = []
-        payload = [tuple(job for _, job in t) for t in tasks]
-        for k, ok, value in run_unordered(executor, _bake_task, payload, key_prefix="meshtool-bake"):
-            members = tasks[k]
-            if not ok and len(members) > 1:
-                retry.extend([m] for m in members)
-                continue
-            for n, (i, _job) in enumerate(members):
-                if ok:
-                    results[i] = value[n]
-                else:
-                    src = plan[i][0]
-                    results[i] = FileResult(
-                        input=str(src), output=str(plan[i][1]), status="failed",
-                        error=f"{src}: task failed on every try: {_task_error(value)}")
-                if progress:
-                    progress(results[i])
-        tasks = retry
-
-
-def _task_error(exc) -> str:
-    name = type(exc).__name__
-    text = " ".join(str(exc).split())
-    if name == "KilledWorker":
-        return ("the worker running it died each time (Dask KilledWorker; "
-                "distributed.scheduler.allowed-failures sets the tries)")
-    return f"{name}: {text}" if text else name
+    payload = [tuple(job for _, job in t) for t in tasks]
+    suspects = []
+    for k, ok, value in run_unordered(executor, _bake_task, payload, key_prefix="meshtool-bake"):
+        if ok:
+            for (i, _job), r in zip(tasks[k], value):
+                done(i, r)
+        else:
+            suspects.extend(tasks[k])
+    for i, job in sorted(suspects, key=lambda m: m[0]):
+        ((_, ok, value),) = run_unordered(executor, _bake_task, [(job,)],
+                                          key_prefix="meshtool-bake-retry")
+        src = plan[i][0]
+        done(i, value[0] if ok else FileResult(
+            input=str(src), output=str(plan[i][1]), status="failed",
+            error=f"{src}: task failed on every try: {task_error(value)}"))
 
 
 def _exit_with(parent_pid: int) -> None:

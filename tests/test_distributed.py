@@ -63,17 +63,17 @@ def cluster():
 
 
 @contextlib.contextmanager
-def _client(cluster, *plugins):
-    with distributed.Client(cluster) as client:
+def _client(cluster=None, *plugins):
+    """A client of ``cluster``; with plugins, of a new 2-worker LocalCluster of its own (the
+    plugins patch its workers and kill them; the shared cluster stays clean)."""
+    with contextlib.ExitStack() as stack:
+        if plugins:
+            cluster = stack.enter_context(distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"))
+        client = stack.enter_context(distributed.Client(cluster))
         for p in plugins:
             client.register_plugin(p)
-        try:
-            yield client
-        finally:
-            for p in plugins:   # a plugin stays with the cluster's workers until removed
-                with contextlib.suppress(Exception):
-                    client.unregister_worker_plugin(p.name)
-            client.restart()   # workers that a plugin patched start clean again
+        yield client
 
 
 def _outputs(root: Path) -> dict:
@@ -163,12 +163,11 @@ class DieWhileBaking(distributed.WorkerPlugin):
 
 @pytest.mark.parametrize("name", ["sphere2.ply", "big.ply"], ids=["grouped", "alone"])
 @pytest.mark.parametrize("stage", ["before", "writing", "after"])
-def test_a_worker_that_dies_once_loses_nothing(library, local_run, cluster, tmp_path, stage,
-                                               name):
+def test_a_worker_that_dies_once_loses_nothing(library, local_run, tmp_path, stage, name):
     out_local, res_local = local_run
     marker = tmp_path / "died"
     out = tmp_path / "out"
-    with _client(cluster, DieWhileBaking(name, stage, str(marker))) as client:
+    with _client(None, DieWhileBaking(name, stage, str(marker))) as client:
         res = meshtool.bake_files([library], out, executor=client)
     assert marker.exists(), "the worker was not killed: the test tested nothing"
     # every file once, with the status of the undisturbed run (the file whose worker died
@@ -183,15 +182,14 @@ def test_a_worker_that_dies_once_loses_nothing(library, local_run, cluster, tmp_
 def test_a_file_whose_worker_always_dies_fails_alone_with_its_reason(library, tmp_path):
     import dask
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
-            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                     dashboard_address=":0") as cluster, \
-            _client(cluster, DieWhileBaking("sphere1.ply", "before", None)) as client:
+            _client(None, DieWhileBaking("sphere1.ply", "before", None)) as client:
         res = meshtool.bake_files([library], tmp_path, executor=client)
     by_name = {Path(r.input).name: r for r in res}
     bad = by_name.pop("sphere1.ply")
     assert bad.status == "failed"
     assert "sphere1.ply" in bad.error and "died" in bad.error and "KilledWorker" in bad.error
-    # its group's other files were retried one by one and baked
+    # its group's other files, and the files that were waiting on the workers it killed,
+    # were retried one by one and baked
     assert {n: r.status for n, r in by_name.items()} == {
         n: ("failed" if n == "broken.ply" else "baked") for n in by_name}
     s = _summary(tmp_path)
@@ -282,3 +280,66 @@ def test_an_external_scheduler_address_is_used(library, local_run, cluster, tmp_
     # the cluster is the caller's: the run must not have closed it
     with distributed.Client(cluster) as c:
         assert c.submit(np.add, 1, 2).result() == 3
+
+
+def _strip_seconds(obj):
+    """A JSON document without its timings and date (seconds, timings, ms, created_utc)."""
+    if isinstance(obj, dict):
+        return {k: _strip_seconds(v) for k, v in obj.items()
+                if k not in ("seconds", "timings", "ms", "created_utc")}
+    if isinstance(obj, list):
+        return [_strip_seconds(v) for v in obj]
+    return obj
+
+
+LOD_OPTIONS = dict(ratios=(0.5, 0.25), refine=(1,), thresholds=(0.001, 0.005), criteria=("eta", "bound"))
+
+
+def _lod_inputs(library):
+    return [library / "default.ply", library / "sphere2.ply", library / "sub",
+            library / "missing.ply"]
+
+
+def test_lod_statistics_on_dask_equal_the_local_ones(library, cluster):
+    from meshtool.lod import lod_statistics_files
+    from meshtool.report.data import lod_document
+    local = lod_statistics_files(_lod_inputs(library), **LOD_OPTIONS)
+    seen = []
+    with _client(cluster) as client:
+        remote = lod_statistics_files(_lod_inputs(library), executor=client,
+                                      progress=lambda i, n, r: seen.append((i, n)), **LOD_OPTIONS)
+    assert [r.path for r in remote] == [r.path for r in local]
+    assert [bool(r.error) for r in remote] == [bool(r.error) for r in local]
+    assert any(r.error for r in remote) and any(r.levels for r in remote)
+    assert (_strip_seconds(lod_document(remote, LOD_OPTIONS))
+            == _strip_seconds(lod_document(local, LOD_OPTIONS)))
+    assert sorted(seen) == [(i, len(remote) - 1) for i in range(1, len(remote))]
+
+
+def test_report_on_dask_equals_the_local_report(library, cluster, tmp_path):
+    from meshtool.report import write_report
+    inputs = [library / "default.ply", library / "sub"]
+    local = write_report(inputs, tmp_path / "local", picture_size=(96, 96), **LOD_OPTIONS)
+    with _client(cluster) as client:
+        remote = write_report(inputs, tmp_path / "dask", picture_size=(96, 96),
+                              executor=client, **LOD_OPTIONS)
+    d_local, d_remote = (json.loads(r.json_path.read_text()) for r in (local, remote))
+    assert _strip_seconds(d_remote) == _strip_seconds(d_local)
+    assert d_remote["failures"] and d_remote["meshes"]
+    # the pictures made on the workers are in the page
+    assert all(m["pictures"]["flags"]["counts"] for m in d_remote["meshes"])
+    page_local = local.html_path.read_text()
+    page_remote = remote.html_path.read_text()
+    assert page_remote.count("data:image/png;base64,") == page_local.count("data:image/png;base64,") > 0
+
+
+def test_cli_lod_on_dask(library, tmp_path):
+    out = tmp_path / "lod.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "meshtool", "lod", str(library / "default.ply"),
+         str(library / "sphere1.ply"), "--ratios", "1/2", "--refine", "", "--json", str(out),
+         "--executor", "dask"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "dask: " in proc.stderr and "Traceback" not in proc.stderr
+    doc = json.loads(out.read_text())
+    assert [Path(m["path"]).name for m in doc["meshes"]] == ["default.ply", "sphere1.ply"]

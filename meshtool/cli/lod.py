@@ -6,6 +6,8 @@ from fractions import Fraction
 
 import click
 
+from ._executor import executor_options, open_executor
+
 __all__ = ["command", "chain_options", "chain_kwargs", "float_list", "int_list", "str_list"]
 
 
@@ -82,8 +84,9 @@ def chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg
 @chain_options
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), required=True,
               help="Output JSON file (written atomically).")
+@executor_options
 def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_deg,
-            max_refined_faces, json_out):
+            max_refined_faces, json_out, executor, scheduler):
     """Statistics of skip rate over a chain of LOD levels (JSON).
 
     INPUT... are mesh files or folders (searched recursively). Exit code 1 when some inputs
@@ -97,7 +100,8 @@ def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_
     opts = chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg,
                         max_refined_faces)
     try:
-        records = lod_statistics_files(inputs, **opts)
+        with open_executor(executor, scheduler, None, quiet=False) as pool:
+            records = lod_statistics_files(inputs, executor=pool, **opts)
     except BadParameterError as exc:
         raise click.BadParameter(str(exc)) from exc
     doc = lod_document(records, opts)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ._executor import executor_options, open_executor
 from .lod import chain_kwargs, chain_options
 
 __all__ = ["command"]
@@ -20,8 +21,10 @@ __all__ = ["command"]
 @click.option("--no-render", is_flag=True, help="Leave out the shading simulator's images.")
 @click.option("--bench", "bench", type=click.Path(dir_okay=False), default=None,
               help="shading.json of `meshtool bench shading`: add its plot and table.")
+@executor_options
 def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, criteria, normals,
-            crease_angle_deg, max_refined_faces, no_pictures, no_render, bench):
+            crease_angle_deg, max_refined_faces, no_pictures, no_render, bench, executor,
+            scheduler):
     """HTML + JSON report of skip rate against mesh density.
 
     INPUT... are mesh files or folders (searched recursively). Writes OUT/index.html (one
@@ -37,11 +40,12 @@ def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, cr
         click.echo(f"[{i}/{n}] {what}", err=True)
 
     try:
-        res = write_report(
-            inputs, out_dir, **chain_kwargs(ratios, refine, thresholds, criteria, normals,
-                                            crease_angle_deg, max_refined_faces),
-            reference_threshold=reference_threshold, pictures=not no_pictures,
-            render=not no_render, bench=bench, progress=progress)
+        with open_executor(executor, scheduler, None, quiet=False) as pool:
+            res = write_report(
+                inputs, out_dir, **chain_kwargs(ratios, refine, thresholds, criteria, normals,
+                                                crease_angle_deg, max_refined_faces),
+                reference_threshold=reference_threshold, pictures=not no_pictures,
+                render=not no_render, bench=bench, progress=progress, executor=pool)
     except BadParameterError as exc:
         raise click.BadParameter(str(exc)) from exc
     except MeshtoolError as exc:

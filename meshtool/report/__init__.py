@@ -47,7 +47,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                  reference_threshold: float | None = None, pictures: bool = True,
                  render: bool = True, picture_size: tuple[int, int] = (360, 360),
                  max_refined_faces: int | None = None, bench=None,
-                 progress=None) -> ReportResult:
+                 progress=None, executor=None) -> ReportResult:
     """Write ``out_dir/index.html`` and ``out_dir/report.json`` for meshes (files or folders).
 
     Parameters
@@ -71,6 +71,9 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         numbers under ``"bench"``.
     progress : callable, optional
         ``progress(i, n, record)`` after each mesh (see :func:`meshtool.lod.lod_statistics_files`).
+    executor : concurrent.futures.Executor or distributed.Client, optional
+        Make each mesh's chain, statistics and pictures there (one task per file); the page
+        and JSON are written here.
 
     Returns
     -------
@@ -88,7 +91,6 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     from ..errors import BadParameterError, MeshtoolError
     from . import data, html, plots
     from .atomic import write_json_atomic, write_text_atomic
-    from .pictures import flag_classes, flag_picture, render_pictures
 
     t_start = time.perf_counter()
     if isinstance(inputs, (str, os.PathLike)):
@@ -115,53 +117,23 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
 
     bench_doc = _read_bench(bench)
     timings = {"chains_and_statistics": 0.0, "pictures": 0.0, "render": 0.0}
-    pics_meta, pics_png = {}, {}
     renderer = None
     if not render:
         renderer = {"available": False, "note": "renderer pictures disabled"}
     elif not pictures:
         renderer = {"available": False, "note": "pictures disabled"}
 
-    def keep(level, arrays, path):
-        nonlocal renderer
-        if level.kind != "original" or not pictures:
-            return
-        t0 = time.perf_counter()
-        c = arrays["criteria"]
-        m = level.mesh
-        cls, counts = flag_classes(c.eta, c.bound, m.face_degenerate, ref_t)
-        meta = {"flags": {"level": level.name, "faces": m.n_faces, "threshold": ref_t,
-                          "criteria": ["eta", "bound"], "counts": counts}}
-        imgs = {}
-        try:
-            png, method = flag_picture(m.vertices, m.faces, cls, size=picture_size)
-            imgs["flags"] = png
-            meta["flags"]["method"] = method
-        except Exception as exc:  # noqa: BLE001 - a picture must not lose the report
-            meta["flags"]["method"] = None
-            meta["flags"]["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-        t1 = time.perf_counter()
-        timings["pictures"] += t1 - t0
-        if render:
-            from ..guard import decide_normalize
-            # the flags exactly as `meshtool bake --threshold ref_t` (no scene) decides them
-            normalize = decide_normalize(c, criterion="eta", threshold=ref_t,
-                                         face_degenerate=m.face_degenerate, mesh=m).normalize
-            rimgs, info = render_pictures(m, normalize, size=picture_size)
-            imgs.update({f"render_{k}": v for k, v in rimgs.items()})
-            meta["render"] = {"available": info["available"], "note": info["note"],
-                              "criterion": "eta", "threshold": ref_t,
-                              "metrics": _same_keys(info.get("metrics", {}))}
-            if renderer is None or (info["available"] and not renderer["available"]):
-                renderer = {"available": info["available"], "note": info["note"]}
-            timings["render"] += time.perf_counter() - t1
-        pics_meta[path] = meta
-        pics_png[path] = imgs
-
+    keep = _Pictures(ref_t, picture_size, pictures=pictures, render=render)
     t0 = time.perf_counter()
-    records = lod.lod_statistics_files(inputs, keep=keep, progress=progress, **opts)
-    timings["chains_and_statistics"] = (time.perf_counter() - t0 - timings["pictures"]
-                                        - timings["render"])
+    records = lod.lod_statistics_files(inputs, keep=keep, progress=progress, executor=executor,
+                                       **opts)
+    pics_meta, pics_png = keep.meta, keep.png
+    if renderer is None:
+        renderer = keep.renderer
+    timings["pictures"], timings["render"] = keep.seconds["pictures"], keep.seconds["render"]
+    # on an executor the pictures' seconds were spent on the workers, not in this wall time
+    timings["chains_and_statistics"] = max(0.0, time.perf_counter() - t0 - (
+        0.0 if executor is not None else timings["pictures"] + timings["render"]))
     for stage in ("load", "weld", "simplify", "subdivide", "normals", "criteria", "statistics"):
         timings[f"meshes_{stage}"] = float(sum(r.seconds.get(stage, 0.0) for r in records))
 
@@ -204,6 +176,68 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     failures = tuple((f["path"], f["reason"]) for f in doc["failures"])
     return ReportResult(html_path=html_path, json_path=json_path, document=doc,
                         failures=failures, seconds=seconds)
+
+
+class _Pictures:
+    """The report's ``keep``: the flag picture and renderer images of each mesh's original
+    level, made where the level's criteria are (in this process, or on an executor's worker,
+    whose copy comes back through :meth:`merge`)."""
+
+    def __init__(self, ref_t: float, picture_size, *, pictures: bool, render: bool):
+        self.ref_t, self.picture_size = ref_t, picture_size
+        self.pictures, self.render = pictures, render
+        self.meta: dict = {}
+        self.png: dict = {}
+        self.seconds = {"pictures": 0.0, "render": 0.0}
+        self.renderer = None
+
+    def merge(self, other: "_Pictures") -> None:
+        self.meta.update(other.meta)
+        self.png.update(other.png)
+        for k in self.seconds:
+            self.seconds[k] += other.seconds[k]
+        self._note_renderer(other.renderer)
+
+    def _note_renderer(self, info) -> None:
+        if info is not None and (self.renderer is None
+                                 or (info["available"] and not self.renderer["available"])):
+            self.renderer = {"available": info["available"], "note": info["note"]}
+
+    def __call__(self, level, arrays, path) -> None:
+        from .pictures import flag_classes, flag_picture, render_pictures
+        if level.kind != "original" or not self.pictures:
+            return
+        ref_t = self.ref_t
+        t0 = time.perf_counter()
+        c = arrays["criteria"]
+        m = level.mesh
+        cls, counts = flag_classes(c.eta, c.bound, m.face_degenerate, ref_t)
+        meta = {"flags": {"level": level.name, "faces": m.n_faces, "threshold": ref_t,
+                          "criteria": ["eta", "bound"], "counts": counts}}
+        imgs = {}
+        try:
+            png, method = flag_picture(m.vertices, m.faces, cls, size=self.picture_size)
+            imgs["flags"] = png
+            meta["flags"]["method"] = method
+        except Exception as exc:  # noqa: BLE001 - a picture must not lose the report
+            meta["flags"]["method"] = None
+            meta["flags"]["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        t1 = time.perf_counter()
+        self.seconds["pictures"] += t1 - t0
+        if self.render:
+            from ..guard import decide_normalize
+            # the flags exactly as `meshtool bake --threshold ref_t` (no scene) decides them
+            normalize = decide_normalize(c, criterion="eta", threshold=ref_t,
+                                         face_degenerate=m.face_degenerate, mesh=m).normalize
+            rimgs, info = render_pictures(m, normalize, size=self.picture_size)
+            imgs.update({f"render_{k}": v for k, v in rimgs.items()})
+            meta["render"] = {"available": info["available"], "note": info["note"],
+                              "criterion": "eta", "threshold": ref_t,
+                              "metrics": _same_keys(info.get("metrics", {}))}
+            self._note_renderer(info)
+            self.seconds["render"] += time.perf_counter() - t1
+        self.meta[path] = meta
+        self.png[path] = imgs
 
 
 def _read_bench(bench):
