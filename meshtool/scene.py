@@ -28,7 +28,7 @@ import numpy as np
 from .errors import BadFileError, BadParameterError, UnsupportedFormatError
 
 __all__ = ["DirectionalLight", "PointLight", "Camera", "Material", "Scene", "DEFAULT_SCENE",
-           "FaceMaterials", "load_scene", "face_materials", "material_from_pbr",
+           "FaceMaterials", "load_scene", "face_materials", "gltf_material", "material_from_pbr",
            "SCENE_VERSION", "PBR_MIN_ROUGHNESS"]
 
 #: Value of the optional top-level ``version`` key of a scene file.
@@ -511,6 +511,42 @@ def _named_material(mesh, mats: dict):
     return mats.get(name) if name is not None else None
 
 
+def gltf_material(info: dict | None, mesh_name: str = "", scene: Scene | None = None
+                  ) -> tuple[Material, int]:
+    """The material :func:`face_materials` gives the faces of one glTF primitive.
+
+    Parameters
+    ----------
+    info : dict or None
+        The primitive's material as in ``FaceSource.materials`` (``name``, ``metallic``,
+        ``roughness``, ``base_color``); None when the primitive has no material.
+    mesh_name : str
+        Name of the primitive's glTF mesh ("" when unnamed).
+    scene : Scene or None
+
+    Returns
+    -------
+    (Material, int)
+        The material and its source code (0 default, 1 by mesh name, 2 by glTF material
+        name, 3 derived from metallic-roughness), as in :class:`FaceMaterials`.
+    """
+    mats = {} if scene is None else scene.materials
+    if mesh_name and mesh_name in mats:
+        return mats[mesh_name], 1
+    derive = scene is None or scene.gltf_materials == "derive"
+    if info is None:
+        if derive:
+            return material_from_pbr(), 3                # the glTF default material
+    else:
+        name = str(info.get("name") or "")
+        if name in mats:
+            return mats[name], 2
+        if derive:
+            return material_from_pbr(info.get("metallic", 1.0), info.get("roughness", 1.0),
+                                     info.get("base_color", (1, 1, 1, 1)), name), 3
+    return (Material() if scene is None else scene.default_material), 0
+
+
 def uniform_material(mesh, scene: Scene | None = None) -> Material | None:
     """The material of every face of ``mesh`` when it is one for all of them (any format but
     glTF: the scene material named like the mesh, else the default; :func:`face_materials`'
@@ -542,7 +578,6 @@ def face_materials(mesh, scene: Scene | None = None) -> FaceMaterials:
     n_faces = int(mesh.faces.shape[0])
     mats = {} if scene is None else scene.materials
     default = Material() if scene is None else scene.default_material
-    derive = scene is None or scene.gltf_materials == "derive"
     kd = np.full(n_faces, float(default.kd))
     ks = np.full(n_faces, float(default.ks))
     sh = np.full(n_faces, float(default.shininess))
@@ -559,19 +594,9 @@ def face_materials(mesh, scene: Scene | None = None) -> FaceMaterials:
         # one row per glTF material (row 0: no material), then a table lookup per face
         n_mat = len(fs.materials)
         table = np.empty((n_mat + 1, 4))
-        table[:] = (default.kd, default.ks, default.shininess, 0)
-        if derive:
-            g = material_from_pbr()                      # the glTF default material
-            table[0] = (g.kd, g.ks, g.shininess, 3)
-        for i, info in enumerate(fs.materials):          # loop over materials, not faces
-            name = str(info.get("name") or "")
-            if name in mats:
-                m = mats[name]
-                table[i + 1] = (m.kd, m.ks, m.shininess, 2)
-            elif derive:
-                m = material_from_pbr(info.get("metallic", 1.0), info.get("roughness", 1.0),
-                                      info.get("base_color", (1, 1, 1, 1)), name)
-                table[i + 1] = (m.kd, m.ks, m.shininess, 3)
+        for i, info in enumerate((None,) + tuple(fs.materials)):   # materials, not faces
+            m, code = gltf_material(info, "", scene)
+            table[i] = (m.kd, m.ks, m.shininess, code)
         fm = np.asarray(fs.face_material, dtype=np.int64)
         row = np.where((fm >= 0) & (fm < n_mat), fm + 1, 0)
         per_face = table[row]
