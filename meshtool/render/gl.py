@@ -1,0 +1,743 @@
+"""Reference renderer on OpenGL: draw a baked mesh the way a renderer would, on a real GPU
+or on Mesa's CPU rasterizer (llvmpipe), and read the image back.
+
+What it reads is what a renderer reads from the baked file (docs/schema.md):
+
+- glTF / GLB, "split" layout: the primitives with ``extras.meshtool.normalize`` true and
+  false, which share one vertex buffer (the file's POSITION and NORMAL accessors) and have
+  their own index buffers; each is drawn with its own program (:data:`NORMALIZE`,
+  :data:`SKIP`), under its node's world matrix and its material.
+- PLY: the vertices with their normals, and the ``normalize`` face property: the faces are
+  grouped into two index buffers, one draw each.
+- Any other mesh (not baked, portable glTF layout, flags computed): :func:`asset_from_mesh`,
+  three vertices per face (the corner normals), the same two draws.
+
+The per-face variant (:data:`PER_FACE`) draws each vertex buffer's faces in one call and reads
+the flag per triangle from a bit buffer indexed by ``gl_PrimitiveID`` (in the source order
+where the file gives it: a split primitive holds its faces in another order).
+
+The shaders are ``meshtool/render/glsl/mesh.vert`` and ``phong.frag`` (one source, the mode
+chosen by a ``#define``), commented for a renderer author to copy. Shading is the software
+renderer's Blinn-Phong (:mod:`meshtool.render.shade`): ambient, directional and point
+lights, diffuse and specular, per-draw material, float32. ``moderngl`` is imported only when
+a context is created; an EGL context needs ``libEGL`` and a driver (Mesa's llvmpipe where
+there is no GPU).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BadFileError, BadParameterError, MeshtoolError, ResourceError
+
+__all__ = ["GLAsset", "GLDraw", "GLImage", "SKIP", "NORMALIZE", "PER_FACE", "VARIANTS",
+           "gl_available", "create_context", "shader_source", "view_projection",
+           "read_gl_asset", "asset_from_mesh", "render_gl", "agreement"]
+
+#: ``MESHTOOL_MODE`` of ``phong.frag``: skip group, normalize group, per-face flag buffer.
+SKIP, NORMALIZE, PER_FACE = 0, 1, 2
+#: Draw variants of :func:`render_gl`: "split" (two programs, one draw per group),
+#: "per-face" (one program, one draw per vertex buffer, flags by gl_PrimitiveID).
+VARIANTS = ("split", "per-face")
+#: Size of the light arrays in ``phong.frag``.
+MAX_LIGHTS = 16
+#: OpenGL version the shaders need (shader storage buffers, for the per-face variant).
+GL_REQUIRE = 430
+
+
+@dataclass(frozen=True, eq=False)
+class GLDraw:
+    """One indexed draw.
+
+    Attributes
+    ----------
+    buffer : int
+        Index into :attr:`GLAsset.buffers` (the shared vertex buffer).
+    triangles : (n, 3) uint32
+        Indices into that buffer, in the order of the index buffer drawn.
+    normalize : bool
+        The group's flag: True draws with the normalizing program.
+    model : (4, 4) float64
+        World matrix (column vectors).
+    kd, ks, shininess : float
+        The draw's material (:func:`meshtool.scene.face_materials`' rules).
+    group : hashable
+        Draws with the same group (same buffer, matrix and material: the two halves of one
+        source primitive instance) are merged into one draw by the per-face variant.
+    source_faces : (n,) int64 or None
+        Position of each triangle in the source face order of its group (PLY: the file's face
+        index; glTF: the source primitive's, from ``extras.meshtool`` ``face_order``); the
+        per-face variant draws in this order. None: the index buffer order is kept.
+    faces : (n,) int64 or None
+        Index of each triangle in the face order of ``meshtool.load(path)`` (the software
+        renderer's face ids), for :func:`render_gl`'s ``face_ids``.
+    """
+
+    buffer: int
+    triangles: np.ndarray
+    normalize: bool
+    model: np.ndarray
+    kd: float
+    ks: float
+    shininess: float
+    group: object
+    source_faces: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class GLAsset:
+    """What the GL renderer draws: vertex buffers and draws.
+
+    Attributes
+    ----------
+    buffers : list of (positions (V, 3) float32, normals (V, 3) float32)
+    draws : list of GLDraw
+    world_vertices : (N, 3) float64
+        Every buffer's positions under every draw's matrix (for fitting the camera and the
+        depth range exactly as the software renderer does on the loaded mesh).
+    source : str
+        "ply", "gltf-split" or "mesh".
+    path : str or None
+    """
+
+    buffers: list
+    draws: list
+    world_vertices: np.ndarray
+    source: str
+    path: str | None = None
+
+    @property
+    def n_faces(self) -> int:
+        return int(sum(len(d.triangles) for d in self.draws))
+
+    @property
+    def n_faces_normalize(self) -> int:
+        return int(sum(len(d.triangles) for d in self.draws if d.normalize))
+
+
+@dataclass(frozen=True, eq=False)
+class GLImage:
+    """A GL rendering read back.
+
+    Attributes
+    ----------
+    intensity : (H, W) float32
+        Shaded intensity (1 = white, not clamped), row 0 at the top like the software
+        renderer; 0 where nothing is drawn.
+    covered : (H, W) bool
+        Pixels where some triangle was drawn (depth < 1).
+    renderer : str
+        ``GL_RENDERER`` (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)" or a GPU's name).
+    variant : str ("split", "per-face", or "exact" / "none" when forced)
+    draw_calls : int; camera : Camera
+    face_id : (H, W) int64 or None
+        With ``render_gl(face_ids=True)``: the triangle drawn at each pixel, in the face
+        order of ``meshtool.load`` (the software renderer's ``face_id``), -1 where none.
+    """
+
+    intensity: np.ndarray
+    covered: np.ndarray
+    renderer: str
+    variant: str
+    draw_calls: int
+    camera: object = None
+    face_id: np.ndarray | None = None
+    timings: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------ context
+def create_context():
+    """A standalone (headless) EGL context with OpenGL 4.3.
+
+    Raises
+    ------
+    ResourceError
+        moderngl is not installed, or no EGL context can be created (no ``libEGL``, no
+        driver, an OpenGL below 4.3); the message says which and what to install.
+    """
+    try:
+        import moderngl
+    except ImportError:
+        raise ResourceError("the GL backend needs moderngl: pip install 'moderngl>=5.8' "
+                            "(in meshtool's [test] extra)") from None
+    try:
+        return moderngl.create_standalone_context(backend="egl", require=GL_REQUIRE)
+    except Exception as exc:  # noqa: BLE001 - moderngl/glcontext raise plain Exceptions
+        raise ResourceError(
+            f"cannot create an OpenGL {GL_REQUIRE // 100}.{GL_REQUIRE // 10 % 10} EGL context "
+            f"({type(exc).__name__}: {str(exc).strip() or 'no detail'}); on Debian/Ubuntu "
+            "without a GPU install Mesa's EGL: apt-get install libegl1 libegl-mesa0 "
+            "libgl1-mesa-dri libgbm1") from None
+
+
+def gl_available() -> str | None:
+    """The GL renderer string when an EGL context with OpenGL 4.3 can be created, else None."""
+    try:
+        ctx = create_context()
+    except ResourceError:
+        return None
+    try:
+        return str(ctx.info.get("GL_RENDERER"))
+    finally:
+        ctx.release()
+
+
+def shader_source(name: str, mode: int | None = None) -> str:
+    """GLSL source of ``glsl/NAME`` shipped with meshtool; with ``mode``, a
+    ``#define MESHTOOL_MODE mode`` inserted after the ``#version`` line."""
+    text = resources.files("meshtool.render").joinpath("glsl", name).read_text(encoding="utf-8")
+    if mode is None:
+        return text
+    first, rest = text.split("\n", 1)
+    return f"{first}\n#define MESHTOOL_MODE {int(mode)}\n{rest}"
+
+
+def view_projection(cam, size, sphere) -> np.ndarray:
+    """(4, 4) float64 projection @ view of the software renderer's camera.
+
+    The same frame (:func:`meshtool.render.camera._basis`), field of view / orthographic
+    height and near / far planes around the bounding sphere ``(centre, radius)`` as
+    :func:`meshtool.render.camera.project`, in OpenGL's conventions (eye looks down -z,
+    clip-space depth -1 .. 1, y up: the image read back is flipped to the renderer's
+    row 0 = top).
+    """
+    from .camera import _basis
+
+    c, r = sphere
+    f, s, u = _basis(cam)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = s, u, -f
+    view[:3, 3] = -view[:3, :3] @ np.asarray(cam.position, np.float64)
+    dc = float((np.asarray(c) - cam.position) @ f)
+    far = dc + 1.01 * r
+    w, h = size
+    proj = np.zeros((4, 4))
+    if cam.projection == "orthographic":
+        oh = cam.ortho_height if cam.ortho_height else 2.1 * r
+        near = dc - 1.01 * r
+        proj[0, 0] = 1 / (oh * w / h / 2)
+        proj[1, 1] = 1 / (oh / 2)
+        proj[2, 2] = -2 / max(far - near, 1e-300)
+        proj[2, 3] = -(far + near) / max(far - near, 1e-300)
+        proj[3, 3] = 1
+    elif cam.projection == "perspective":
+        near = max(dc - 1.01 * r, 1e-4 * max(dc, r))
+        t = np.tan(np.radians(cam.fov_deg) / 2)
+        proj[0, 0] = 1 / (t * w / h)
+        proj[1, 1] = 1 / t
+        proj[2, 2] = -(far + near) / (far - near)
+        proj[2, 3] = -2 * far * near / (far - near)
+        proj[3, 2] = -1
+    else:
+        raise BadParameterError(f"unknown camera projection {cam.projection!r}")
+    return proj @ view
+
+
+# ------------------------------------------------------------------------------ assets
+def _scene_for_materials(scene):
+    from ..scene import DEFAULT_SCENE
+    return None if scene is None or scene is DEFAULT_SCENE else scene
+
+
+def _normal_matrix(model) -> np.ndarray:
+    """inverse transpose of the 3x3, divided by its uniform scale (keeps unit normals unit
+    under rotation x uniform scale; see mesh.vert)."""
+    m3 = np.asarray(model, np.float64)[:3, :3]
+    try:
+        nm = np.linalg.inv(m3).T
+    except np.linalg.LinAlgError:
+        return np.full((3, 3), np.nan)
+    det = abs(float(np.linalg.det(nm)))
+    return nm / np.cbrt(det) if det > 0 else nm
+
+
+def _world(positions, model):
+    m = np.asarray(model, np.float64)
+    return np.asarray(positions, np.float64) @ m[:3, :3].T + m[:3, 3]
+
+
+def _split_by_flag(buffer, triangles, flags, material, group, source_faces):
+    """The two draws (normalize group first, then skip) of one set of faces."""
+    kd, ks, sh = (float(x) for x in material)
+    out = []
+    for want in (True, False):
+        sel = np.flatnonzero(flags == want)
+        if len(sel):
+            out.append(GLDraw(buffer=buffer, triangles=triangles[sel].astype(np.uint32),
+                              normalize=want, model=np.eye(4), kd=kd, ks=ks, shininess=sh,
+                              group=group, source_faces=source_faces[sel],
+                              faces=source_faces[sel]))
+    return out
+
+
+def _read_ply_asset(path: Path, scene) -> GLAsset | None:
+    from plyfile import PlyData
+
+    from ..scene import Material
+
+    try:
+        try:
+            ply = PlyData.read(str(path), known_list_len={"face": {"vertex_indices": 3}})
+        except Exception:  # noqa: BLE001 - not all-triangle list lengths: the generic reader
+            ply = PlyData.read(str(path))
+    except Exception as exc:  # noqa: BLE001 - plyfile raises many types
+        raise BadFileError(f"cannot parse PLY: {exc}", path) from exc
+    if "face" not in ply or "vertex" not in ply:
+        return None
+    fnames = ply["face"].data.dtype.names
+    vnames = ply["vertex"].data.dtype.names
+    if "normalize" not in fnames or not {"nx", "ny", "nz"} <= set(vnames):
+        return None
+    v = ply["vertex"].data
+    pos = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float32)
+    nrm = np.stack([v["nx"], v["ny"], v["nz"]], axis=1).astype(np.float32)
+    idx = ply["face"]["vertex_indices"]
+    try:
+        tri = np.asarray(np.stack(idx) if idx.dtype == object else idx, dtype=np.int64)
+    except ValueError:
+        tri = np.zeros((0, 0))
+    if tri.ndim != 2 or tri.shape[1] != 3:
+        raise BadFileError("the GL backend draws triangle PLYs only", path)
+    if len(tri) and (tri.min() < 0 or tri.max() >= len(pos)):
+        raise BadFileError("a face index is outside the vertex list", path)
+    flags = ~(np.asarray(ply["face"]["normalize"], np.float64) == 0.0)  # NaN, other: 1
+    named = {} if scene is None else scene.materials
+    mat = named.get(path.stem) or (Material() if scene is None else scene.default_material)
+    draws = _split_by_flag(0, tri, flags, (mat.kd, mat.ks, mat.shininess), 0,
+                           np.arange(len(tri), dtype=np.int64))
+    return GLAsset(buffers=[(pos, nrm)], draws=draws, world_vertices=pos.astype(np.float64),
+                   source="ply", path=str(path))
+
+
+def _face_orders(mesh_json) -> dict:
+    """{source primitive: (F,) uint32 face_order} from a split mesh's ``extras.meshtool``."""
+    import base64
+
+    ex = mesh_json.get("extras") if isinstance(mesh_json, dict) else None
+    mt = ex.get("meshtool") if isinstance(ex, dict) else None
+    out = {}
+    for rec in (mt.get("primitives") or []) if isinstance(mt, dict) else []:
+        try:
+            order = np.frombuffer(base64.b64decode(rec["face_order"]), dtype="<u4")
+            out[int(rec["source_primitive"])] = order.astype(np.int64)
+        except (KeyError, TypeError, ValueError):
+            continue
+    return out
+
+
+def _read_split_asset(path: Path, scene) -> GLAsset | None:
+    from ..io.gltf_read import (_materials, node_world_matrices, open_gltf,
+                                primitive_triangles, read_accessor)
+    from ..scene import gltf_material
+
+    gltf = open_gltf(path)
+    doc = gltf._meshtool_json
+    raw_meshes = doc.get("meshes") or []
+    if not any(isinstance((p.get("extras") or {}).get("meshtool"), dict)
+               and isinstance(p["extras"]["meshtool"].get("normalize"), bool)
+               for m in raw_meshes if isinstance(m, dict)
+               for p in (m.get("primitives") or []) if isinstance(p, dict)
+               and isinstance(p.get("extras"), dict)):
+        return None
+    scene_m = _scene_for_materials(scene)
+    mat_info = _materials(gltf)
+    buffers, buffer_of, tri_cache = [], {}, {}
+    draws, world = [], []
+    world_seen = set()
+    n_loaded = 0                              # faces before this primitive in meshtool.load
+    for node_index, m in node_world_matrices(gltf).items():
+        node = gltf.nodes[node_index]
+        if node.mesh is None:
+            continue
+        mesh = gltf.meshes[node.mesh]
+        raw = raw_meshes[node.mesh] if node.mesh < len(raw_meshes) else {}
+        orders = _face_orders(raw)
+        offsets: dict = {}                    # source primitive -> faces drawn so far
+        for pi, prim in enumerate(mesh.primitives or []):
+            if (4 if prim.mode is None else prim.mode) not in (4, 5, 6):
+                continue
+            ex = (raw.get("primitives") or [{}])[pi].get("extras") if raw else None
+            mt = ex.get("meshtool") if isinstance(ex, dict) else None
+            flag = mt.get("normalize") if isinstance(mt, dict) else None
+            if not isinstance(flag, bool):
+                raise BadFileError(f"mesh {node.mesh} primitive {pi} has no meshtool "
+                                   "normalize flag (not a split bake?)", path)
+            if prim.targets and any(raw.get("weights") or []):
+                raise BadFileError(f"mesh {node.mesh} has morph targets with non-zero "
+                                   "weights, which the GL backend does not apply", path)
+            attrs = prim.attributes
+            key = (attrs.POSITION, attrs.NORMAL)
+            if attrs.NORMAL is None:
+                raise BadFileError(f"mesh {node.mesh} primitive {pi} has no NORMAL", path)
+            if key not in buffer_of:
+                pos = read_accessor(gltf, attrs.POSITION).astype(np.float32)
+                nrm = read_accessor(gltf, attrs.NORMAL).astype(np.float32)
+                buffer_of[key] = len(buffers)
+                buffers.append((pos, nrm))
+            b = buffer_of[key]
+            if (b, node_index) not in world_seen:
+                world_seen.add((b, node_index))
+                world.append(_world(buffers[b][0], m))
+            tkey = (prim.indices, prim.mode, attrs.POSITION)
+            if tkey not in tri_cache:
+                tri_cache[tkey] = primitive_triangles(gltf, prim).astype(np.uint32)
+            tri = tri_cache[tkey]
+            src = int(mt.get("source_primitive", pi))
+            start = offsets.get(src, 0)
+            offsets[src] = start + len(tri)
+            order = orders.get(src)
+            sf = order[start:start + len(tri)] if order is not None and \
+                len(order) >= start + len(tri) else None
+            info = mat_info[prim.material] if prim.material is not None and \
+                0 <= prim.material < len(mat_info) else None
+            mat, _ = gltf_material(info, mesh.name or "", scene_m)
+            draws.append(GLDraw(buffer=b, triangles=tri, normalize=flag, model=m,
+                                kd=float(mat.kd), ks=float(mat.ks), shininess=float(mat.shininess),
+                                group=(node_index, node.mesh, src), source_faces=sf,
+                                faces=np.arange(n_loaded, n_loaded + len(tri))))
+            n_loaded += len(tri)
+    if not draws:
+        raise BadFileError("the default scene has no triangle primitives", path)
+    return GLAsset(buffers=buffers, draws=draws, world_vertices=np.concatenate(world),
+                   source="gltf-split", path=str(path))
+
+
+def read_gl_asset(path, *, scene=None) -> GLAsset | None:
+    """The draws of a baked file, read as a renderer reads them (see the module doc).
+
+    Parameters
+    ----------
+    path : PLY with a ``normalize`` face property, or glTF / GLB in the split layout
+    scene : Scene, optional
+        For the materials (by file stem for a PLY; glTF: by mesh name, material name, or
+        derived from metallic-roughness, as :func:`meshtool.scene.face_materials`).
+
+    Returns
+    -------
+    GLAsset, or None when the file carries no flags in these forms (not baked, or the
+    portable glTF layout: use :func:`asset_from_mesh`).
+
+    Raises
+    ------
+    BadFileError
+        The file cannot be parsed, or holds what the GL path does not draw.
+    """
+    p = Path(path)
+    ext = p.suffix.lower()
+    if ext == ".ply":
+        return _read_ply_asset(p, _scene_for_materials(scene))
+    if ext in (".gltf", ".glb"):
+        return _read_split_asset(p, scene)
+    return None
+
+
+def asset_from_mesh(mesh, normalize, *, scene=None) -> GLAsset:
+    """Draws of an in-memory mesh: three vertices per face (its corner normals), one draw per
+    (material, flag) group, in world space.
+
+    Parameters
+    ----------
+    mesh : meshtool.mesh.Mesh
+    normalize : (F,) bool
+    scene : Scene, optional (materials, :func:`meshtool.scene.face_materials`)
+    """
+    from ..scene import face_materials
+
+    flags = np.asarray(normalize, dtype=bool)
+    n = mesh.n_faces
+    if flags.shape != (n,):
+        raise BadParameterError(f"normalize flags must have shape ({n},), got {flags.shape}",
+                                mesh.path)
+    pos = np.asarray(mesh.vertices, np.float32)[mesh.faces].reshape(-1, 3)
+    nrm = np.asarray(mesh.corner_normals, np.float32).reshape(-1, 3)
+    tri = np.arange(3 * n, dtype=np.int64).reshape(n, 3)
+    fm = face_materials(mesh, _scene_for_materials(scene))
+    rows = np.stack([fm.kd, fm.ks, fm.shininess], axis=1)
+    mats, which = np.unique(rows, axis=0, return_inverse=True)
+    which = which.reshape(-1)
+    draws = []
+    for g, mat in enumerate(mats):                       # a loop over materials, not faces
+        sel = np.flatnonzero(which == g)
+        draws += _split_by_flag(0, tri[sel], flags[sel], mat, g, sel)
+    return GLAsset(buffers=[(pos, nrm)], draws=draws,
+                   world_vertices=np.asarray(mesh.vertices, np.float64), source="mesh",
+                   path=None if mesh.path is None else str(mesh.path))
+
+
+# ------------------------------------------------------------------------------ drawing
+def _per_face_draws(asset: GLAsset):
+    """Merge each group's draws into one; returns [(draw, flags (n,) bool)], flags in the
+    order of the merged index buffer (the source order where every part knows it)."""
+    groups: dict = {}
+    for d in asset.draws:
+        groups.setdefault(d.group, []).append(d)
+    out = []
+    for parts in groups.values():
+        tri = np.concatenate([d.triangles for d in parts])
+        flags = np.concatenate([np.full(len(d.triangles), d.normalize) for d in parts])
+        faces = None
+        if all(d.faces is not None for d in parts):
+            faces = np.concatenate([d.faces for d in parts])
+        if all(d.source_faces is not None for d in parts):
+            order = np.argsort(np.concatenate([d.source_faces for d in parts]), kind="stable")
+            tri, flags = tri[order], flags[order]
+            faces = None if faces is None else faces[order]
+        d0 = parts[0]
+        out.append((GLDraw(buffer=d0.buffer, triangles=tri, normalize=bool(flags.all()),
+                           model=d0.model, kd=d0.kd, ks=d0.ks, shininess=d0.shininess,
+                           group=d0.group, faces=faces), flags))
+    return out
+
+
+def _set_lights(prog, scene, eye_view):
+    from ..scene import DirectionalLight, PointLight
+
+    dirs = [l for l in scene.lights if isinstance(l, DirectionalLight)]
+    pts = [l for l in scene.lights if isinstance(l, PointLight)]
+    if len(dirs) + len(pts) < len(scene.lights):
+        raise BadParameterError("the GL backend draws directional and point lights only")
+    if len(dirs) > MAX_LIGHTS or len(pts) > MAX_LIGHTS:
+        raise BadParameterError(f"the GL backend draws at most {MAX_LIGHTS} directional and "
+                                f"{MAX_LIGHTS} point lights")
+    dl = []
+    for l in dirs:
+        d = np.asarray(l.direction, np.float64)
+        nd = np.linalg.norm(d)
+        if not np.isfinite(nd) or nd == 0:
+            raise BadParameterError("directional light has a zero or non-finite direction")
+        dl.append(-d / nd)
+    arrays = {"dir_l": np.array(dl).reshape(-1, 3), "dir_i": [l.intensity for l in dirs],
+              "pt_pos": np.array([np.asarray(l.position, np.float64) for l in pts]).reshape(-1, 3),
+              "pt_i": [l.intensity for l in pts]}
+    for name, rows in arrays.items():
+        rows = np.asarray(rows, np.float64)
+        if name in prog and len(rows):
+            a = np.zeros((MAX_LIGHTS,) + rows.shape[1:], np.float32)
+            a[:len(rows)] = rows
+            prog[name].write(a.tobytes())
+    eye, view_dir, ortho = eye_view
+    scalars = {"n_dir": len(dirs), "n_point": len(pts), "ambient": float(scene.ambient),
+               "eye": tuple(float(x) for x in eye), "view_dir": tuple(float(x) for x in view_dir),
+               "orthographic": bool(ortho)}
+    for name, value in scalars.items():
+        if name in prog:
+            prog[name].value = value
+
+
+def _set_draw(prog, d: GLDraw, vp):
+    prog["mvp"].write((vp @ d.model).T.astype(np.float32).tobytes())
+    if "model" in prog:
+        prog["model"].write(np.asarray(d.model).T.astype(np.float32).tobytes())
+    if "normal_matrix" in prog:
+        prog["normal_matrix"].write(_normal_matrix(d.model).T.astype(np.float32).tobytes())
+    for name in ("kd", "ks", "shininess"):
+        if name in prog:
+            prog[name].value = float(getattr(d, name))
+
+
+def render_gl(asset: GLAsset, *, scene=None, camera=None, size=(512, 512),
+              variant: str = "split", force: bool | None = None, face_ids: bool = False,
+              ctx=None) -> GLImage:
+    """Draw ``asset`` with OpenGL and read the intensities back.
+
+    Parameters
+    ----------
+    asset : GLAsset (:func:`read_gl_asset`, :func:`asset_from_mesh`)
+    scene : Scene, optional (lights, ambient; its first camera); DEFAULT_SCENE when None
+    camera : Camera, optional
+        Default: the scene's first camera, else the software renderer's camera fitted to
+        ``asset.world_vertices`` (:func:`meshtool.render.camera.fit_camera`).
+    size : (W, H)
+    variant : "split" (two programs, one draw per group) or "per-face" (one program, one draw
+        per group of draws, the flag per triangle from a bit buffer by gl_PrimitiveID)
+    force : bool, optional
+        True: every draw with the normalizing program (the reference, "exact"); False: every
+        draw with the skipping one ("none"); None: the file's flags.
+    face_ids : bool
+        Also draw ``glsl/face_id.frag`` into an integer target: ``GLImage.face_id``, the
+        winning triangle of each pixel in ``meshtool.load`` face order (-1: none).
+    ctx : moderngl.Context, optional (default: :func:`create_context`, released after)
+
+    Raises
+    ------
+    ResourceError
+        No moderngl, no EGL context, or a GL failure.
+    BadParameterError
+        Bad size, unknown variant, too many or unsupported lights.
+    """
+    import time
+
+    from ..scene import DEFAULT_SCENE
+    from .camera import _basis, _bounding_sphere, fit_camera
+    from .core import _parse_size
+
+    if variant not in VARIANTS:
+        raise BadParameterError(f"unknown GL variant {variant!r}; choose from {', '.join(VARIANTS)}")
+    w, h = _parse_size(size)
+    if asset.n_faces == 0:
+        raise BadParameterError("mesh has no faces to render", asset.path)
+    scene = DEFAULT_SCENE if scene is None else scene
+    if camera is None:
+        camera = scene.cameras[0] if scene.cameras else fit_camera(asset.world_vertices,
+                                                                   size=(w, h))
+    vp = view_projection(camera, (w, h), _bounding_sphere(asset.world_vertices))
+    f, _, _ = _basis(camera)
+    eye_view = (np.asarray(camera.position, np.float64), -f, camera.projection == "orthographic")
+    if variant == "split" or force is not None:
+        draws = [(d, None) for d in asset.draws if len(d.triangles)]
+    else:
+        draws = _per_face_draws(asset)
+
+    own = ctx is None
+    ctx = create_context() if own else ctx
+    made = []                                 # GL objects to release
+
+    def keep(obj):
+        made.append(obj)
+        return obj
+
+    t0 = time.perf_counter()
+    try:
+        import moderngl
+
+        renderer = str(ctx.info.get("GL_RENDERER"))
+        depth = keep(ctx.depth_renderbuffer((w, h)))
+        fbo = keep(ctx.framebuffer(color_attachments=[keep(ctx.renderbuffer(
+            (w, h), components=1, dtype="f4"))], depth_attachment=depth))
+        fbo.use()
+        ctx.viewport = (0, 0, w, h)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)        # both windings, as the software renderer
+        ctx.depth_func = "<"
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        vert = shader_source("mesh.vert")
+        vbos = [keep(ctx.buffer(np.hstack([p, n]).astype(np.float32).tobytes()))
+                for p, n in asset.buffers]
+        ibos = [keep(ctx.buffer(np.ascontiguousarray(d.triangles, np.uint32).tobytes()))
+                for d, _ in draws]
+        progs = {}
+
+        def program(mode, frag=None):
+            if mode not in progs:
+                progs[mode] = keep(ctx.program(
+                    vertex_shader=vert,
+                    fragment_shader=frag or shader_source("phong.frag", mode)))
+                if frag is None:
+                    _set_lights(progs[mode], scene, eye_view)
+            return progs[mode]
+
+        def vao(prog, k):
+            return keep(ctx.vertex_array(
+                prog, [(vbos[draws[k][0].buffer], "3f 3f", "in_position", "in_normal")],
+                index_buffer=ibos[k], index_element_size=4, skip_errors=True))
+
+        if variant == "per-face" and force is None:
+            flags = np.concatenate([fl for _, fl in draws])
+            bits = np.packbits(flags, bitorder="little")
+            bits = np.concatenate([bits, np.zeros(-len(bits) % 4 + 4, np.uint8)])
+            keep(ctx.buffer(bits.view("<u4").tobytes())).bind_to_storage_buffer(0)
+        base = 0
+        for k, (d, fl) in enumerate(draws):
+            if fl is None:
+                prog = program(NORMALIZE if (d.normalize if force is None else force) else SKIP)
+            else:
+                prog = program(PER_FACE)
+                prog["face_base"].value = base
+            _set_draw(prog, d, vp)
+            vao(prog, k).render(moderngl.TRIANGLES)
+            base += len(d.triangles)
+        ctx.finish()
+        img = np.frombuffer(fbo.read(components=1, dtype="f4"), np.float32).reshape(h, w)
+        dep = np.frombuffer(fbo.read(attachment=-1, components=1, dtype="f4"),
+                            np.float32).reshape(h, w)
+        ids = None
+        if face_ids:
+            ids = _face_id_pass(ctx, keep, draws, program, vao, vp, (w, h))
+        seconds = time.perf_counter() - t0
+    except MeshtoolError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - moderngl raises plain Errors for GL failures
+        raise ResourceError(f"OpenGL rendering failed ({type(exc).__name__}: {exc})",
+                            asset.path) from None
+    finally:
+        for obj in reversed(made):
+            obj.release()
+        if own:
+            ctx.release()
+    return GLImage(intensity=img[::-1].copy(), covered=(dep < 1.0)[::-1].copy(),
+                   renderer=renderer, variant=variant if force is None else
+                   ("exact" if force else "none"), draw_calls=len(draws), camera=camera,
+                   face_id=ids, timings={"gl_s": seconds})
+
+
+def _face_id_pass(ctx, keep, draws, program, vao, vp, size):
+    """The same draws, in the same order, with ``face_id.frag`` into an R32I target."""
+    import moderngl
+
+    w, h = size
+    fbo = keep(ctx.framebuffer(
+        color_attachments=[keep(ctx.renderbuffer((w, h), components=1, dtype="i4"))],
+        depth_attachment=keep(ctx.depth_renderbuffer((w, h)))))
+    fbo.use()
+    fbo.clear(depth=1.0)
+    ctx.clear_samplers()
+    keyed = []
+    prog = program("face_id", shader_source("face_id.frag"))
+    base = 0
+    for k, (d, _) in enumerate(draws):
+        prog["draw_base"].value = base
+        prog["mvp"].write((vp @ d.model).T.astype(np.float32).tobytes())
+        vao(prog, k).render(moderngl.TRIANGLES)
+        base += len(d.triangles)
+        keyed.append(d.faces if d.faces is not None else np.full(len(d.triangles), -1))
+    ctx.finish()
+    raw = np.frombuffer(fbo.read(components=1, dtype="i4"), np.int32).reshape(h, w)
+    dep = np.frombuffer(fbo.read(attachment=-1, components=1, dtype="f4"), np.float32)
+    key = np.concatenate(keyed).astype(np.int64)
+    ids = np.where(dep.reshape(h, w) < 1.0, key[np.clip(raw, 0, len(key) - 1)], -1)
+    return ids[::-1].copy()
+
+
+def agreement(gl_image: GLImage, intensity, face_id, *, tol: float) -> dict:
+    """How a GL image agrees with the software renderer's (same camera and size).
+
+    Parameters
+    ----------
+    gl_image : GLImage (with ``face_id`` when ``face_id`` is given)
+    intensity : (H, W) float, the software renderer's (``RenderResult.intensity[m]``)
+    face_id : (H, W) int, its face per pixel (``RenderResult.face_id``; -1 = empty)
+    tol : float, the tolerance counted in ``frac_over_tol``
+
+    Returns
+    -------
+    dict
+        ``covered_cpu``, ``covered_gl``, ``coverage_mismatch`` (pixels covered by one only,
+        as a fraction of the pixels the software renderer covers), ``same_face`` (fraction of
+        pixels covered by both where both drew the same face; None without face ids), and
+        over the pixels covered by both with the same face (all covered-by-both without ids):
+        ``max_abs``, ``p999_abs`` (99.9th percentile), ``frac_over_tol``, ``n_compared``; and
+        ``max_abs_any_face`` over every pixel covered by both.
+    """
+    cpu_cov = np.asarray(face_id) >= 0
+    both = cpu_cov & gl_image.covered
+    d = np.abs(np.asarray(intensity, np.float64) - gl_image.intensity)
+    same = both if gl_image.face_id is None else both & (gl_image.face_id == face_id)
+    n_cpu = max(int(cpu_cov.sum()), 1)
+    ds = d[same]
+    return {
+        "covered_cpu": int(cpu_cov.sum()), "covered_gl": int(gl_image.covered.sum()),
+        "coverage_mismatch": float(np.count_nonzero(cpu_cov ^ gl_image.covered) / n_cpu),
+        "same_face": None if gl_image.face_id is None else
+        float(same.sum() / max(int(both.sum()), 1)),
+        "n_compared": int(same.sum()),
+        "max_abs": float(ds.max()) if ds.size else 0.0,
+        "p999_abs": float(np.quantile(ds, 0.999)) if ds.size else 0.0,
+        "frac_over_tol": float(np.mean(ds > tol)) if ds.size else 0.0,
+        "max_abs_any_face": float(d[both].max()) if both.any() else 0.0,
+        "tol": float(tol),
+    }
