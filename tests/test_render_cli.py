@@ -192,3 +192,43 @@ def test_render_baked_gltf(tmp_path, shared_meshes, layout, ext):
     assert rep["metrics"]["skip_rate"] == pytest.approx(rec["skip_rate"])
     _, none = load_for_render(src)
     assert none is None                               # an unbaked glTF has no flags
+
+
+def test_backend_gl_without_moderngl_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    """No moderngl (or no EGL context, below): exit 1, one line naming what to install, no
+    traceback. Runs everywhere: the failure is simulated."""
+    import sys
+
+    ply = tmp_path / "s.ply"
+    _sphere_ply(ply, level=1, flags=np.ones(80, bool))
+    monkeypatch.setitem(sys.modules, "moderngl", None)          # import moderngl fails
+    rc = main(["render", str(ply), "-o", str(tmp_path / "o.png"), "--backend", "gl"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert "Error: the GL backend needs moderngl: pip install 'moderngl>=5.8'" in err
+    assert "Traceback" not in err and not (tmp_path / "o.png").exists()
+
+
+def test_backend_gl_without_egl_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    import meshtool.render.gl as gl
+    from meshtool.errors import ResourceError
+
+    class FakeModernGL:
+        @staticmethod
+        def create_standalone_context(**kw):
+            raise Exception("requested device index 0, but found 0 devices")
+
+    import sys
+    monkeypatch.setitem(sys.modules, "moderngl", FakeModernGL)
+    with pytest.raises(ResourceError, match="cannot create an OpenGL 4.3 EGL context"):
+        gl.create_context()
+    assert gl.gl_available() is None
+    ply = tmp_path / "s.ply"
+    _sphere_ply(ply, level=1, flags=np.ones(80, bool))
+    rc = main(["render", str(ply), "-o", str(tmp_path / "o.png"), "--backend", "gl"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert ("cannot create an OpenGL 4.3 EGL context (Exception: requested device index 0, but "
+            "found 0 devices); on Debian/Ubuntu without a GPU install Mesa's EGL: apt-get "
+            "install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1") in err
+    assert "Traceback" not in err

@@ -1,7 +1,12 @@
-"""``meshtool render MESH -o OUT.png``: software-render a mesh with one normalization method.
+"""``meshtool render MESH -o OUT.png``: render a mesh with one normalization method.
+
+``--backend cpu`` (default): the software renderer, with the bound check.
+``--backend gl``: the OpenGL reference renderer (:mod:`meshtool.render.gl`, moderngl + EGL)
+drawing the baked file as a renderer would (split draws, or ``--gl-variant per-face``).
 
 Exit codes: 0 written (and, with ``--compare``, no pixel breaks its face's bound),
-1 the mesh could not be read or rendered, or some pixel breaks the bound, 2 usage error.
+1 the mesh could not be read or rendered (no EGL context for ``--backend gl``), or some
+pixel breaks the bound, 2 usage error.
 """
 
 from __future__ import annotations
@@ -12,6 +17,8 @@ from pathlib import Path
 import click
 
 METHOD_CHOICES = ["exact", "rsqrt", "taylor", "newton", "slerp", "none", "adaptive"]
+#: What the GL backend draws per method: every face normalizing, none, or the file's flags.
+GL_METHODS = {"exact": True, "none": False, "adaptive": None}
 
 
 def _parse_size(text: str):
@@ -63,8 +70,15 @@ def _json_safe(obj):
               help="Write reference | method | error heat map (+ colour bar) to OUT.png and the "
                    "error metrics to OUT.json.")
 @click.option("--float64", "use_f64", is_flag=True, help="Shade in float64 (default float32).")
+@click.option("--backend", type=click.Choice(["cpu", "gl"]), default="cpu", show_default=True,
+              help="cpu: the software renderer (bound check); gl: OpenGL through moderngl + EGL "
+                   "(a GPU, else Mesa's llvmpipe), methods exact, none, adaptive.")
+@click.option("--gl-variant", type=click.Choice(["split", "per-face"]), default="split",
+              show_default=True,
+              help="GL adaptive: two programs and draws per primitive (split), or one draw "
+                   "reading the flag per triangle by gl_PrimitiveID (per-face).")
 def command(mesh, output, method, scene_path, size, camera, criterion, threshold, flags_mode,
-            compare, use_f64):
+            compare, use_f64, backend, gl_variant):
     """Render MESH with a normalization method; with --compare, measure its error.
 
     Every run checks the claim of the flags: on every face, the relative diffuse error of
@@ -85,18 +99,15 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
             cam = camera if scene.cameras else None
         elif camera:
             raise click.UsageError("--camera needs --scene with cameras")
-        from ..render import render_views
-        from ..render.flags import load_for_render, load_mesh
-        from ..render.images import write_compare, write_png
-
-        if flags_mode == "compute":
-            m, flags = load_mesh(mesh), None
-        else:
-            m, flags = load_for_render(mesh)
-            if flags_mode == "file" and flags is None:
-                raise MeshtoolError("no 'normalize' face property in the file (--flags file)", mesh)
         if threshold is None:
             threshold = float(scene.diffuse_budget) if scene is not None else 0.005
+        if backend == "gl":
+            return _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold,
+                              flags_mode, compare, use_f64, gl_variant)
+        from ..render import render_views
+        from ..render.images import write_compare, write_png
+
+        m, flags = _load(mesh, flags_mode)
         methods = ("exact", method)
         rr = render_views(m, normalize=flags, scene=scene, size=wh, methods=methods, camera=cam,
                           criterion=criterion, threshold=threshold,
@@ -109,8 +120,8 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
                           method=method, title=f"{Path(mesh).name}: {method}")
             report = {
                 "mesh": str(mesh), "method": method, "size": list(wh),
-                "flags": "file" if flags is not None else f"computed ({criterion} <= {threshold:g}"
-                         f"{', specular guard' if scene is not None else ''})",
+                "flags": "file" if flags is not None else _computed_note(criterion, threshold,
+                                                                         scene),
                 "terms": rr.terms, "metrics": rr.metrics[method],
                 "reference": "exact", "bound_check": rr.bound_check.summary(),
                 "timings_s": rr.timings,
@@ -140,4 +151,75 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
         raise click.exceptions.Exit(1)
     if bc is not None:
         click.echo(f"bound check: {bc.n_checked} lit pixels, every one within its face's bound")
+    return 0
+
+
+def _load(mesh, flags_mode):
+    """(Mesh, flags or None) as ``--flags`` says; MeshtoolError for ``file`` without flags."""
+    from ..errors import MeshtoolError
+    from ..render.flags import load_for_render, load_mesh
+
+    if flags_mode == "compute":
+        return load_mesh(mesh), None
+    m, flags = load_for_render(mesh)
+    if flags_mode == "file" and flags is None:
+        raise MeshtoolError("no 'normalize' face property in the file (--flags file)", mesh)
+    return m, flags
+
+
+def _computed_note(criterion, threshold, scene):
+    return f"computed ({criterion} <= {threshold:g}{', specular guard' if scene else ''})"
+
+
+def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, flags_mode,
+               compare, use_f64, variant):
+    """``--backend gl``: draw the file's own draws (or the loaded mesh's) with OpenGL."""
+    from ..render.core import face_flags
+    from ..render.gl import asset_from_mesh, read_gl_asset, render_gl
+    from ..render.images import gray_rgb, write_compare, write_png
+    from ..render.metrics import image_metrics, relative_error, to_uint8
+
+    if use_f64:
+        raise click.UsageError("--float64: the GL backend shades in float32 (use --backend cpu)")
+    if method not in GL_METHODS:
+        raise click.UsageError(f"--backend gl draws the methods {', '.join(GL_METHODS)}, not "
+                               f"{method!r} (use --backend cpu)")
+    cam = None
+    if scene is not None and scene.cameras:
+        if not 0 <= camera < len(scene.cameras):
+            raise click.UsageError(f"scene has {len(scene.cameras)} cameras, no camera {camera}")
+        cam = scene.cameras[camera]
+    asset = None if flags_mode == "compute" else read_gl_asset(mesh, scene=scene)
+    source = "file"
+    if asset is None:
+        m, flags = _load(mesh, flags_mode)
+        if flags is None:
+            source = _computed_note(criterion, threshold, scene)
+            flags = face_flags(m, scene=scene, criterion=criterion, threshold=threshold)
+        asset = asset_from_mesh(m, flags, scene=scene)
+    img = render_gl(asset, scene=scene, camera=cam, size=wh, variant=variant,
+                    force=GL_METHODS[method])
+    out = Path(output)
+    info = f"GL {img.renderer}, {img.draw_calls} draw calls"
+    if compare:
+        ref = render_gl(asset, scene=scene, camera=img.camera, size=wh, force=True)
+        covered = ref.covered
+        err, _ = relative_error(img.intensity, ref.intensity, covered)
+        write_compare(out, gray_rgb(to_uint8(ref.intensity)), gray_rgb(to_uint8(img.intensity)),
+                      err, covered, method=method, title=f"{Path(mesh).name}: {method} (GL)")
+        mt = image_metrics(img.intensity, ref.intensity, covered)
+        report = {"mesh": str(mesh), "method": method, "size": list(wh), "backend": "gl",
+                  "gl_renderer": img.renderer, "gl_variant": img.variant,
+                  "draw_calls": img.draw_calls, "flags": source, "metrics": mt,
+                  "reference": "exact (GL, every face normalizing)", "bound_check": None,
+                  "note": "the bound check runs on --backend cpu"}
+        jpath = out.with_suffix(".json")
+        jpath.write_text(json.dumps(_json_safe(report), indent=2) + "\n")
+        click.echo(f"wrote {out} and {jpath} ({info})")
+        click.echo(f"{method}: max rel error {mt['max_rel_error']:.3g}, mean "
+                   f"{mt['mean_rel_error']:.3g}, >= half level {100 * mt['frac_half_level']:.2f} %, "
+                   f"PSNR {mt['psnr_db']:.1f} dB")
+    else:
+        write_png(out, gray_rgb(to_uint8(img.intensity)))
+        click.echo(f"wrote {out} ({info})")
     return 0
