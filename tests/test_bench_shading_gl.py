@@ -57,3 +57,18 @@ def test_gl_errors_are_the_methods(sphere_runs):
     assert np.count_nonzero(ad != ex) > 0 and np.count_nonzero(ad != no) > 0
     for v in r["methods"].values():
         assert v["ns_per_pixel"]["min"] > 0
+
+
+def test_gl_draws_of_the_reference_renderer(sphere_runs):
+    """The timed draws are the reference renderer's: split = two draws, per-face = one, the
+    same image; none's error is the skipping error, the split's that of half the faces."""
+    _, _, r = sphere_runs
+    d = r["draws"]
+    assert [d[v]["draw_calls"] for v in ("none", "exact", "split", "per-face")] == [1, 1, 2, 1]
+    assert d["exact"]["diffuse"]["max"] == 0
+    assert d["none"]["diffuse"]["max"] == pytest.approx(r["methods"]["none"]["diffuse"]["max"],
+                                                        rel=1e-3)
+    assert 0 < d["split"]["diffuse"]["max"] <= d["none"]["diffuse"]["max"]
+    assert d["split"]["diffuse"] == d["per-face"]["diffuse"]
+    for v in d.values():
+        assert v["ns_per_pixel"]["min"] > 0

@@ -392,6 +392,16 @@ def gl_table(gl) -> str:
         cells = [f"{s['methods'][m]['ns_per_pixel']['min']:.2f} ({s['methods'][m]['overhead_ns']:+.2f})"
                  f" / {_fmt(s['methods'][m]['diffuse']['max'])}" for m in labels]
         lines.append(f"| {s['name']} | {s['covered_pixels']} | " + " | ".join(cells) + " |")
+    draw_labels = list(gl["sets"][0].get("draws") or [])
+    if draw_labels:
+        lines += ["", "The reference renderer's programs (meshtool.render.gl; split = two draws, "
+                  "two programs; per-face = one draw, a flag bit per gl_PrimitiveID):", "",
+                  "| set | " + " | ".join(draw_labels) + " |", "|" + "---|" * (1 + len(draw_labels))]
+        for s in gl["sets"]:
+            d = s["draws"]
+            cells = [f"{d[v]['ns_per_pixel']['min']:.2f} ({d[v]['overhead_ns']:+.2f}) / "
+                     f"{_fmt(d[v]['diffuse']['max'])}" for v in draw_labels]
+            lines.append(f"| {s['name']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

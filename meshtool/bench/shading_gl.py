@@ -12,6 +12,13 @@ shader also gets the three corner normals (flat) and the barycentrics. Timing: a
 ``GL_TIME_ELAPSED`` query around ``draws`` draws, in interleaved rounds over the methods;
 ``ns per pixel`` = time / (draws x covered pixels); the depth buffer is laid down first by a
 depth-only pass so that each covered pixel is shaded once per draw (``depth_func = "<="``).
+
+``draws``: the same timing of the reference renderer's own programs
+(:class:`meshtool.render.gl.GLDrawing`, ``glsl/phong.frag`` with one directional light, no
+ambient, kd = 1): every face with the normalizing program (``exact``), with the skipping one
+(``none``), the flags as two draws with two programs (``split``, what a renderer does with the
+split glTF layout) and as one draw reading a bit per triangle (``per-face``). On a GPU machine
+this is the GPU measurement of the adaptive method.
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["gl_available", "gl_measure", "FRAGMENT_METHODS", "fragment_source"]
+
+from ..render.gl import gl_available  # noqa: E402  (re-exported: one test of the context)
 
 #: GLSL body of each method: from ``vec3 n`` (interpolated) to ``vec3 m`` (shading normal).
 FRAGMENT_METHODS = {
@@ -71,40 +80,6 @@ def fragment_source(method: str) -> str:
     return FRAGMENT.replace("METHOD", FRAGMENT_METHODS[method])
 
 
-def gl_available() -> str | None:
-    """The GL renderer string when moderngl can open an EGL context, else None."""
-    try:
-        import moderngl
-        ctx = moderngl.create_standalone_context(backend="egl")
-    except Exception:  # noqa: BLE001 - no moderngl, no EGL, no driver: all mean "not here"
-        return None
-    try:
-        return str(ctx.info.get("GL_RENDERER"))
-    finally:
-        ctx.release()
-
-
-def _mvp(cam, size, radius_center):
-    from ..render.camera import _basis
-    c, r = radius_center
-    f, s, u = _basis(cam)                  # the software renderer's camera frame
-    view = np.eye(4)
-    view[0, :3], view[1, :3], view[2, :3] = s, u, -f
-    view[:3, 3] = -view[:3, :3] @ cam.position
-    dc = float((c - cam.position) @ f)
-    near = max(dc - 1.01 * r, 1e-4 * max(dc, r))
-    far = dc + 1.01 * r
-    t = np.tan(np.radians(cam.fov_deg) / 2)
-    w, h = size
-    proj = np.zeros((4, 4))
-    proj[0, 0] = 1 / (t * w / h)
-    proj[1, 1] = 1 / t
-    proj[2, 2] = -(far + near) / (far - near)
-    proj[2, 3] = -2 * far * near / (far - near)
-    proj[3, 2] = -1
-    return proj @ view
-
-
 def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METHODS),
                draws: int = 10, rounds: int = 5, light=None) -> dict:
     """Time and read back each method's shader on ``mesh``; returns a record (see module doc).
@@ -119,11 +94,12 @@ def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METH
     import moderngl
 
     from ..render.camera import _bounding_sphere, fit_camera
+    from ..render.gl import create_context, view_projection
     from ..scene import DEFAULT_SCENE
 
     w, h = size
     cam = fit_camera(mesh.vertices, size=size)
-    mvp = _mvp(cam, size, _bounding_sphere(mesh.vertices))
+    mvp = view_projection(cam, size, _bounding_sphere(mesh.vertices))
     if light is None:
         light = -np.asarray(DEFAULT_SCENE.lights[0].direction, dtype=np.float64)
     light = np.asarray(light, np.float64) / np.linalg.norm(light)
@@ -138,7 +114,7 @@ def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METH
     flag = np.repeat(fl, 3)[:, None]
     vdata = np.hstack([pos, nrm, bary, *corners, flag]).astype(np.float32)
 
-    ctx = moderngl.create_standalone_context(backend="egl")
+    ctx = create_context()
     try:
         renderer = str(ctx.info.get("GL_RENDERER"))
         vbo = ctx.buffer(vdata.tobytes())
@@ -181,6 +157,11 @@ def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METH
                         vaos[m].render(moderngl.TRIANGLES)
                 ctx.finish()
                 times[m].append(q.elapsed / max(draws * covered, 1))
+        for vao in vaos.values():
+            vao.release()
+        fbo.release()
+        draw_times, draw_calls, draw_images = _time_draws(ctx, mesh, fl, cam, size, light,
+                                                          draws, rounds, covered)
     finally:
         ctx.release()
     ref = images["exact"].astype(np.float64) if "exact" in images else None
@@ -197,4 +178,55 @@ def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METH
             entry["diffuse"] = {"max": float(e.max()) if e.size else 0.0,
                                 "mean": float(e.mean()) if e.size else 0.0}
         out["methods"][m] = entry
+    base = np.asarray(draw_times["none"])
+    out["draws"] = {}
+    for v, t in draw_times.items():
+        t = np.asarray(t)
+        entry = {"ns_per_pixel": {"median": float(np.median(t)), "min": float(t.min())},
+                 "overhead_ns": float(np.median(t - base)), "draw_calls": draw_calls[v]}
+        ex = draw_images["exact"].astype(np.float64)
+        vis = ex >= 0.5 / 255
+        e = np.abs(draw_images[v][vis] - ex[vis]) / ex[vis]
+        entry["diffuse"] = {"max": float(e.max()) if e.size else 0.0,
+                            "mean": float(e.mean()) if e.size else 0.0}
+        out["draws"][v] = entry
     return out
+
+
+def _time_draws(ctx, mesh, flags, cam, size, light, draws, rounds, covered):
+    """ns per covered pixel of the reference renderer's programs (module doc, ``draws``)."""
+    from ..render.gl import GLDrawing, asset_from_mesh
+    from ..scene import DirectionalLight, Material, Scene
+
+    scene = Scene(lights=(DirectionalLight(direction=-np.asarray(light)),), ambient=0.0,
+                  default_material=Material(kd=1.0))
+    asset = asset_from_mesh(mesh, np.asarray(flags) > 0.5, scene=scene)
+    kinds = {"none": {"force": False}, "exact": {"force": True}, "split": {},
+             "per-face": {"variant": "per-face"}}
+    views = {v: GLDrawing(asset, scene=scene, camera=cam, size=size, ctx=ctx, **kw)
+             for v, kw in kinds.items()}
+    try:
+        calls, images = {}, {}
+        for v, g in views.items():          # depth pre-pass, then each pixel shaded once
+            g.clear()
+            calls[v] = g.draw()
+            images[v] = g.read()[0]
+        times = {v: [] for v in views}
+        order = list(views)
+        for r in range(rounds):
+            k = r % len(order)
+            for v in order[k:] + order[:k]:
+                g = views[v]
+                g.clear()
+                g.draw()
+                ctx.depth_func = "<="
+                q = ctx.query(time=True)
+                with q:
+                    for _ in range(draws):
+                        g.draw()
+                ctx.finish()
+                times[v].append(q.elapsed / max(draws * covered, 1))
+    finally:
+        for g in views.values():
+            g.release()
+    return times, calls, images

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import BadFileError, BadParameterError, MeshtoolError, ResourceError
 
-__all__ = ["GLAsset", "GLDraw", "GLImage", "SKIP", "NORMALIZE", "PER_FACE", "VARIANTS",
+__all__ = ["GLAsset", "GLDraw", "GLImage", "GLDrawing", "SKIP", "NORMALIZE", "PER_FACE", "VARIANTS",
            "gl_available", "create_context", "shader_source", "view_projection",
            "read_gl_asset", "asset_from_mesh", "render_gl", "agreement"]
 
@@ -540,6 +540,199 @@ def _set_draw(prog, d: GLDraw, vp):
             prog[name].value = float(getattr(d, name))
 
 
+class GLDrawing:
+    """The GL objects of one view of an asset, to draw it (again) and read it back.
+
+    ``render_gl`` is this once; the benchmark (:mod:`meshtool.bench.shading_gl`) times
+    :meth:`draw` of the split and per-face variants. Parameters as :func:`render_gl`; use as
+    a context manager or call :meth:`release`.
+    """
+
+    def __init__(self, asset: GLAsset, *, scene=None, camera=None, size=(512, 512),
+                 variant: str = "split", force: bool | None = None, ctx=None):
+        from ..scene import DEFAULT_SCENE
+        from .camera import _basis, _bounding_sphere, fit_camera
+        from .core import _parse_size
+
+        if variant not in VARIANTS:
+            raise BadParameterError(f"unknown GL variant {variant!r}; choose from "
+                                    f"{', '.join(VARIANTS)}")
+        w, h = self.size = _parse_size(size)
+        if asset.n_faces == 0:
+            raise BadParameterError("mesh has no faces to render", asset.path)
+        self.asset = asset
+        self.scene = scene = DEFAULT_SCENE if scene is None else scene
+        if camera is None:
+            camera = scene.cameras[0] if scene.cameras else fit_camera(asset.world_vertices,
+                                                                       size=(w, h))
+        self.camera = camera
+        self.vp = view_projection(camera, (w, h), _bounding_sphere(asset.world_vertices))
+        f, _, _ = _basis(camera)
+        self._eye_view = (np.asarray(camera.position, np.float64), -f,
+                          camera.projection == "orthographic")
+        self.force = force
+        self.variant = variant if force is None else ("exact" if force else "none")
+        self.per_face = variant == "per-face" and force is None
+        # forced (no flags) and per-face: one draw per group, as a renderer without a split
+        self.draws = _per_face_draws(asset) if self.per_face or force is not None else \
+            [(d, None) for d in asset.draws if len(d.triangles)]
+        self._own = ctx is None
+        self.ctx = create_context() if ctx is None else ctx
+        self._made = []
+        self._progs = {}
+        try:
+            self._guard(self._build)
+        except BaseException:
+            self.release()
+            raise
+
+    def _keep(self, obj):
+        self._made.append(obj)
+        return obj
+
+    def _guard(self, fn, *args):
+        try:
+            return fn(*args)
+        except MeshtoolError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - moderngl raises plain Errors for GL failures
+            raise ResourceError(f"OpenGL rendering failed ({type(exc).__name__}: {exc})",
+                                self.asset.path) from None
+
+    def _build(self):
+        ctx, keep = self.ctx, self._keep
+        w, h = self.size
+        self.renderer = str(ctx.info.get("GL_RENDERER"))
+        self.fbo = keep(ctx.framebuffer(
+            color_attachments=[keep(ctx.renderbuffer((w, h), components=1, dtype="f4"))],
+            depth_attachment=keep(ctx.depth_renderbuffer((w, h)))))
+        self._vert = shader_source("mesh.vert")
+        self._vbos = [keep(ctx.buffer(np.hstack([p, n]).astype(np.float32).tobytes()))
+                      for p, n in self.asset.buffers]
+        self._ibos = [keep(ctx.buffer(np.ascontiguousarray(d.triangles, np.uint32).tobytes()))
+                      for d, _ in self.draws]
+        self._ssbo = None
+        if self.per_face:
+            flags = np.concatenate([fl for _, fl in self.draws])
+            bits = np.packbits(flags, bitorder="little")
+            bits = np.concatenate([bits, np.zeros(-len(bits) % 4 + 4, np.uint8)])
+            self._ssbo = keep(ctx.buffer(bits.view("<u4").tobytes()))
+        self._calls = []                       # (program, vao, per-call uniforms)
+        base = 0
+        for k, (d, _) in enumerate(self.draws):
+            if self.per_face:
+                prog = self._program(PER_FACE)
+            else:
+                on = d.normalize if self.force is None else self.force
+                prog = self._program(NORMALIZE if on else SKIP)
+            self._calls.append((prog, self._vao(prog, k), d, base))
+            base += len(d.triangles)
+
+    def _program(self, mode, frag=None):
+        if mode not in self._progs:
+            prog = self._keep(self.ctx.program(
+                vertex_shader=self._vert,
+                fragment_shader=frag or shader_source("phong.frag", mode)))
+            if frag is None:
+                _set_lights(prog, self.scene, self._eye_view)
+            self._progs[mode] = prog
+        return self._progs[mode]
+
+    def _vao(self, prog, k):
+        return self._keep(self.ctx.vertex_array(
+            prog, [(self._vbos[self.draws[k][0].buffer], "3f 3f", "in_position", "in_normal")],
+            index_buffer=self._ibos[k], index_element_size=4, skip_errors=True))
+
+    def _state(self, fbo):
+        import moderngl
+
+        fbo.use()
+        self.ctx.viewport = (0, 0) + tuple(self.size)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)   # both windings, as the software renderer
+
+    def clear(self):
+        """Clear colour (0) and depth (1), and set the depth test to ``<``."""
+        self._state(self.fbo)
+        self.ctx.depth_func = "<"
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+
+    def draw(self):
+        """Issue the draw calls (split: one per draw, with its group's program; per-face:
+        one per merged draw) into the current framebuffer; returns their number."""
+        return self._guard(self._draw)
+
+    def _draw(self):
+        import moderngl
+
+        if self._ssbo is not None:
+            self._ssbo.bind_to_storage_buffer(0)
+        for prog, vao, d, base in self._calls:
+            if self.per_face:
+                prog["face_base"].value = base
+            _set_draw(prog, d, self.vp)
+            vao.render(moderngl.TRIANGLES)
+        return len(self._calls)
+
+    def read(self):
+        """(intensity (H, W) float32, covered (H, W) bool), row 0 at the top."""
+        return self._guard(self._read)
+
+    def _read(self):
+        w, h = self.size
+        self.ctx.finish()
+        img = np.frombuffer(self.fbo.read(components=1, dtype="f4"), np.float32).reshape(h, w)
+        dep = np.frombuffer(self.fbo.read(attachment=-1, components=1, dtype="f4"),
+                            np.float32).reshape(h, w)
+        return img[::-1].copy(), (dep < 1.0)[::-1].copy()
+
+    def face_ids(self):
+        """The same draws, in the same order, with ``face_id.frag`` into an R32I target: the
+        winning triangle of each pixel in ``meshtool.load`` face order (-1: none)."""
+        return self._guard(self._face_ids)
+
+    def _face_ids(self):
+        import moderngl
+
+        w, h = self.size
+        ctx, keep = self.ctx, self._keep
+        fbo = keep(ctx.framebuffer(
+            color_attachments=[keep(ctx.renderbuffer((w, h), components=1, dtype="i4"))],
+            depth_attachment=keep(ctx.depth_renderbuffer((w, h)))))
+        self._state(fbo)
+        ctx.depth_func = "<"
+        fbo.clear(depth=1.0)
+        prog = self._program("face_id", shader_source("face_id.frag"))
+        keyed = []
+        for k, (d, _) in enumerate(self.draws):
+            prog["draw_base"].value = self._calls[k][3]
+            prog["mvp"].write((self.vp @ d.model).T.astype(np.float32).tobytes())
+            self._vao(prog, k).render(moderngl.TRIANGLES)
+            keyed.append(d.faces if d.faces is not None else np.full(len(d.triangles), -1))
+        ctx.finish()
+        raw = np.frombuffer(fbo.read(components=1, dtype="i4"), np.int32).reshape(h, w)
+        dep = np.frombuffer(fbo.read(attachment=-1, components=1, dtype="f4"),
+                            np.float32).reshape(h, w)
+        key = np.concatenate(keyed).astype(np.int64)
+        ids = np.where(dep < 1.0, key[np.clip(raw, 0, len(key) - 1)], -1)
+        return ids[::-1].copy()
+
+    def release(self):
+        """Release every GL object made here (and the context when it was made here)."""
+        for obj in reversed(self._made):
+            obj.release()
+        self._made = []
+        if self._own and self.ctx is not None:
+            self.ctx.release()
+        self.ctx = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+
 def render_gl(asset: GLAsset, *, scene=None, camera=None, size=(512, 512),
               variant: str = "split", force: bool | None = None, face_ids: bool = False,
               ctx=None) -> GLImage:
@@ -556,8 +749,9 @@ def render_gl(asset: GLAsset, *, scene=None, camera=None, size=(512, 512),
     variant : "split" (two programs, one draw per group) or "per-face" (one program, one draw
         per group of draws, the flag per triangle from a bit buffer by gl_PrimitiveID)
     force : bool, optional
-        True: every draw with the normalizing program (the reference, "exact"); False: every
-        draw with the skipping one ("none"); None: the file's flags.
+        True: every face with the normalizing program (the reference, "exact"); False: every
+        face with the skipping one ("none"); one draw per group (as ``per-face``) instead of
+        the split's two. None: the file's flags.
     face_ids : bool
         Also draw ``glsl/face_id.frag`` into an integer target: ``GLImage.face_id``, the
         winning triangle of each pixel in ``meshtool.load`` face order (-1: none).
@@ -572,135 +766,16 @@ def render_gl(asset: GLAsset, *, scene=None, camera=None, size=(512, 512),
     """
     import time
 
-    from ..scene import DEFAULT_SCENE
-    from .camera import _basis, _bounding_sphere, fit_camera
-    from .core import _parse_size
-
-    if variant not in VARIANTS:
-        raise BadParameterError(f"unknown GL variant {variant!r}; choose from {', '.join(VARIANTS)}")
-    w, h = _parse_size(size)
-    if asset.n_faces == 0:
-        raise BadParameterError("mesh has no faces to render", asset.path)
-    scene = DEFAULT_SCENE if scene is None else scene
-    if camera is None:
-        camera = scene.cameras[0] if scene.cameras else fit_camera(asset.world_vertices,
-                                                                   size=(w, h))
-    vp = view_projection(camera, (w, h), _bounding_sphere(asset.world_vertices))
-    f, _, _ = _basis(camera)
-    eye_view = (np.asarray(camera.position, np.float64), -f, camera.projection == "orthographic")
-    if variant == "split" or force is not None:
-        draws = [(d, None) for d in asset.draws if len(d.triangles)]
-    else:
-        draws = _per_face_draws(asset)
-
-    own = ctx is None
-    ctx = create_context() if own else ctx
-    made = []                                 # GL objects to release
-
-    def keep(obj):
-        made.append(obj)
-        return obj
-
     t0 = time.perf_counter()
-    try:
-        import moderngl
-
-        renderer = str(ctx.info.get("GL_RENDERER"))
-        depth = keep(ctx.depth_renderbuffer((w, h)))
-        fbo = keep(ctx.framebuffer(color_attachments=[keep(ctx.renderbuffer(
-            (w, h), components=1, dtype="f4"))], depth_attachment=depth))
-        fbo.use()
-        ctx.viewport = (0, 0, w, h)
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.disable(moderngl.CULL_FACE)        # both windings, as the software renderer
-        ctx.depth_func = "<"
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        vert = shader_source("mesh.vert")
-        vbos = [keep(ctx.buffer(np.hstack([p, n]).astype(np.float32).tobytes()))
-                for p, n in asset.buffers]
-        ibos = [keep(ctx.buffer(np.ascontiguousarray(d.triangles, np.uint32).tobytes()))
-                for d, _ in draws]
-        progs = {}
-
-        def program(mode, frag=None):
-            if mode not in progs:
-                progs[mode] = keep(ctx.program(
-                    vertex_shader=vert,
-                    fragment_shader=frag or shader_source("phong.frag", mode)))
-                if frag is None:
-                    _set_lights(progs[mode], scene, eye_view)
-            return progs[mode]
-
-        def vao(prog, k):
-            return keep(ctx.vertex_array(
-                prog, [(vbos[draws[k][0].buffer], "3f 3f", "in_position", "in_normal")],
-                index_buffer=ibos[k], index_element_size=4, skip_errors=True))
-
-        if variant == "per-face" and force is None:
-            flags = np.concatenate([fl for _, fl in draws])
-            bits = np.packbits(flags, bitorder="little")
-            bits = np.concatenate([bits, np.zeros(-len(bits) % 4 + 4, np.uint8)])
-            keep(ctx.buffer(bits.view("<u4").tobytes())).bind_to_storage_buffer(0)
-        base = 0
-        for k, (d, fl) in enumerate(draws):
-            if fl is None:
-                prog = program(NORMALIZE if (d.normalize if force is None else force) else SKIP)
-            else:
-                prog = program(PER_FACE)
-                prog["face_base"].value = base
-            _set_draw(prog, d, vp)
-            vao(prog, k).render(moderngl.TRIANGLES)
-            base += len(d.triangles)
-        ctx.finish()
-        img = np.frombuffer(fbo.read(components=1, dtype="f4"), np.float32).reshape(h, w)
-        dep = np.frombuffer(fbo.read(attachment=-1, components=1, dtype="f4"),
-                            np.float32).reshape(h, w)
-        ids = None
-        if face_ids:
-            ids = _face_id_pass(ctx, keep, draws, program, vao, vp, (w, h))
-        seconds = time.perf_counter() - t0
-    except MeshtoolError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - moderngl raises plain Errors for GL failures
-        raise ResourceError(f"OpenGL rendering failed ({type(exc).__name__}: {exc})",
-                            asset.path) from None
-    finally:
-        for obj in reversed(made):
-            obj.release()
-        if own:
-            ctx.release()
-    return GLImage(intensity=img[::-1].copy(), covered=(dep < 1.0)[::-1].copy(),
-                   renderer=renderer, variant=variant if force is None else
-                   ("exact" if force else "none"), draw_calls=len(draws), camera=camera,
-                   face_id=ids, timings={"gl_s": seconds})
-
-
-def _face_id_pass(ctx, keep, draws, program, vao, vp, size):
-    """The same draws, in the same order, with ``face_id.frag`` into an R32I target."""
-    import moderngl
-
-    w, h = size
-    fbo = keep(ctx.framebuffer(
-        color_attachments=[keep(ctx.renderbuffer((w, h), components=1, dtype="i4"))],
-        depth_attachment=keep(ctx.depth_renderbuffer((w, h)))))
-    fbo.use()
-    fbo.clear(depth=1.0)
-    ctx.clear_samplers()
-    keyed = []
-    prog = program("face_id", shader_source("face_id.frag"))
-    base = 0
-    for k, (d, _) in enumerate(draws):
-        prog["draw_base"].value = base
-        prog["mvp"].write((vp @ d.model).T.astype(np.float32).tobytes())
-        vao(prog, k).render(moderngl.TRIANGLES)
-        base += len(d.triangles)
-        keyed.append(d.faces if d.faces is not None else np.full(len(d.triangles), -1))
-    ctx.finish()
-    raw = np.frombuffer(fbo.read(components=1, dtype="i4"), np.int32).reshape(h, w)
-    dep = np.frombuffer(fbo.read(attachment=-1, components=1, dtype="f4"), np.float32)
-    key = np.concatenate(keyed).astype(np.int64)
-    ids = np.where(dep.reshape(h, w) < 1.0, key[np.clip(raw, 0, len(key) - 1)], -1)
-    return ids[::-1].copy()
+    with GLDrawing(asset, scene=scene, camera=camera, size=size, variant=variant, force=force,
+                   ctx=ctx) as g:
+        g.clear()
+        calls = g.draw()
+        intensity, covered = g.read()
+        ids = g.face_ids() if face_ids else None
+        return GLImage(intensity=intensity, covered=covered, renderer=g.renderer,
+                       variant=g.variant, draw_calls=calls, camera=g.camera, face_id=ids,
+                       timings={"gl_s": time.perf_counter() - t0})
 
 
 def agreement(gl_image: GLImage, intensity, face_id, *, tol: float) -> dict:
