@@ -45,3 +45,15 @@ def test_readme_api_example_runs(tmp_path, monkeypatch):
     assert ns["result"].normalize.shape == (ns["mesh"].n_faces,)
     assert [r.status for r in ns["results"]] == ["baked"]
     assert (tmp_path / "baked" / "summary.json").is_file()
+
+
+def test_every_render_option_is_documented():
+    """Each option of ``meshtool render`` (the GL backend's included) is named in the README
+    or a doc page."""
+    from meshtool.cli.render import command
+
+    docs = README + "".join(p.read_text(encoding="utf-8") for p in (REPO / "docs").glob("*.md"))
+    names = [o for p in command.params for o in p.opts if o.startswith("--")]
+    assert "--backend" in names and "--gl-variant" in names
+    missing = [o for o in names if o not in docs]
+    assert not missing, missing

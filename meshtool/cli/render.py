@@ -81,6 +81,10 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
             compare, use_f64, backend, gl_variant):
     """Render MESH with a normalization method; with --compare, measure its error.
 
+    --backend gl draws the baked file with OpenGL (moderngl + EGL; a GPU, else Mesa's
+    llvmpipe) as a renderer would: the split glTF primitives or the PLY's normalize groups
+    with two programs, or (--gl-variant per-face) one draw reading the flag per triangle.
+
     Every run checks the claim of the flags: on every face, the relative diffuse error of
     skipping normalization must be at most the face's bound. Pixels that break it are
     reported (and make the exit code 1).
