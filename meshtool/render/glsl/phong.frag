@@ -10,8 +10,11 @@
 // be renormalized and 0 where it may be used as interpolated. On a normalize = 0 face the
 // three corner normals are so close that the interpolated normal's length stays within
 // 1 - bound .. 1 everywhere on the face, so every diffuse term changes by at most the
-// face's `bound` (relative), which the bake kept under the budget (default 0.005 = 1.3
-// levels of 255); the specular guard set normalize = 1 wherever a highlight can show.
+// face's `bound` (relative), which the bake kept under the budget (default 0.005, i.e.
+// 1.3 of 255 levels at full intensity). A specular term is far more sensitive to |N|
+// (N.H^n); when the bake was given a scene with specular materials, its specular guard set
+// normalize = 1 on every face where a highlight can show. Without such a scene the flags
+// are a diffuse-only guarantee.
 //
 // One source, three programs (the host inserts one `#define MESHTOOL_MODE n` after the
 // #version line):
