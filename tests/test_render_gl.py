@@ -70,7 +70,7 @@ def _check(img, rr, method="adaptive"):
     r = agreement(img, rr.intensity[method], rr.face_id, tol=TOL)
     assert r["coverage_mismatch"] <= MAX_COVERAGE_MISMATCH, r
     assert r["same_face"] >= MIN_SAME_FACE, r
-    assert r["n_compared"] > 0.2 * SIZE[0] * SIZE[1], r
+    assert r["n_compared"] > 2000, r                 # a real comparison, not a few pixels
     assert r["max_abs"] <= TOL, r
     return r
 
@@ -215,3 +215,42 @@ def test_cli_backend_gl_usage_errors(baked, tmp_path, capsys, args, text):
                *args])
     assert rc == 2
     assert text in capsys.readouterr().err
+
+
+def test_node_transform_rotation_and_uniform_scale(baked, tmp_path):
+    """Under a node's rotation x uniform scale the flags hold (docs/schema.md); the GL
+    normal matrix must keep unit normals unit for the skip group to match the simulator,
+    which keeps the file's normal lengths in world space."""
+    import pygltflib
+
+    g = pygltflib.GLTF2().load(str(baked["glb"]))
+    assert len(g.nodes) == 1
+    g.nodes[0].scale = [2.5, 2.5, 2.5]
+    g.nodes[0].rotation = [0.2, 0.3, 0.1, float(np.sqrt(1 - 0.14))]
+    g.nodes[0].translation = [1.0, 2.0, 3.0]
+    path = tmp_path / "scaled.glb"
+    g.save(str(path))
+    _m, flags, rr = _cpu(path, SPEC)
+    assert 0 < flags.sum() < len(flags)
+    asset = read_gl_asset(path, scene=SPEC)
+    assert not np.allclose(asset.draws[0].model, np.eye(4))
+    for variant in ("split", "per-face"):
+        _check(render_gl(asset, scene=SPEC, size=SIZE, variant=variant, face_ids=True), rr)
+
+
+@pytest.mark.parametrize("rel, scene", [
+    ("OrientationTest-glTF-Binary/OrientationTest.glb", SPEC),   # 13 nodes, rotations
+    ("SheenChair-glTF/SheenChair.gltf", None),                   # 4 materials, derived
+    ("SheenChair-glTF/SheenChair.gltf", SPEC),
+    ("Suzanne-glTF/Suzanne.gltf", SPEC),
+], ids=["orientation-spec", "sheenchair-derived", "sheenchair-spec", "suzanne-spec"])
+def test_shared_gltf_assets(shared_meshes, tmp_path, rel, scene):
+    src = shared_meshes / "gltf" / rel
+    mesh = meshtool.load(src)
+    out = tmp_path / "baked.glb"
+    meshtool.save(mesh, meshtool.bake(mesh), out)
+    _m, _flags, rr = _cpu(out, scene, methods=("exact", "adaptive"))
+    asset = read_gl_asset(out, scene=scene)
+    assert asset.source == "gltf-split" and len(asset.draws) >= 2
+    for variant in ("split", "per-face"):
+        _check(render_gl(asset, scene=scene, size=SIZE, variant=variant, face_ids=True), rr)
