@@ -477,3 +477,38 @@ def test_crease_split_normals_portable_only(tmp_path):
             expect = recompute(doc_in, mi, prim["extras"]["meshtool"], t, normals, pos)
             np.testing.assert_array_equal(flag[::3] == 1.0, expect)
     assert validate([dst])[str(dst)]["numErrors"] == 0
+
+
+def test_scene_material_by_name_applies_to_both_split_groups(tmp_path):
+    """The normalize group's material is a renamed clone; a scene material named like the
+    source glTF material must still mean its faces (it once applied to the skip group only)."""
+    import trimesh
+
+    import meshtool
+    from meshtool.scene import Scene, face_materials
+    # a fine sphere (faces that skip) and a box with smooth normals (faces that normalize)
+    box = trimesh.creation.box()
+    box.apply_translation([3, 0, 0])
+    sphere = trimesh.util.concatenate([trimesh.creation.icosphere(4), box])
+    sphere.visual = trimesh.visual.TextureVisuals(
+        material=trimesh.visual.material.PBRMaterial(name="paint", metallicFactor=0.0,
+                                                     roughnessFactor=0.5))
+    src = tmp_path / "painted.glb"
+    sphere.export(str(src))
+    scene = Scene.from_dict({"materials": {"paint": {"kd": 0.5, "ks": 0.25, "shininess": 7}}})
+    before = face_materials(meshtool.load(src), scene)
+    assert (before.source == 2).all()
+    out = tmp_path / "out"
+    diffuse = tmp_path / "diffuse.toml"      # bake without a specular term: both groups
+    diffuse.write_text("[materials.paint]\nkd = 0.5\nks = 0.0\n")
+    meshtool.bake_files([src], out, jobs=1, scene=diffuse)
+    doc = load_gltf(out / "painted.glb").doc
+    names = {m["name"] for m in doc["materials"]}
+    assert names == {"paint", "paint (meshtool normalize)"}
+    assert doc["materials"][1]["extras"]["meshtool"] == {"normalize": True, "material": "paint"}
+    baked = meshtool.load(out / "painted.glb")
+    groups = {p["extras"]["meshtool"]["normalize"] for p in doc["meshes"][0]["primitives"]}
+    assert groups == {True, False}, "the test needs faces in both groups"
+    after = face_materials(baked, scene)
+    assert (after.source == 2).all()
+    assert np.all(after.ks == 0.25) and np.all(after.shininess == 7)

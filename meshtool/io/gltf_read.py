@@ -515,6 +515,22 @@ def _is_similarity(m3: np.ndarray, rtol: float = 1e-6) -> bool:
 
 
 # ----------------------------------------------------------------------------- scene
+_CLONE_SUFFIX = " (meshtool normalize)"
+
+
+def _source_material_name(m) -> str:
+    """A material's name, or for the normalize group's clone written by a split bake, the name
+    of the material it was cloned from (``extras.meshtool.material``; files written before
+    that key: the name without its suffix), so a scene naming the material means both."""
+    name = m.name or ""
+    ext = m.extras.get("meshtool") if isinstance(m.extras, dict) else None
+    if not (isinstance(ext, dict) and ext.get("normalize") is True):
+        return name
+    if "material" in ext:
+        return str(ext["material"] or "")
+    return name[:-len(_CLONE_SUFFIX)] if name.endswith(_CLONE_SUFFIX) else name
+
+
 def _materials(gltf) -> tuple:
     out = []
     for m in gltf.materials or []:
@@ -523,7 +539,7 @@ def _materials(gltf) -> tuple:
         rough = 1.0 if pbr is None or pbr.roughnessFactor is None else float(pbr.roughnessFactor)
         base = [1.0, 1.0, 1.0, 1.0] if pbr is None or pbr.baseColorFactor is None else \
             [float(c) for c in pbr.baseColorFactor]
-        out.append({"name": m.name or "", "metallic": metallic, "roughness": rough,
+        out.append({"name": _source_material_name(m), "metallic": metallic, "roughness": rough,
                     "base_color": base})
     return tuple(out)
 

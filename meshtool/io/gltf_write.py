@@ -413,11 +413,14 @@ class _Materials:
         mats = self.doc.setdefault("materials", [])
         if index is None:
             m = {"name": "meshtool normalize (default material)"}
+            source = None
         else:
             m = copy.deepcopy(mats[index])
+            source = str(m.get("name") or "")
             m["name"] = (m.get("name") or f"material") + " (meshtool normalize)"
         extras = m.get("extras") if isinstance(m.get("extras"), dict) else {}
-        m["extras"] = {**extras, "meshtool": {"normalize": True}}
+        # the source material's name: a scene that names it means the clone too
+        m["extras"] = {**extras, "meshtool": {"normalize": True, "material": source}}
         mats.append(m)
         self.clones[index] = len(mats) - 1
         return self.clones[index]
