@@ -627,6 +627,8 @@ def collect_inputs(inputs, *, exclude=None) -> list[tuple[Path, Path]]:
     maps to its name, a file found in a folder to its path relative to that folder.
     Files are sorted within each folder; duplicates are dropped. Files found in a folder
     under ``exclude`` (the output folder, when it lies inside an input folder) are skipped.
+    An input that is a URL (``s3://bucket/meshes``) is listed through fsspec
+    (:mod:`meshtool.io.remote`) and its files stay URLs (str).
 
     Raises
     ------
@@ -636,8 +638,16 @@ def collect_inputs(inputs, *, exclude=None) -> list[tuple[Path, Path]]:
     from .io import MESH_EXTENSIONS
     out = []
     seen = set()
-    ex = None if exclude is None else os.path.realpath(exclude) + os.sep
+    ex = None if exclude is None or _is_url(exclude) else os.path.realpath(exclude) + os.sep
     for item in inputs:
+        if _is_url(item):
+            from .io.remote import list_meshes
+            for q, rel in list_meshes(str(item), MESH_EXTENSIONS):
+                if q not in seen and not (exclude is not None and _is_url(exclude)
+                                          and q.startswith(str(exclude).rstrip("/") + "/")):
+                    seen.add(q)
+                    out.append((q, Path(rel)))
+            continue
         p = Path(item)
         if p.is_dir():
             # the output folder inside an input folder: its files are not inputs (reruns)
@@ -666,7 +676,20 @@ def output_path_for(rel: Path, outdir, input_format: str, fmt: str) -> Path:
     """Output path under ``outdir`` mirroring ``rel``, with the output format's extension."""
     if fmt in (None, "same"):
         fmt = input_format if input_format in _GLTF_FORMATS else "ply"
+    if _is_url(outdir):
+        from .io.remote import join
+        return join(str(outdir), rel.with_suffix("." + fmt).as_posix())
     return Path(outdir) / rel.with_suffix("." + fmt)
+
+
+def _is_url(path) -> bool:
+    from .io.remote import is_url
+    return is_url(path)
+
+
+def _key(path) -> str:
+    """What makes two inputs or outputs the same file: the URL, or the real local path."""
+    return str(path) if _is_url(path) else os.path.normcase(os.path.realpath(path))
 
 
 def _read_output_record(path: Path) -> dict | None:
@@ -745,6 +768,8 @@ def _load_scene(path):
 def _bake_one(job: _Job) -> FileResult:
     """Bake one file into its output; never raises for a bad file (the error is data)."""
     t0 = time.perf_counter()
+    if _is_url(job.src) or _is_url(job.dst):
+        return _bake_staged(job, t0)
     src, dst = Path(job.src), Path(job.dst)
     try:
         if not job.overwrite:
@@ -790,6 +815,51 @@ def _bake_one(job: _Job) -> FileResult:
         return _file_result(src, dst, "failed", t0,
                             error=f"{src}: internal error: {type(exc).__name__}: {exc}",
                             warnings=(traceback.format_exc(),))
+
+
+def _bake_staged(job: _Job, t0: float) -> FileResult:
+    """:func:`_bake_one` for an input or output at a URL: stage the input into a local
+    temporary folder (with the remote object's size and time, which the output records), bake
+    it there, upload the outputs (:mod:`meshtool.io.remote`). URL outputs are always rebaked."""
+    import tempfile
+    from dataclasses import replace
+
+    from .io import remote
+    src, dst = job.src, job.dst
+    try:
+        with tempfile.TemporaryDirectory(prefix="meshtool-stage-") as d:
+            local_in, local_out = Path(d) / "in", Path(d) / "out"
+            local_in.mkdir()
+            local_out.mkdir()
+            if remote.is_url(src):
+                local_src = remote.stage_in(src, local_in)
+                stamp = remote.input_stamp(src)
+                if stamp and stamp["mtime_ns"]:
+                    os.utime(local_src, ns=(stamp["mtime_ns"], stamp["mtime_ns"]))
+            else:
+                local_src = Path(src)
+            name = os.path.basename(str(dst).rstrip("/"))
+            local = _bake_one(replace(job, src=str(local_src), dst=str(local_out / name),
+                                      overwrite=True, fresh=False))
+            if local.status == "baked":
+                if remote.is_url(dst):
+                    remote.upload(local_out / name, dst)
+                else:
+                    for p in sorted(local_out.rglob("*")):      # a local output folder
+                        if p.is_file():
+                            from .io.atomic import atomic_write_bytes
+                            atomic_write_bytes(Path(dst).parent / p.relative_to(local_out),
+                                               p.read_bytes())
+    except MeshtoolError as exc:
+        return _file_result(src, dst, "failed", t0, error=str(exc if exc.path else exc.with_path(src)))
+    except OSError as exc:   # the store: missing object, permissions, network
+        return _file_result(src, dst, "failed", t0,
+                            error=f"{src}: {type(exc).__name__}: {' '.join(str(exc).split())}")
+    error = local.error
+    if error:
+        error = error.replace(str(local_src), str(src))
+    return replace(local, input=str(src), output=str(dst), error=error,
+                   seconds=time.perf_counter() - t0)
 
 
 def _bake_task(jobs: tuple) -> list:
@@ -963,7 +1033,7 @@ def plan_batch(inputs, outdir, *, fmt: str = "same") -> list[tuple[Path, Path | 
     from .io import format_of
     from .errors import UnsupportedFormatError
     pairs = collect_inputs(inputs, exclude=outdir)
-    input_keys = {os.path.normcase(os.path.realpath(p)) for p, _ in pairs}
+    input_keys = {_key(p) for p, _ in pairs}
     taken: dict = {}
     plan = []
     for src, rel in pairs:
@@ -973,7 +1043,7 @@ def plan_batch(inputs, outdir, *, fmt: str = "same") -> list[tuple[Path, Path | 
             plan.append((src, None, str(exc)))
             continue
         dst = output_path_for(rel, outdir, in_fmt, fmt)
-        key = os.path.normcase(os.path.realpath(dst))
+        key = _key(dst)
         if key in input_keys:
             plan.append((src, None, f"{src}: output path {dst} is an input; refusing to "
                                     "overwrite inputs (choose another -o or --format)"))
@@ -1054,11 +1124,19 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
     params = BakeParameters(criterion=criterion,
                             threshold=_threshold_for(threshold, _load_scene(scene_path)),
                             normals=normals, crease_angle_deg=crease_angle_deg, scene=scene_tag)
-    outdir = Path(outdir)
+    remote_out = _is_url(outdir)
+    outdir = str(outdir).rstrip("/") if remote_out else Path(outdir)
     plan = plan_batch(inputs, outdir, fmt=format)
-    outdir.mkdir(parents=True, exist_ok=True)
     from .io.atomic import remove_stale_temps
-    remove_stale_temps(outdir)
+    existing = None
+    if remote_out:
+        from .io import remote
+        fs, root = remote.filesystem(outdir)
+        fs.makedirs(root, exist_ok=True)
+        existing = remote.exists_set(outdir) if executor is not None else set()
+    else:
+        outdir.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(outdir)
     results: list = [None] * len(plan)
     jobs_list = []
     for i, (src, dst, err) in enumerate(plan):
@@ -1068,13 +1146,16 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
             if progress:
                 progress(results[i])
             continue
-        fmt = format if format != "same" else dst.suffix[1:]
+        fmt = format if format != "same" else os.path.splitext(str(dst))[1][1:]
+        fresh = executor is not None and not (str(dst) in existing if remote_out
+                                              else Path(dst).exists())
         jobs_list.append((i, _Job(str(src), str(dst), params, fmt, gltf_layout, overwrite,
-                                  scene_path, fresh=executor is not None and not dst.exists())))
+                                  scene_path, fresh=fresh)))
     n_jobs = jobs or os.cpu_count() or 1
     if executor is not None:
         _run_on_executor(executor, jobs_list, plan, results, progress)
-        remove_stale_temps(outdir)    # what workers that died in this run were writing
+        if not remote_out:
+            remove_stale_temps(outdir)    # what workers that died in this run were writing
     elif n_jobs <= 1 or len(jobs_list) <= 1:
         before = _set_threads(n_jobs)    # --jobs N = N cores in all, compiled kernels too
         try:
@@ -1083,7 +1164,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                 if progress:
                     progress(results[i])
         except KeyboardInterrupt:
-            remove_stale_temps(outdir, own=True)   # the file this process was writing
+            if not remote_out:
+                remove_stale_temps(outdir, own=True)   # the file this process was writing
             raise
         finally:
             if before:
@@ -1163,9 +1245,18 @@ def write_summary(results, outdir, params: BakeParameters | None = None, *,
     doc = {"schema": SCHEMA_VERSION, "meshtool": __version__,
            "parameters": None if params is None else params.to_json(), "gltf_layout": layout,
            "totals": totals, "files": files}
+    data = (json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n").encode()
+    if _is_url(outdir):
+        from .io.remote import join, write_bytes
+        path = join(str(outdir), "summary.json")
+        try:
+            write_bytes(path, data)
+        except OSError as exc:
+            raise MeshtoolError(f"cannot write summary: {exc}", path) from exc
+        return path
     path = Path(outdir) / "summary.json"
     try:
-        atomic_write_bytes(path, (json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n").encode())
+        atomic_write_bytes(path, data)
     except OSError as exc:   # e.g. a read-only output folder: a clear error, not a traceback
         raise MeshtoolError(f"cannot write summary: {exc.strerror or exc}", path) from exc
     return path

@@ -343,3 +343,52 @@ def test_cli_lod_on_dask(library, tmp_path):
     assert "dask: " in proc.stderr and "Traceback" not in proc.stderr
     doc = json.loads(out.read_text())
     assert [Path(m["path"]).name for m in doc["meshes"]] == ["default.ply", "sphere1.ply"]
+
+
+# ----------------------------------------------------------------------------- fsspec URLs
+
+def _ply_payload(data: bytes) -> bytes:
+    """A PLY file's bytes after its header (the header's record names the input's stamp)."""
+    return data[data.index(b"end_header\n"):]
+
+
+def test_urls_in_and_out_through_fsspec(library, local_run):
+    fsspec = pytest.importorskip("fsspec")
+    out_local, res_local = local_run
+    fs = fsspec.filesystem("memory")
+    for p in library.rglob("*"):
+        if p.is_file():
+            fs.pipe(f"/lib/{p.relative_to(library).as_posix()}", p.read_bytes())
+    try:
+        with cf.ThreadPoolExecutor(2) as ex:
+            res = meshtool.bake_files(["memory://lib"], "memory://out", executor=ex)
+        assert [r.status for r in res] == [r.status for r in res_local]
+        assert all(r.input.startswith("memory://") for r in res)
+        bad = next(r for r in res if r.status == "failed")
+        assert bad.error.startswith("memory:///lib/sub/broken.ply: ") and "/tmp" not in bad.error
+        summary = json.loads(fs.cat("/out/summary.json"))
+        assert summary["totals"] == _summary(out_local)["totals"]
+        for rel in ("default.ply", "big.ply", "sphere1.ply"):
+            assert _ply_payload(fs.cat(f"/out/{rel}")) == _ply_payload((out_local / rel).read_bytes())
+        assert fs.exists("/out/sub/capsule.glb")
+        assert not [p for p in fs.find("/out") if p.endswith(TEMP_SUFFIX)]
+        # a missing URL is an error of the whole batch, before anything is written
+        with pytest.raises(meshtool.errors.BadParameterError, match="memory://nothing"):
+            meshtool.bake_files(["memory://nothing"], "memory://out2", jobs=1)
+        assert not fs.exists("/out2/summary.json")
+    finally:
+        for d in ("/lib", "/out", "/out2"):
+            if fs.exists(d):
+                fs.rm(d, recursive=True)
+
+
+def test_file_urls_on_dask_equal_the_same_urls_in_this_process(library, cluster, tmp_path):
+    pytest.importorskip("fsspec")
+    src = f"file://{library}"
+    here = meshtool.bake_files([src], f"file://{tmp_path / 'here'}", jobs=1)
+    with _client(cluster) as client:
+        there = meshtool.bake_files([src], f"file://{tmp_path / 'dask'}", executor=client)
+    assert [r.status for r in there] == [r.status for r in here]
+    assert sum(r.status == "baked" for r in there) == 7
+    assert _outputs(tmp_path / "dask") == _outputs(tmp_path / "here")     # byte for byte
+    assert not list((tmp_path / "dask").rglob("*" + TEMP_SUFFIX))
