@@ -1,0 +1,434 @@
+"""The split layout as real readers see it: three.js, gltf-transform (Node) and Blender (bpy).
+
+Each reader runs a script (tests/js/three_split.mjs, tests/js/gltf_transform_split.mjs,
+tests/blender/check_split.py) on split GLBs baked here by ``meshtool.bake_files``, from
+data/default.ply and every glTF asset of the shared set; the tests compare what the reader
+shows with the file's own records (primitive, mesh and material extras) and summary.json.
+docs/integration.md quotes the scripts; ``test_doc_snippets_are_the_scripts`` keeps them equal.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import meshtool
+from conftest import shared_mesh_files
+
+REPO = Path(__file__).resolve().parent.parent
+JS = REPO / "tests" / "js"
+BLENDER_SCRIPT = REPO / "tests" / "blender" / "check_split.py"
+DOC = REPO / "docs" / "integration.md"
+NPM_PACKAGES = ("three", "@gltf-transform/core", "@gltf-transform/extensions",
+                "@gltf-transform/functions", "meshoptimizer")
+GLTF_INPUTS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", ".glb")]
+SCRIPTS = [JS / "three_split.mjs", JS / "gltf_transform_split.mjs", BLENDER_SCRIPT]
+
+
+# ---------------------------------------------------------------------------------------------
+# baked inputs and the files' own records
+
+@pytest.fixture(scope="module")
+def baked(tmp_path_factory):
+    """Split GLBs of data/default.ply and of every glTF asset of the shared set, with summary."""
+    out = tmp_path_factory.mktemp("integration")
+    inputs = [REPO / "data" / "default.ply", *GLTF_INPUTS]
+    results = meshtool.bake_files(inputs, out, format="glb", gltf_layout="split", jobs=1)
+    assert all(r.status == "baked" for r in results), [(r.input, r.error) for r in results]
+    summary = json.loads((out / "summary.json").read_text())
+    files = {Path(r.output).name: Path(r.output) for r in results}
+    assert len(files) == len(results)          # no two inputs share an output name
+    per_file = {Path(f["output"]).name: f for f in summary["files"]}
+    return files, per_file
+
+
+def gltf_json(path: Path) -> dict:
+    data = path.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    return json.loads(data[20:20 + length])
+
+
+def meshtool_extras(obj) -> dict | None:
+    return (obj.get("extras") or {}).get("meshtool")
+
+
+def is_clone(material: dict | None) -> bool:
+    return bool(material is not None and (meshtool_extras(material) or {}).get("normalize"))
+
+
+def split_records(doc: dict):
+    """(mesh index, record) for every mesh that meshtool split."""
+    for mi, mesh in enumerate(doc.get("meshes", [])):
+        rec = meshtool_extras(mesh)
+        if rec is not None and rec.get("layout") == "split":
+            yield mi, rec
+
+
+def scene_meshes(doc: dict) -> set:
+    """Mesh indices reached from the default scene's nodes."""
+    nodes = doc.get("nodes", [])
+    scene = doc.get("scenes", [{}])[doc.get("scene", 0)] if doc.get("scenes") else {}
+    todo, seen, meshes = list(scene.get("nodes", [])), set(), set()
+    while todo:
+        n = todo.pop()
+        if n in seen:
+            continue
+        seen.add(n)
+        if "mesh" in nodes[n]:
+            meshes.add(nodes[n]["mesh"])
+        todo.extend(nodes[n].get("children", []))
+    return meshes
+
+
+def _run(cmd, **kw):
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)
+    assert out.returncode == 0, out.stderr[-4000:]
+    # Blender's importer logs to stdout: the reports are the lines that are JSON objects
+    return [json.loads(line) for line in out.stdout.splitlines() if line.startswith('{"file"')]
+
+
+def _node():
+    node = shutil.which("node")
+    missing = [p for p in NPM_PACKAGES if not (JS / "node_modules" / p / "package.json").is_file()]
+    if node is None or missing:
+        msg = (f"node or npm packages missing ({', '.join(missing) or 'node'}): "
+               "run bash scripts/setup.sh --test (or cd tests/js && npm ci)")
+        if os.environ.get("CI"):      # scripts/setup.sh --test installs them: in CI a failure
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return node
+
+
+# ---------------------------------------------------------------------------------------------
+# three.js
+
+@pytest.fixture(scope="module")
+def three(baked):
+    files, _ = baked
+    node = _node()
+    reports = _run([node, str(JS / "three_split.mjs"), *map(str, files.values())], cwd=JS)
+    assert len(reports) == len(files)
+    return {Path(r["file"]).name: r for r in reports}
+
+
+def test_three_primitive_extras_are_geometry_userdata(baked, three):
+    """GLTFLoader: one THREE.Mesh per primitive (a Group when a mesh has several), primitive
+    extras in mesh.geometry.userData, mesh extras in mesh.userData, material extras in
+    mesh.material.userData; every flagged primitive of the scene is there."""
+    files, _ = baked
+    checked = 0
+    for name, path in files.items():
+        doc = gltf_json(path)
+        reached = scene_meshes(doc)
+        seen = set()
+        for m in three[name]["meshes"]:
+            mi, pi = m["gltf_mesh"], m["gltf_primitive"]
+            assert mi is not None and pi is not None, (name, m["name"])  # parser.associations
+            prim = doc["meshes"][mi]["primitives"][pi]
+            seen.add((mi, pi))
+            assert m["geometry_userData"] == prim.get("extras", {}), (name, mi, pi)
+            if len(doc["meshes"][mi]["primitives"]) > 1:      # a Group of Meshes
+                assert m["parent_is_group"], (name, mi)
+            rec = meshtool_extras(doc["meshes"][mi])
+            if rec is not None:
+                assert m["mesh_userData_meshtool"]["schema"] == "meshtool/1"
+                assert m["mesh_userData_meshtool"]["primitives"] == [
+                    {k: p[k] for k in ("source_primitive", "faces", "faces_normalize",
+                                       "faces_skip") if k in p} for p in rec["primitives"]]
+            material = doc["materials"][prim["material"]] if "material" in prim else None
+            assert m["material"]["userData"] == (material or {}).get("extras", {}), (name, mi)
+            flags = meshtool_extras(prim)
+            if flags is not None and prim.get("mode", 4) == 4:
+                assert m["triangles"] == flags["faces"], (name, mi, pi)
+                assert m["group"] == ("normalize" if flags["normalize"] else "skip")
+                assert is_clone(material) == flags["normalize"], (name, mi, pi)
+                checked += 1
+        expected = {(mi, pi) for mi in reached for pi, p in enumerate(doc["meshes"][mi]["primitives"])
+                    if meshtool_extras(p) is not None}
+        assert expected <= seen, (name, sorted(expected - seen)[:5])
+    assert checked >= 3
+
+
+def test_three_face_counts_and_distinct_materials(baked, three):
+    """Per source primitive, the normalize and skip meshes hold exactly the baked counts, and
+    the two groups have distinct materials (the clone carries userData.meshtool.normalize)."""
+    files, summary = baked
+    for name, path in files.items():
+        doc = gltf_json(path)
+        reached = scene_meshes(doc)
+        groups = defaultdict(dict)        # (mesh, source primitive) -> group -> (faces, uuid)
+        for m in three[name]["meshes"]:
+            flags = m["geometry_userData"].get("meshtool")
+            if flags is None:
+                continue
+            key = (m["gltf_mesh"], flags["source_primitive"])
+            faces_uuid = (m["triangles"], m["material"]["uuid"])
+            group = "normalize" if flags["normalize"] else "skip"
+            assert groups[key].setdefault(group, faces_uuid)[0] == m["triangles"]
+        for mi, rec in split_records(doc):
+            if mi not in reached:
+                continue
+            for p in rec["primitives"]:
+                if not p["faces"]:
+                    continue
+                g = groups[(mi, p["source_primitive"])]
+                assert g.get("normalize", (0,))[0] == p["faces_normalize"], (name, mi)
+                assert g.get("skip", (0,))[0] == p["faces_skip"], (name, mi)
+                if "normalize" in g and "skip" in g:
+                    assert g["normalize"][1] != g["skip"][1], (name, mi)   # two materials
+        if name == "default.glb":     # against summary.json too (a mesh input: one primitive)
+            g = groups[(0, 0)]
+            assert g["normalize"][0] == summary[name]["faces_normalize"] == 537
+            assert g["normalize"][0] + g["skip"][0] == summary[name]["faces"]
+
+
+def test_three_skip_shader_drops_normalize_only_for_skip_meshes(three):
+    """useSkipShaders: every skip mesh's fragment shader loses normalize( vNormal ) (the
+    chunk it patches is three's own, so a renamed chunk fails here); normalize meshes keep
+    the stock shader."""
+    n_skip = 0
+    for report in three.values():
+        for m in report["after"]:
+            shader = m["shader"]
+            if m["group"] == "skip":
+                n_skip += 1
+                assert shader["lib"] in ("standard", "physical")
+                assert shader["patched"] and shader["has_plain_vnormal"]
+                assert not shader["has_include"] and not shader["has_normalize_vnormal"]
+                assert shader["cache_key"] == "meshtool-skip"
+            else:
+                assert not shader["patched"]
+    assert n_skip > 10
+
+
+# ---------------------------------------------------------------------------------------------
+# gltf-transform
+
+@pytest.fixture(scope="module")
+def gltf_transform(baked):
+    files, _ = baked
+    node = _node()
+    reports = _run([node, str(JS / "gltf_transform_split.mjs"), *map(str, files.values())],
+                   cwd=JS)
+    assert len(reports) == len(files)
+    return {Path(r["file"]).name: r for r in reports}
+
+
+def _expected_primitives(doc: dict) -> list:
+    """What splitLayout should list for a file, from its JSON."""
+    out = []
+    for mesh in doc.get("meshes", []):
+        prims = []
+        for prim in mesh["primitives"]:
+            mat = doc["materials"][prim["material"]] if "material" in prim else None
+            prims.append({"flags": meshtool_extras(prim),
+                          "materialFlags": meshtool_extras(mat) if mat else None})
+        out.append(prims)
+    return out
+
+
+def _triangle_prims(desc):
+    for m in desc["meshes"]:
+        for p in m["primitives"]:
+            if p["triangles"] is not None and p.get("flags") is not None:
+                yield m, p
+
+
+def test_gltf_transform_reads_primitive_and_material_extras(baked, gltf_transform):
+    files, _ = baked
+    for name, path in files.items():
+        report = gltf_transform[name]
+        doc = gltf_json(path)
+        if "error" in report:    # gltf-transform refuses a GLB that references an image file
+            assert "Cannot resolve external images" in report["error"]
+            assert any("uri" in im for im in doc.get("images", [])), name
+            continue
+        got = [[{"flags": p.get("flags"), "materialFlags": p["materialFlags"]}
+                for p in m["primitives"]] for m in report["before"]["meshes"]]
+        assert got == _expected_primitives(doc), name
+        for _, p in _triangle_prims(report["before"]):
+            assert p["triangles"] == p["flags"]["faces"]
+            assert bool(p["materialFlags"]) == p["flags"]["normalize"]
+    errors = [n for n, r in gltf_transform.items() if "error" in r]
+    assert errors == (["Lantern.glb"] if "Lantern.glb" in files else []), errors
+
+
+def test_gltf_transform_flags_in_source_order_equal_the_bake(gltf_transform):
+    """sourceFlags (mesh extras face_order) gives back the bake's per-face flags."""
+    mesh = meshtool.load(REPO / "data" / "default.ply")
+    expected = meshtool.bake(mesh).normalize.astype(np.uint8)
+    (flags,) = gltf_transform["default.glb"]["flags"][0]
+    got = np.frombuffer(flags.encode(), np.uint8) - ord("0")
+    assert np.array_equal(got, expected)
+    assert expected.sum() == 537 and 0 < expected.sum() < expected.size
+
+
+def test_gltf_transform_which_transforms_keep_the_split(gltf_transform):
+    """On data/default.ply's GLB: prune and dedup keep the layout exactly; join and weld keep
+    the two primitives, their extras and materials but give each its own copy of the vertices
+    they use; simplify keeps the extras but changes the triangles (flags no longer describe
+    them); stripping material extras and names, then dedup + join, merges the groups."""
+    r = gltf_transform["default.glb"]
+    before = r["before"]
+    (mesh,) = before["meshes"]
+    assert [p["flags"]["normalize"] for p in mesh["primitives"]] == [True, False]
+    assert len({p["positionAccessor"] for p in mesh["primitives"]}) == 1      # shared
+    for name in ("prune", "dedup"):
+        assert r["after"][name] == before, name
+    for name in ("join", "weld"):
+        after = r["after"][name]
+        (m,) = after["meshes"]
+        assert [(p["flags"], p["material"], p["materialFlags"], p["triangles"])
+                for p in m["primitives"]] == [
+            (p["flags"], p["material"], p["materialFlags"], p["triangles"])
+            for p in mesh["primitives"]], name
+        assert len({p["positionAccessor"] for p in m["primitives"]}) == 2, name   # detached
+        assert after["vertices"] > before["vertices"], name
+    (m,) = r["after"]["simplify"]["meshes"]
+    for p in m["primitives"]:
+        assert p["flags"] is not None and p["triangles"] < p["flags"]["faces"]
+    (m,) = r["after"]["strip_dedup_join"]["meshes"]
+    assert len(m["primitives"]) == 1 and m["primitives"][0].get("flags") is None
+    assert m["primitives"][0]["triangles"] == 20480
+    assert m["record"]["layout"] == "split"             # the mesh record is left, now stale
+
+
+def test_gltf_transform_transforms_on_the_shared_set(baked, gltf_transform):
+    """Over every asset: prune, dedup and weld keep every flagged primitive with its triangles
+    and the flag/material pairing; join never merges a normalize group with a skip group
+    (normalize triangles, counted by material, are unchanged where join adds no instances)."""
+    files, _ = baked
+    if len(files) < 3:
+        pytest.skip("shared mesh set not found")
+    n_join_merged = 0
+    for name, report in gltf_transform.items():
+        if "error" in report:
+            continue
+        before = report["before"]
+        flagged = sorted((p["flags"]["normalize"], p["triangles"])
+                         for _, p in _triangle_prims(before))
+        for t in ("prune", "dedup", "weld"):
+            after = report["after"][t]
+            got = sorted((p["flags"]["normalize"], p["triangles"])
+                         for _, p in _triangle_prims(after))
+            assert got == flagged, (name, t)
+            for _, p in _triangle_prims(after):
+                assert bool(p["materialFlags"]) == p["flags"]["normalize"], (name, t)
+        after = report["after"]["join"]
+
+        def by_material(desc):
+            tri = [(bool(p["materialFlags"]), p["triangles"]) for m in desc["meshes"]
+                   for p in m["primitives"] if p["triangles"] is not None]
+            return (sum(n for c, n in tri if c), sum(n for c, n in tri if not c))
+
+        if sum(by_material(after)) == sum(by_material(before)):
+            assert by_material(after) == by_material(before), name
+        for _, p in _triangle_prims(after):
+            assert bool(p["materialFlags"]) == p["flags"]["normalize"], name
+        n_join_merged += sum(1 for m in after["meshes"] for p in m["primitives"]
+                             if p["triangles"] is not None and p.get("flags") is None)
+        simplify = report["after"]["simplify"]
+        if "error" in simplify:   # meshoptimizer asserts on POINTS primitives
+            doc = gltf_json(files[name])
+            assert any(p.get("mode") == 0 for m in doc["meshes"] for p in m["primitives"])
+    assert n_join_merged > 0      # join did merge primitives somewhere (and dropped extras)
+
+
+# ---------------------------------------------------------------------------------------------
+# Blender (bpy, optional)
+
+def _blender_python():
+    """A Python where `import bpy` works: $MESHTOOL_BLENDER_PYTHON, .venv-blender, or this one."""
+    candidates = [os.environ.get("MESHTOOL_BLENDER_PYTHON"),
+                  str(REPO / ".venv-blender" / "bin" / "python"), sys.executable]
+    for exe in filter(None, candidates):
+        if Path(exe).exists() and subprocess.run(
+                [exe, "-c", "import bpy"], capture_output=True, timeout=120).returncode == 0:
+            return exe
+    return None
+
+
+@pytest.fixture(scope="module")
+def blender(baked):
+    exe = _blender_python()
+    if exe is None:
+        pytest.skip("bpy (Blender as a Python module) is not importable: scripts/setup.sh "
+                    "--test installs it into .venv-blender (Python 3.11), or set "
+                    "MESHTOOL_BLENDER_PYTHON")
+    files, _ = baked
+    reports = _run([exe, str(BLENDER_SCRIPT), *map(str, files.values())])
+    assert len(reports) == len(files)
+    return {Path(r["file"]).name: r for r in reports}
+
+
+def test_blender_material_slots_hold_the_groups(baked, blender):
+    """Blender's glTF importer: one object per mesh instance, one material slot per material;
+    the polygons of the clone slots are the normalize faces, the others the skip faces
+    (skip_faces), per the mesh record in obj.data["meshtool"]; primitive extras are dropped."""
+    files, summary = baked
+    checked = 0
+    for name in files:
+        for obj in blender[name]["objects"]:
+            rec = obj["record"]
+            if rec is None:          # e.g. the bone shape Blender adds for skinned meshes
+                continue
+            assert rec["schema"] == "meshtool/1" and rec["layout"] == "split"
+            # mesh extras become custom properties (the input's own too, e.g. trimesh's
+            # "units"); primitive extras do not: no property holds {normalize, faces}
+            assert "meshtool" in obj["mesh_properties"]
+            assert not {"normalize", "source_primitive", "faces"} & set(obj["mesh_properties"])
+            faces = sum(p["faces"] for p in rec["primitives"])
+            skip = sum(p.get("faces_skip") or 0 for p in rec["primitives"])
+            assert obj["polygons"] == faces, (name, obj["object"])
+            assert obj["skip_faces"] == skip, (name, obj["object"])
+            for slot in obj["slots"]:
+                if slot["meshtool"] is not None:
+                    assert slot["meshtool"] == {"normalize": True}
+            checked += 1
+    assert checked >= 3
+    (obj,) = blender["default.glb"]["objects"]
+    assert [(s["meshtool"], s["polygons"]) for s in obj["slots"]] == [
+        ({"normalize": True}, summary["default.glb"]["faces_normalize"]),
+        (None, summary["default.glb"]["faces"] - summary["default.glb"]["faces_normalize"])]
+
+
+# ---------------------------------------------------------------------------------------------
+# the doc quotes the scripts
+
+def _regions(path: Path) -> dict:
+    text = path.read_text()
+    found = re.findall(r"^[ \t]*(?://|#) doc:begin (\S+)\n(.*?)^[ \t]*(?://|#) doc:end\n",
+                       text, flags=re.S | re.M)
+    return {name: body for name, body in found}
+
+
+def test_doc_snippets_are_the_scripts():
+    """Every js/python block of docs/integration.md is a doc:begin region of a check script,
+    verbatim, and every region is quoted (so the doc shows only code that a test runs)."""
+    regions = {}
+    for script in SCRIPTS:
+        for name, body in _regions(script).items():
+            assert name not in regions, name
+            regions[name] = body
+    assert len(regions) >= 5
+    doc = DOC.read_text()
+    blocks = re.findall(r"```(?:js|javascript|python)\n(.*?)```", doc, flags=re.S)
+    assert blocks
+    unquoted = set(regions)
+    for block in blocks:
+        match = [n for n, body in regions.items() if body == block]
+        assert match, "a code block of docs/integration.md is no check script's region:\n" + block
+        unquoted -= set(match)
+    assert not unquoted, f"regions not quoted in docs/integration.md: {sorted(unquoted)}"
+    readme = (REPO / "README.md").read_text()
+    assert "docs/integration.md" in readme
