@@ -22,7 +22,7 @@ function splitLayout(document) {
       flags: prim.getExtras().meshtool,         // {normalize, source_primitive, faces}
       material: prim.getMaterial()?.getName() ?? null,
       materialFlags: prim.getMaterial()?.getExtras().meshtool ?? null,  // {normalize: true}
-      triangles: prim.getIndices() ? prim.getIndices().getCount() / 3 : null,
+      triangles: prim.getMode() === 4 ? (prim.getIndices()?.getCount() ?? 0) / 3 : null,
       positionAccessor: root.listAccessors().indexOf(prim.getAttribute("POSITION")),
     })),
   }));

@@ -11,7 +11,8 @@ import { readFile } from "node:fs/promises";
 import * as THREE from "three";
 import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
 
-// Node only: no image decoding (a browser leaves this out).
+// doc:begin three-load-node
+// Node only: no image decoding (in a browser, leave the plugin out).
 const stubImages = (parser) => ({
   name: "meshtool_stub_images",
   loadTexture: () => Promise.resolve(new THREE.Texture()),
@@ -21,8 +22,9 @@ async function load(file) {
   const data = await readFile(file);
   const buffer = data.buffer.slice(data.byteOffset, data.byteOffset + data.byteLength);
   const loader = new GLTFLoader().register(stubImages);
-  return loader.parseAsync(buffer, "");
+  return loader.parseAsync(buffer, "");   // gltf.scene, gltf.parser.associations
 }
+// doc:end
 
 // doc:begin three-flags
 // GLTFLoader: a glTF mesh with several primitives becomes a THREE.Group of THREE.Mesh, one
