@@ -113,6 +113,16 @@ def _node():
 # three.js
 
 @pytest.fixture(scope="module")
+def portable(tmp_path_factory):
+    """data/default.ply in the portable layout (one unwelded primitive, _ETA and _NORMALIZE)."""
+    mesh = meshtool.load(REPO / "data" / "default.ply")
+    result = meshtool.bake(mesh)
+    path = tmp_path_factory.mktemp("portable") / "default_portable.glb"
+    meshtool.save(mesh, result, path, gltf_layout="portable")
+    return path, mesh.n_faces, int(result.normalize.sum())
+
+
+@pytest.fixture(scope="module")
 def three(baked):
     files, _ = baked
     node = _node()
@@ -156,7 +166,7 @@ def test_three_primitive_extras_are_geometry_userdata(baked, three):
         expected = {(mi, pi) for mi in reached for pi, p in enumerate(doc["meshes"][mi]["primitives"])
                     if meshtool_extras(p) is not None}
         assert expected <= seen, (name, sorted(expected - seen)[:5])
-    assert checked >= 3
+    assert checked >= (3 if GLTF_INPUTS else 2)
 
 
 def test_three_face_counts_and_distinct_materials(baked, three):
@@ -190,6 +200,20 @@ def test_three_face_counts_and_distinct_materials(baked, three):
             g = groups[(0, 0)]
             assert g["normalize"][0] == summary[name]["faces_normalize"] == 537
             assert g["normalize"][0] + g["skip"][0] == summary[name]["faces"]
+            # one position BufferAttribute for both Meshes, two index buffers
+            (a, b) = three[name]["meshes"]
+            assert a["position_id"] == b["position_id"] and a["index_id"] != b["index_id"]
+
+
+def test_three_portable_layout_is_vertex_attributes(portable):
+    """Portable layout: GLTFLoader keeps _ETA and _NORMALIZE as geometry attributes `_eta` and
+    `_normalize` (lowercased), 3 vertices a face; the split helpers leave it alone."""
+    path, faces, n_normalize = portable
+    (report,) = _run([_node(), str(JS / "three_split.mjs"), str(path)], cwd=JS)
+    (m,) = report["meshes"]
+    assert m["portable"] == {"vertices": 3 * faces, "ones": 3 * n_normalize, "eta": True}
+    assert m["group"] == "unknown" and not report["after"][0]["shader"]["patched"]
+    assert n_normalize == 537
 
 
 def test_three_skip_shader_drops_normalize_only_for_skip_meshes(three):
@@ -208,7 +232,7 @@ def test_three_skip_shader_drops_normalize_only_for_skip_meshes(three):
                 assert shader["cache_key"] == "meshtool-skip"
             else:
                 assert not shader["patched"]
-    assert n_skip > 10
+    assert n_skip > (10 if GLTF_INPUTS else 0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -344,6 +368,20 @@ def test_gltf_transform_transforms_on_the_shared_set(baked, gltf_transform):
     assert n_join_merged > 0      # join did merge primitives somewhere (and dropped extras)
 
 
+def test_gltf_transform_portable_survives_join_and_weld(portable):
+    """Portable layout: the per-vertex flags survive every transform but simplify (weld merges
+    some vertices, 61440 -> 56132 for default.ply, and the per-face flags stay right)."""
+    path, faces, n_normalize = portable
+    (report,) = _run([_node(), str(JS / "gltf_transform_split.mjs"), str(path)], cwd=JS)
+    for name, desc in [("before", report["before"]), *report["after"].items()]:
+        ((p,),) = [m["primitives"] for m in desc["meshes"]]
+        if name == "simplify":
+            assert p["triangles"] < faces
+        else:
+            assert (p["triangles"], p["portableFacesNormalize"]) == (faces, n_normalize), name
+    assert report["after"]["weld"]["vertices"] < report["before"]["vertices"] == 3 * faces
+
+
 # ---------------------------------------------------------------------------------------------
 # Blender (bpy, optional)
 
@@ -395,11 +433,23 @@ def test_blender_material_slots_hold_the_groups(baked, blender):
                 if slot["meshtool"] is not None:
                     assert slot["meshtool"] == {"normalize": True}
             checked += 1
-    assert checked >= 3
+    assert checked >= (3 if GLTF_INPUTS else 1)
     (obj,) = blender["default.glb"]["objects"]
+    assert obj["vertices"] == 10483 > 10242       # the vertices the two groups share, doubled
     assert [(s["meshtool"], s["polygons"]) for s in obj["slots"]] == [
         ({"normalize": True}, summary["default.glb"]["faces_normalize"]),
         (None, summary["default.glb"]["faces"] - summary["default.glb"]["faces_normalize"])]
+
+
+def test_blender_portable_layout_is_point_attributes(portable, blender):
+    """Portable layout: Blender imports _ETA and _NORMALIZE as point attributes, no vertex
+    merged (20480 polygons); skip_faces leaves a portable mesh alone."""
+    path, faces, n_normalize = portable
+    (report,) = _run([_blender_python(), str(BLENDER_SCRIPT), str(path)])
+    (obj,) = report["objects"]
+    assert obj["polygons"] == faces and obj["vertices"] == 3 * faces
+    assert {"_ETA", "_NORMALIZE"} <= set(obj["attributes"])
+    assert obj["portable_normalize_faces"] == n_normalize and obj["skip_faces"] == 0
 
 
 # ---------------------------------------------------------------------------------------------

@@ -35,9 +35,23 @@ def skip_faces(obj):
     holds a clone, `material["meshtool"]["normalize"]` true. The mesh-level record is
     `obj.data["meshtool"]` (schema, layout, counts per source primitive).
     """
+    record = obj.data.get("meshtool")
+    if record is None or record.get("layout") != "split":
+        return []                 # not baked, or the portable layout: see below
     normalize_slots = {i for i, slot in enumerate(obj.material_slots)
                        if is_normalize_material(slot.material)}
     return [p.index for p in obj.data.polygons if p.material_index not in normalize_slots]
+# doc:end
+
+
+# doc:begin blender-portable
+def portable_normalize_faces(obj):
+    """Portable layout: polygon indices whose vertices carry _NORMALIZE = 1 (a point attribute)."""
+    attribute = obj.data.attributes.get("_NORMALIZE")
+    if attribute is None:
+        return None
+    values = [d.value for d in attribute.data]
+    return [p.index for p in obj.data.polygons if values[p.vertices[0]] == 1.0]
 # doc:end
 
 
@@ -70,6 +84,9 @@ def describe(path):
                        "polygons": per_slot[i]}
                       for i, s in enumerate(obj.material_slots)],
             "skip_faces": len(skip_faces(obj)),
+            "portable_normalize_faces": (None if portable_normalize_faces(obj) is None
+                                         else len(portable_normalize_faces(obj))),
+            "attributes": sorted(a.name for a in mesh.attributes if not a.name.startswith(".")),
         })
     return {"file": path, "blender": bpy.app.version_string, "objects": objects}
 

@@ -4,13 +4,13 @@
 // Usage: node gltf_transform_split.mjs FILE.glb...
 // docs/integration.md quotes the regions between "doc:begin NAME" and "doc:end" verbatim
 // (tests/test_integration_readers.py checks that the quotes and this file agree).
+// doc:begin gltf-transform-read
 import { readFile } from "node:fs/promises";
 import { Logger, NodeIO } from "@gltf-transform/core";
 import { ALL_EXTENSIONS } from "@gltf-transform/extensions";
 import { dedup, join, prune, simplify, weld } from "@gltf-transform/functions";
-import { MeshoptSimplifier } from "meshoptimizer";
+import { MeshoptSimplifier } from "meshoptimizer";   // for simplify only
 
-// doc:begin gltf-transform-read
 const io = new NodeIO().registerExtensions(ALL_EXTENSIONS);
 
 function splitLayout(document) {
@@ -22,7 +22,8 @@ function splitLayout(document) {
       flags: prim.getExtras().meshtool,         // {normalize, source_primitive, faces}
       material: prim.getMaterial()?.getName() ?? null,
       materialFlags: prim.getMaterial()?.getExtras().meshtool ?? null,  // {normalize: true}
-      triangles: prim.getMode() === 4 ? (prim.getIndices()?.getCount() ?? 0) / 3 : null,
+      triangles: prim.getMode() === 4
+        ? (prim.getIndices() ?? prim.getAttribute("POSITION")).getCount() / 3 : null,
       positionAccessor: root.listAccessors().indexOf(prim.getAttribute("POSITION")),
     })),
   }));
@@ -45,6 +46,19 @@ function sourceFlags(mesh) {
 }
 // doc:end
 
+// doc:begin gltf-transform-portable
+// Portable layout: every vertex carries its face's flag in _NORMALIZE (1.0 = normalize).
+function portableFacesNormalize(prim) {
+  const flags = prim.getAttribute("_NORMALIZE")?.getArray();
+  if (!flags) return null;
+  const indices = prim.getIndices()?.getArray();          // weld and join add indices
+  const corners = indices ? indices.length : flags.length;
+  let n = 0;
+  for (let c = 0; c < corners; c += 3) n += flags[indices ? indices[c] : c] === 1 ? 1 : 0;
+  return n;
+}
+// doc:end
+
 function uploadVertices(document) {
   // distinct vertex accessors in use, counted once each (what a GPU upload holds)
   const seen = new Set();
@@ -59,8 +73,11 @@ function uploadVertices(document) {
 }
 
 function describe(document) {
-  const meshes = splitLayout(document).map((m) => ({
+  const prims = document.getRoot().listMeshes().map((mesh) => mesh.listPrimitives());
+  const meshes = splitLayout(document).map((m, i) => ({
     ...m,
+    primitives: m.primitives.map((p, j) => ({
+      ...p, portableFacesNormalize: portableFacesNormalize(prims[i][j]) })),
     record: m.record ? { schema: m.record.schema, layout: m.record.layout,
                          primitives: m.record.primitives.map((p) => ({
                            source_primitive: p.source_primitive, faces: p.faces,
@@ -71,6 +88,7 @@ function describe(document) {
            vertices: uploadVertices(document) };
 }
 
+// doc:begin gltf-transform-transforms
 // Drop every trace of the flags from the materials (what a tool that strips extras and
 // names does): dedup then merges each clone into its original and join merges the groups.
 function stripMaterialExtras() {
@@ -91,6 +109,8 @@ const TRANSFORMS = {
   simplify: () => [weld(), simplify({ simplifier: MeshoptSimplifier, ratio: 0.5, error: 0.01 })],
   strip_dedup_join: () => [stripMaterialExtras(), dedup(), join()],
 };
+// each: document = await io.readBinary(bytes); await document.transform(...TRANSFORMS[name]());
+// doc:end
 
 for (const file of process.argv.slice(2)) {
   const bytes = new Uint8Array(await readFile(file));
@@ -103,7 +123,7 @@ for (const file of process.argv.slice(2)) {
   }
   const out = { file, before: describe(document), after: {},
                 flags: document.getRoot().listMeshes().map((mesh) =>
-                  mesh.getExtras().meshtool
+                  mesh.getExtras().meshtool?.layout === "split"
                     ? sourceFlags(mesh).map((f) => (f ? f.join("") : null)) : null) };
   for (const [name, make] of Object.entries(TRANSFORMS)) {
     const doc = await io.readBinary(bytes);

@@ -7,11 +7,11 @@
 // reads no `window`, `document` or `self` for geometry and materials, and it picks
 // TextureLoader (which would need `document`) only to decode images; the plugin
 // `stubImages` below answers every texture with an empty THREE.Texture instead.
+// doc:begin three-load-node
 import { readFile } from "node:fs/promises";
 import * as THREE from "three";
 import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
 
-// doc:begin three-load-node
 // Node only: no image decoding (in a browser, leave the plugin out).
 const stubImages = (parser) => ({
   name: "meshtool_stub_images",
@@ -32,7 +32,7 @@ async function load(file) {
 // mesh.userData (every Mesh of the group), material extras in mesh.material.userData.
 function meshtoolGroup(mesh) {
   const flags = mesh.geometry.userData.meshtool;  // {normalize, source_primitive, faces}
-  if (flags === undefined) return "unknown";      // not a split primitive: normalize
+  if (typeof flags?.normalize !== "boolean") return "unknown";  // not split: normalize
   return flags.normalize ? "normalize" : "skip";
 }
 // doc:end
@@ -64,6 +64,13 @@ function useSkipShaders(scene) {
 }
 // doc:end
 
+// doc:begin three-portable
+// Portable layout: per-vertex float attributes; GLTFLoader lowercases custom names.
+function portableFlags(mesh) {
+  return mesh.geometry.attributes._normalize?.array ?? null;  // 1.0 = normalize, 3 a face
+}
+// doc:end
+
 // What onBeforeCompile does to the fragment shader three would compile for this material
 // (the ShaderLib source before includes are resolved, as WebGLPrograms hands it over).
 function shaderCheck(material) {
@@ -83,6 +90,9 @@ function shaderCheck(material) {
   };
 }
 
+const ids = new Map();      // object identity -> small integer, to show what is shared
+const idOf = (object) => (ids.has(object) ? ids.get(object) : ids.set(object, ids.size).get(object));
+
 for (const file of process.argv.slice(2)) {
   const gltf = await load(file);
   const meshes = [];
@@ -90,6 +100,7 @@ for (const file of process.argv.slice(2)) {
     if (!object.isMesh) return;
     const assoc = gltf.parser.associations.get(object) ?? {};
     const index = object.geometry.index;
+    const portable = portableFlags(object);
     meshes.push({
       name: object.name,
       parent_is_group: object.parent?.type === "Group",
@@ -98,6 +109,8 @@ for (const file of process.argv.slice(2)) {
       gltf_primitive: assoc.primitives ?? null,
       group: meshtoolGroup(object),
       triangles: (index ? index.count : object.geometry.attributes.position.count) / 3,
+      position_id: idOf(object.geometry.attributes.position),
+      index_id: index ? idOf(index) : null,
       geometry_userData: object.geometry.userData,
       mesh_userData_meshtool: object.userData.meshtool
         ? { schema: object.userData.meshtool.schema, layout: object.userData.meshtool.layout,
@@ -105,6 +118,9 @@ for (const file of process.argv.slice(2)) {
               source_primitive: p.source_primitive, faces: p.faces,
               faces_normalize: p.faces_normalize, faces_skip: p.faces_skip })) }
         : null,
+      portable: portable && { vertices: portable.length,
+                              ones: portable.reduce((n, v) => n + (v === 1 ? 1 : 0), 0),
+                              eta: object.geometry.attributes._eta !== undefined },
       material: { name: object.material.name, uuid: object.material.uuid,
                   type: object.material.type, userData: object.material.userData },
     });
