@@ -22,11 +22,13 @@ if [ "${1:-}" = "--test" ]; then
     (cd tests/js && npm ci --no-audit --no-fund --silent) || echo "warning: npm install of tests/js packages failed" >&2
   fi
   # Blender as a Python module (optional reader check, tests/test_integration_readers.py): a
-  # separate venv, because bpy 5.0.1 pins numpy<2 and is built for Python 3.11 only (bpy 5.1+
-  # needs Python 3.13). About 15 s here (a 374 MB wheel, 821 MB installed). MESHTOOL_NO_BLENDER=1
-  # leaves it out; the Blender test then skips.
-  if [ -z "${MESHTOOL_NO_BLENDER:-}" ] && [ ! -x .venv-blender/bin/python ] \
+  # separate venv, because bpy 5.0.1 pins numpy<2, and it is built for Python 3.11 only (pip
+  # offers no newer bpy for 3.11). About 15 s here (a 374 MB wheel, 821 MB installed).
+  # MESHTOOL_NO_BLENDER=1 leaves it out; the Blender test then skips.
+  if [ -z "${MESHTOOL_NO_BLENDER:-}" ] \
+      && ! .venv-blender/bin/python -c 'import bpy' >/dev/null 2>&1 \
       && "$PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+    rm -rf .venv-blender
     ("$PY" -m venv .venv-blender && .venv-blender/bin/python -m pip install -q bpy==5.0.1) \
       || { rm -rf .venv-blender; echo "warning: could not install bpy; the Blender check will skip" >&2; }
   fi
