@@ -731,7 +731,7 @@ class _Job:
     fmt: str
     layout: str
     overwrite: bool
-    scene_path: str | None
+    scene: object | None    # the parsed Scene: workers need not reach the scene file
     fresh: bool = False     # the output did not exist when the batch began (executor runs)
 
 
@@ -783,7 +783,7 @@ def _bake_one(job: _Job) -> FileResult:
                 raise BadParameterError(
                     f"output {dst} exists and was not written by meshtool "
                     "(use --overwrite to replace it)", src)
-        scene = _load_scene(job.scene_path)
+        scene = job.scene
         from .io import format_of
         in_fmt = format_of(src)
         try:
@@ -967,6 +967,8 @@ def _set_threads(n: int) -> int | None:
     """Let compiled (numba) kernels use at most ``n`` threads here; returns the previous count."""
     try:
         import numba
+
+        from .kernels import jit  # noqa: F401 - the threading layer, before numba launches it
         before = numba.get_num_threads()
         numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
         return before
@@ -996,6 +998,10 @@ def _stop_after_running(ex, futs) -> None:
     try:
         cf.wait(running)
     except KeyboardInterrupt:
+        import threading
+        # the batch is being abandoned: the pool's manager and queue threads race the workers
+        # killed under them (CPython gh-107219) and may print a traceback; silence them
+        threading.excepthook = lambda args: None
         for proc in list((getattr(ex, "_processes", None) or {}).values()):
             with contextlib.suppress(Exception):
                 proc.kill()
@@ -1150,7 +1156,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         fresh = executor is not None and not (str(dst) in existing if remote_out
                                               else Path(dst).exists())
         jobs_list.append((i, _Job(str(src), str(dst), params, fmt, gltf_layout, overwrite,
-                                  scene_path, fresh=fresh)))
+                                  _load_scene(scene_path), fresh=fresh)))
     n_jobs = jobs or os.cpu_count() or 1
     if executor is not None:
         _run_on_executor(executor, jobs_list, plan, results, progress)

@@ -248,7 +248,7 @@ def test_cli_bakes_on_a_local_dask_cluster_and_prints_the_dashboard(library, loc
     assert "dask: 2 worker(s), 2 thread(s) at tcp://" in proc.stderr
     assert "dashboard: http://" in proc.stderr
     assert "error:" in proc.stderr and "broken.ply" in proc.stderr
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
     assert _outputs(tmp_path) == _outputs(out_local)
 
 
@@ -392,3 +392,24 @@ def test_file_urls_on_dask_equal_the_same_urls_in_this_process(library, cluster,
     assert sum(r.status == "baked" for r in there) == 7
     assert _outputs(tmp_path / "dask") == _outputs(tmp_path / "here")     # byte for byte
     assert not list((tmp_path / "dask").rglob("*" + TEMP_SUFFIX))
+
+
+def test_distributed_benchmark_measures_every_variant_on_both_libraries(tmp_path):
+    """The benchmark runs end to end on tiny libraries (its figures are not checked)."""
+    out = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "meshtool", "bench", "distributed", "--small", "3x200",
+         "--large", "1x2000", "--repeats", "1", "--workdir", str(tmp_path / "w"), "--json",
+         str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(out.read_text())
+    variants = {"local", "dask_new", "dask_running", "api_grouped", "api_per_file"}
+    for name, n in (("small", 3), ("large", 1)):
+        lib = doc["libraries"][name]
+        assert lib["meshes"] == n and set(lib["seconds_median"]) == variants
+        assert all(v > 0 for v in lib["files_per_s"].values())
+        assert lib["ratio_to_local"]["local"] == 1.0
+        # every variant baked the same library into its own folder
+        for v in ("local", "dask_new", "dask_running"):
+            assert len(list((tmp_path / "w" / f"{name}_{v}").glob("*.ply"))) == n
+    assert "files/s" in proc.stdout

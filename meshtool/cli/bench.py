@@ -1,6 +1,6 @@
 """``meshtool bench NAME [ARGS...]``: run ``meshtool.bench.NAME.main(ARGS)``.
 
-NAME is one of kernels, bake, report, shading; the remaining arguments go to the benchmark
+NAME is one of kernels, bake, report, shading, distributed; the remaining arguments go to the benchmark
 unchanged (``meshtool bench shading --help`` shows its own options).
 """
 
@@ -15,6 +15,7 @@ BENCHMARKS = {
     "bake": "the bake pipeline on the shared meshes",
     "report": "skip rate against mesh density (report figures)",
     "shading": "per-fragment cost and error of each normalization method",
+    "distributed": "files/s of a batch on Dask against the local process pool",
 }
 
 
@@ -26,7 +27,7 @@ BENCHMARKS = {
 @click.argument("args", nargs=-1, type=click.UNPROCESSED)
 @click.pass_context
 def command(ctx, name, args):
-    """Benchmarks: NAME is kernels, bake, report or shading; ARGS go to the benchmark."""
+    """Benchmarks: NAME is kernels, bake, report, shading or distributed; ARGS go to the benchmark."""
     if name in (None, "-h", "--help"):
         click.echo(ctx.get_help())
         click.echo("\nBenchmarks:")
