@@ -4,6 +4,8 @@ import re
 import shutil
 from pathlib import Path
 
+import pytest
+
 from meshtool.cli import COMMANDS
 
 REPO = Path(__file__).resolve().parent.parent
@@ -47,13 +49,18 @@ def test_readme_api_example_runs(tmp_path, monkeypatch):
     assert (tmp_path / "baked" / "summary.json").is_file()
 
 
-def test_every_render_option_is_documented():
-    """Each option of ``meshtool render`` (the GL backend's included) is named in the README
-    or a doc page."""
-    from meshtool.cli.render import command
-
+@pytest.mark.parametrize("name", ["info", "bake", "lod", "report", "render"])
+def test_every_option_is_documented(name):
+    """Each long option of each command (render's GL backend, the executors of bake, lod and
+    report included) is named in the README or a doc page."""
+    import importlib
+    command = importlib.import_module(f"meshtool.cli.{name}").command
     docs = README + "".join(p.read_text(encoding="utf-8") for p in (REPO / "docs").glob("*.md"))
     names = [o for p in command.params for o in p.opts if o.startswith("--")]
-    assert "--backend" in names and "--gl-variant" in names
+    assert len(names) >= 2
+    if name == "render":
+        assert "--backend" in names and "--gl-variant" in names
+    if name in ("bake", "lod", "report"):
+        assert "--executor" in names and "--scheduler" in names
     missing = [o for o in names if o not in docs]
     assert not missing, missing
