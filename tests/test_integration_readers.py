@@ -430,14 +430,15 @@ def test_blender_material_slots_hold_the_groups(baked, blender):
             assert obj["polygons"] == faces, (name, obj["object"])
             assert obj["skip_faces"] == skip, (name, obj["object"])
             for slot in obj["slots"]:
-                if slot["meshtool"] is not None:
-                    assert slot["meshtool"] == {"normalize": True}
+                if slot["meshtool"] is not None:     # the clone names its source material
+                    assert set(slot["meshtool"]) == {"normalize", "material"}
+                    assert slot["meshtool"]["normalize"] is True
             checked += 1
     assert checked >= (3 if GLTF_INPUTS else 1)
     (obj,) = blender["default.glb"]["objects"]
     assert obj["vertices"] == 10483 > 10242       # the vertices the two groups share, doubled
     assert [(s["meshtool"], s["polygons"]) for s in obj["slots"]] == [
-        ({"normalize": True}, summary["default.glb"]["faces_normalize"]),
+        ({"normalize": True, "material": "meshtool skip"}, summary["default.glb"]["faces_normalize"]),
         (None, summary["default.glb"]["faces"] - summary["default.glb"]["faces_normalize"])]
 
 
