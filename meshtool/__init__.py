@@ -7,6 +7,7 @@ Public API (imported lazily, so ``import meshtool`` stays cheap)::
     result = meshtool.bake(mesh, criterion="eta", threshold=0.005)
     meshtool.save(mesh, result, "out.ply")
     results = meshtool.bake_files(["meshes/"], "out/")
+    results = meshtool.bake_files(["s3://lib/"], "s3://baked/", executor=dask_client)
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ _LAZY = {
     "load_scene": "meshtool.scene",
     "lod_chain": "meshtool.lod",
     "lod_statistics": "meshtool.lod",
+    "lod_statistics_files": "meshtool.lod",
     "write_report": "meshtool.report",
     "render": "meshtool.render",
 }

@@ -413,3 +413,18 @@ def test_distributed_benchmark_measures_every_variant_on_both_libraries(tmp_path
         for v in ("local", "dask_new", "dask_running"):
             assert len(list((tmp_path / "w" / f"{name}_{v}").glob("*.ply"))) == n
     assert "files/s" in proc.stdout
+
+
+def test_the_docs_api_example_runs(library, cluster, tmp_path):
+    """docs/distributed.md's Python example, pointed at the test cluster and folders."""
+    import re
+    doc = (REPO / "docs" / "distributed.md").read_text(encoding="utf-8")
+    code = next(b for b in re.findall(r"```python\n(.*?)```", doc, flags=re.S)
+                if "bake_files" in b and "tcp://sched:8786" in b)
+    code = (code.replace("tcp://sched:8786", cluster.scheduler_address)
+            .replace("/shared/library", str(library)).replace("/shared/", f"{tmp_path}/"))
+    ns = {"__name__": "__main__"}
+    exec(compile(code, "docs/distributed.md", "exec"), ns)
+    assert sum(r.status == "baked" for r in ns["results"]) == 7
+    assert len(ns["stats"]) == 8 and (tmp_path / "report" / "index.html").is_file()
+    assert (tmp_path / "baked" / "summary.json").is_file()
