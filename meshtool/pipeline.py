@@ -844,10 +844,10 @@ def _bake_staged(job: _Job, t0: float) -> FileResult:
             if local.status == "baked":
                 if remote.is_url(dst):
                     remote.upload(local_out / name, dst)
-                else:
-                    for p in sorted(local_out.rglob("*")):      # a local output folder
+                else:                                           # a local output folder
+                    from .io.atomic import atomic_write_bytes
+                    for p in sorted(local_out.rglob("*")):
                         if p.is_file():
-                            from .io.atomic import atomic_write_bytes
                             atomic_write_bytes(Path(dst).parent / p.relative_to(local_out),
                                                p.read_bytes())
     except MeshtoolError as exc:
@@ -1094,8 +1094,9 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         Called with each FileResult as it completes.
     executor : concurrent.futures.Executor or distributed.Client, optional
         Run the files there instead (``jobs`` is then not used): one task per file, small
-        files grouped (:func:`_group_jobs`). Inputs, outputs and the scene file must be paths
-        that every worker reaches (docs/distributed.md). A worker that dies is retried by
+        files grouped (:func:`_group_jobs`). Inputs and outputs must be paths that every
+        worker reaches, or fsspec URLs (docs/distributed.md); the scene goes to the workers
+        parsed. A worker that dies is retried by
         the executor (Dask does); a file written by a try whose worker died before reporting
         is listed as baked, once.
 
@@ -1127,8 +1128,9 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
             raise
         except MeshtoolError as exc:
             raise BadParameterError(exc.message, exc.path) from None
+    scene_obj = _load_scene(scene_path)
     params = BakeParameters(criterion=criterion,
-                            threshold=_threshold_for(threshold, _load_scene(scene_path)),
+                            threshold=_threshold_for(threshold, scene_obj),
                             normals=normals, crease_angle_deg=crease_angle_deg, scene=scene_tag)
     remote_out = _is_url(outdir)
     outdir = str(outdir).rstrip("/") if remote_out else Path(outdir)
@@ -1156,7 +1158,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         fresh = executor is not None and not (str(dst) in existing if remote_out
                                               else Path(dst).exists())
         jobs_list.append((i, _Job(str(src), str(dst), params, fmt, gltf_layout, overwrite,
-                                  _load_scene(scene_path), fresh=fresh)))
+                                  scene_obj, fresh=fresh)))
     n_jobs = jobs or os.cpu_count() or 1
     if executor is not None:
         _run_on_executor(executor, jobs_list, plan, results, progress)

@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["main", "run", "write_input_ply", "write_positions_ply"]
+__all__ = ["main", "run", "write_input_ply", "write_positions_ply", "meshes_x_faces", "report"]
 
 _BARE_IO = r"""
 import sys, numpy as np, trimesh
@@ -227,16 +227,26 @@ def main(argv=None) -> int:
     p.add_argument("--workdir", default=None, help="keep inputs/outputs here (default: temp)")
     p.add_argument("--json", dest="json_path", default=None, help="write the figures here")
     a = p.parse_args(argv)
-    try:
-        nm, nf = (int(x) for x in a.folder.lower().split("x"))
-    except ValueError:
-        p.error("--folder must look like 20x100000")
+    folder = meshes_x_faces(p, "--folder", a.folder)
     skip = {s.strip() for s in a.skip.split(",") if s.strip()}
-    res = run(faces=a.faces, big_faces=a.big_faces, folder=(nm, nf), repeats=a.repeats,
+    res = run(faces=a.faces, big_faces=a.big_faces, folder=folder, repeats=a.repeats,
               skip=skip, workdir=a.workdir)
-    _print(res)
-    if a.json_path:
-        Path(a.json_path).write_text(json.dumps(res, indent=2) + "\n")
+    return report(res, _print, a.json_path)
+
+
+def meshes_x_faces(parser, option: str, text: str) -> tuple[int, int]:
+    """``"20x100000"`` -> ``(20, 100000)``; anything else is the parser's usage error."""
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(x.strip().isdigit() and int(x) > 0 for x in parts):
+        parser.error(f"{option} must look like 20x100000 (MESHESxFACES), got {text!r}")
+    return int(parts[0]), int(parts[1])
+
+
+def report(res: dict, print_table, json_path) -> int:
+    """Print a benchmark's figures and write them as JSON when asked; the exit code."""
+    print_table(res)
+    if json_path:
+        Path(json_path).write_text(json.dumps(res, indent=2) + "\n")
     return 0
 
 

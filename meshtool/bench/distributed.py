@@ -20,7 +20,6 @@ Usage: ``meshtool bench distributed [--small 200x2000] [--large 4x1000000] [--wo
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -139,18 +138,11 @@ def main(argv=None) -> int:
     p.add_argument("--workdir", default=None, help="keep inputs/outputs here (default: temp)")
     p.add_argument("--json", dest="json_path", default=None, help="write the figures here")
     a = p.parse_args(argv)
-    try:
-        small = tuple(int(x) for x in a.small.lower().split("x"))
-        large = tuple(int(x) for x in a.large.lower().split("x"))
-        assert len(small) == 2 and len(large) == 2
-    except (ValueError, AssertionError):
-        p.error("--small and --large must look like 200x2000")
-    res = run(small=small, large=large, workers=a.workers, repeats=a.repeats,
-              workdir=a.workdir)
-    _print(res)
-    if a.json_path:
-        Path(a.json_path).write_text(json.dumps(res, indent=2) + "\n")
-    return 0
+    from .bake import meshes_x_faces, report
+    res = run(small=meshes_x_faces(p, "--small", a.small),
+              large=meshes_x_faces(p, "--large", a.large), workers=a.workers,
+              repeats=a.repeats, workdir=a.workdir)
+    return report(res, _print, a.json_path)
 
 
 if __name__ == "__main__":  # pragma: no cover
