@@ -35,17 +35,11 @@ def open_executor(executor: str, scheduler: str | None, jobs: int | None, quiet:
         return
     from ..errors import BadParameterError
     from ..executors import dask_client, describe
-    try:
-        cm = dask_client(scheduler, n_workers=jobs)
-        client = cm.__enter__()
-    except BadParameterError as exc:
-        raise click.UsageError(str(exc)) from None
-    try:
+    with contextlib.ExitStack() as stack:
+        try:
+            client = stack.enter_context(dask_client(scheduler, n_workers=jobs))
+        except BadParameterError as exc:
+            raise click.UsageError(str(exc)) from None
         if not quiet:
             click.echo(describe(client), err=True)
         yield client
-    except BaseException as exc:
-        if not cm.__exit__(type(exc), exc, exc.__traceback__):
-            raise
-    else:
-        cm.__exit__(None, None, None)
