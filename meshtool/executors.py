@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import logging
 import os
 import uuid
 from collections.abc import Callable, Iterable, Iterator
@@ -130,6 +131,27 @@ def describe(client) -> str:
 
 
 @contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the block runs (in the main thread; elsewhere nothing changes).
+
+    A LocalCluster's workers are processes in the terminal's process group: Ctrl-C reached
+    them too and each printed a KeyboardInterrupt traceback. Started with SIGINT ignored, they
+    keep it ignored (an ignored signal survives exec, and Python leaves it so); the batch
+    process alone decides, and closing the cluster stops them.
+    """
+    import signal
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:                 # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
 def dask_client(scheduler: str | None = None, *, n_workers: int | None = None,
                 dashboard_address: str = ":8787", timeout: float | None = None):
     """A ``distributed.Client`` for a batch: connected to ``scheduler``, or to a LocalCluster.
@@ -167,9 +189,11 @@ def dask_client(scheduler: str | None = None, *, n_workers: int | None = None,
             else:
                 client = distributed.Client(scheduler, **wait)
         else:
-            cluster = distributed.LocalCluster(
-                n_workers=max(1, int(n_workers or os.cpu_count() or 1)), threads_per_worker=1,
-                processes=True, dashboard_address=dashboard_address)
+            with _sigint_ignored():   # the workers spawned now keep Ctrl-C ignored
+                cluster = distributed.LocalCluster(
+                    n_workers=max(1, int(n_workers or os.cpu_count() or 1)),
+                    threads_per_worker=1, processes=True, dashboard_address=dashboard_address,
+                    silence_logs=logging.ERROR)   # meshtool reports what failed, per file
             client = distributed.Client(cluster, **wait)
     except (OSError, TimeoutError) as exc:
         if cluster is not None:

@@ -428,3 +428,32 @@ def test_the_docs_api_example_runs(library, cluster, tmp_path):
     assert sum(r.status == "baked" for r in ns["results"]) == 7
     assert len(ns["stats"]) == 8 and (tmp_path / "report" / "index.html").is_file()
     assert (tmp_path / "baked" / "summary.json").is_file()
+
+
+def test_ctrl_c_stops_a_dask_batch_cleanly(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) during a batch on a
+    LocalCluster: exit 130, "aborted", no traceback from the workers, complete outputs only."""
+    import signal
+    from meshtool.bench.bake import write_input_ply
+    src = tmp_path / "in"
+    src.mkdir()
+    for i in range(10):
+        write_input_ply(src / f"m{i}.ply", 200_000, seed=i)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "meshtool", "bake", str(src), "-o", str(out), "--executor",
+         "dask", "--jobs", "2", "-q"], stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t_end = time.monotonic() + 120
+    while time.monotonic() < t_end and proc.poll() is None and not list(out.glob("*.ply")):
+        time.sleep(0.02)
+    assert proc.poll() is None, "the batch finished before Ctrl-C"
+    os.killpg(proc.pid, signal.SIGINT)
+    err = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "aborted" and "Traceback" not in err, err
+    import plyfile
+    done = list(out.glob("*.ply"))
+    assert 0 < len(done) < 10
+    for p in done:                      # every visible output is complete
+        assert plyfile.PlyData.read(str(p))["face"].count > 0
