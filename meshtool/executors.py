@@ -193,7 +193,9 @@ def dask_client(scheduler: str | None = None, *, n_workers: int | None = None,
                 cluster = distributed.LocalCluster(
                     n_workers=max(1, int(n_workers or os.cpu_count() or 1)),
                     threads_per_worker=1, processes=True, dashboard_address=dashboard_address,
-                    silence_logs=logging.ERROR)   # meshtool reports what failed, per file
+                    # meshtool reports what failed, per file; the cluster's own log only
+                    # adds shutdown races (a last heartbeat to a closed scheduler)
+                    silence_logs=logging.CRITICAL)
             client = distributed.Client(cluster, **wait)
     except (OSError, TimeoutError) as exc:
         if cluster is not None:
