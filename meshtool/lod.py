@@ -852,8 +852,10 @@ def lod_statistics_files(inputs: Iterable, *, executor=None, **options) -> tuple
     from .executors import run_unordered, task_error
     records: list = [None] * len(files)
     tasks = [(p, options, keep) for p in files]
-    for n, (i, ok, value) in enumerate(run_unordered(executor, _lod_task, tasks,
-                                                     key_prefix="meshtool-lod"), 1):
+    n_done = 0
+
+    def done(i, ok, value):
+        nonlocal n_done
         if ok:
             records[i], kept = value
             if keep is not None:
@@ -862,6 +864,20 @@ def lod_statistics_files(inputs: Iterable, *, executor=None, **options) -> tuple
             records[i] = MeshStatistics(path=files[i], levels=(),
                                         error=f"{files[i]}: task failed on every try: "
                                               f"{task_error(value)}")
+        n_done += 1
         if progress is not None:
-            progress(n, len(files), records[i])
+            progress(n_done, len(files), records[i])
+
+    suspects = []
+    for i, ok, value in run_unordered(executor, _lod_task, tasks, key_prefix="meshtool-lod"):
+        if ok:
+            done(i, ok, value)
+        else:
+            suspects.append(i)
+    # a task whose workers died: once more alone, after the others (Dask counts a death also
+    # against the tasks only waiting on that worker; see meshtool.pipeline._run_on_executor)
+    for i in sorted(suspects):
+        ((_, ok, value),) = run_unordered(executor, _lod_task, [tasks[i]],
+                                          key_prefix="meshtool-lod-retry")
+        done(i, ok, value)
     return tuple(out + records)

@@ -457,3 +457,36 @@ def test_ctrl_c_stops_a_dask_batch_cleanly(tmp_path):
     assert 0 < len(done) < 10
     for p in done:                      # every visible output is complete
         assert plyfile.PlyData.read(str(p))["face"].count > 0
+
+
+class DieInLod(distributed.WorkerPlugin):
+    """Make a worker exit whenever it builds the LOD chain of the file named ``name``."""
+
+    name = "die-in-lod"
+
+    def __init__(self, file: str):
+        self.file = file
+
+    def setup(self, worker):
+        import meshtool.lod as lod
+        plugin, lod_one = self, lod._lod_one
+
+        def patched(path, options, keep=None):
+            if os.path.basename(str(path)) == plugin.file:
+                os._exit(1)
+            return lod_one(path, options, keep)
+
+        lod._lod_one = patched
+
+
+def test_lod_statistics_survive_a_file_whose_worker_always_dies(library):
+    import dask
+    from meshtool.lod import lod_statistics_files
+    inputs = [library / "default.ply", library / "sphere1.ply", library / "sphere2.ply",
+              library / "sphere3.ply"]
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            _client(None, DieInLod("sphere1.ply")) as client:
+        recs = lod_statistics_files(inputs, executor=client, **LOD_OPTIONS)
+    by_name = {Path(r.path).name: r for r in recs}
+    assert "KilledWorker" in by_name.pop("sphere1.ply").error
+    assert all(r.error is None and r.levels for r in by_name.values()), by_name
