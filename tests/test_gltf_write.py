@@ -512,3 +512,24 @@ def test_scene_material_by_name_applies_to_both_split_groups(tmp_path):
     after = face_materials(baked, scene)
     assert (after.source == 2).all()
     assert np.all(after.ks == 0.25) and np.all(after.shininess == 7)
+
+
+@pytest.mark.parametrize("layout", ["split", "portable"])
+def test_a_mesh_without_glTF_materials_gets_a_lit_stand_in(tmp_path, layout):
+    """PLY -> GLB: the output's material is a rough dielectric with the scene default's kd,
+    not glTF's default material (a rough metal: kd = 0, a flat white simulator image)."""
+    import meshtool
+    from meshtool.scene import face_materials
+    src = Path(__file__).resolve().parent.parent / "data" / "default.ply"
+    meshtool.bake_files([src], tmp_path, jobs=1, format="glb", gltf_layout=layout)
+    doc = load_gltf(tmp_path / "default.glb").doc
+    prims = doc["meshes"][0]["primitives"]
+    assert all("material" in p for p in prims)
+    fm = face_materials(meshtool.load(tmp_path / "default.glb"))
+    assert np.all(fm.kd == pytest.approx(0.8)) and np.all(fm.ks == pytest.approx(0.04))
+    from meshtool.render.core import render_views
+    rr = render_views(meshtool.load(tmp_path / "default.glb"), size=(64, 48),
+                      methods=("exact",), check=False)
+    shade = rr.intensity["exact"][rr.covered]
+    assert shade.size > 500
+    assert np.ptp(shade) > 0.3 and np.all(shade < 1.0)     # shaded by its normals, not flat

@@ -886,6 +886,18 @@ def _write(src: GltfSource, out: _Out, dst: Path, fmt: str, record: dict, warnin
 
 # --------------------------------------------------------------------------- Mesh -> glTF
 
+def _stand_in_material(name: str) -> dict:
+    """The material of a mesh read from a format without glTF materials (PLY, OBJ, STL, OFF):
+    a rough dielectric whose diffuse part is the scene default's ``kd`` 0.8 (what the bake
+    assumed without a scene, :class:`meshtool.scene.Material`). Without one, glTF's default
+    material applies, a rough metal, which has no diffuse part (``kd`` = 0 in
+    :func:`meshtool.scene.material_from_pbr`): a viewer shows it dark, meshtool's renderers
+    flat white, and the diffuse flags could not be seen at all."""
+    return {"name": name, "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1.0],
+                                                    "metallicFactor": 0.0,
+                                                    "roughnessFactor": 1.0}}
+
+
 def save_gltf(mesh, result, path, *, fmt="glb", layout="split", record=None):
     """Write a baked Mesh as glTF/GLB (the path of ``meshtool.save`` for glTF outputs).
 
@@ -922,7 +934,7 @@ def save_gltf(mesh, result, path, *, fmt="glb", layout="split", record=None):
                                target=_ARRAY_BUFFER)
         prim = {"attributes": {"POSITION": pos_acc}}
         mats = _Materials(out.doc)
-        out.doc["materials"] = [{"name": "meshtool skip"}]
+        out.doc["materials"] = [_stand_in_material("meshtool skip")]
         prim["material"] = 0
         prims = _split_primitive(out, mats, prim, faces, normalize, nrm_acc, len(pos), 0)
         order = np.concatenate([np.flatnonzero(normalize), np.flatnonzero(~normalize)])
@@ -939,7 +951,8 @@ def save_gltf(mesh, result, path, *, fmt="glb", layout="split", record=None):
                  "_ETA": out.accessor(np.repeat(eta, 3), "SCALAR", target=_ARRAY_BUFFER),
                  "_NORMALIZE": out.accessor(np.repeat(normalize.astype(np.float32), 3), "SCALAR",
                                             target=_ARRAY_BUFFER)}
-        prims = [{"attributes": attrs, "mode": 4,
+        out.doc["materials"] = [_stand_in_material("meshtool")]
+        prims = [{"attributes": attrs, "mode": 4, "material": 0,
                   "extras": {"meshtool": {"layout": "portable", "source_primitive": 0,
                                           "faces": int(len(faces)),
                                           "faces_normalize": int(normalize.sum())}}}]
