@@ -19,6 +19,7 @@ import contextlib
 import logging
 import os
 import uuid
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 
 from .errors import BadParameterError
@@ -189,7 +190,10 @@ def dask_client(scheduler: str | None = None, *, n_workers: int | None = None,
             else:
                 client = distributed.Client(scheduler, **wait)
         else:
-            with _sigint_ignored():   # the workers spawned now keep Ctrl-C ignored
+            with _sigint_ignored(), warnings.catch_warnings():
+                # the workers spawned now keep Ctrl-C ignored; a dashboard port in use (a
+                # second batch) moves to a free one, which the dask: line names anyway
+                warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
                 cluster = distributed.LocalCluster(
                     n_workers=max(1, int(n_workers or os.cpu_count() or 1)),
                     threads_per_worker=1, processes=True, dashboard_address=dashboard_address,

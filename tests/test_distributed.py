@@ -490,3 +490,25 @@ def test_lod_statistics_survive_a_file_whose_worker_always_dies(library):
     by_name = {Path(r.path).name: r for r in recs}
     assert "KilledWorker" in by_name.pop("sphere1.ply").error
     assert all(r.error is None and r.levels for r in by_name.values()), by_name
+
+
+def test_a_dashboard_port_in_use_moves_quietly(tmp_path):
+    """A second batch while 8787 is taken: no UserWarning, the dask: line names the port."""
+    import socket
+    holder = socket.socket()
+    try:
+        holder.bind(("", 8787))
+        holder.listen()
+    except OSError:
+        pass                    # taken already (another batch): the case under test anyway
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "meshtool", "bake", str(REPO / "data" / "default.ply"),
+             "-o", str(tmp_path), "--executor", "dask", "--jobs", "1"],
+            capture_output=True, text=True, timeout=300)
+    finally:
+        holder.close()
+    assert proc.returncode == 0, proc.stderr
+    line = next(l for l in proc.stderr.splitlines() if l.startswith("dask: "))
+    assert "dashboard: http://" in line and ":8787/" not in line
+    assert "Warning" not in proc.stderr, proc.stderr
