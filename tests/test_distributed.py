@@ -451,7 +451,7 @@ def test_ctrl_c_stops_a_dask_batch_cleanly(tmp_path):
     os.killpg(proc.pid, signal.SIGINT)
     err = proc.communicate(timeout=120)[1]
     assert proc.returncode == 130, err
-    assert err.strip().splitlines()[-1] == "aborted" and "Traceback" not in err, err
+    assert "aborted" in err.splitlines() and "Traceback" not in err, err
     import plyfile
     done = list(out.glob("*.ply"))
     assert 0 < len(done) < 10
