@@ -496,11 +496,15 @@ def test_a_dashboard_port_in_use_moves_quietly(tmp_path):
     """A second batch while 8787 is taken: no UserWarning, the dask: line names the port."""
     import socket
     holder = socket.socket()
-    try:
-        holder.bind(("", 8787))
-        holder.listen()
-    except OSError:
-        pass                    # taken already (another batch): the case under test anyway
+    t_end = time.monotonic() + 120
+    while True:       # another test's batch may hold 8787 for a moment: wait for it
+        try:
+            holder.bind(("", 8787))
+            holder.listen()
+            break
+        except OSError:
+            assert time.monotonic() < t_end, "port 8787 stayed taken"
+            time.sleep(0.2)
     try:
         proc = subprocess.run(
             [sys.executable, "-m", "meshtool", "bake", str(REPO / "data" / "default.ply"),
