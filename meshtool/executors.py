@@ -24,8 +24,8 @@ from collections.abc import Callable, Iterable, Iterator
 
 from .errors import BadParameterError
 
-__all__ = ["is_dask_client", "prepare_workers", "run_unordered", "task_error", "dask_client",
-           "describe"]
+__all__ = ["is_dask_client", "prepare_workers", "run_tasks", "run_unordered", "task_error",
+           "dask_client", "describe"]
 
 
 def is_dask_client(obj) -> bool:
@@ -76,7 +76,6 @@ def run_unordered(executor, fn: Callable, items: Iterable, *,
     are cancelled.
     """
     items = list(items)
-    prepare_workers(executor)
     if is_dask_client(executor):
         from distributed import as_completed
         run = uuid.uuid4().hex[:8]
@@ -109,6 +108,38 @@ def run_unordered(executor, fn: Callable, items: Iterable, *,
         if not done:
             with contextlib.suppress(Exception):
                 cancel()
+
+
+def run_tasks(executor, fn: Callable, items: Iterable, *, key_prefix: str = "meshtool",
+              split: Callable | None = None) -> Iterator[tuple[int, int | None, bool, object]]:
+    """A batch's tasks: :func:`run_unordered`, then each task that failed as a whole, again.
+
+    The workers are prepared once (:func:`prepare_workers`). A task that failed (for Dask:
+    ``KilledWorker``, its workers died on every try) is run again after all the others, alone
+    and one at a time, in the parts ``split(item)`` (default: the item itself): Dask counts a
+    worker's death also against the tasks that were only waiting on it, and a task may hold
+    several files, of which one may be the bad one.
+
+    Yields
+    ------
+    (index, part, ok, value)
+        ``part`` is None for a result of the first run, else the position of the rerun part
+        in ``split(items[index])``; ``ok`` and ``value`` as in :func:`run_unordered` (a part
+        that fails alone too is yielded with ``ok`` False).
+    """
+    items = list(items)
+    prepare_workers(executor)
+    failed = []
+    for i, ok, value in run_unordered(executor, fn, items, key_prefix=key_prefix):
+        if ok:
+            yield i, None, True, value
+        else:
+            failed.append(i)
+    for i in sorted(failed):
+        for k, part in enumerate(split(items[i]) if split else [items[i]]):
+            ((_, ok, value),) = run_unordered(executor, fn, [part],
+                                              key_prefix=f"{key_prefix}-retry")
+            yield i, k, ok, value
 
 
 def task_error(exc: BaseException) -> str:

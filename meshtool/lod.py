@@ -798,14 +798,10 @@ def _lod_task(args) -> tuple:
     """One executor task: ``(path, options, keep)`` -> ``(record, keep)`` (compiled kernels on
     one thread: the executor's workers are the parallelism; ``keep`` is the worker's copy,
     holding what it kept)."""
-    from .pipeline import _set_threads
+    from .kernels.jit import num_threads
     path, options, keep = args
-    before = _set_threads(1)
-    try:
+    with num_threads(1):
         return _lod_one(path, options, keep), keep
-    finally:
-        if before:
-            _set_threads(before)
 
 
 def lod_statistics_files(inputs: Iterable, *, executor=None, **options) -> tuple[MeshStatistics, ...]:
@@ -849,13 +845,11 @@ def lod_statistics_files(inputs: Iterable, *, executor=None, **options) -> tuple
             if progress is not None:
                 progress(len(out) - len(missing), len(files), out[-1])
         return tuple(out)
-    from .executors import run_unordered, task_error
+    from .executors import run_tasks, task_error
     records: list = [None] * len(files)
     tasks = [(p, options, keep) for p in files]
-    n_done = 0
-
-    def done(i, ok, value):
-        nonlocal n_done
+    for n, (i, _part, ok, value) in enumerate(
+            run_tasks(executor, _lod_task, tasks, key_prefix="meshtool-lod"), 1):
         if ok:
             records[i], kept = value
             if keep is not None:
@@ -864,20 +858,6 @@ def lod_statistics_files(inputs: Iterable, *, executor=None, **options) -> tuple
             records[i] = MeshStatistics(path=files[i], levels=(),
                                         error=f"{files[i]}: task failed on every try: "
                                               f"{task_error(value)}")
-        n_done += 1
         if progress is not None:
-            progress(n_done, len(files), records[i])
-
-    suspects = []
-    for i, ok, value in run_unordered(executor, _lod_task, tasks, key_prefix="meshtool-lod"):
-        if ok:
-            done(i, ok, value)
-        else:
-            suspects.append(i)
-    # a task whose workers died: once more alone, after the others (Dask counts a death also
-    # against the tasks only waiting on that worker; see meshtool.pipeline._run_on_executor)
-    for i in sorted(suspects):
-        ((_, ok, value),) = run_unordered(executor, _lod_task, [tasks[i]],
-                                          key_prefix="meshtool-lod-retry")
-        done(i, ok, value)
+            progress(n, len(files), records[i])
     return tuple(out + records)

@@ -25,6 +25,7 @@ from typing import Literal
 import numpy as np
 
 from .errors import BadParameterError, MeshtoolError
+from .io.remote import is_url
 from .mesh import Mesh
 
 __all__ = ["bake", "save", "bake_files", "BakeResult", "BakeStats", "BakeParameters",
@@ -638,12 +639,12 @@ def collect_inputs(inputs, *, exclude=None) -> list[tuple[Path, Path]]:
     from .io import MESH_EXTENSIONS
     out = []
     seen = set()
-    ex = None if exclude is None or _is_url(exclude) else os.path.realpath(exclude) + os.sep
+    ex = None if exclude is None or is_url(exclude) else os.path.realpath(exclude) + os.sep
     for item in inputs:
-        if _is_url(item):
+        if is_url(item):
             from .io.remote import list_meshes
             for q, rel in list_meshes(str(item), MESH_EXTENSIONS):
-                if q not in seen and not (exclude is not None and _is_url(exclude)
+                if q not in seen and not (exclude is not None and is_url(exclude)
                                           and q.startswith(str(exclude).rstrip("/") + "/")):
                     seen.add(q)
                     out.append((q, Path(rel)))
@@ -676,20 +677,15 @@ def output_path_for(rel: Path, outdir, input_format: str, fmt: str) -> Path:
     """Output path under ``outdir`` mirroring ``rel``, with the output format's extension."""
     if fmt in (None, "same"):
         fmt = input_format if input_format in _GLTF_FORMATS else "ply"
-    if _is_url(outdir):
+    if is_url(outdir):
         from .io.remote import join
         return join(str(outdir), rel.with_suffix("." + fmt).as_posix())
     return Path(outdir) / rel.with_suffix("." + fmt)
 
 
-def _is_url(path) -> bool:
-    from .io.remote import is_url
-    return is_url(path)
-
-
 def _key(path) -> str:
     """What makes two inputs or outputs the same file: the URL, or the real local path."""
-    return str(path) if _is_url(path) else os.path.normcase(os.path.realpath(path))
+    return str(path) if is_url(path) else os.path.normcase(os.path.realpath(path))
 
 
 def _read_output_record(path: Path) -> dict | None:
@@ -768,7 +764,7 @@ def _load_scene(path):
 def _bake_one(job: _Job) -> FileResult:
     """Bake one file into its output; never raises for a bad file (the error is data)."""
     t0 = time.perf_counter()
-    if _is_url(job.src) or _is_url(job.dst):
+    if is_url(job.src) or is_url(job.dst):
         return _bake_staged(job, t0)
     src, dst = Path(job.src), Path(job.dst)
     try:
@@ -831,7 +827,7 @@ def _bake_staged(job: _Job, t0: float) -> FileResult:
             local_in, local_out = Path(d) / "in", Path(d) / "out"
             local_in.mkdir()
             local_out.mkdir()
-            if remote.is_url(src):
+            if is_url(src):
                 local_src = remote.stage_in(src, local_in)
                 stamp = remote.input_stamp(src)
                 if stamp and stamp["mtime_ns"]:
@@ -842,7 +838,7 @@ def _bake_staged(job: _Job, t0: float) -> FileResult:
             local = _bake_one(replace(job, src=str(local_src), dst=str(local_out / name),
                                       overwrite=True, fresh=False))
             if local.status == "baked":
-                if remote.is_url(dst):
+                if is_url(dst):
                     remote.upload(local_out / name, dst)
                 else:                                           # a local output folder
                     from .io.atomic import atomic_write_bytes
@@ -867,12 +863,9 @@ def _bake_task(jobs: tuple) -> list:
 
     Compiled kernels use one thread: the executor's workers are the parallelism.
     """
-    before = _set_threads(1)
-    try:
+    from .kernels.jit import num_threads
+    with num_threads(1):
         return [_bake_one(job) for job in jobs]
-    finally:
-        if before:
-            _set_threads(before)
 
 
 #: Executor tasks: files under SMALL_FILE_BYTES are grouped, up to GROUP_BYTES and GROUP_FILES
@@ -904,36 +897,23 @@ def _group_jobs(jobs_list):
 
 
 def _run_on_executor(executor, jobs_list, plan, results, progress) -> None:
-    """Bake ``jobs_list`` on ``executor`` into ``results`` (see :mod:`meshtool.executors`).
-
-    A task that fails as a whole (its workers died on every try: Dask's ``KilledWorker``)
-    is retried file by file, one file at a time, once the others are done: Dask also counts
-    a death against the tasks that were only waiting on that worker, and a group holds
-    several files. A file that still fails alone is reported with the reason.
-    """
-    from .executors import run_unordered, task_error
-
-    def done(i, value):
-        results[i] = value
-        if progress:
-            progress(value)
-
+    """Bake ``jobs_list`` on ``executor`` into ``results`` (:func:`meshtool.executors.run_tasks`:
+    a task that failed as a whole is rerun file by file, alone; a file that still fails is
+    reported with the reason)."""
+    from .executors import run_tasks, task_error
     tasks = _group_jobs(jobs_list)
     payload = [tuple(job for _, job in t) for t in tasks]
-    suspects = []
-    for k, ok, value in run_unordered(executor, _bake_task, payload, key_prefix="meshtool-bake"):
-        if ok:
-            for (i, _job), r in zip(tasks[k], value):
-                done(i, r)
-        else:
-            suspects.extend(tasks[k])
-    for i, job in sorted(suspects, key=lambda m: m[0]):
-        ((_, ok, value),) = run_unordered(executor, _bake_task, [(job,)],
-                                          key_prefix="meshtool-bake-retry")
-        src = plan[i][0]
-        done(i, value[0] if ok else FileResult(
-            input=str(src), output=str(plan[i][1]), status="failed",
-            error=f"{src}: task failed on every try: {task_error(value)}"))
+    for k, part, ok, value in run_tasks(executor, _bake_task, payload,
+                                        key_prefix="meshtool-bake",
+                                        split=lambda jobs: [(job,) for job in jobs]):
+        members = tasks[k] if part is None else [tasks[k][part]]
+        for n, (i, _job) in enumerate(members):
+            src = plan[i][0]
+            results[i] = value[n] if ok else FileResult(
+                input=str(src), output=str(plan[i][1]), status="failed",
+                error=f"{src}: task failed on every try: {task_error(value)}")
+            if progress:
+                progress(results[i])
 
 
 def _exit_with(parent_pid: int) -> None:
@@ -963,19 +943,6 @@ def _exit_with(parent_pid: int) -> None:
     threading.Thread(target=watch, name="meshtool-parent-watch", daemon=True).start()
 
 
-def _set_threads(n: int) -> int | None:
-    """Let compiled (numba) kernels use at most ``n`` threads here; returns the previous count."""
-    try:
-        import numba
-
-        from .kernels import jit  # noqa: F401 - the threading layer, before numba launches it
-        before = numba.get_num_threads()
-        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
-        return before
-    except Exception:  # pragma: no cover - numba missing
-        return None
-
-
 def _worker_init(parent_pid: int | None = None, threads: int = 1) -> None:
     """A batch worker process: ``threads`` compute threads (the pool is the parallelism)."""
     import signal
@@ -986,7 +953,8 @@ def _worker_init(parent_pid: int | None = None, threads: int = 1) -> None:
     # file short and print noise
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ["OMP_NUM_THREADS"] = str(threads)
-    _set_threads(threads)
+    from .kernels.jit import set_num_threads
+    set_num_threads(threads)
 
 
 def _stop_after_running(ex, futs) -> None:
@@ -1132,7 +1100,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
     params = BakeParameters(criterion=criterion,
                             threshold=_threshold_for(threshold, scene_obj),
                             normals=normals, crease_angle_deg=crease_angle_deg, scene=scene_tag)
-    remote_out = _is_url(outdir)
+    remote_out = is_url(outdir)
     outdir = str(outdir).rstrip("/") if remote_out else Path(outdir)
     plan = plan_batch(inputs, outdir, fmt=format)
     from .io.atomic import remove_stale_temps
@@ -1165,19 +1133,17 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         if not remote_out:
             remove_stale_temps(outdir)    # what workers that died in this run were writing
     elif n_jobs <= 1 or len(jobs_list) <= 1:
-        before = _set_threads(n_jobs)    # --jobs N = N cores in all, compiled kernels too
+        from .kernels.jit import num_threads
         try:
-            for i, job in jobs_list:
-                results[i] = _bake_one(job)
-                if progress:
-                    progress(results[i])
+            with num_threads(n_jobs):    # --jobs N = N cores in all, compiled kernels too
+                for i, job in jobs_list:
+                    results[i] = _bake_one(job)
+                    if progress:
+                        progress(results[i])
         except KeyboardInterrupt:
             if not remote_out:
                 remove_stale_temps(outdir, own=True)   # the file this process was writing
             raise
-        finally:
-            if before:
-                _set_threads(before)
     else:
         import concurrent.futures as cf
         import multiprocessing as mp
@@ -1254,7 +1220,7 @@ def write_summary(results, outdir, params: BakeParameters | None = None, *,
            "parameters": None if params is None else params.to_json(), "gltf_layout": layout,
            "totals": totals, "files": files}
     data = (json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n").encode()
-    if _is_url(outdir):
+    if is_url(outdir):
         from .io.remote import join, write_bytes
         path = join(str(outdir), "summary.json")
         try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -25,3 +26,11 @@ def shared_mesh_files():
         return []
     exts = {".ply", ".obj", ".stl", ".off", ".gltf", ".glb"}
     return sorted(p for p in SHARED_MESHES.rglob("*") if p.suffix.lower() in exts)
+
+
+def ctrl_c_live() -> None:
+    """``preexec_fn`` of a child that a test interrupts: SIGINT as a terminal gives it. A
+    process started in the background by a non-interactive shell (``cmd &``, as a CI runner
+    may start the suite) inherits SIGINT ignored, and Python then never raises
+    KeyboardInterrupt: the test would test nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 import hardcases as hc
+from conftest import ctrl_c_live
 
 TEMP_SUFFIX = ".meshtool-tmp"
 
@@ -200,13 +201,6 @@ def test_sigkill_of_a_parallel_batch_leaves_no_workers_behind(baker, tmp_path, r
     assert sorted(p.name for p in outs) == sorted(counts) and temps == []
 
 
-def _ctrl_c_live() -> None:
-    """In the child: SIGINT as a terminal gives it. A process started in the background by a
-    non-interactive shell (``cmd &``, as a CI runner may start the suite) inherits SIGINT
-    ignored, and Python then never raises KeyboardInterrupt: the test would test nothing."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _interrupted_batch(baker, tmp_path, jobs, presses):
     """A batch interrupted ``presses`` times with SIGINT to its process group (Ctrl-C in a
     terminal reaches every process of it) once its first output exists; returns the input
@@ -216,7 +210,7 @@ def _interrupted_batch(baker, tmp_path, jobs, presses):
     proc = subprocess.Popen(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", jobs,
                                      "--quiet"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=_ctrl_c_live)
+                            preexec_fn=ctrl_c_live)
     t_end = time.monotonic() + 120
     while time.monotonic() < t_end and proc.poll() is None:
         if out.exists() and _outputs(out)[0]:

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 import meshtool
+from conftest import ctrl_c_live
 from meshtool.io.atomic import TEMP_SUFFIX
 from meshtool.pipeline import GROUP_FILES, SMALL_FILE_BYTES, _group_jobs
 
@@ -86,7 +87,9 @@ def _summary(root: Path) -> dict:
 
 
 def _no_seconds(files):
-    return [{k: v for k, v in f.items() if k not in ("seconds", "effects", "input", "output")}
+    """summary.json's file entries without timings (``effects`` holds the seconds of each
+    effect) and paths (they name other folders)."""
+    return [{k: v for k, v in _strip_seconds(f).items() if k not in ("effects", "input", "output")}
             for f in files]
 
 
@@ -443,7 +446,7 @@ def test_ctrl_c_stops_a_dask_batch_cleanly(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "meshtool", "bake", str(src), "-o", str(out), "--executor",
          "dask", "--jobs", "2", "-q"], stderr=subprocess.PIPE, text=True,
-        start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        start_new_session=True, preexec_fn=ctrl_c_live)
     t_end = time.monotonic() + 120
     while time.monotonic() < t_end and proc.poll() is None and not list(out.glob("*.ply")):
         time.sleep(0.02)

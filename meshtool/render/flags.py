@@ -8,7 +8,8 @@ import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
 
-__all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh"]
+__all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh", "read_ply",
+           "flag_values"]
 
 
 def load_mesh(path, *, normals: str = "auto"):
@@ -45,19 +46,34 @@ def read_baked_flags(path) -> np.ndarray | None:
     end = head.find(b"end_header")
     if end < 0 or b"normalize" not in head[:end]:
         return None
-    from plyfile import PlyData
-
-    try:
-        ply = PlyData.read(str(p), known_list_len={"face": {"vertex_indices": 3}})
-    except Exception:  # noqa: BLE001 - fall back to the generic list reader
-        try:
-            ply = PlyData.read(str(p))
-        except Exception as exc:  # noqa: BLE001 - plyfile raises many types
-            raise BadFileError(f"cannot parse PLY: {exc}", p) from exc
+    ply = read_ply(p)
     if "face" not in ply or "normalize" not in ply["face"].data.dtype.names:
         return None
-    v = np.asarray(ply["face"]["normalize"], dtype=np.float64)
-    return ~(v == 0.0)
+    return flag_values(ply["face"]["normalize"])
+
+
+def read_ply(path):
+    """A PLY as plyfile reads it (the fast fixed-length triangle list first).
+
+    Raises
+    ------
+    BadFileError
+        The PLY cannot be parsed.
+    """
+    from plyfile import PlyData
+    try:
+        return PlyData.read(str(path), known_list_len={"face": {"vertex_indices": 3}})
+    except Exception:  # noqa: BLE001 - not all triangles: the generic list reader
+        try:
+            return PlyData.read(str(path))
+        except Exception as exc:  # noqa: BLE001 - plyfile raises many types
+            raise BadFileError(f"cannot parse PLY: {exc}", path) from exc
+
+
+def flag_values(values) -> np.ndarray:
+    """Stored ``normalize`` values as (n,) bool: 0 is False, anything else (1, NaN, other
+    values) True, the safe side."""
+    return ~(np.asarray(values, dtype=np.float64) == 0.0)
 
 
 def _gltf_json(path: Path) -> dict:
@@ -112,7 +128,7 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
                 from ..io.gltf_write import accessor_values, load_gltf
                 src = load_gltf(p) if src is None else src
                 v = np.asarray(accessor_values(src, acc), dtype=np.float64).reshape(-1)
-                table[(mi, pi)] = ~(v[0::3] == 0.0)
+                table[(mi, pi)] = flag_values(v[0::3])
     return table
 
 

@@ -276,17 +276,10 @@ def _split_by_flag(buffer, triangles, flags, material, group, source_faces):
 
 
 def _read_ply_asset(path: Path, scene) -> GLAsset | None:
-    from plyfile import PlyData
-
     from ..scene import Material
+    from .flags import flag_values, read_ply
 
-    try:
-        try:
-            ply = PlyData.read(str(path), known_list_len={"face": {"vertex_indices": 3}})
-        except Exception:  # noqa: BLE001 - not all-triangle list lengths: the generic reader
-            ply = PlyData.read(str(path))
-    except Exception as exc:  # noqa: BLE001 - plyfile raises many types
-        raise BadFileError(f"cannot parse PLY: {exc}", path) from exc
+    ply = read_ply(path)
     if "face" not in ply or "vertex" not in ply:
         return None
     fnames = ply["face"].data.dtype.names
@@ -305,7 +298,7 @@ def _read_ply_asset(path: Path, scene) -> GLAsset | None:
         raise BadFileError("the GL backend draws triangle PLYs only", path)
     if len(tri) and (tri.min() < 0 or tri.max() >= len(pos)):
         raise BadFileError("a face index is outside the vertex list", path)
-    flags = ~(np.asarray(ply["face"]["normalize"], np.float64) == 0.0)  # NaN, other: 1
+    flags = flag_values(ply["face"]["normalize"])
     named = {} if scene is None else scene.materials
     mat = named.get(path.stem) or (Material() if scene is None else scene.default_material)
     draws = _split_by_flag(0, tri, flags, (mat.kd, mat.ks, mat.shininess), 0,
