@@ -3,22 +3,137 @@
 Authored normals (the file's) are kept, made unit length, and repaired where zero or NaN;
 otherwise normals are computed from the positions with libigl (area, angle or uniform
 weighting), optionally split at creases. The numerics live in :mod:`meshtool.kernels.normals`.
+
+The default policy (``normals="auto"``, ``crease_angle_deg="auto"``), the same in every
+command and in the API: a file's own normals where it has usable ones; otherwise normals
+computed and split at edges sharper than :data:`DEFAULT_CREASE_ANGLE_DEG` (Blender's 30 degree
+auto smooth), so that a CAD part keeps its hard edges and a scan stays smooth. STL facet
+normals are not vertex normals (an STL has none). glTF is the exception: its split layout
+stores one normal per vertex, so a glTF primitive without NORMAL gets smooth angle-weighted
+normals (no split). :class:`NormalsPolicy` is that choice as a record.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from dataclasses import dataclass
+from typing import Literal, Union
 
 import numpy as np
 
-from .errors import BadMeshError, BadParameterError
+from .errors import BadMeshError, BadParameterError, describe_value
 from .mesh import Mesh
 
-__all__ = ["compute_normals", "NORMALS_CHOICES"]
+__all__ = ["compute_normals", "NORMALS_CHOICES", "NormalsPolicy", "DEFAULT_CREASE_ANGLE_DEG",
+           "check_crease_angle", "effective_crease_angle"]
 
 #: Accepted values of ``normals=``.
 NORMALS_CHOICES = ("auto", "file", "area", "angle", "uniform")
+
+#: The crease angle of the default policy for files without usable vertex normals (degrees).
+DEFAULT_CREASE_ANGLE_DEG = 30.0
+
+#: ``crease_angle_deg=``: ``"auto"`` (the default policy), None (never split) or degrees.
+CreaseAngle = Union[float, None, Literal["auto"]]
+
+#: Formats whose computed normals are never crease-split by ``"auto"`` (one normal per vertex).
+_NO_AUTO_CREASE = ("gltf", "glb")
+
+
+def check_crease_angle(value, name: str = "crease angle") -> "float | None | str":
+    """A valid ``crease_angle_deg``: ``"auto"``, None, or a number of degrees in (0, 180].
+
+    Strings are read as the command line writes them: ``"auto"``, ``"none"`` (never split)
+    or a number.
+
+    Raises
+    ------
+    BadParameterError
+        Anything else (booleans, NaN, 0, negative, above 180).
+    """
+    if value is None or (isinstance(value, str) and value.strip().lower() == "none"):
+        return None
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text == "auto":
+            return "auto"
+        try:
+            value = float(text)
+        except ValueError:
+            raise BadParameterError(f"{name} must be auto, none or a number of degrees in "
+                                    f"(0, 180]; got {describe_value(value)}") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise BadParameterError(f"{name} must be auto, none or a number of degrees in (0, 180]; "
+                                f"got {describe_value(value)}")
+    deg = float(value)
+    if not (math.isfinite(deg) and 0 < deg <= 180):
+        hint = " (none turns the split off)" if deg == 0 else ""
+        raise BadParameterError(f"{name} must be a number of degrees in (0, 180]{hint}; "
+                                f"got {describe_value(value)}")
+    return deg
+
+
+def effective_crease_angle(crease_angle_deg, normals: str, *, has_normals: bool,
+                           format: str | None = None) -> float | None:
+    """The crease angle a file gets: ``"auto"`` resolved for it (None: no split).
+
+    ``"auto"`` is :data:`DEFAULT_CREASE_ANGLE_DEG` when the normals are computed because the
+    file has no usable ones (``normals="auto"``), else None: a file's own normals are kept,
+    an explicit weighting (``area``, ``angle``, ``uniform``) is smooth, and glTF keeps one
+    normal per vertex.
+    """
+    if crease_angle_deg != "auto":
+        return crease_angle_deg
+    if normals == "auto" and not has_normals and (format or "").lower() not in _NO_AUTO_CREASE:
+        return DEFAULT_CREASE_ANGLE_DEG
+    return None
+
+
+@dataclass(frozen=True)
+class NormalsPolicy:
+    """How every command settles a file's normals (one record, one rule).
+
+    Attributes
+    ----------
+    normals : {"auto", "file", "area", "angle", "uniform"}
+    crease_angle_deg : "auto", None or float
+        See :func:`effective_crease_angle`.
+    """
+
+    normals: str = "auto"
+    crease_angle_deg: CreaseAngle = "auto"
+
+    def __post_init__(self):
+        if self.normals not in NORMALS_CHOICES:
+            raise BadParameterError(f"normals must be one of {', '.join(NORMALS_CHOICES)}; "
+                                    f"got {describe_value(self.normals)}")
+        object.__setattr__(self, "crease_angle_deg", check_crease_angle(self.crease_angle_deg))
+
+    def apply(self, raw) -> Mesh:
+        """:func:`compute_normals` of a RawMesh with this policy."""
+        return compute_normals(raw, normals=self.normals, crease_angle_deg=self.crease_angle_deg)
+
+    def load(self, path) -> Mesh:
+        """:func:`meshtool.load` of a file with this policy."""
+        from .loading import load
+        return load(path, normals=self.normals, crease_angle_deg=self.crease_angle_deg)
+
+    def derived(self) -> "NormalsPolicy":
+        """The policy of a level derived from the file's geometry (simplified, refined):
+        no authored normals exist there, so ``file`` becomes ``auto``."""
+        return NormalsPolicy("auto" if self.normals == "file" else self.normals,
+                             self.crease_angle_deg)
+
+    def describe(self) -> str:
+        """In words, for reports: e.g. ``"auto, crease auto (30 deg without file normals)"``."""
+        c = self.crease_angle_deg
+        if c == "auto":
+            crease = f"crease auto ({DEFAULT_CREASE_ANGLE_DEG:g} deg where computed for lack of normals)"
+        elif c is None:
+            crease = "no crease split"
+        else:
+            crease = f"crease {c:g} deg"
+        return f"normals {self.normals}, {crease}"
 
 
 def _check_raw(raw):
@@ -43,7 +158,7 @@ def _check_raw(raw):
 
 
 def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "uniform"] = "auto",
-                    crease_angle_deg: float | None = None) -> Mesh:
+                    crease_angle_deg: CreaseAngle = "auto") -> Mesh:
     """Per-corner normals for a mesh as read (:class:`~meshtool.io.base.RawMesh`).
 
     Parameters
@@ -56,11 +171,16 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         ``uniform``: computed with that weighting (libigl), whatever the file holds.
         Authored normals are made unit length; those that are zero or NaN are computed with
         angle weighting, and a warning says how many (source ``"file+angle"``).
-    crease_angle_deg : float in (0, 180], optional
+    crease_angle_deg : "auto", None or float in (0, 180]
         Computed normals only: split corner normals at edges whose dihedral angle exceeds
-        this, as ``igl.per_corner_normals`` does (area-weighted within each smooth fan, source
-        ``"area+crease"``); ``vertex_normals`` is then None. With authored normals it is
-        ignored, with a warning (the file already says where its creases are).
+        this, as Blender's auto smooth does (:func:`meshtool.kernels.fans.fan_corner_normals`:
+        corner-angle-weighted within each smooth fan, source ``"angle+crease"``);
+        ``vertex_normals`` is then None. Where no vertex is split, the normals are the
+        angle-weighted ones, bit for bit (source ``"angle"``). ``"auto"`` (default):
+        :data:`DEFAULT_CREASE_ANGLE_DEG` where normals are computed for lack of usable file
+        normals (not for glTF), else no split (:func:`effective_crease_angle`). None: never.
+        An explicit angle with authored normals is ignored, with a warning (the file already
+        says where its creases are).
 
     Returns
     -------
@@ -78,20 +198,17 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
         Bad shapes or indices, or ``normals="file"`` on a file without normals.
     """
     from .kernels import normals as kn
+    from .kernels.fans import fan_corner_normals
 
     path = getattr(raw, "path", None)
     if normals not in NORMALS_CHOICES:
         raise BadParameterError(
-            f"normals must be one of {', '.join(NORMALS_CHOICES)}; got {normals!r}", path)
-    if crease_angle_deg is not None:
-        try:
-            ok = math.isfinite(float(crease_angle_deg)) and 0 < float(crease_angle_deg) <= 180
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise BadParameterError(
-                f"crease angle must be a number of degrees in (0, 180]; got {crease_angle_deg!r}",
-                path)
+            f"normals must be one of {', '.join(NORMALS_CHOICES)}; got {describe_value(normals)}",
+            path)
+    try:
+        crease_angle_deg = check_crease_angle(crease_angle_deg)
+    except BadParameterError as exc:
+        raise exc.with_path(path) from None
     v, f = _check_raw(raw)
     warnings = list(getattr(raw, "warnings", None) or [])
 
@@ -111,6 +228,10 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
                             "than 1 %); made unit")
     if normals == "file" and authored is None:
         raise BadMeshError("the file has no vertex normals (normals='file')", path)
+    usable = authored is not None and bool(authored_ok.any())
+    auto_crease = crease_angle_deg == "auto"
+    crease_angle_deg = effective_crease_angle(crease_angle_deg, normals, has_normals=usable,
+                                              format=getattr(raw, "format", None))
 
     finite = np.isfinite(v).all(axis=1)
     if not finite.all():
@@ -125,7 +246,8 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
                         "non-finite position): corners take their vertices' normals, "
                         "the faces always normalize")
 
-    use_file = authored is not None and normals in ("auto", "file")
+    # authored normals that are all zero or NaN are no normals (auto); `file` repairs them
+    use_file = authored is not None and (normals == "file" or (normals == "auto" and usable))
     vertex_normals = None
     if use_file:
         source = "file"
@@ -137,11 +259,14 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
             source = "file+angle"
             warnings.append(f"{int(bad.sum())} authored normals were zero or NaN; "
                             "computed with angle weighting")
-        if crease_angle_deg is not None:
+        if crease_angle_deg is not None and not auto_crease:
             warnings.append(f"crease angle {crease_angle_deg:g} deg ignored: the file's "
                             "normals are used (pass normals='angle' to compute them)")
         corner = None                       # Mesh gathers vertex_normals[faces] when read
     else:
+        if authored is not None and normals == "auto":
+            warnings.append(f"the file's {len(authored)} vertex normals are all zero or NaN; "
+                            "computed instead")
         weighting = "angle" if normals in ("auto", "file") else normals
         vn = kn.vertex_normals(v, f, weighting, prep=prep)
         if crease_angle_deg is None:
@@ -149,9 +274,14 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
             vertex_normals = vn
             corner = None
         else:
-            source = "area+crease"
-            corner = kn.crease_corner_normals(v, f, float(crease_angle_deg),
-                                              fallback_vertex_normals=vn, prep=prep)
+            # vertices that are one fan keep the smooth normal, bit for bit
+            corner, split = fan_corner_normals(v, f, float(crease_angle_deg), vn, prep=prep)
+            if split.any():
+                source = "angle+crease"
+            else:                 # nothing is sharp: the smooth normals, one per vertex
+                source = "angle"
+                vertex_normals = vn
+                corner = None
 
     if len(f):
         used = np.zeros(len(v), dtype=bool)

@@ -88,7 +88,7 @@ def test_box_only_angle_weighting_is_symmetric():
 def test_crease_split_on_cube_gives_face_normals():
     v, f = box()
     mesh = compute_normals(raw(v, f), crease_angle_deg=30)
-    assert mesh.vertex_normals is None and mesh.normals_source == "area+crease"
+    assert mesh.vertex_normals is None and mesh.normals_source == "angle+crease"
     e1 = v[f[:, 1]] - v[f[:, 0]]
     e2 = v[f[:, 2]] - v[f[:, 0]]
     fn = np.cross(e1, e2)
@@ -96,19 +96,29 @@ def test_crease_split_on_cube_gives_face_normals():
     np.testing.assert_allclose(mesh.corner_normals, np.repeat(fn[:, None], 3, axis=1), atol=1e-14)
     crit = meshtool.face_criteria(mesh.corner_normals)
     assert np.all(crit.eta == 0) and np.all(crit.bound <= 1e-15)
-    # above 90 degrees nothing is split: the area-weighted vertex normals
+    # above 90 degrees nothing is split: the angle-weighted vertex normals, bit for bit
     smooth = compute_normals(raw(v, f), crease_angle_deg=100)
-    area = compute_normals(raw(v, f), normals="area")
-    np.testing.assert_allclose(smooth.corner_normals, area.corner_normals, atol=1e-14)
+    angle = compute_normals(raw(v, f), normals="angle")
+    assert smooth.vertex_normals is not None
+    np.testing.assert_array_equal(smooth.vertex_normals, angle.vertex_normals)
 
 
-def test_crease_on_a_smooth_sphere_changes_nothing_much():
+@pytest.mark.parametrize("subdivisions", [1, 2])
+def test_crease_on_a_smooth_sphere_changes_nothing(subdivisions):
+    """No edge of an icosphere is sharper than 30 degrees (icosphere(1): 18-22.5 degrees):
+    the crease split leaves the smooth normals as they are. libigl's per_corner_normals
+    (faces around the vertex within the angle of the corner's own face) splits icosphere(1),
+    whose fans span more than 30 degrees across."""
     trimesh = pytest.importorskip("trimesh")
-    s = trimesh.creation.icosphere(subdivisions=2)
+    igl = pytest.importorskip("igl")
+    s = trimesh.creation.icosphere(subdivisions=subdivisions)
     r = raw(s.vertices, s.faces)
-    a = compute_normals(r, normals="area").corner_normals
-    c = compute_normals(r, crease_angle_deg=60).corner_normals
-    np.testing.assert_allclose(c, a, atol=1e-12)
+    a = compute_normals(r, normals="angle")
+    c = compute_normals(r, crease_angle_deg=30)
+    np.testing.assert_array_equal(c.corner_normals, a.corner_normals)
+    if subdivisions == 1:
+        pc = igl.per_corner_normals(np.asarray(s.vertices), np.asarray(s.faces), 30.0)
+        assert np.abs(pc.reshape(-1, 3, 3) - a.corner_normals).max() > 0.05
 
 
 # ----------------------------------------------------------------------------- authored
@@ -306,50 +316,143 @@ def test_unit_rows_kernel():
     assert ok.tolist() == [True, False, False, True] and np.isnan(u[1:3]).all()
 
 
-def _brute_crease_corner_normals(v, f, crease_deg):
-    """The crease rule written out per corner: the area-weighted sum of the face normals of
-    the faces around the corner's vertex whose normal is within the crease angle of this
-    face's normal (libigl's per_corner_normals), unit length."""
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])   # 2 x area x unit normal
-    unit = fn / np.linalg.norm(fn, axis=1, keepdims=True)
-    around = [[] for _ in range(len(v))]
+def _brute_fan_normals(v, f, crease_deg):
+    """The auto-smooth rule written out per corner: walk around the corner's vertex from its
+    face through smooth edges (two faces, opposite directions, face normals within the crease
+    angle); the fan's face normals weighted by their corner angle at the vertex, unit length."""
+    v = np.asarray(v, dtype=np.float64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    fn = fn / np.linalg.norm(fn, axis=1, keepdims=True)
+    edges = {}
     for i, face in enumerate(f):
-        for x in face:
-            around[x].append(i)
-    cos_t = np.cos(np.radians(crease_deg))
+        for k in range(3):
+            a, b = int(face[k]), int(face[(k + 1) % 3])
+            edges.setdefault((min(a, b), max(a, b)), []).append((i, a))
+
+    def smooth(i, j, a, b):
+        slots = edges[(min(a, b), max(a, b))]
+        if len(slots) != 2 or slots[0][1] == slots[1][1]:
+            return False
+        return np.degrees(np.arccos(np.clip(fn[i] @ fn[j], -1, 1))) <= crease_deg + 1e-9
+
+    def angle_at(i, a):
+        k = list(f[i]).index(a)
+        x, y = v[f[i][(k + 1) % 3]] - v[a], v[f[i][(k + 2) % 3]] - v[a]
+        return np.arctan2(np.linalg.norm(np.cross(x, y)), x @ y)
+
     out = np.empty((len(f), 3, 3))
     for i, face in enumerate(f):
-        for k, x in enumerate(face):
-            js = np.array(around[x])
-            near = js[unit[js] @ unit[i] >= cos_t]
-            s = fn[near].sum(axis=0)
-            out[i, k] = s / np.linalg.norm(s)
+        for k, a in enumerate(face):
+            fan, todo = {i}, [i]
+            while todo:
+                g = todo.pop()
+                for x in f[g]:
+                    if x == a:
+                        continue
+                    for j, _ in edges[(min(a, x), max(a, x))]:
+                        if j not in fan and smooth(g, j, a, x):
+                            fan.add(j)
+                            todo.append(j)
+            s_ = sum(angle_at(j, a) * fn[j] for j in fan)
+            out[i, k] = s_ / np.linalg.norm(s_)
     return out
 
 
 @pytest.mark.parametrize("crease", [30.0, 60.0])
-def test_crease_normals_match_libigl_and_the_rule_on_fandisk(shared_meshes, crease):
-    """obj/trimesh/fandisk.obj (CAD part, 480 hard edges > 30 deg): meshtool's crease corner
-    normals equal libigl's per_corner_normals on the file's own positions (meshtool centres
-    and rescales first) and the rule written out corner by corner; vertex normals equal
-    libigl's per_vertex_normals for each weighting."""
+def test_crease_normals_follow_the_fan_rule_on_fandisk(shared_meshes, crease):
+    """obj/trimesh/fandisk.obj (CAD part, 480 hard edges > 30 deg): at every vertex that the
+    crease splits, the corner normals are the rule's, corner by corner; elsewhere the
+    angle-weighted vertex normal, bit for bit; vertex normals equal libigl's
+    per_vertex_normals for each weighting."""
     igl = pytest.importorskip("igl")
     from meshtool.io import read_mesh
+    from meshtool.kernels.fans import fan_corner_normals_reference
+    from meshtool.kernels.normals import prepare
     r = read_mesh(shared_meshes / "obj/trimesh/fandisk.obj")
     r.normals = None                                # compute, do not use the file's
     v, f = r.vertices, r.faces
     mesh = compute_normals(r, crease_angle_deg=crease)
-    assert mesh.normals_source == "area+crease" and not mesh.face_degenerate.any()
-    want = igl.per_corner_normals(v, f, crease).reshape(-1, 3, 3)
-    np.testing.assert_allclose(mesh.corner_normals, want, atol=1e-12)
-    np.testing.assert_allclose(mesh.corner_normals, _brute_crease_corner_normals(v, f, crease),
-                               atol=1e-12)
+    assert mesh.normals_source == "angle+crease" and not mesh.face_degenerate.any()
+    _, split = fan_corner_normals_reference(v, f, crease, prep=prepare(v, f))
+    at_split = split[f]
+    assert 0 < at_split.mean() < 1
+    want = _brute_fan_normals(prepare(v, f).positions, f, crease)
+    np.testing.assert_allclose(mesh.corner_normals[at_split], want[at_split], atol=1e-12)
+    angle = compute_normals(r, normals="angle").corner_normals
+    np.testing.assert_array_equal(mesh.corner_normals[~at_split], angle[~at_split])
     # the crease splits something here: corners of one vertex differ
-    smooth = compute_normals(r, normals="area").corner_normals
-    assert np.abs(mesh.corner_normals - smooth).max() > 0.5
+    assert np.abs(mesh.corner_normals - angle).max() > 0.5
     for weighting, code in (("area", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA),
                             ("angle", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE),
                             ("uniform", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_UNIFORM)):
         m = compute_normals(r, normals=weighting)
         np.testing.assert_allclose(m.vertex_normals, igl.per_vertex_normals(v, f, code),
                                    atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- the policy
+
+def test_the_default_policy_splits_a_cad_part_but_not_a_gltf_nor_file_normals():
+    """normals auto, crease auto: a file without normals is split at its 90 degree edges; the
+    same geometry read from glTF keeps one smooth normal per vertex (the split layout's
+    accessors); a file's own normals are kept; authored normals that are all zero count as
+    none; an explicit weighting is smooth; none never splits."""
+    v, f = box()
+    cube = compute_normals(raw(v, f))
+    assert cube.normals_source == "angle+crease" and cube.vertex_normals is None
+    assert np.all(meshtool.face_criteria(cube.corner_normals).eta == 0)
+    gltf = compute_normals(RawMesh(vertices=v, faces=f, normals=None, format="glb", path="b.glb"))
+    assert gltf.normals_source == "angle" and gltf.vertex_normals is not None
+    n = (v - 0.5) / np.linalg.norm(v - 0.5, axis=1, keepdims=True)
+    assert compute_normals(raw(v, f, n)).normals_source == "file"
+    zero = compute_normals(raw(v, f, np.zeros_like(v)))
+    assert zero.normals_source == "angle+crease"
+    assert any("all zero or NaN; computed instead" in w for w in zero.warnings)
+    assert compute_normals(raw(v, f), normals="angle").normals_source == "angle"
+    assert compute_normals(raw(v, f), crease_angle_deg=None).normals_source == "angle"
+    assert compute_normals(raw(v, f), crease_angle_deg="none").normals_source == "angle"
+    from meshtool.normals import NormalsPolicy, effective_crease_angle
+    assert effective_crease_angle("auto", "auto", has_normals=False, format="stl") == 30.0
+    assert effective_crease_angle("auto", "auto", has_normals=False, format="gltf") is None
+    assert effective_crease_angle("auto", "auto", has_normals=True, format="ply") is None
+    assert effective_crease_angle("auto", "area", has_normals=False, format="ply") is None
+    assert effective_crease_angle(12.5, "area", has_normals=False, format="gltf") == 12.5
+    assert NormalsPolicy("file").derived() == NormalsPolicy("auto")
+
+
+def _fan_cases():
+    trimesh = pytest.importorskip("trimesh")
+    cases = [box(), (np.asarray(trimesh.creation.icosphere(1).vertices),
+                     np.asarray(trimesh.creation.icosphere(1).faces))]
+    # a box with one face flipped (a winding flip is a sharp edge) and a fin (non-manifold)
+    v, f = box()
+    f2 = f.copy()
+    f2[0] = f2[0][::-1]
+    cases.append((v, f2))
+    cases.append((np.vstack([v, [[0.5, 0.5, 2.0]]]), np.vstack([f, [[0, 1, 8]]])))
+    # a degenerate face (repeated index) and a fold along a shared edge
+    cases.append((v, np.vstack([f, [[0, 0, 1]]])))
+    rng = np.random.default_rng(3)
+    s = trimesh.creation.icosphere(3)
+    noisy = np.asarray(s.vertices) * (1 + 0.08 * rng.standard_normal((len(s.vertices), 1)))
+    cases.append((noisy, np.asarray(s.faces)))
+    return cases
+
+
+@pytest.mark.parametrize("crease", [10.0, 30.0, 89.0])
+def test_the_fan_kernel_equals_its_reference(crease):
+    from meshtool.kernels.fans import fan_corner_normals, fan_corner_normals_reference
+    from meshtool.kernels.normals import prepare, vertex_normals
+    for k, (v, f) in enumerate(_fan_cases()):
+        prep = prepare(v, f)
+        vn = vertex_normals(None, None, "angle", prep=prep)
+        got, split = fan_corner_normals(None, None, crease, vn, prep=prep)
+        want, split_ref = fan_corner_normals_reference(None, None, crease, prep=prep)
+        np.testing.assert_array_equal(split, split_ref, err_msg=str(k))
+        at = split[prep.faces] & prep.valid[:, None]
+        np.testing.assert_allclose(got[at], want[at], atol=1e-13, err_msg=str(k))
+        np.testing.assert_array_equal(got[~at], vn[prep.faces][~at], err_msg=str(k))
+    v, f = _fan_cases()[2]                                  # the flipped face is alone
+    _, split = fan_corner_normals(None, None, 179.0, vertex_normals(v, f, "angle"),
+                                  prep=prepare(v, f))
+    assert split[f[0]].all()
