@@ -13,6 +13,34 @@ Public API (imported lazily, so ``import meshtool`` stays cheap)::
 from __future__ import annotations
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:   # the public names for type checkers (imported lazily at run time)
+    from . import render as render
+    from .batch import FileResult as FileResult
+    from .batch import bake_files as bake_files
+    from .criteria import FaceCriteria as FaceCriteria
+    from .criteria import face_criteria as face_criteria
+    from .errors import BadFileError as BadFileError
+    from .errors import BadMeshError as BadMeshError
+    from .errors import BadParameterError as BadParameterError
+    from .errors import MeshtoolError as MeshtoolError
+    from .errors import ResourceError as ResourceError
+    from .errors import UnsupportedFormatError as UnsupportedFormatError
+    from .loading import load as load
+    from .lod import lod_chain as lod_chain
+    from .lod import lod_statistics as lod_statistics
+    from .lod import lod_statistics_files as lod_statistics_files
+    from .mesh import FaceSource as FaceSource
+    from .mesh import Mesh as Mesh
+    from .normals import compute_normals as compute_normals
+    from .pipeline import BakeResult as BakeResult
+    from .pipeline import bake as bake
+    from .pipeline import save as save
+    from .render import render_image as render_image
+    from .report import write_report as write_report
+    from .scene import Scene as Scene
+    from .scene import load_scene as load_scene
 
 __version__ = "0.1.0"
 
@@ -31,19 +59,23 @@ _LAZY = {
     "compute_normals": "meshtool.normals",
     "bake": "meshtool.pipeline",
     "save": "meshtool.pipeline",
-    "bake_files": "meshtool.pipeline",
+    "bake_files": "meshtool.batch",
     "BakeResult": "meshtool.pipeline",
-    "FileResult": "meshtool.pipeline",
+    "FileResult": "meshtool.batch",
     "Scene": "meshtool.scene",
     "load_scene": "meshtool.scene",
     "lod_chain": "meshtool.lod",
     "lod_statistics": "meshtool.lod",
     "lod_statistics_files": "meshtool.lod",
     "write_report": "meshtool.report",
-    "render": "meshtool.render",
+    "render_image": "meshtool.render",
 }
 
-__all__ = sorted(_LAZY) + ["__version__"]
+#: Subpackages that are public names themselves (``meshtool.render`` is the renderer package;
+#: calling it still renders, as the function of that name once did).
+_SUBPACKAGES = {"render": "meshtool.render"}
+
+__all__ = sorted([*_LAZY, *_SUBPACKAGES]) + ["__version__"]
 
 
 def __getattr__(name):
@@ -51,6 +83,8 @@ def __getattr__(name):
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value
+    if name in _SUBPACKAGES:
+        return importlib.import_module(_SUBPACKAGES[name])
     raise AttributeError(f"module 'meshtool' has no attribute {name!r}")
 
 

@@ -2,6 +2,37 @@
 
 from __future__ import annotations
 
+#: Longest text of a value quoted in an error message (longer ones are cut).
+MAX_VALUE_CHARS = 60
+
+
+def describe_value(value, *, typed: bool = False) -> str:
+    """A value for an error message: short, never an array's contents.
+
+    Arrays (anything with ``shape`` and ``dtype``) are described by shape and dtype; other
+    values by their repr, cut to :data:`MAX_VALUE_CHARS` characters (with ``typed``, after
+    their type's name: ``"str 'abc'"``).
+
+    >>> import numpy as np
+    >>> describe_value(np.zeros((1000, 3)))
+    'an array of shape (1000, 3), dtype float64'
+    >>> describe_value("abc")
+    "'abc'"
+    """
+    shape = getattr(value, "shape", None)
+    dtype = getattr(value, "dtype", None)
+    if shape is not None and dtype is not None:
+        if tuple(shape) == () and hasattr(value, "item"):     # a numpy scalar: its value
+            value = value.item()
+        else:
+            return f"an array of shape {tuple(shape)}, dtype {dtype}"
+    if isinstance(value, (list, tuple, set, dict)) and len(value) > 8:
+        return f"a {type(value).__name__} of {len(value)} items"
+    text = repr(value)
+    if len(text) > MAX_VALUE_CHARS:
+        text = text[: MAX_VALUE_CHARS - 3] + "..."
+    return f"{type(value).__name__} {text}" if typed else text
+
 
 class MeshtoolError(Exception):
     """Base class of every error meshtool raises on purpose.

@@ -26,7 +26,43 @@ import numpy as np
 
 from .criteria import FaceCriteria
 
-__all__ = ["Decision", "decide_normalize", "skip_allowed", "merge_effects"]
+__all__ = ["Decision", "decide_normalize", "skip_allowed", "merge_effects", "check_threshold",
+           "flags_digest"]
+
+
+def flags_digest(normalize) -> str:
+    """sha256 (hex) of per-face flags, packed 8 faces per byte in face order.
+
+    Every command reports it (bake's manifest and summary, ``info``, ``lod``, the report's
+    pictures, ``render --compare``): the same digest means the same flags on every face.
+    """
+    import hashlib
+    flags = np.asarray(normalize, dtype=bool).ravel()
+    h = hashlib.sha256(b"meshtool-flags/1:%d:" % flags.size)
+    h.update(np.packbits(flags).tobytes())
+    return h.hexdigest()
+
+
+def check_threshold(value, name: str = "threshold") -> float:
+    """A valid threshold: a finite real number in [0, 1] (a relative error), as float.
+
+    Raises
+    ------
+    BadParameterError
+        A bool, a string, an array, NaN, an infinity or a number outside [0, 1]; the message
+        names ``name`` and describes the value (never an array's contents).
+    """
+    import numbers
+
+    from .errors import BadParameterError, describe_value
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise BadParameterError(f"{name} must be a number in [0, 1], got "
+                                f"{describe_value(value, typed=True)}")
+    t = float(value)
+    if not (np.isfinite(t) and 0.0 <= t <= 1.0):
+        raise BadParameterError(f"{name} must be a finite number in [0, 1], got "
+                                f"{describe_value(value)}")
+    return t
 
 
 @dataclass(frozen=True, eq=False)

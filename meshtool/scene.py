@@ -449,6 +449,34 @@ def load_scene(path) -> Scene:
     return Scene.from_dict(d, source=str(p))
 
 
+def as_scene(scene) -> "Scene | None":
+    """A Scene from what the API accepts: a Scene, a scene file path, or a dict.
+
+    Parameters
+    ----------
+    scene : Scene, str, os.PathLike, dict or None
+        A path is read with :func:`load_scene`, a dict with :meth:`Scene.from_dict`; None
+        stays None (no scene).
+
+    Raises
+    ------
+    BadParameterError
+        Anything else, or an invalid scene (the field is named).
+    BadFileError
+        A scene file that cannot be read.
+    """
+    import os
+    if scene is None or isinstance(scene, Scene):
+        return scene
+    if isinstance(scene, (str, os.PathLike)):
+        return load_scene(scene)
+    if isinstance(scene, dict):
+        return Scene.from_dict(scene)
+    from .errors import describe_value
+    raise BadParameterError(f"scene must be a Scene, a scene file path or a dict, got "
+                            f"{describe_value(scene, typed=True)}")
+
+
 # ------------------------------------------------------------------------------------------
 # Materials per face
 # ------------------------------------------------------------------------------------------

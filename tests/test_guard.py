@@ -456,3 +456,26 @@ def test_gltf_of_several_primitives_reports_the_scene_once(shared_meshes, tmp_pa
     assert eff["n_lights"] == 2 and eff["n_cameras"] == 1
     assert "highlight_test" in eff["rule"].split("+")
     assert eff["n_highlight_faces"] == stats["faces_highlight"]
+
+
+def test_undefined_and_degenerate_faces_facing_away_from_every_light_may_highlight():
+    """A face the guard cannot evaluate gets highlight = 1 even where its normals face away
+    from every light: a degenerate face (repeated vertex) with the tilted normals, and a face
+    with a NaN corner normal, next to a valid face with the same normals under the same lights
+    below its horizon (no highlight there). All three are specular; the two undefined ones
+    normalize."""
+    nan = TILTED.copy()
+    nan[2] = np.nan
+    verts = np.vstack([TRI, [[2, 0, 0], [2, 0, 0], [3, 1, 0]]])
+    faces = np.array([[0, 1, 2], [3, 4, 5], [0, 1, 2]])         # face 1: repeated vertex
+    mesh = _mesh([TILTED, TILTED, nan], vertices=verts, faces=faces)
+    assert mesh.face_degenerate.tolist() == [False, True, False]
+    for scene in (Scene(lights=(DirectionalLight(direction=[-1, 0, 1]),
+                                DirectionalLight(direction=[0, -1, 1])),
+                        cameras=(OVERHEAD_ORTHO,), default_material=SHINY),
+                  Scene(lights=(PointLight(position=[5, 0.3, -1]),), cameras=(OVERHEAD_PERSP,),
+                        default_material=SHINY)):
+        d = _decide(mesh, scene)
+        assert d.highlight.tolist() == [False, True, True]
+        assert d.normalize.tolist() == [False, True, True]
+        assert d.effects["n_highlight_faces"] == 2
