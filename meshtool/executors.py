@@ -1,14 +1,15 @@
 """Where a batch's per-file work runs: here, the local process pool, or any executor.
 
-:func:`meshtool.bake_files` and :func:`meshtool.lod_statistics_files` run the same per-file
-function wherever the work goes; only the submission differs:
+Every batch command (bake, lod, report, info) runs its per-file function through
+:func:`meshtool.batch.run_files`, wherever the work goes; only the submission differs:
 
 - ``jobs=1``: in this process, one file after the other;
-- ``jobs=N``: the local process pool (:mod:`meshtool.pipeline`);
+- ``jobs=N``: the local process pool (:class:`LocalPool`, made here);
 - ``executor=``: any :class:`concurrent.futures.Executor` (a ``ThreadPoolExecutor``, a
   ``ProcessPoolExecutor``, ``distributed.Client.get_executor()``), or a ``distributed.Client``
   itself, whose tasks then carry readable keys in the Dask dashboard.
 
+The local pool and any executor go through the same :func:`run_tasks` (one retry mechanism).
 Dask (``pip install 'meshtool[dask]'``) is imported only when it is asked for.
 """
 
@@ -18,14 +19,20 @@ import concurrent.futures as cf
 import contextlib
 import logging
 import os
+import signal
+import socket
+import sys
+import threading
+import time
 import uuid
 import warnings
 from collections.abc import Callable, Iterable, Iterator
+from importlib.machinery import ModuleSpec
 
 from .errors import BadParameterError
 
 __all__ = ["is_dask_client", "prepare_workers", "run_tasks", "run_unordered", "task_error",
-           "dask_client", "describe"]
+           "dask_client", "describe", "LocalPool", "worker_name"]
 
 
 def is_dask_client(obj) -> bool:
@@ -148,6 +155,9 @@ def task_error(exc: BaseException) -> str:
     if name == "KilledWorker":
         return ("the worker running it died each time (Dask KilledWorker; "
                 "distributed.scheduler.allowed-failures sets the tries)")
+    if isinstance(exc, cf.process.BrokenProcessPool):
+        return ("the worker process running it died each time (BrokenProcessPool: killed by a "
+                "signal, e.g. by the out-of-memory killer)")
     text = " ".join(str(exc).split())
     return f"{name}: {text}" if text else name
 
@@ -246,3 +256,165 @@ def dask_client(scheduler: str | None = None, *, n_workers: int | None = None,
         if cluster is not None:
             with contextlib.suppress(Exception):
                 cluster.close()
+
+
+def worker_name() -> str:
+    """Where this code runs, for an error line: the Dask worker's address, else host and pid."""
+    if "distributed" in sys.modules:
+        with contextlib.suppress(Exception):
+            from distributed import get_worker
+            return f"Dask worker {get_worker().address} on {socket.gethostname()}"
+    return f"{socket.gethostname()} (pid {os.getpid()})"
+
+
+# --------------------------------------------------------------------------- the local pool
+
+def _exit_with(parent_pid: int) -> None:
+    """Exit this worker (and its fork server) once the batch process is gone (e.g. kill -9):
+    a killed batch must not leave workers baking on, or idle, behind it."""
+    from .io.atomic import process_running
+
+    server = os.getppid()  # the fork server that started this worker (or the batch itself)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if not process_running(parent_pid):  # gone, or a zombie nobody reaps
+                # the fork server only while it is still this worker's parent: once it has
+                # exited, the parent is whatever adopted the orphan (init, a subreaper such as
+                # systemd --user or tini), which must never be signalled
+                if server != parent_pid and os.getppid() == server:
+                    with contextlib.suppress(OSError):
+                        os.kill(server, signal.SIGTERM)
+                os._exit(1)
+
+    threading.Thread(target=watch, name="meshtool-parent-watch", daemon=True).start()
+
+
+def _worker_init(parent_pid: int | None = None, threads: int = 1) -> None:
+    """A local pool's worker process: ``threads`` compute threads (the pool is the parallelism)."""
+    if parent_pid is not None:
+        _exit_with(parent_pid)
+    # Ctrl-C reaches the whole process group: the batch process decides (see
+    # LocalPool.__exit__); a worker interrupted anywhere (inside llvmlite, say) would cut a
+    # file short and print noise
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    from .kernels.jit import set_num_threads
+    set_num_threads(threads)
+
+
+@contextlib.contextmanager
+def _env_defaults(values: dict):
+    """Set environment variables the user has not set, for the duration of the block."""
+    added = [k for k in values if k not in os.environ]
+    os.environ.update({k: values[k] for k in added})
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
+
+
+@contextlib.contextmanager
+def _main_not_rerun():
+    """While processes start: tell multiprocessing that ``__main__`` needs no re-import.
+
+    A worker started by ``spawn`` or ``forkserver`` runs the calling script again (as
+    ``__mp_main__``) to find what was pickled from it. The local pool's tasks are meshtool
+    functions and records only, so that import is never needed, and a script that calls a
+    batch at its top level (no ``if __name__ == "__main__":``) would start a batch inside
+    every worker. A ``__main__`` whose spec is named ``"__main__"`` is left alone by
+    multiprocessing's preparation (``spawn._fixup_main_from_name``).
+    """
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    had = "__spec__" in vars(main)
+    old = getattr(main, "__spec__", None)
+    main.__spec__ = ModuleSpec("__main__", None)
+    try:
+        yield
+    finally:
+        if had:
+            main.__spec__ = old
+        else:
+            with contextlib.suppress(AttributeError):
+                del main.__spec__
+
+
+class LocalPool(cf.Executor):
+    """This machine's worker processes, as an executor that heals itself.
+
+    Workers fork from a ``forkserver`` that has imported ``preload`` once, with single-threaded
+    BLAS (unless the user set its variables), ``threads`` compute threads each, Ctrl-C ignored,
+    and a watchdog that ends them when the batch process dies. When a worker dies (the
+    out-of-memory killer), the pool is broken: its pending tasks fail with BrokenProcessPool,
+    :func:`run_tasks` runs them again, and the next submission starts a fresh pool.
+
+    Used as a context manager, an interrupted block (Ctrl-C) starts no more tasks and waits for
+    the running ones (their outputs complete); a second Ctrl-C kills the workers at once.
+    """
+
+    def __init__(self, n_workers: int, *, threads: int = 1, preload=()):
+        self.n_workers = max(1, int(n_workers))
+        self.threads = max(1, int(threads))
+        self.preload = list(preload)
+        self._pool: cf.ProcessPoolExecutor | None = None
+        self._futures: list = []
+
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        import multiprocessing as mp
+        from .resources import BLAS_SINGLE_THREAD
+        ctx = mp.get_context("forkserver")
+        if self.preload:
+            ctx.set_forkserver_preload(self.preload)
+        with _env_defaults(BLAS_SINGLE_THREAD):
+            # the fork server starts with the first process and keeps the environment it saw
+            pool = cf.ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx,
+                                          initializer=_worker_init,
+                                          initargs=(os.getpid(), self.threads))
+        return pool
+
+    def submit(self, fn, /, *args, **kwargs):
+        if self._pool is None or getattr(self._pool, "_broken", False):
+            if self._pool is not None:
+                self._pool.shutdown(wait=False)
+            self._pool = self._new_pool()
+        from .resources import BLAS_SINGLE_THREAD
+        with _main_not_rerun(), _env_defaults(BLAS_SINGLE_THREAD):
+            fut = self._pool.submit(fn, *args, **kwargs)   # processes start on a submit
+        self._futures.append(fut)
+        return fut
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+            self._stop_after_running()
+            return False
+        self.shutdown(wait=True)
+        return False
+
+    def _stop_after_running(self) -> None:
+        """Ctrl-C: start no more tasks and wait for the running ones; a second Ctrl-C kills
+        the workers at once (the temporary files they were writing stay hidden until the
+        next run removes them)."""
+        running = [f for f in self._futures if not f.cancel()]  # cancel() fails once started
+        try:
+            cf.wait(running)
+        except KeyboardInterrupt:
+            # the batch is being abandoned: the pool's manager and queue threads race the
+            # workers killed under them (CPython gh-107219) and may print a traceback
+            threading.excepthook = lambda args: None
+            pool = self._pool
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                with contextlib.suppress(Exception):
+                    proc.kill()
+            if pool is not None:
+                pool.shutdown(wait=True)   # the pool sees its workers gone, releases its queues
+            raise
+        self.shutdown(wait=True)

@@ -16,7 +16,7 @@ def _header(path):
 def test_bench_input_and_bare_io_write_the_same_layout(tmp_path):
     import plyfile
     from meshtool.bench.bake import _BARE_IO, write_input_ply
-    from meshtool.pipeline import bake_files
+    from meshtool.batch import bake_files
     src = tmp_path / "in.ply"
     n = write_input_ply(src, 2000)
     ply = plyfile.PlyData.read(str(src))

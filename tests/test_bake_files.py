@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from meshtool.errors import BadParameterError
-from meshtool.pipeline import bake_files, plan_batch
+from meshtool.batch import bake_files, plan_batch
 
 
 def _sphere(path, subdiv=1):
@@ -22,31 +22,78 @@ def test_output_folder_inside_input_folder_is_not_an_input(tmp_path):
     out = tmp_path / "baked"
     assert [r.status for r in bake_files([tmp_path], out, jobs=1)] == ["baked"]
     assert [(Path(r.input).name, r.status) for r in bake_files([tmp_path], out, jobs=1)] == [
-        ("a.obj", "skipped")]
+        ("a.obj", "up to date")]
     assert not (out / "baked").exists()
 
 
-def test_collisions_and_inputs_refused(tmp_path):
-    _sphere(tmp_path / "a.obj")
-    _sphere(tmp_path / "a.ply")
-    plan = plan_batch([tmp_path], tmp_path / "o")
-    assert [(p[0].name, p[1] is None) for p in plan] == [("a.obj", False), ("a.ply", True)]
-    assert "name collision" in plan[1][2]
-    plan = plan_batch([tmp_path], tmp_path)            # -o = the input folder
-    assert plan[1][1] is None and "is an input" in plan[1][2]
-    with pytest.raises(BadParameterError, match="no such file"):
-        plan_batch([tmp_path / "nope"], tmp_path / "o")
+def test_inputs_sharing_a_stem_both_get_outputs_and_inputs_are_refused(tmp_path):
+    """cube.obj and cube.off in one folder: both baked, to cube.obj.ply and cube.off.ply (the
+    input's extension is kept unless it is the output's); an output that would be an input is
+    refused for that file; an odd name that still collides fails that file."""
+    import trimesh
+    src = tmp_path / "in"
+    src.mkdir()
+    _sphere(src / "a.obj")
+    _sphere(src / "a.ply")
+    trimesh.creation.icosphere(1).export(str(src / "a.off"))
+    plan = plan_batch([src], tmp_path / "o")
+    assert [(p[0].name, p[1].name, p[2]) for p in plan] == [
+        ("a.obj", "a.obj.ply", None), ("a.off", "a.off.ply", None), ("a.ply", "a.ply", None)]
+    res = bake_files([src], tmp_path / "o", jobs=1)
+    assert [r.status for r in res] == ["baked"] * 3
+    assert sorted(p.name for p in (tmp_path / "o").glob("*.ply")) == [
+        "a.obj.ply", "a.off.ply", "a.ply"]
+    plan = plan_batch([src], src)                      # -o = the input folder
+    by = {p[0].name: p for p in plan}
+    assert by["a.ply"][1] is None and "is an input" in by["a.ply"][2]
+    shutil.copy(src / "a.ply", src / "a.obj.ply")      # a PLY named like another's output
+    plan = plan_batch([src], tmp_path / "o2")
+    by = {p[0].name: p for p in plan}
+    assert by["a.obj.ply"][1] is None and "name collision" in by["a.obj.ply"][2]
     with pytest.raises(BadParameterError, match="unknown output format"):
-        bake_files([tmp_path], tmp_path / "o", format="obj")
+        bake_files([src], tmp_path / "o", format="obj")
+
+
+@pytest.mark.parametrize("rel, fmt, name", [
+    ("cube.obj", "same", "cube.obj.ply"), ("cube.off", "same", "cube.off.ply"),
+    ("cube.ply", "same", "cube.ply"), ("x.glb", "same", "x.glb"), ("x.gltf", "same", "x.gltf"),
+    ("cube.ply", "glb", "cube.ply.glb"), ("x.glb", "ply", "x.glb.ply"),
+    ("sub/part.STL", "same", "sub/part.STL.ply"), ("CUBE.PLY", "same", "CUBE.PLY"),
+    ("x.gltf", "glb", "x.gltf.glb")])
+def test_output_naming_rule(rel, fmt, name):
+    from meshtool.batch import output_name
+    in_fmt = {".obj": "obj", ".off": "off", ".ply": "ply", ".glb": "glb", ".gltf": "gltf",
+              ".stl": "stl"}[Path(rel).suffix.lower()]
+    assert output_name(rel, in_fmt, fmt) == name
+
+
+def test_a_missing_input_is_one_failed_file_and_an_empty_set_an_error(tmp_path):
+    from meshtool.batch import NoInputError
+    _sphere(tmp_path / "a.obj")
+    res = bake_files([tmp_path / "nope.ply", tmp_path / "a.obj"], tmp_path / "o", jobs=1)
+    assert [r.status for r in res] == ["failed", "baked"]
+    assert res[0].error == f"{tmp_path / 'nope.ply'}: no such file or folder"
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(NoInputError, match=f"no mesh files found in {tmp_path / 'empty'}"):
+        bake_files([tmp_path / "empty"], tmp_path / "o2", jobs=1)
+    assert not (tmp_path / "o2").exists()          # nothing written
+
+
+def test_relative_inputs_are_made_absolute(tmp_path, monkeypatch):
+    (tmp_path / "in").mkdir()
+    _sphere(tmp_path / "in" / "a.obj")
+    monkeypatch.chdir(tmp_path)
+    (r,) = bake_files(["in"], "out", jobs=1)
+    assert r.input == str(tmp_path / "in" / "a.obj") and r.output == str(tmp_path / "out" / "a.obj.ply")
 
 
 def test_foreign_existing_output_is_not_replaced(tmp_path):
     _sphere(tmp_path / "a.obj")
     (tmp_path / "o").mkdir()
-    (tmp_path / "o" / "a.ply").write_bytes(b"not mine")
+    (tmp_path / "o" / "a.obj.ply").write_bytes(b"not mine")
     (r,) = bake_files([tmp_path / "a.obj"], tmp_path / "o", jobs=1)
     assert r.status == "failed" and "not written by meshtool" in r.error
-    assert (tmp_path / "o" / "a.ply").read_bytes() == b"not mine"
+    assert (tmp_path / "o" / "a.obj.ply").read_bytes() == b"not mine"
     (r,) = bake_files([tmp_path / "a.obj"], tmp_path / "o", jobs=1, overwrite=True)
     assert r.status == "baked"
 
@@ -62,7 +109,7 @@ def test_gltf_rerun_and_buffer_names(shared_meshes, tmp_path):
     doc = json.loads((out / "BoxInterleaved.gltf").read_text())
     assert doc["buffers"][0]["uri"] == bins[0]
     (r,) = bake_files([src], out, jobs=1)
-    assert r.status == "skipped" and r.faces == 12
+    assert r.status == "up to date" and r.faces == 12
     (r,) = bake_files([src], out, jobs=1, threshold=0.5)     # new flags: new buffer, old removed
     assert r.status == "baked"
     assert len(list(out.glob("*.bin"))) == 1
@@ -144,7 +191,7 @@ _BLAS_ENV_SCRIPT = r'''
 import os, sys
 from pathlib import Path
 if __name__ == "__main__":
-    from meshtool.pipeline import bake_files
+    from meshtool.batch import bake_files
     res = bake_files([sys.argv[1]], sys.argv[2], jobs=2)
     assert all(r.status == "baked" for r in res), res
     me = str(os.getpid())
@@ -162,6 +209,7 @@ if __name__ == "__main__":
 '''
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc (Linux)")
 @pytest.mark.parametrize("user_value", [None, "3"])
 def test_parallel_batch_starts_its_workers_with_single_threaded_blas(tmp_path, user_value):
@@ -190,23 +238,33 @@ def test_parallel_batch_starts_its_workers_with_single_threaded_blas(tmp_path, u
     assert f"caller {user_value} None" in r.stdout, r.stdout
 
 
-def test_parallel_batch_from_an_unguarded_script_says_what_to_do(tmp_path):
-    """Python's multiprocessing runs a script again in every worker it starts; called at the
-    top level of a script (no ``if __name__ == "__main__":``), bake_files(jobs=2) fails every
-    file, and the error says why and what to do instead of only "BrokenProcessPool"."""
+@pytest.mark.slow
+def test_the_readme_example_pasted_into_a_script_runs(tmp_path):
+    """The README's API block in a file, run as a script (no ``if __name__ == "__main__":``):
+    ``bake_files(["assets/"], "baked/", jobs=2)`` bakes every file of a 3-file folder (the
+    pool's workers never run the script again, so it needs no guard)."""
+    import re
     import subprocess
     import sys
-    (tmp_path / "in").mkdir()
-    for k in range(2):
-        _sphere(tmp_path / "in" / f"s{k}.ply")
-    script = tmp_path / "unguarded.py"
-    script.write_text("import sys, meshtool\n"
-                      "res = meshtool.bake_files([sys.argv[1]], sys.argv[2], jobs=2)\n"
-                      "print('STATUS', [r.status for r in res])\n"
-                      "print('ERROR', res[0].error)\n")
-    r = subprocess.run([sys.executable, str(script), str(tmp_path / "in"), str(tmp_path / "out")],
-                       capture_output=True, text=True, timeout=300,
-                       cwd=Path(__file__).resolve().parents[1])
+    repo = Path(__file__).resolve().parents[1]
+    (code,) = re.findall(r"```python\n(.*?)```", (repo / "README.md").read_text(), flags=re.S)
+    assert 'bake_files(["assets/"], "baked/", jobs=2)' in code
+    shutil.copytree(repo / "data", tmp_path / "data")
+    (tmp_path / "assets").mkdir()
+    for k in range(3):
+        _sphere(tmp_path / "assets" / f"s{k}.ply", subdiv=k + 1)
+    (tmp_path / "lights.toml").write_text('[[lights]]\ntype = "directional"\n'
+                                          'direction = [0, 0, -1]\n')
+    (tmp_path / "out").mkdir()
+    script = tmp_path / "example.py"
+    script.write_text(code + "\nprint('STATUS', [r.status for r in results])\n"
+                             "print('ERRORS', [r.error for r in results])\n")
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       timeout=300, cwd=tmp_path,
+                       env={**__import__("os").environ, "PYTHONPATH": str(repo)})
     assert r.returncode == 0, r.stderr
-    assert "STATUS ['failed', 'failed']" in r.stdout, r.stdout
-    assert 'put the call under `if __name__ == "__main__":`, or pass jobs=1' in r.stdout
+    assert "STATUS ['baked', 'baked', 'baked']" in r.stdout, r.stdout + r.stderr
+    assert "ERRORS [None, None, None]" in r.stdout
+    assert sorted(p.name for p in (tmp_path / "baked").glob("*.ply")) == [
+        "s0.ply", "s1.ply", "s2.ply"]
+    assert r.stderr == "", r.stderr

@@ -59,7 +59,7 @@ def test_batch_with_a_corrupt_file(folder, tmp_path):
     errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and errors[0].startswith(f"error: {folder / 'broken.ply'}: ")
     assert "Traceback" not in r.stderr
-    a, b = _read_ply(out / "a.ply"), _read_ply(out / "sub" / "b.ply")    # mirrored paths
+    a, b = _read_ply(out / "a.ply"), _read_ply(out / "sub" / "b.obj.ply")    # mirrored paths
     assert a["face"].count == 320 and b["face"].count == 80
     assert not (out / "broken.ply").exists()
     summary = json.loads((out / "summary.json").read_text())
@@ -85,35 +85,40 @@ def test_rerun_skips_up_to_date_outputs(folder, tmp_path):
     assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*.ply")} == stamp
     summary = json.loads((out / "summary.json").read_text())
-    assert {f["status"] for f in summary["files"]} == {"skipped"}
+    assert {f["status"] for f in summary["files"]} == {"up to date"}
+    assert summary["totals"]["up_to_date"] == 2
+    assert {f["reason"] for f in summary["files"]} == {"outputs verified (sizes, checksums)"}
     assert all(f["faces"] for f in summary["files"])        # statistics kept from the record
     # the same through the API (what the CLI calls): other parameters or overwrite -> rebaked
-    from meshtool.pipeline import bake_files
-    assert {r.status for r in bake_files([folder], out, jobs=1)} == {"skipped"}
-    assert {r.status for r in bake_files([folder], out, jobs=1, threshold=0.01)} == {"baked"}
-    assert {r.status for r in bake_files([folder], out, jobs=1, threshold=0.01)} == {"skipped"}
+    from meshtool.batch import bake_files
+    assert {r.status for r in bake_files([folder], out, jobs=1)} == {"up to date"}
+    res = bake_files([folder], out, jobs=1, threshold=0.01)
+    assert {r.status for r in res} == {"baked"}
+    assert {r.reason for r in res} == {"parameters changed (threshold 0.005 -> 0.01)"}
+    assert {r.status for r in bake_files([folder], out, jobs=1, threshold=0.01)} == {"up to date"}
     assert {r.status for r in bake_files([folder], out, jobs=1, threshold=0.01,
                                          overwrite=True)} == {"baked"}
     (folder / "a.ply").write_bytes((folder / "a.ply").read_bytes() + b"")   # touched input
     os.utime(folder / "a.ply", ns=(time.time_ns(), time.time_ns()))
     st = {Path(r.input).name: r.status for r in bake_files([folder], out, jobs=1, threshold=0.01)}
-    assert st == {"a.ply": "baked", "b.obj": "skipped"}
+    assert st == {"a.ply": "baked", "b.obj": "up to date"}
 
 
 def test_output_folder_equal_to_input_folder(folder):
     (folder / "broken.ply").unlink()
     before = _digest(folder)
     r = run(folder, "-o", folder)
-    # a.ply -> a.ply would overwrite an input: refused for that file; b.obj -> b.ply is new
+    # a.ply -> a.ply would overwrite an input: refused for that file; b.obj -> b.obj.ply is new
     assert r.returncode == 1
     errs = [line for line in r.stderr.splitlines() if line.startswith("error:")]
     assert len(errs) == 1 and "a.ply" in errs[0] and "is an input" in errs[0]
     after = _digest(folder)
     for k, v in before.items():
         assert after[k] == v
-    assert _read_ply(folder / "sub" / "b.ply")["face"].count == 80
+    assert _read_ply(folder / "sub" / "b.obj.ply")["face"].count == 80
 
 
+@pytest.mark.slow
 def test_sigkill_leaves_no_partial_output(tmp_path):
     import trimesh
     src = tmp_path / "in"
@@ -147,9 +152,18 @@ def test_sigkill_leaves_no_partial_output(tmp_path):
     assert not list(out.glob("*.meshtool-tmp")) and not list(out.glob(".*meshtool-tmp"))
 
 
-def test_usage_errors_exit_2(tmp_path):
-    r = run(tmp_path / "missing.ply", "-o", tmp_path / "out")
-    assert r.returncode == 2 and "no such file or folder" in r.stderr
+def test_usage_errors_exit_2_missing_and_empty_inputs_exit_1(tmp_path):
+    r = run(tmp_path / "missing.ply", "-o", tmp_path / "out")     # one failed file
+    assert r.returncode == 1
+    assert f"error: {tmp_path / 'missing.ply'}: no such file or folder" in r.stderr.splitlines()
+    (tmp_path / "empty").mkdir()
+    r = run(tmp_path / "empty", "-o", tmp_path / "out2")
+    assert r.returncode == 1 and f"no mesh files found in {tmp_path / 'empty'}" in r.stderr
+    assert not (tmp_path / "out2").exists()
+    for bad_t in ("-0.1", "1.5", "nan", "abc", "inf"):
+        r = run(tmp_path / "empty", "-o", tmp_path / "out2", "--threshold", bad_t)
+        assert r.returncode == 2 and "--threshold" in r.stderr, (bad_t, r.stderr)
+        assert "Traceback" not in r.stderr
     bad = tmp_path / "scene.json"
     bad.write_text(json.dumps({"lights": [{"type": "directional", "direction": [0, 0, 0]}]}))
     _sphere(tmp_path / "s.ply", 1)
@@ -174,10 +188,10 @@ def test_gltf_input_and_transform_warning(shared_meshes, tmp_path):
     vcr = next(f for f in summary["files"] if f["input"].endswith("VertexColorTest.glb"))
     assert vcr["warnings"] and vcr["faces_normalize"] >= sum(
         p["extras"]["meshtool"]["faces"] for p in warned[0]["primitives"])
-    from meshtool.pipeline import bake_files
+    from meshtool.batch import bake_files
     (res,) = bake_files([box], tmp_path / "ply", format="ply", jobs=1)
     assert res.status == "baked", res.error
-    assert _read_ply(tmp_path / "ply" / "Box.ply")["face"].count == 12
+    assert _read_ply(tmp_path / "ply" / "Box.glb.ply")["face"].count == 12
 
 
 def test_internal_error_is_one_line_and_a_traceback_only_with_verbose(tmp_path, monkeypatch):
@@ -185,7 +199,7 @@ def test_internal_error_is_one_line_and_a_traceback_only_with_verbose(tmp_path, 
     the other file baked; the traceback only with --verbose (in-process, jobs 1)."""
     from click.testing import CliRunner
 
-    from meshtool import pipeline
+    from meshtool.batch import _bake as pipeline
     from meshtool.cli.bake import command
     _sphere(tmp_path / "good.ply", 1)
     _sphere(tmp_path / "bug.ply", 1)

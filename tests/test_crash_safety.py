@@ -20,7 +20,11 @@ import pytest
 import hardcases as hc
 from conftest import ctrl_c_live
 
+#: whole batches, clusters and killed processes: minutes on 2 cores (CI runs them)
+pytestmark = pytest.mark.slow
+
 TEMP_SUFFIX = ".meshtool-tmp"
+MANIFEST = ".meshtool-manifest.jsonl"     # meshtool.batch.MANIFEST_NAME: not an output
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +49,7 @@ def _outputs(outdir: Path):
     """(complete outputs, temporary files) under outdir (summary.json excluded)."""
     outs, temps = [], []
     for p in outdir.rglob("*"):
-        if not p.is_file() or p.name == "summary.json":
+        if not p.is_file() or p.name in ("summary.json", MANIFEST):
             continue
         (temps if p.name.endswith(TEMP_SUFFIX) else outs).append(p)
     return outs, temps
@@ -101,17 +105,22 @@ def test_sigkill_at_random_moments_leaves_complete_outputs_and_rerun_finishes(ba
         _check_complete(out, counts)
     assert kills >= 2, "the batch finished before it could be killed (inputs too small?)"
     before = {p.name: p.stat().st_mtime_ns for p in _outputs(out)[0]}
+    from meshtool.batch import read_manifest
+    recorded = set(read_manifest(out))        # a kill between rename and record: not listed
+    assert recorded <= set(before) and len(recorded) >= len(before) - 2
     res = _run(baker + [str(tmp_path / "in"), "-o", str(out), "--jobs", "1"])
     assert res.returncode == 0, res.stderr
     outs, temps = _check_complete(out, counts)
     assert sorted(p.name for p in outs) == sorted(counts)
     assert temps == []                        # the rerun cleaned the killed runs' temp files
-    for name, mtime in before.items():        # complete outputs were not rebaked
-        assert (out / name).stat().st_mtime_ns == mtime, name
+    for name in recorded:                     # complete, recorded outputs were not rebaked
+        assert (out / name).stat().st_mtime_ns == before[name], name
     summary = json.loads((out / "summary.json").read_text())
-    status = {Path(f["input"]).name: f["status"] for f in summary["files"]}
-    assert all(status[n] == "skipped" for n in before)
-    assert all(status[n] == "baked" for n in counts if n not in before)
+    files = {Path(f["input"]).name: f for f in summary["files"]}
+    assert all(files[n]["status"] == "up to date" for n in recorded)
+    assert all(files[n]["status"] == "baked" for n in counts if n not in recorded)
+    assert all(files[n]["reason"] == "no record of the written files in the manifest"
+               for n in before if n not in recorded)
 
 
 def _descendants(pid: int) -> set:
@@ -325,8 +334,10 @@ def test_paths_with_spaces_and_non_ascii_names(baker, tmp_path, capsys):
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     from plyfile import PlyData
+
+    from meshtool.batch import output_name
     for name in names:
-        p = out / "ünïcødé € dir" / (Path(name).stem + ".ply")
+        p = out / "ünïcødé € dir" / output_name(name, Path(name).suffix[1:])
         assert PlyData.read(str(p))["face"].count == len(f), p
 
 

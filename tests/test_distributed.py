@@ -23,10 +23,14 @@ import pytest
 import meshtool
 from conftest import ctrl_c_live
 from meshtool.io.atomic import TEMP_SUFFIX
-from meshtool.pipeline import GROUP_FILES, SMALL_FILE_BYTES, _group_jobs
+from meshtool.batch import MANIFEST_NAME
+from meshtool.batch.engine import GROUP_FILES, SMALL_FILE_BYTES, group_by_size
 
 distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed "
                                   "(pip install 'meshtool[dask]')")
+
+#: whole batches, clusters and killed processes: minutes on 2 cores (CI runs them)
+pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -79,7 +83,7 @@ def _client(cluster=None, *plugins):
 
 def _outputs(root: Path) -> dict:
     return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*"))
-            if p.is_file() and p.name != "summary.json"}
+            if p.is_file() and p.name not in ("summary.json", MANIFEST_NAME)}
 
 
 def _summary(root: Path) -> dict:
@@ -138,9 +142,9 @@ class DieWhileBaking(distributed.WorkerPlugin):
             return False
 
     def setup(self, worker):
+        import meshtool.batch.bakefiles as bakefiles
         import meshtool.io.atomic as atomic
-        import meshtool.pipeline as pipeline
-        plugin, bake_one, atomic_path = self, pipeline._bake_one, atomic.atomic_path
+        plugin, bake_one, atomic_path = self, bakefiles.bake_one, atomic.atomic_path
 
         def hit(path) -> bool:
             return os.path.basename(str(path)).startswith(os.path.splitext(plugin.file)[0] + ".")
@@ -160,7 +164,7 @@ class DieWhileBaking(distributed.WorkerPlugin):
                 if plugin.stage == "writing" and hit(path) and plugin._claim():
                     os._exit(1)
 
-        pipeline._bake_one = patched_bake_one
+        bakefiles.bake_one = patched_bake_one
         atomic.atomic_path = patched_atomic_path
 
 
@@ -200,15 +204,8 @@ def test_a_file_whose_worker_always_dies_fails_alone_with_its_reason(library, tm
 
 
 def test_small_files_are_grouped_and_large_ones_run_alone(tmp_path):
-    from meshtool.pipeline import _Job, BakeParameters
     sizes = [10, SMALL_FILE_BYTES, 10, 10] + [1] * (GROUP_FILES + 1)
-    jobs = []
-    for i, n in enumerate(sizes):
-        p = tmp_path / f"m{i}.ply"
-        p.write_bytes(b"x" * n)
-        jobs.append((i, _Job(str(p), str(p) + ".out", BakeParameters(), "ply", "split",
-                             False, None)))
-    tasks = [[i for i, _ in t] for t in _group_jobs(jobs)]
+    tasks = group_by_size(sizes, lambda n: n)
     assert tasks[0] == [1]                       # the large file alone, at once
     assert tasks[1] == [0, 2, 3] + list(range(4, 4 + GROUP_FILES - 3))
     assert tasks[2] == list(range(4 + GROUP_FILES - 3, len(sizes)))
@@ -316,7 +313,8 @@ def test_lod_statistics_on_dask_equal_the_local_ones(library, cluster):
     assert any(r.error for r in remote) and any(r.levels for r in remote)
     assert (_strip_seconds(lod_document(remote, LOD_OPTIONS))
             == _strip_seconds(lod_document(local, LOD_OPTIONS)))
-    assert sorted(seen) == [(i, len(remote) - 1) for i in range(1, len(remote))]
+    # every input is one record, the missing one too, each with its progress call
+    assert sorted(seen) == [(i, len(remote)) for i in range(1, len(remote) + 1)]
 
 
 def test_report_on_dask_equals_the_local_report(library, cluster, tmp_path):
@@ -519,3 +517,76 @@ def test_a_dashboard_port_in_use_moves_quietly(tmp_path):
     line = next(l for l in proc.stderr.splitlines() if l.startswith("dask: "))
     assert "dashboard: http://" in line and ":8787/" not in line
     assert "Warning" not in proc.stderr, proc.stderr
+
+
+@pytest.fixture
+def real_cluster(tmp_path):
+    """``dask scheduler`` and ``dask worker --nworkers 2`` as separate processes, each started
+    in a folder of its own (not the client's): relative paths would mean other files there."""
+    dask_cli = Path(sys.executable).with_name("dask")
+    if not dask_cli.is_file():
+        pytest.skip("the dask command line is not installed")
+    (tmp_path / "sched").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    sched_file = tmp_path / "sched" / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "DASK_DISTRIBUTED__LOGGING__DISTRIBUTED": "error"}
+    procs = [subprocess.Popen([str(dask_cli), "scheduler", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(sched_file)], cwd=tmp_path / "sched",
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        t_end = time.monotonic() + 120
+        while not sched_file.is_file() and time.monotonic() < t_end:
+            time.sleep(0.1)
+        assert sched_file.is_file(), "the scheduler did not start"
+        procs.append(subprocess.Popen(
+            [str(dask_cli), "worker", "--scheduler-file", str(sched_file), "--nworkers", "2",
+             "--nthreads", "1", "--no-dashboard"], cwd=tmp_path / "elsewhere", env=env,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with distributed.Client(scheduler_file=str(sched_file), timeout=120) as c:
+            c.wait_for_workers(2, timeout=120)
+        yield sched_file
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def test_a_running_cluster_in_other_folders_gets_absolute_paths(library, local_run, tmp_path,
+                                                                real_cluster):
+    """The issue's case: ``meshtool bake in -o out --executor dask --scheduler ...`` with
+    relative paths from the client's folder, workers started elsewhere: every file bakes, and
+    the outputs are the bytes of a local run."""
+    out_local, res_local = local_run
+    client_dir = tmp_path / "client"
+    client_dir.mkdir()
+    shutil.copytree(library, client_dir / "in")
+    proc = subprocess.run(
+        [sys.executable, "-m", "meshtool", "bake", "in", "-o", "out", "--executor", "dask",
+         "--scheduler", str(real_cluster)], capture_output=True, text=True, timeout=600,
+        cwd=client_dir, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert proc.returncode == 1, proc.stderr            # the corrupt file only
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and "broken.ply" in errors[0], proc.stderr
+    assert "No such file" not in proc.stderr
+    assert _outputs(client_dir / "out") == _outputs(out_local)
+    summary = _summary(client_dir / "out")
+    assert all(Path(f["input"]).is_absolute() and Path(f["output"]).is_absolute()
+               for f in summary["files"])
+
+
+def test_a_worker_that_cannot_see_a_file_names_itself(tmp_path, real_cluster):
+    from meshtool.batch import Job, bake_one
+    from meshtool.pipeline import BakeParameters
+    job = Job(str(tmp_path / "only-on-the-client.ply"), str(tmp_path / "o.ply"),
+              BakeParameters(), "ply", "split", False, None, outdir=str(tmp_path), remote=True)
+    with distributed.Client(scheduler_file=str(real_cluster), timeout=120) as c:
+        r = c.submit(bake_one, job, pure=False).result()
+        addresses = list(c.scheduler_info()["workers"])
+    assert r.status == "failed"
+    assert r.error.startswith(f"{job.src}: no such file on Dask worker tcp://")
+    assert any(a in r.error for a in addresses) and "same absolute path" in r.error

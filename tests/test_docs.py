@@ -56,11 +56,16 @@ def test_every_option_is_documented(name):
     import importlib
     command = importlib.import_module(f"meshtool.cli.{name}").command
     docs = README + "".join(p.read_text(encoding="utf-8") for p in (REPO / "docs").glob("*.md"))
-    names = [o for p in command.params for o in p.opts if o.startswith("--")]
+    names = [o for p in command.params for o in p.opts if o.startswith("--")
+             and o not in getattr(p, "hidden_aliases", ())]
     assert len(names) >= 2
     if name == "render":
         assert "--backend" in names and "--gl-variant" in names
+    if name in ("info", "bake", "lod", "report"):    # one vocabulary on every batch command
+        for option in ("--executor", "--scheduler", "--jobs", "--quiet", "--normals",
+                       "--crease-angle"):
+            assert option in names, (name, option)
     if name in ("bake", "lod", "report"):
-        assert "--executor" in names and "--scheduler" in names
+        assert "--output" in names
     missing = [o for o in names if o not in docs]
     assert not missing, missing

@@ -533,3 +533,35 @@ def test_a_mesh_without_glTF_materials_gets_a_lit_stand_in(tmp_path, layout):
     shade = rr.intensity["exact"][rr.covered]
     assert shade.size > 500
     assert np.ptp(shade) > 0.3 and np.all(shade < 1.0)     # shaded by its normals, not flat
+
+
+def test_the_normalize_group_carries_the_material_clone(tmp_path):
+    """Split layout: the primitive of the faces that normalize references the renamed clone
+    (extras.meshtool.normalize true, naming its source); the skip group keeps the source
+    material. A renderer picks its program by the material, so a swap would shade every face
+    the wrong way (the Node readers' test caught it only where node is installed)."""
+    import trimesh
+
+    import meshtool
+    box = trimesh.creation.box()
+    box.apply_translation([3, 0, 0])
+    mesh = trimesh.util.concatenate([trimesh.creation.icosphere(4), box])
+    mesh.visual = trimesh.visual.TextureVisuals(
+        material=trimesh.visual.material.PBRMaterial(name="paint", metallicFactor=0.0,
+                                                     roughnessFactor=0.5))
+    src = tmp_path / "painted.glb"
+    mesh.export(str(src))
+    n_src = len(load_gltf(src).doc["materials"])
+    diffuse = {"materials": {"paint": {"kd": 0.5, "ks": 0.0}}}   # faces in both groups
+    (r,) = meshtool.bake_files([src], tmp_path / "out", jobs=1, scene=diffuse)
+    doc = load_gltf(r.output).doc
+    prims = doc["meshes"][0]["primitives"]
+    by_flag = {p["extras"]["meshtool"]["normalize"]: p for p in prims}
+    assert set(by_flag) == {True, False}, "the test needs faces in both groups"
+    skip_mat = doc["materials"][by_flag[False]["material"]]
+    norm_mat = doc["materials"][by_flag[True]["material"]]
+    assert by_flag[False]["material"] < n_src and skip_mat["name"] == "paint"
+    assert by_flag[True]["material"] >= n_src
+    assert norm_mat["name"] == "paint (meshtool normalize)"
+    assert norm_mat["extras"]["meshtool"] == {"normalize": True, "material": "paint"}
+    assert "meshtool" not in (skip_mat.get("extras") or {})

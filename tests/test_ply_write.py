@@ -205,7 +205,7 @@ def test_shared_meshes_flags_from_stored_normals(src, tmp_path):
     """Every small real mesh: baked through the batch API, read back, flags recomputed."""
     import plyfile
     from meshtool.kernels.geometry import face_degenerate
-    from meshtool.pipeline import bake_files
+    from meshtool.batch import bake_files
     (res,) = bake_files([src], tmp_path, jobs=1, summary=False)
     if res.status == "failed":        # a file with a known problem: a clear one-line error
         assert res.error.startswith(str(src)) and "\n" not in res.error

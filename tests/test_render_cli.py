@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,7 +181,8 @@ def test_render_baked_gltf(tmp_path, shared_meshes, layout, ext):
     assert main(["bake", str(src), "-o", str(tmp_path / "baked"), "-q", "--gltf-layout", layout,
                  "--format", fmt]) == 0
     summary = json.loads((tmp_path / "baked" / "summary.json").read_text())
-    baked = tmp_path / "baked" / f"Suzanne.{ext}"
+    baked = Path(summary["files"][0]["output"])       # Suzanne.gltf, or Suzanne.gltf.glb
+    assert baked.name == ("Suzanne.gltf" if ext == "gltf" else "Suzanne.gltf.glb")
     mesh, flags = load_for_render(baked)
     assert flags is not None and flags.shape == (mesh.n_faces,)
     rec = summary["files"][0]

@@ -44,15 +44,16 @@ def _cmd(folder, out, *extra):
 
 
 def _in_process(client, folder, out, *, grouped: bool) -> float:
-    import meshtool.pipeline as pipeline
-    saved = pipeline.GROUP_FILES
-    pipeline.GROUP_FILES = saved if grouped else 1
+    import meshtool.batch.engine as engine
+    from meshtool.batch import bake_files
+    saved = engine.GROUP_FILES
+    engine.GROUP_FILES = saved if grouped else 1
     try:
         t0 = time.perf_counter()
-        res = pipeline.bake_files([folder], out, executor=client, overwrite=True)
+        res = bake_files([folder], out, executor=client, overwrite=True)
         dt = time.perf_counter() - t0
     finally:
-        pipeline.GROUP_FILES = saved
+        engine.GROUP_FILES = saved
     if any(r.status != "baked" for r in res):
         raise RuntimeError(f"a file failed: {next(r.error for r in res if r.status != 'baked')}")
     return dt

@@ -57,11 +57,37 @@ def cli():
     """
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """A Python warning raised outside a file's work, as one ``warning:`` line (once each)."""
+    text = f"warning: {category.__name__}: {' '.join(str(message).split())}"
+    if text not in _SHOWN:
+        _SHOWN.add(text)
+        click.echo(text, err=True)
+
+
+_SHOWN: set = set()
+
+
 def main(argv=None) -> int:
-    """Run the CLI; returns the exit code (0 ok, 1 some inputs failed, 2 usage error)."""
+    """Run the CLI; returns the exit code (0 ok, 1 some inputs failed, 2 usage error).
+
+    No raw Python warning reaches the terminal: those of a file's work are that file's
+    warnings (one line per file), any other is one ``warning:`` line; ``-q`` silences them.
+    """
+    import warnings
+
     from ..resources import BLAS_SINGLE_THREAD
     for var, value in BLAS_SINGLE_THREAD.items():   # before numpy is imported
         os.environ.setdefault(var, value)
+    args = sys.argv[1:] if argv is None else list(argv)
+    with warnings.catch_warnings():
+        if "-q" in args or "--quiet" in args:
+            warnings.simplefilter("ignore")
+        warnings.showwarning = _one_line_warning
+        return _run(args)
+
+
+def _run(argv) -> int:
     try:
         rv = cli.main(args=argv, prog_name="meshtool", standalone_mode=False)
     except click.exceptions.Exit as exc:

@@ -1,7 +1,7 @@
-"""``meshtool bake INPUT... -o OUTDIR``: a thin shell over :func:`meshtool.pipeline.bake_files`.
+"""``meshtool bake INPUT... -o OUTDIR``: a thin shell over :func:`meshtool.batch.bake_files`.
 
-Exit codes: 0 every file baked (or up to date), 1 some files failed (the rest are written),
-2 usage error (bad option, missing input, unreadable scene).
+Exit codes: 0 every file baked (or up to date), 1 some files failed (the rest are written) or
+no mesh file was found, 2 usage error (bad option, unreadable scene).
 """
 
 from __future__ import annotations
@@ -11,27 +11,20 @@ import sys
 import click
 
 from ..criteria import CRITERIA
-from ._executor import executor_options, open_executor
-
-
-def _echo_err(msg: str) -> None:
-    click.echo(msg, err=True)
+from ._options import batch_options, echo_error, echo_warnings, normals_options, \
+    open_executor, output_option, threshold_option
 
 
 @click.command(name="bake")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=False))
-@click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False),
-              help="Output folder; outputs mirror the inputs' relative paths.")
+@output_option("Output folder; outputs mirror the inputs' relative paths (cube.obj -> "
+               "cube.obj.ply, cube.ply -> cube.ply).", folder=True, aliases=("--out",))
 @click.option("--criterion", type=click.Choice(list(CRITERIA)), default="eta", show_default=True,
               help="Value compared with the threshold (eta = paper eq. 1; bound = exact worst error).")
-@click.option("--threshold", type=float, default=None, metavar="T",
-              help="A face may skip normalization where its criterion is at most this "
-                   "[default: the scene's diffuse budget with --scene, else 0.005].")
-@click.option("--normals", type=click.Choice(["auto", "file", "area", "angle", "uniform"]),
-              default="auto", show_default=True,
-              help="auto: authored normals where present, else angle-weighted.")
-@click.option("--crease-angle", "crease_angle_deg", type=float, default=None, metavar="DEG",
-              help="Split computed normals at edges sharper than DEG degrees.")
+@threshold_option(help="A face may skip normalization where its criterion is at most T, a "
+                       "number in [0, 1] [default: the scene's diffuse budget with --scene, "
+                       "else 0.005].")
+@normals_options
 @click.option("--format", "fmt", type=click.Choice(["same", "ply", "glb", "gltf"]), default="same",
               show_default=True, help="same: glTF in, glTF out; everything else to binary PLY.")
 @click.option("--gltf-layout", type=click.Choice(["split", "portable"]), default="split",
@@ -39,45 +32,37 @@ def _echo_err(msg: str) -> None:
               help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE.")
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file (lights, cameras, materials) for the specular guard.")
-@click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Worker processes (default: the number of cores; with --executor dask and "
-                   "no --scheduler, the LocalCluster's workers).")
-@executor_options
+@batch_options
 @click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
-@click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
-@click.option("-v", "--verbose", is_flag=True, help="Print warnings and tracebacks of failures.")
-def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
-            scene, jobs, executor, scheduler, overwrite, quiet, verbose):
+def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
+            scene, jobs, executor, scheduler, quiet, verbose, overwrite):
     """Compute per-face normalize flags and write them into PLY / glTF files.
 
-    INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json.
+    INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json; reruns
+    keep the outputs that are verified up to date.
     """
+    from ..batch import FAILED, NoInputError, bake_files, plan_batch
     from ..errors import BadParameterError, MeshtoolError
-    from ..pipeline import bake_files, plan_batch
 
     try:
-        n_total = len(plan_batch(inputs, outdir, fmt=fmt))
+        n_total = len(plan_batch(inputs, output, fmt=fmt))
+    except NoInputError as exc:
+        raise click.ClickException(str(exc)) from None
     except BadParameterError as exc:
         raise click.UsageError(str(exc)) from None
     show_bar = not quiet and sys.stderr.isatty()
     bar = _Progress(n_total) if show_bar else None
 
     def on_result(r):
-        if r.status == "failed":
-            line = f"error: {r.error}"
-            if bar:
-                bar.console.print(line, markup=False, highlight=False)
-            else:
-                _echo_err(line)
+        console = bar.console if bar else None
+        if r.status == FAILED:
+            echo_error(r.error, console)
             if verbose:
                 for w in r.warnings:
                     if w.startswith("Traceback"):
-                        _echo_err(w.rstrip())
-        elif verbose:
-            for w in r.warnings:
-                _echo_err(f"warning: {r.input}: {w}")
-        elif not quiet and r.warnings:
-            _echo_err(f"warning: {r.input}: {len(r.warnings)} warning(s), e.g. {r.warnings[0]}")
+                        click.echo(w.rstrip(), err=True)
+        else:
+            echo_warnings(r.input, r.warnings, verbose=verbose, quiet=quiet, console=console)
         if bar:
             bar.advance(r)
 
@@ -85,7 +70,7 @@ def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt
         with open_executor(executor, scheduler, jobs, quiet) as pool:
             if bar:
                 bar.start()
-            results = bake_files(inputs, outdir, criterion=criterion, threshold=threshold,
+            results = bake_files(inputs, output, criterion=criterion, threshold=threshold,
                                  normals=normals, crease_angle_deg=crease_angle_deg, format=fmt,
                                  gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
                                  scene=scene, progress=on_result, executor=pool)
@@ -97,8 +82,8 @@ def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt
         if bar:
             bar.stop()
     if not quiet:
-        _print_table(results, outdir)
-    failed = sum(r.status == "failed" for r in results)
+        _print_table(results, output)
+    failed = sum(r.status == FAILED for r in results)
     click.get_current_context().exit(1 if failed else 0)
 
 
@@ -106,6 +91,8 @@ class _Progress:
     """rich progress bar on stderr: files done, faces/s, failures (terminals only)."""
 
     def __init__(self, total: int):
+        import time
+
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
             TimeElapsedColumn
@@ -117,7 +104,6 @@ class _Progress:
         self.task = self.progress.add_task("bake", total=total, rate="", failed="")
         self.faces = 0
         self.failed = 0
-        import time
         self._t0 = time.perf_counter()
 
     def start(self):
@@ -138,6 +124,8 @@ class _Progress:
 def _print_table(results, outdir) -> None:
     """Summary table on stdout (rich on a terminal, plain text otherwise)."""
     from pathlib import Path
+
+    from ..batch import BAKED, FAILED, UP_TO_DATE
     rows = []
     for r in results:
         skip = "" if r.skip_rate is None else f"{100 * r.skip_rate:.1f}%"
@@ -146,10 +134,9 @@ def _print_table(results, outdir) -> None:
                      "" if r.faces_normalize is None else str(r.faces_normalize), skip, skip_a,
                      f"{r.seconds:.2f}"))
     head = ("input", "status", "faces", "normalize", "skip", "skip(area)", "s")
-    n_fail = sum(r.status == "failed" for r in results)
-    n_skip = sum(r.status == "skipped" for r in results)
-    tail = (f"{len(results)} file(s): {len(results) - n_fail - n_skip} baked, {n_skip} up to date, "
-            f"{n_fail} failed; summary: {Path(outdir) / 'summary.json'}")
+    count = {s: sum(r.status == s for r in results) for s in (BAKED, UP_TO_DATE, FAILED)}
+    tail = (f"{len(results)} file(s): {count[BAKED]} baked, {count[UP_TO_DATE]} up to date, "
+            f"{count[FAILED]} failed; summary: {Path(outdir) / 'summary.json'}")
     if sys.stdout.isatty():
         from rich.console import Console
         from rich.table import Table

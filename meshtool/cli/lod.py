@@ -6,9 +6,11 @@ from fractions import Fraction
 
 import click
 
-from ._executor import executor_options, open_executor
+from ._options import batch_options, echo_error, echo_warnings, normals_options, \
+    open_executor, output_option
 
-__all__ = ["command", "chain_options", "chain_kwargs", "float_list", "int_list", "str_list"]
+__all__ = ["command", "chain_options", "chain_kwargs", "float_list", "int_list", "str_list",
+           "file_line", "file_progress"]
 
 
 def _items(text: str):
@@ -54,20 +56,16 @@ def chain_options(f):
                      help="Loop subdivision steps of the refined levels, comma separated "
                           "('' for none)."),
         click.option("--thresholds", default="0.001,0.0025,0.005,0.01,0.02", show_default=True,
-                     help="Error budgets (relative diffuse error), comma separated."),
+                     help="Error budgets (relative diffuse error, each in [0, 1]), comma "
+                          "separated."),
         click.option("--criteria", default="eta,eta-quadratic,eta-linear,bound",
                      show_default=True, help="Criteria to measure, comma separated."),
-        click.option("--normals", type=click.Choice(["angle", "area", "uniform", "auto"]),
-                     default="angle", show_default=True,
-                     help="Normal method, the same for every level."),
-        click.option("--crease-angle-deg", type=float, default=None,
-                     help="Split corner normals at edges sharper than this (degrees)."),
         click.option("--max-refined-faces", type=int, default=4_000_000, show_default=True,
                      help="Refined levels predicted above this face count are not made."),
     ]
     for option in reversed(options):
         f = option(f)
-    return f
+    return normals_options(f)
 
 
 def chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg,
@@ -79,19 +77,39 @@ def chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg
                 max_refined_faces=max_refined_faces)
 
 
+def file_line(rec) -> str:
+    """One line per mesh of lod and report."""
+    if rec.error:
+        return rec.error
+    lv = ", ".join(f"{s.name}:{s.faces}" for s in rec.levels)
+    return f"{rec.path}: {len(rec.levels)} levels ({lv}), {sum(rec.seconds.values()):.1f} s"
+
+
+def file_progress(verbose: bool, quiet: bool):
+    """``progress(i, n, record)`` of lod and report: an error, the warnings, ``[i/n] ...``."""
+    def progress(i, n, rec):
+        if rec.error:
+            echo_error(rec.error)
+            return
+        echo_warnings(rec.path, rec.warnings, verbose=verbose, quiet=quiet)
+        if not quiet:
+            click.echo(f"[{i}/{n}] {file_line(rec)}", err=True)
+    return progress
+
+
 @click.command(name="lod")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path())
+@output_option("Output JSON file (written atomically).", folder=False, aliases=("--json",))
 @chain_options
-@click.option("--json", "json_out", type=click.Path(dir_okay=False), required=True,
-              help="Output JSON file (written atomically).")
-@executor_options
-def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_deg,
-            max_refined_faces, json_out, executor, scheduler):
+@batch_options
+def command(inputs, output, ratios, refine, thresholds, criteria, normals, crease_angle_deg,
+            max_refined_faces, jobs, executor, scheduler, quiet, verbose):
     """Statistics of skip rate over a chain of LOD levels (JSON).
 
     INPUT... are mesh files or folders (searched recursively). Exit code 1 when some inputs
-    failed (they are listed in the JSON with their reason).
+    failed (they are listed in the JSON with their reason) or no mesh file was found.
     """
+    from ..batch import NoInputError
     from ..errors import BadParameterError
     from ..lod import lod_statistics_files
     from ..report.atomic import write_json_atomic
@@ -99,22 +117,24 @@ def command(inputs, ratios, refine, thresholds, criteria, normals, crease_angle_
 
     opts = chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg,
                         max_refined_faces)
+
     try:
-        with open_executor(executor, scheduler, None, quiet=False) as pool:
-            records = lod_statistics_files(inputs, executor=pool, **opts)
+        with open_executor(executor, scheduler, jobs, quiet) as pool:
+            records = lod_statistics_files(inputs, jobs=jobs, executor=pool,
+                                           progress=file_progress(verbose, quiet), **opts)
+    except NoInputError as exc:
+        raise click.ClickException(str(exc)) from None
     except BadParameterError as exc:
-        raise click.BadParameter(str(exc)) from exc
+        raise click.BadParameter(str(exc)) from None
     doc = lod_document(records, opts)
     try:
-        write_json_atomic(json_out, doc)
+        write_json_atomic(output, doc)
     except OSError as exc:
-        raise click.ClickException(f"{json_out}: cannot write: {exc.strerror or exc}") from exc
+        raise click.ClickException(f"{output}: cannot write: {exc.strerror or exc}") from exc
     failed = [r for r in records if r.error]
-    for r in records:
-        if r.error:
-            click.echo(f"FAILED {r.error}", err=True)
-        else:
-            lv = ", ".join(f"{s.name}:{s.faces}" for s in r.levels)
-            click.echo(f"{r.path}: {len(r.levels)} levels ({lv})")
-    click.echo(f"wrote {json_out} ({len(records) - len(failed)} meshes, {len(failed)} failed)")
+    if not quiet:
+        for r in records:
+            if not r.error:
+                click.echo(file_line(r))
+        click.echo(f"wrote {output} ({len(records) - len(failed)} meshes, {len(failed)} failed)")
     return 1 if failed else 0

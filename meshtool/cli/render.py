@@ -16,6 +16,8 @@ from pathlib import Path
 
 import click
 
+from ._options import normals_options, threshold_option
+
 METHOD_CHOICES = ["exact", "rsqrt", "taylor", "newton", "slerp", "none", "adaptive"]
 #: What the GL backend draws per method: every face normalizing, none, or the file's flags.
 GL_METHODS = {"exact": True, "none": False, "adaptive": None}
@@ -59,9 +61,9 @@ def _json_safe(obj):
 @click.option("--criterion", type=click.Choice(["eta", "eta-quadratic", "eta-linear", "bound"]),
               default="eta", show_default=True,
               help="Criterion of the computed flags (adaptive, when the file has none).")
-@click.option("--threshold", type=float, default=None,
-              help="Threshold of the computed flags (default: the scene's diffuse budget, "
-                   "else 0.005).")
+@threshold_option(help="Threshold of the computed flags, a number in [0, 1] (default: the "
+                       "scene's diffuse budget, else 0.005).")
+@normals_options
 @click.option("--flags", "flags_mode", type=click.Choice(["auto", "file", "compute"]),
               default="auto", show_default=True,
               help="auto: the flags baked into the file (PLY normalize property, glTF split or "
@@ -77,8 +79,8 @@ def _json_safe(obj):
               show_default=True,
               help="GL adaptive: two programs and draws per primitive (split), or one draw "
                    "reading the flag per triangle by gl_PrimitiveID (per-face).")
-def command(mesh, output, method, scene_path, size, camera, criterion, threshold, flags_mode,
-            compare, use_f64, backend, gl_variant):
+def command(mesh, output, method, scene_path, size, camera, criterion, threshold, normals,
+            crease_angle_deg, flags_mode, compare, use_f64, backend, gl_variant):
     """Render MESH with a normalization method; with --compare, measure its error.
 
     --backend gl draws the baked file with OpenGL (moderngl + EGL; a GPU, else Mesa's
@@ -92,6 +94,7 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
     import numpy as np
 
     from ..errors import MeshtoolError
+    from ..guard import flags_digest
 
     wh = _parse_size(size)
     try:
@@ -105,13 +108,14 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
             raise click.UsageError("--camera needs --scene with cameras")
         if threshold is None:
             threshold = float(scene.diffuse_budget) if scene is not None else 0.005
+        policy = dict(normals=normals, crease_angle_deg=crease_angle_deg)
         if backend == "gl":
             return _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold,
-                              flags_mode, compare, use_f64, gl_variant)
+                              flags_mode, compare, use_f64, gl_variant, policy)
         from ..render import render_views
         from ..render.images import write_compare, write_png
 
-        m, flags = _load(mesh, flags_mode)
+        m, flags = _load(mesh, flags_mode, policy)
         methods = ("exact", method)
         rr = render_views(m, normalize=flags, scene=scene, size=wh, methods=methods, camera=cam,
                           criterion=criterion, threshold=threshold,
@@ -126,6 +130,8 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
                 "mesh": str(mesh), "method": method, "size": list(wh),
                 "flags": "file" if flags is not None else _computed_note(criterion, threshold,
                                                                          scene),
+                "flags_sha256": flags_digest(rr.normalize),
+                "faces_normalize": int(np.count_nonzero(rr.normalize)),
                 "terms": rr.terms, "metrics": rr.metrics[method],
                 "reference": "exact", "bound_check": rr.bound_check.summary(),
                 "timings_s": rr.timings,
@@ -158,14 +164,17 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
     return 0
 
 
-def _load(mesh, flags_mode):
-    """(Mesh, flags or None) as ``--flags`` says; MeshtoolError for ``file`` without flags."""
+def _load(mesh, flags_mode, policy):
+    """(Mesh, flags or None) as ``--flags`` says; MeshtoolError for ``file`` without flags.
+
+    Computed flags are those of the file as ``meshtool bake`` reads it (the same normals
+    policy, ``policy``), so ``--flags compute`` shows the flags the bake writes."""
     from ..errors import MeshtoolError
     from ..render.flags import load_for_render, load_mesh
 
     if flags_mode == "compute":
-        return load_mesh(mesh), None
-    m, flags = load_for_render(mesh)
+        return load_mesh(mesh, **policy), None
+    m, flags = load_for_render(mesh, **policy)
     if flags_mode == "file" and flags is None:
         raise MeshtoolError("no 'normalize' face property in the file (--flags file)", mesh)
     return m, flags
@@ -176,7 +185,7 @@ def _computed_note(criterion, threshold, scene):
 
 
 def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, flags_mode,
-               compare, use_f64, variant):
+               compare, use_f64, variant, policy):
     """``--backend gl``: draw the file's own draws (or the loaded mesh's) with OpenGL."""
     from ..render.core import face_flags
     from ..render.gl import asset_from_mesh, read_gl_asset, render_gl
@@ -196,7 +205,7 @@ def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, fl
     asset = None if flags_mode == "compute" else read_gl_asset(mesh, scene=scene)
     source = "file"
     if asset is None:
-        m, flags = _load(mesh, flags_mode)
+        m, flags = _load(mesh, flags_mode, policy)
         if flags is None:
             source = _computed_note(criterion, threshold, scene)
             flags = face_flags(m, scene=scene, criterion=criterion, threshold=threshold)

@@ -870,7 +870,8 @@ def _write(src: GltfSource, out: _Out, dst: Path, fmt: str, record: dict, warnin
     if blob:
         bin_name = f"{dst.stem}.{hashlib.sha1(blob).hexdigest()[:12]}.meshtool.bin"
         if not (dst.parent / bin_name).is_file():
-            atomic_write_bytes(dst.parent / bin_name, blob)
+            # an external buffer holds exactly byteLength bytes (the 4-byte padding is GLB's)
+            atomic_write_bytes(dst.parent / bin_name, blob[:out.size])
         doc["buffers"] = [{"byteLength": out.size, "uri": quote(bin_name)}]
     else:
         doc.pop("buffers", None)
