@@ -17,16 +17,22 @@ Levels
 - refined: pymeshlab Loop subdivision (``meshing_surface_subdivision_loop``, edge-length
   threshold 0 % so that every edge splits: 4x faces per step), 1 and 2 steps by default.
 
-Every level, the original included, gets its normals from :func:`meshtool.normals.compute_normals`
-with the same method (default angle-weighted), on the geometry welded by exact position (so that
-seams split in the file do not tear the simplifier or the subdivision; face order is kept).
+The original level is the file exactly as ``meshtool bake`` sees it: loaded with the same
+normals policy (:class:`meshtool.normals.NormalsPolicy`, default: the file's normals, else
+computed with the 30 degree crease split), not welded, so its flags are bit for bit the bake's.
+The derived levels are made from the geometry welded by exact position (so that seams split in
+the file do not tear the simplifier or the subdivision; face order is kept) and get their
+normals from the same policy (:meth:`~meshtool.normals.NormalsPolicy.derived`: a level has no
+authored normals, so ``auto`` computes them as for a file without normals).
 
-Statistics per level: faces, vertices, the median and 95th percentile of the largest angle
-between two corner normals of a face (degrees), and for each criterion and threshold the skip
-rate by count and by area and the false-skip rate (faces the criterion lets skip whose exact
-worst error ``bound`` is above the threshold). Skips are decided with
-:func:`meshtool.guard.skip_allowed` (``value <= threshold``, finite), degenerate faces never skip
-(the rule of :func:`meshtool.guard.decide_normalize`).
+Statistics per level: faces, vertices, where its normals came from, the median and 95th
+percentile of the largest angle between two corner normals of a face (degrees), and for each
+criterion and threshold the skip rate by count and by area and the false-skip rate (faces the
+criterion lets skip whose exact worst error ``bound`` is above the threshold, over all faces).
+Criteria are those of the normals as a baked file stores them (float32,
+:func:`meshtool.pipeline.criteria_from_stored`) and skips are decided by the bake's own rule,
+:func:`meshtool.guard.decide_normalize` without a scene (degenerate faces never skip; a glTF
+specular material's view-independent guard applies).
 """
 
 from __future__ import annotations
@@ -44,7 +50,7 @@ from .mesh import Mesh
 
 __all__ = [
     "LodLevel", "LodChain", "SkipRate", "Distribution", "LevelStatistics", "MeshStatistics",
-    "lod_chain", "lod_statistics", "lod_statistics_files", "expand_inputs",
+    "lod_chain", "lod_statistics", "lod_statistics_files", "expand_inputs", "CHAIN_NORMALS",
     "face_max_corner_angle_deg", "DEFAULT_RATIOS", "DEFAULT_REFINE", "DEFAULT_THRESHOLDS",
     "DEFAULT_CRITERIA",
 ]
@@ -141,7 +147,10 @@ class SkipRate:
         Skipping faces whose ``bound`` does not allow skipping (true worst error above the
         threshold).
     false_skip_rate : float
-        ``false_skip_count / faces``.
+        ``false_skip_count / faces`` (all faces of the level, not the skipping ones).
+    flags_sha256 : str or None
+        Digest of the per-face flags (original level only): the same as the bake's flags of
+        the file at this criterion and threshold (:func:`meshtool.guard.flags_digest`).
     """
 
     criterion: str
@@ -151,6 +160,7 @@ class SkipRate:
     skip_area_rate: float | None
     false_skip_count: int
     false_skip_rate: float
+    flags_sha256: str | None = None
 
 
 @dataclass(frozen=True)
@@ -206,6 +216,9 @@ class LevelStatistics:
         ``"eta"``, ``"bound"`` and ``"bound_over_eta"`` (faces with eta >= 1e-10,
         :data:`RATIO_MIN_ETA`).
     seconds : dict[str, float]
+    normals_source : str
+        Where the level's normals came from (``Mesh.normals_source``: ``file``, ``angle``,
+        ``area+crease``, ...).
     """
 
     name: str
@@ -220,6 +233,7 @@ class LevelStatistics:
     rates: tuple
     distributions: dict
     seconds: dict = field(default_factory=dict)
+    normals_source: str = "unknown"
 
     def rate(self, criterion: str, threshold: float) -> SkipRate:
         """The :class:`SkipRate` of a criterion at a threshold (KeyError when not measured)."""
@@ -241,22 +255,26 @@ class MeshStatistics:
     error : str or None
         ``"PATH: reason"`` when the mesh could not be read or processed.
     normals : str
+        The normals policy of every level, in words (:meth:`NormalsPolicy.describe`).
     thresholds : tuple of float
     criteria : tuple of str
     notes : tuple of str
     seconds : dict[str, float]
         Total seconds by stage (``"load"``, ``"weld"``, ``"simplify"``, ``"subdivide"``,
         ``"normals"``, ``"criteria"``, ``"statistics"``).
+    warnings : tuple of str
+        The loader's and the normals' warnings, and Python warnings raised on the way.
     """
 
     path: str | None
     levels: tuple
     error: str | None = None
-    normals: str = "angle"
+    normals: str = "auto"
     thresholds: tuple = DEFAULT_THRESHOLDS
     criteria: tuple = DEFAULT_CRITERIA
     notes: tuple = ()
     seconds: dict = field(default_factory=dict)
+    warnings: tuple = ()
 
     def to_dict(self) -> dict:
         """Plain JSON-ready dict (what ``meshtool lod --json`` writes for this mesh)."""
@@ -296,10 +314,8 @@ def _check_options(ratios, refine, thresholds, criteria):
     for s in refine:
         if s < 1:
             raise BadParameterError(f"refine steps must be >= 1, got {s}")
-    thresholds = tuple(float(t) for t in thresholds)
-    for t in thresholds:
-        if not (np.isfinite(t) and t >= 0):
-            raise BadParameterError(f"thresholds must be finite and >= 0, got {t}")
+    from .guard import check_threshold
+    thresholds = tuple(check_threshold(t, "thresholds") for t in thresholds)
     criteria = tuple(criteria)
     for c in criteria:
         if c not in CRITERIA:
@@ -309,15 +325,16 @@ def _check_options(ratios, refine, thresholds, criteria):
             tuple(sorted(set(thresholds))), criteria)
 
 
-#: Normal methods a chain accepts (``file`` cannot hold for simplified or refined levels).
-CHAIN_NORMALS = ("angle", "area", "uniform", "auto")
+#: Normal methods a chain accepts: those of every command (``file``: the original level must
+#: have the file's normals; derived levels, which have none, compute them as ``auto`` does).
+CHAIN_NORMALS = ("auto", "file", "area", "angle", "uniform")
 
 
-def _check_normals(normals):
-    if normals not in CHAIN_NORMALS:
-        raise BadParameterError(
-            f"unknown normals method {normals!r} for a LOD chain; choose from "
-            + ", ".join(CHAIN_NORMALS))
+def _policy(normals, crease_angle_deg):
+    from .normals import NormalsPolicy
+    if isinstance(normals, NormalsPolicy):
+        return normals
+    return NormalsPolicy(normals, crease_angle_deg)
 
 
 def ratio_name(ratio: float) -> str:
@@ -380,22 +397,19 @@ def _weld_exact(vertices: np.ndarray, faces: np.ndarray):
     return v[used[first[g_order]]], remap[f]
 
 
-def _compute_normals(vertices, faces, *, method: str, crease_angle_deg, path, fmt,
-                     authored=None) -> Mesh:
-    """A Mesh for a level, normals from :func:`meshtool.normals.compute_normals`."""
+def _level_mesh(vertices, faces, policy, *, path, fmt) -> Mesh:
+    """A derived level as a Mesh, its normals from ``policy`` (no authored normals there)."""
     from .io.base import RawMesh
     raw = RawMesh(vertices=np.asarray(vertices, dtype=np.float64),
-                  faces=np.asarray(faces, dtype=np.int64), normals=authored,
+                  faces=np.asarray(faces, dtype=np.int64), normals=None,
                   format=fmt or "ply", path=str(path) if path is not None else "<lod>")
-    from .normals import compute_normals
-    return compute_normals(raw, normals=method, crease_angle_deg=crease_angle_deg)
+    return policy.derived().apply(raw)
 
 
-def _load(path, **options) -> Mesh:
-    """``meshtool.load``, with any non-meshtool exception turned into BadFileError."""
+def _load(path, policy) -> Mesh:
+    """The file as the bake loads it, any non-meshtool exception turned into BadFileError."""
     try:
-        from .loading import load
-        return load(path, **options)
+        return policy.load(path)
     except MeshtoolError:
         raise
     except Exception as exc:  # noqa: BLE001 - a reader bug must not crash a batch
@@ -403,34 +417,20 @@ def _load(path, **options) -> Mesh:
 
 
 def expand_inputs(inputs: Iterable) -> tuple[list[str], list[tuple[str, str]]]:
-    """Mesh files from files and folders (folders recursively, :data:`MESH_EXTENSIONS`).
+    """Mesh files from files and folders (:func:`meshtool.batch.expand_inputs`, the one
+    expander of every command).
 
     Returns
     -------
     files : list of str
-        In the order given; a folder's files sorted by path; duplicates dropped.
+        Absolute paths in the order given; a folder's files sorted by path; duplicates dropped.
     missing : list of (path, reason)
         Inputs that do not exist.
     """
-    from .io import MESH_EXTENSIONS
-    if isinstance(inputs, (str, os.PathLike)):
-        inputs = [inputs]
-    files, missing, seen = [], [], set()
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            found = sorted(str(q) for q in p.rglob("*")
-                           if q.is_file() and q.suffix.lower() in MESH_EXTENSIONS)
-        elif p.exists():
-            found = [str(p)]
-        else:
-            missing.append((str(p), f"{p}: no such file or directory"))
-            continue
-        for q in found:
-            if q not in seen:
-                seen.add(q)
-                files.append(q)
-    return files, missing
+    from .batch import expand_inputs as expand
+    found = expand(inputs)
+    return ([f.path for f in found.files if f.error is None],
+            [(f.path, f.error) for f in found.files if f.error is not None])
 
 
 def face_max_corner_angle_deg(corner_normals: np.ndarray) -> np.ndarray:
@@ -536,32 +536,33 @@ def _subdivide(vertices, faces, steps):
 
 def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAULT_RATIOS,
               refine: Sequence[int] = DEFAULT_REFINE,
-              normals: Literal["angle", "area", "uniform", "auto"] = "angle",
-              crease_angle_deg: float | None = None,
+              normals: Literal["auto", "file", "area", "angle", "uniform"] = "auto",
+              crease_angle_deg: float | str | None = "auto",
               max_refined_faces: int = DEFAULT_MAX_REFINED_FACES) -> LodChain:
     """Build the LOD chain of a mesh: simplified levels, the original, refined levels.
 
     Parameters
     ----------
     mesh : Mesh or path
-        A path is read with :func:`meshtool.load`.
+        A path is read as ``meshtool bake`` reads it (:meth:`NormalsPolicy.load`); a Mesh is
+        the original level as it is (its normals already settled).
     ratios : sequence of float in (0, 1)
         Face-count ratios of the simplified levels (fast-simplification,
         ``target_reduction = 1 - ratio``).
     refine : sequence of int >= 1
         Loop subdivision step counts of the refined levels (each step: 4x faces).
-    normals : {"angle", "area", "uniform", "auto"}
-        Normal method, the same for every level (``auto`` keeps the file's normals on the
-        original level only, see :func:`meshtool.load`).
-    crease_angle_deg : float, optional
-        Passed to :func:`meshtool.normals.compute_normals` for every level.
+    normals, crease_angle_deg
+        The normals policy (:class:`meshtool.normals.NormalsPolicy`, as in every command):
+        the original level from a path, and every derived level (which has no authored
+        normals, :meth:`~meshtool.normals.NormalsPolicy.derived`).
     max_refined_faces : int
         Refined levels predicted above this face count are not made (noted).
 
     Returns
     -------
     LodChain
-        Levels ordered by face count; levels that could not be made are in ``notes``.
+        Levels ordered by face count; levels that could not be made are in ``notes``;
+        ``normals`` is the policy in words.
 
     Raises
     ------
@@ -569,43 +570,34 @@ def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAU
         The mesh cannot be read, or an option is invalid.
     """
     ratios, refine, _, _ = _check_options(ratios, refine, (), ())
-    _check_normals(normals)
+    policy = _policy(normals, crease_angle_deg)
     seconds = {"load": 0.0, "weld": 0.0, "simplify": 0.0, "subdivide": 0.0, "normals": 0.0}
-    loaded = not isinstance(mesh, Mesh)
-    if loaded:
+    if not isinstance(mesh, Mesh):
         t0 = time.perf_counter()
-        mesh = _load(mesh, normals=normals, crease_angle_deg=crease_angle_deg)
+        mesh = _load(mesh, policy)
         seconds["load"] = time.perf_counter() - t0
     path = mesh.path
     if mesh.n_faces == 0:
         raise BadMeshError("mesh has no faces", path)
+    fmt = mesh.format
+    notes = []
+    # the original level: the mesh as loaded (the bake's faces and normals)
+    levels = [LodLevel(name="original", kind="original", ratio=1.0, mesh=mesh,
+                       seconds={"normals": 0.0})]
+    if not ratios and not refine:
+        return LodChain(path=path, levels=tuple(levels), normals=policy.describe(),
+                        notes=(), seconds=seconds)
     t0 = time.perf_counter()
     v0, f0 = _weld(mesh.vertices, mesh.faces)
     seconds["weld"] = time.perf_counter() - t0
-    fmt = mesh.format
-    notes = []
-    levels = []
 
-    def make_level(name, kind, ratio, v, f, stage, stage_s, authored=None):
+    def make_level(name, kind, ratio, v, f, stage, stage_s):
         t = time.perf_counter()
-        m = _compute_normals(v, f, method=normals, crease_angle_deg=crease_angle_deg,
-                             path=path, fmt=fmt, authored=authored)
+        m = _level_mesh(v, f, policy, path=path, fmt=fmt)
         dt = time.perf_counter() - t
         seconds["normals"] += dt
-        sec = {"normals": dt}
-        if stage:
-            sec[stage] = stage_s
-        levels.append(LodLevel(name=name, kind=kind, ratio=float(ratio), mesh=m, seconds=sec))
-
-    if loaded and len(v0) == mesh.n_vertices:
-        # nothing was welded: the loaded mesh already has this chain's normals
-        levels.append(LodLevel(name="original", kind="original", ratio=1.0, mesh=mesh,
-                               seconds={"normals": 0.0}))
-    else:
-        authored = None
-        if normals == "auto" and mesh.authored_normals is not None and len(v0) == mesh.n_vertices:
-            authored = np.asarray(mesh.authored_normals)
-        make_level("original", "original", 1.0, v0, f0, None, 0.0, authored)
+        levels.append(LodLevel(name=name, kind=kind, ratio=float(ratio), mesh=m,
+                               seconds={"normals": dt, stage: stage_s}))
 
     n0 = len(f0)
     v, f = v0, f0
@@ -652,22 +644,50 @@ def lod_chain(mesh: Mesh | str | os.PathLike, *, ratios: Sequence[float] = DEFAU
         make_level(name, "refined", 4.0 ** steps, v, f, "subdivide", dt)
 
     levels.sort(key=lambda lv: (lv.mesh.n_faces, lv.ratio))
-    return LodChain(path=path, levels=tuple(levels), normals=normals, notes=tuple(notes),
-                    seconds=seconds)
+    return LodChain(path=path, levels=tuple(levels), normals=policy.describe(),
+                    notes=tuple(notes), seconds=seconds)
 
 
 # --------------------------------------------------------------------------------------------
 # statistics
 # --------------------------------------------------------------------------------------------
 
+def stored_criteria(mesh: Mesh, criteria=DEFAULT_CRITERIA):
+    """The criteria of a mesh's normals as a baked file stores them (float32), the bake's way.
+
+    Returns
+    -------
+    FaceCriteria
+        ``eta``, ``bound`` and every criterion of ``criteria`` (float64, +inf where
+        undefined), bit for bit those :func:`meshtool.bake` decides on.
+    """
+    from dataclasses import replace as _replace
+
+    from .criteria import CRITERIA
+    from .pipeline import criteria_from_stored, stored_normals
+    vn32, cn32 = stored_normals(mesh)
+    crit = criteria_from_stored(mesh.faces, vn32, cn32, criterion="eta")
+    extra = {}
+    for c in criteria:
+        field_name = CRITERIA[c]
+        if field_name not in ("eta", "bound"):
+            extra[field_name] = getattr(criteria_from_stored(mesh.faces, vn32, cn32,
+                                                             criterion=c), field_name)
+    return _replace(crit, **extra) if extra else crit
+
+
 def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
                      criteria=DEFAULT_CRITERIA) -> tuple[LevelStatistics, dict]:
-    """Statistics of one level; also returns the per-face criteria arrays used (by name)."""
-    from .criteria import face_criteria
-    from .guard import skip_allowed
+    """Statistics of one level; also returns the per-face arrays used (by name).
+
+    The arrays: ``criteria`` (FaceCriteria of the stored normals), ``face_degenerate`` and
+    ``normalize`` (``{(criterion, threshold): (F,) bool}``, the bake's flags).
+    """
+    from .guard import flags_digest
+    from .guard import decide_normalize, skip_allowed
     m = level.mesh
     t0 = time.perf_counter()
-    crit = face_criteria(m.corner_normals)
+    crit = stored_criteria(m, criteria)
     t1 = time.perf_counter()
     area = m.face_areas()
     total_area = float(area.sum())
@@ -675,18 +695,25 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
     nf = m.n_faces
     bound = crit.get("bound")
     rates = []
-    values = {c: crit.get(c) for c in criteria}
+    flags = {}
+    original = level.kind == "original"
     for t in thresholds:
         bound_ok = skip_allowed(bound, t)
         for c in criteria:
-            skip = skip_allowed(values[c], t) & ok
+            # the bake's rule (no scene): degenerate faces, glTF specular materials
+            normalize = decide_normalize(crit, criterion=c, threshold=t,
+                                         face_degenerate=m.face_degenerate, mesh=m).normalize
+            skip = ~normalize
+            flags[(c, float(t))] = normalize
             n_skip = int(np.count_nonzero(skip))
             n_false = int(np.count_nonzero(skip & ~bound_ok))
             rates.append(SkipRate(
                 criterion=c, threshold=float(t), skip_count=n_skip,
                 skip_rate=n_skip / nf if nf else 0.0,
-                skip_area_rate=float(area[skip].sum()) / total_area if total_area > 0 else None,
-                false_skip_count=n_false, false_skip_rate=n_false / nf if nf else 0.0))
+                skip_area_rate=(float(np.add.reduce(area, where=skip)) / total_area
+                                if total_area > 0 else None),
+                false_skip_count=n_false, false_skip_rate=n_false / nf if nf else 0.0,
+                flags_sha256=flags_digest(normalize) if original else None))
     order = {c: i for i, c in enumerate(criteria)}
     rates.sort(key=lambda r: (order[r.criterion], r.threshold))
     ang = face_max_corner_angle_deg(m.corner_normals)
@@ -707,8 +734,9 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
         degenerate_faces=int(nf - np.count_nonzero(ok)), area=total_area,
         angle_median_deg=float(np.median(ang)) if ang.size else None,
         angle_p95_deg=float(np.percentile(ang, 95)) if ang.size else None,
-        rates=tuple(rates), distributions=dists, seconds=sec)
-    return stats, {"criteria": crit, "face_degenerate": m.face_degenerate}
+        rates=tuple(rates), distributions=dists, seconds=sec,
+        normals_source=m.normals_source)
+    return stats, {"criteria": crit, "face_degenerate": m.face_degenerate, "normalize": flags}
 
 
 def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
@@ -716,7 +744,7 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
                    criteria: Sequence[str] = DEFAULT_CRITERIA,
                    ratios: Sequence[float] = DEFAULT_RATIOS,
                    refine: Sequence[int] = DEFAULT_REFINE,
-                   normals: str = "angle", crease_angle_deg: float | None = None,
+                   normals: str = "auto", crease_angle_deg: float | str | None = "auto",
                    max_refined_faces: int = DEFAULT_MAX_REFINED_FACES,
                    keep=None) -> MeshStatistics:
     """Per-level statistics of a chain (built from a Mesh or path when not given).
@@ -724,14 +752,15 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
     Parameters
     ----------
     source : LodChain, Mesh or path
-    thresholds : sequence of float >= 0
+    thresholds : sequence of float in [0, 1]
     criteria : sequence of str
         Names from :data:`meshtool.criteria.CRITERIA`.
     ratios, refine, normals, crease_angle_deg, max_refined_faces
         Chain options (see :func:`lod_chain`), used when ``source`` is not a chain.
     keep : callable, optional
         ``keep(level, arrays)`` is called per level with its :class:`LodLevel` and a dict of
-        its per-face criteria (the report uses it for pictures); its result is ignored.
+        its per-face arrays (:func:`level_statistics`; the report uses it for pictures); its
+        result is ignored.
 
     Returns
     -------
@@ -761,8 +790,6 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
                           crease_angle_deg=crease_angle_deg,
                           max_refined_faces=max_refined_faces)
     seconds = dict(chain.seconds)
-    seconds.setdefault("criteria", 0.0)
-    seconds.setdefault("statistics", 0.0)
     seconds["criteria"] = seconds["statistics"] = 0.0
     out = []
     for level in chain.levels:
@@ -772,9 +799,11 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
         if keep is not None:
             keep(level, arrays)
         out.append(st)
+    original = next((lv.mesh for lv in chain.levels if lv.kind == "original"), None)
     return MeshStatistics(path=chain.path, levels=tuple(out), error=None, normals=chain.normals,
                           thresholds=thresholds, criteria=criteria, notes=chain.notes,
-                          seconds=seconds)
+                          seconds=seconds,
+                          warnings=tuple(original.warnings) if original is not None else ())
 
 
 def _lod_one(path, options: dict, keep=None) -> MeshStatistics:
@@ -785,7 +814,7 @@ def _lod_one(path, options: dict, keep=None) -> MeshStatistics:
     except BadParameterError:
         raise
     except MeshtoolError as exc:
-        return MeshStatistics(path=path, levels=(), error=str(exc))
+        return MeshStatistics(path=path, levels=(), error=str(exc if exc.path else exc.with_path(path)))
     except MemoryError:
         return MeshStatistics(path=path, levels=(), error=f"{path}: out of memory")
     except Exception as exc:  # noqa: BLE001 - one file's bug must not lose a library's report
@@ -795,69 +824,96 @@ def _lod_one(path, options: dict, keep=None) -> MeshStatistics:
 
 
 def _lod_task(args) -> tuple:
-    """One executor task: ``(path, options, keep)`` -> ``(record, keep)`` (compiled kernels on
-    one thread: the executor's workers are the parallelism; ``keep`` is the worker's copy,
-    holding what it kept)."""
-    from .kernels.jit import num_threads
-    path, options, keep = args
-    with num_threads(1):
-        return _lod_one(path, options, keep), keep
+    """One file on the batch engine: ``(InputFile, options, keep, remote)`` -> ``(record,
+    keep)`` (``keep`` is the worker's copy, holding what it kept)."""
+    item, options, keep, remote = args
+    if item.error is not None:
+        return MeshStatistics(path=item.path, levels=(), error=item.error), keep
+    if remote and not os.path.lexists(item.path):
+        from .executors import worker_name
+        return MeshStatistics(path=item.path, levels=(), error=(
+            f"{item.path}: no such file on {worker_name()} (the workers must see the inputs "
+            "at the same absolute path; docs/distributed.md)")), keep
+    return _lod_one(item.path, options, keep), keep
 
 
-def lod_statistics_files(inputs: Iterable, *, executor=None, **options) -> tuple[MeshStatistics, ...]:
-    """:func:`lod_statistics` for files and folders; a file that fails is a record with ``error``.
+def _input_bytes(args):
+    from .batch import input_bytes
+    return input_bytes(args[0].path)
+
+
+def _attach(out, lines):
+    from .batch.engine import with_warnings
+    return with_warnings(out[0], lines), out[1]
+
+
+def lod_statistics_files(inputs: Iterable, *, jobs: int | None = None, executor=None,
+                         **options) -> tuple[MeshStatistics, ...]:
+    """:func:`lod_statistics` for files and folders, on the batch engine; a file that fails is
+    a record with ``error``.
 
     Parameters
     ----------
     inputs : iterable of paths (files or folders, searched recursively)
+    jobs : int, optional
+        Worker processes of the local pool (default: the cores; 1 = in this process).
     executor : concurrent.futures.Executor or distributed.Client, optional
-        Run one task per file there (:mod:`meshtool.executors`) instead of in this process;
-        the files must be paths every worker reaches. ``keep`` is then sent to the workers
-        and must have a ``merge(other)`` method that takes a worker's copy back.
+        Run one task per file there instead (:mod:`meshtool.executors`); local paths are made
+        absolute first, and the workers must see them there.
     **options
-        As for :func:`lod_statistics` (``keep`` is called with a third argument, the path);
+        As for :func:`lod_statistics`. ``keep`` is called with a third argument, the path;
+        with worker processes it is sent to them and needs a ``merge(other)`` method that
+        takes a worker's copy back (without one, the files run in this process).
         ``progress(i, n, record)``, when given, is called after each file (i from 1 to n).
 
     Returns
     -------
     tuple of MeshStatistics
-        The inputs that do not exist first, then the files in input order.
+        In input order (an input that does not exist is a record with ``error``).
 
     Raises
     ------
     BadParameterError
         An option is invalid (checked before any file is read).
+    NoInputError
+        The inputs hold no mesh file.
     """
+    from .batch import expand_inputs as expand
+    from .batch import run_files
     keep = options.pop("keep", None)
     progress = options.pop("progress", None)
     _check_options(options.get("ratios", DEFAULT_RATIOS), options.get("refine", DEFAULT_REFINE),
                    options.get("thresholds", DEFAULT_THRESHOLDS),
                    options.get("criteria", DEFAULT_CRITERIA))
-    _check_normals(options.get("normals", "angle"))
-    if executor is not None and keep is not None and not hasattr(keep, "merge"):
-        raise BadParameterError("keep= with an executor needs a merge(other) method (the "
-                                "workers' copies come back)")
-    files, missing = expand_inputs(inputs)
-    out = [MeshStatistics(path=p, levels=(), error=reason) for p, reason in missing]
-    if executor is None:
-        for p in files:
-            out.append(_lod_one(p, options, keep))
-            if progress is not None:
-                progress(len(out) - len(missing), len(files), out[-1])
-        return tuple(out)
-    from .executors import run_tasks, task_error
-    records: list = [None] * len(files)
-    tasks = [(p, options, keep) for p in files]
-    for n, (i, _part, ok, value) in enumerate(
-            run_tasks(executor, _lod_task, tasks, key_prefix="meshtool-lod"), 1):
-        if ok:
-            records[i], kept = value
-            if keep is not None:
-                keep.merge(kept)
-        else:
-            records[i] = MeshStatistics(path=files[i], levels=(),
-                                        error=f"{files[i]}: task failed on every try: "
-                                              f"{task_error(value)}")
+    policy = _policy(options.pop("normals", "auto"), options.pop("crease_angle_deg", "auto"))
+    options["normals"] = policy
+    if keep is not None and not hasattr(keep, "merge"):
+        if executor is not None:
+            raise BadParameterError("keep= with an executor needs a merge(other) method (the "
+                                    "workers' copies come back)")
+        jobs = 1
+    found = expand(inputs)
+    found.check_not_empty()
+    remote = executor is not None
+    items = [(f, options, keep, remote) for f in found.files]
+    n_done = [0]
+
+    def on_done(out):
+        record, kept = out
+        if keep is not None and kept is not keep:
+            keep.merge(kept)
+        n_done[0] += 1
         if progress is not None:
-            progress(n, len(files), records[i])
-    return tuple(out + records)
+            progress(n_done[0], len(items), record)
+
+    def failed(item, reason):
+        f = item[0]
+        return (MeshStatistics(path=f.path, levels=(),
+                               error=f"{f.path}: task failed on every try: {reason}"), None)
+
+    outs = run_files(_lod_task, items, jobs=jobs, executor=executor, progress=on_done,
+                     failed=failed, attach=_attach, size_of=_input_bytes,
+                     key_prefix="meshtool-lod",
+                     preload=["meshtool.lod", "meshtool.batch", "meshtool.pipeline",
+                              "meshtool.loading", "meshtool.guard"])
+    return tuple(record for record, _ in outs)

@@ -35,11 +35,18 @@ def test_json_figures_match_the_api(files):
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert [d["path"] for d in data] == [str(files["good"]), str(files["authored"])]
+    # no normals in the file: the default policy's crease split, which splits nothing here
+    # (no edge sharper than 30 deg): the angle-weighted normals; the authored ones: the file's
     assert data[0]["normals_source"] == "angle" and data[1]["normals_source"] == "file"
     for d, path in zip(data, (files["good"], files["authored"])):
         mesh = meshtool.load(path)
-        crit = meshtool.face_criteria(mesh.corner_normals)
+        # the criteria of the normals as the bake stores them (float32)
+        crit = meshtool.face_criteria(mesh.corner_normals.astype(np.float32).astype(np.float64))
         area = mesh.face_areas()
+        baked = meshtool.bake(mesh, threshold=0.01)
+        assert d["flags"]["faces_normalize"] == int(baked.normalize.sum())
+        from meshtool.guard import flags_digest
+        assert d["flags"]["sha256"] == flags_digest(baked.normalize)
         assert d["faces"] == mesh.n_faces == 98 and d["vertices"] == 64
         for name in ("eta", "bound", "eta-quadratic", "eta-linear"):
             v = crit.get(name)
@@ -58,20 +65,20 @@ def test_json_figures_match_the_api(files):
 def test_bad_files_give_one_error_line_each_and_exit_1(files):
     out = run_info(files["corrupt"], files["good"], files["missing"])
     assert out.returncode == 1
-    errs = out.stderr.strip().splitlines()
+    errs = sorted(out.stderr.strip().splitlines())       # in the order the files complete
     assert len(errs) == 2, out.stderr
     assert errs[0].startswith(f"error: {files['corrupt']}: ")
-    assert errs[1].startswith(f"error: {files['missing']}: ")
+    assert errs[1] == f"error: {files['missing']}: no such file or folder"
     assert str(files["good"]) in out.stdout                  # the good file still prints
     assert "skip@0.005" in out.stdout and "eta-quadratic" in out.stdout
     assert str(files["corrupt"]) not in out.stdout
 
 
 def test_text_summary_and_options(files):
-    out = run_info(files["authored"], "--normals", "angle", "--crease-angle", "40",
+    out = run_info(files["authored"], "--normals", "angle", "--crease-angle", "10",
                    "--threshold", "0.02")
     assert out.returncode == 0, out.stderr
-    assert "normals area+crease" in out.stdout and "skip@0.02" in out.stdout
+    assert "normals angle+crease" in out.stdout and "skip@0.02" in out.stdout
     assert "98 faces, 64 vertices" in out.stdout
 
 
@@ -84,6 +91,8 @@ def test_normals_file_on_a_file_without_normals_is_an_error(files):
 
 def test_usage_errors_exit_2(files):
     assert run_info(files["good"], "--crease-angle", "0").returncode == 2
+    assert run_info(files["good"], "--crease-angle", "abc").returncode == 2
+    assert run_info(files["good"], "--threshold", "-1").returncode == 2
     assert run_info(files["good"], "--normals", "smooth").returncode == 2
     assert run_info().returncode == 2
 
@@ -102,7 +111,7 @@ def test_mesh_summary_counts_degenerate_and_undefined():
     from meshtool.io.base import RawMesh
     from meshtool.normals import compute_normals
     mesh = compute_normals(RawMesh(vertices=v, faces=f, normals=None, format="ply", path="m.ply"))
-    s = mesh_summary(mesh, threshold=1e9)
+    s = mesh_summary(mesh, threshold=1.0)
     assert s["degenerate_faces"] == 2 and s["undefined_faces"] == 1
     assert s["criteria"]["eta"]["infinite"] == 1
     assert s["criteria"]["eta"]["skip_faces"] == len(f) - 2     # degenerate never skip
@@ -118,7 +127,7 @@ def test_bundled_default_mesh_summary():
     out = run_info(path)
     assert out.returncode == 0, out.stderr
     mesh = meshtool.load(path)
-    crit = meshtool.face_criteria(mesh.corner_normals)
+    crit = meshtool.face_criteria(mesh.corner_normals.astype(np.float32).astype(np.float64))
     assert f"{mesh.n_faces:,} faces, {len(mesh.vertices):,} vertices" in out.stdout
     rows = {line.split()[0]: line.split() for line in out.stdout.splitlines()[2:] if line.strip()}
     for name in ("eta", "eta-quadratic", "eta-linear", "bound"):

@@ -17,11 +17,15 @@ from meshtool.guard import decide_normalize
 from meshtool.mesh import Mesh
 
 
-def _mesh(tm, path=None) -> Mesh:
-    """A Mesh from trimesh arrays (corner normals are recomputed by the chain anyway)."""
-    v = np.asarray(tm.vertices, dtype=np.float64)
-    f = np.asarray(tm.faces, dtype=np.int64)
-    return Mesh(v, f, np.zeros((len(f), 3, 3)), path=path, format="ply")
+def _mesh(tm, path=None, method="angle") -> Mesh:
+    """A Mesh from trimesh arrays with smooth normals of ``method`` weighting (a Mesh given to
+    the chain is its original level as it is, like a Mesh given to bake)."""
+    from meshtool.io.base import RawMesh
+    from meshtool.normals import compute_normals
+    raw = RawMesh(vertices=np.asarray(tm.vertices, dtype=np.float64),
+                  faces=np.asarray(tm.faces, dtype=np.int64), normals=None, format="ply",
+                  path=path or "<test>")
+    return compute_normals(raw, normals=method, crease_angle_deg=None)
 
 
 def _bumpy_sphere(sub=2):
@@ -93,7 +97,7 @@ def test_normals_recomputed_per_level_with_the_same_method(tmp_path, source, met
     import igl
     tm = _bumpy_sphere(1)
     if source == "mesh":
-        src = _mesh(tm)
+        src = _mesh(tm, method=method)
     else:
         if source == "soup file":                           # 3 vertices per face: welded first
             tm = trimesh.Trimesh(np.asarray(tm.vertices)[tm.faces].reshape(-1, 3),
@@ -105,7 +109,9 @@ def test_normals_recomputed_per_level_with_the_same_method(tmp_path, source, met
     assert [lv.mesh.n_faces for lv in chain.levels] == [40, 80, 320]
     for lv in chain.levels:
         m = lv.mesh
-        assert m.n_vertices == {40: 22, 80: 42, 320: 162}[m.n_faces]   # closed, welded
+        # derived levels welded (closed); the original is the file as the bake reads it
+        soup = source == "soup file" and lv.kind == "original"
+        assert m.n_vertices == (240 if soup else {40: 22, 80: 42, 320: 162}[m.n_faces])
         n = igl.per_vertex_normals(np.ascontiguousarray(m.vertices), np.ascontiguousarray(m.faces),
                                    weight)
         np.testing.assert_allclose(m.corner_normals, n[m.faces], atol=1e-9, err_msg=lv.name)
@@ -115,7 +121,7 @@ def test_rates_match_brute_force(sphere_stats):
     chain, st = sphere_stats
     for level, s in zip(chain.levels, st.levels):
         m = level.mesh
-        crit = face_criteria(m.corner_normals)
+        crit = face_criteria(m.corner_normals.astype(np.float32).astype(np.float64))  # stored
         area = trimesh.Trimesh(m.vertices, m.faces, process=False).area_faces
         assert s.faces == m.n_faces and s.vertices == m.n_vertices
         for r in s.rates:
@@ -127,6 +133,19 @@ def test_rates_match_brute_force(sphere_stats):
             assert r.skip_area_rate == pytest.approx(area[skip].sum() / area.sum(), rel=1e-12)
             false = [k for k in range(m.n_faces) if skip[k] and not crit.bound[k] <= r.threshold]
             assert r.false_skip_count == len(false)
+            assert r.false_skip_rate == len(false) / m.n_faces
+
+
+def test_the_false_skip_rate_is_over_all_faces_not_the_skipping_ones(sphere_stats):
+    """false_skip_rate = false skips / faces of the level (the share of the mesh shaded with an
+    error above the budget), not / skipping faces: checked on a rate where the two differ."""
+    _, st = sphere_stats
+    cases = [(lv, r) for lv in st.levels for r in lv.rates
+             if 0 < r.false_skip_count and r.skip_count < lv.faces]
+    assert cases, "no rate with false skips and faces that normalize: the test tests nothing"
+    for lv, r in cases:
+        assert r.false_skip_rate == r.false_skip_count / lv.faces
+        assert r.false_skip_rate < r.false_skip_count / r.skip_count
 
 
 def test_eta_and_bound_never_false_skip_linear_does(sphere_stats):
@@ -147,7 +166,7 @@ def test_eta_and_bound_never_false_skip_linear_does(sphere_stats):
 def test_boundary_value_equal_to_threshold_skips(sphere_stats):
     chain, _ = sphere_stats
     m = chain.levels[-1].mesh
-    eta = face_criteria(m.corner_normals).eta
+    eta = L.stored_criteria(m).eta                       # of the normals as stored (float32)
     t = float(np.sort(eta)[len(eta) // 3])               # a value that a face has exactly
     lv, _ = L.level_statistics(chain.levels[-1], thresholds=(t,), criteria=("eta",))
     assert lv.rates[0].skip_count == int(np.count_nonzero(eta <= t))
@@ -171,7 +190,7 @@ def test_max_corner_angle_against_arccos():
 def test_degenerate_face_never_skips():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0.0]])
     f = np.array([[0, 1, 2], [0, 1, 3]])                 # second face: collinear, zero area
-    st = L.lod_statistics(Mesh(v, f, np.zeros((2, 3, 3))), ratios=(), refine=(),
+    st = L.lod_statistics(Mesh(v, f, np.tile([0, 0, 1.0], (2, 3, 1))), ratios=(), refine=(),
                           thresholds=(0.01,), criteria=("eta", "bound"))
     lv = st.levels[0]
     assert lv.degenerate_faces == 1
@@ -182,12 +201,17 @@ def test_degenerate_face_never_skips():
     (dict(ratios=(1.5,)), "ratios must be in (0, 1), got 1.5"),
     (dict(ratios=(0.0,)), "ratios must be in (0, 1), got 0.0"),
     (dict(refine=(0,)), "refine steps must be >= 1, got 0"),
-    (dict(thresholds=(-0.1,)), "thresholds must be finite and >= 0, got -0.1"),
-    (dict(thresholds=(float("nan"),)), "thresholds must be finite and >= 0, got nan"),
+    (dict(thresholds=(-0.1,)), "thresholds must be a finite number in [0, 1], got -0.1"),
+    (dict(thresholds=(float("nan"),)), "thresholds must be a finite number in [0, 1], got nan"),
+    (dict(thresholds=(1.5,)), "thresholds must be a finite number in [0, 1], got 1.5"),
+    (dict(thresholds=(True,)), "thresholds must be a number in [0, 1], got bool True"),
+    (dict(thresholds=("0.1",)), "thresholds must be a number in [0, 1], got str '0.1'"),
     (dict(criteria=("eta", "nope")), "unknown criterion 'nope'; choose from eta, eta-quadratic, "
                                      "eta-linear, bound"),
-    (dict(normals="file"), "unknown normals method 'file' for a LOD chain; choose from angle, "
-                           "area, uniform, auto"),
+    (dict(normals="smooth"), "normals must be one of auto, file, area, angle, uniform; got "
+                             "'smooth'"),
+    (dict(crease_angle_deg=0), "crease angle must be a number of degrees in (0, 180] (none "
+                               "turns the split off); got 0"),
 ])
 def test_bad_options(kw, msg):
     with pytest.raises(BadParameterError) as err:

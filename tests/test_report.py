@@ -246,6 +246,18 @@ def test_page_is_self_contained(sphere_report):
         assert os.stat(out / name).st_mode & 0o777 == 0o666 & ~mask
 
 
+def test_the_pictures_show_the_flags_of_the_original_level(sphere_report):
+    """The page's "adaptive (baked flags)" image: the flags of the original level at the
+    reference threshold, which are the bake's (the same digest as the level's rate)."""
+    doc = sphere_report["doc"]
+    t = doc["parameters"]["reference_threshold"]
+    for m in doc["meshes"]:
+        orig = next(lv for lv in m["levels"] if lv["kind"] == "original")
+        rend = m["pictures"]["render"]
+        assert rend["flags_sha256"] == _rate(orig, "eta", t)["flags_sha256"]
+        assert rend["faces_normalize"] == orig["faces"] - _rate(orig, "eta", t)["skip_count"]
+
+
 def test_flag_picture_counts(sphere_report):
     meshes = _by_faces(sphere_report["doc"])
     first, last = meshes[0]["pictures"]["flags"], meshes[-1]["pictures"]["flags"]
@@ -304,11 +316,19 @@ def test_bad_reference_threshold(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_empty_folder_gives_a_page(tmp_path):
+def test_a_missing_input_gives_a_page_and_an_empty_folder_an_error(tmp_path, capsys):
+    from meshtool.batch import NoInputError
+    from meshtool.cli import main
     from meshtool.report import write_report
     res = write_report([tmp_path / "nothing-here"], tmp_path / "out", pictures=False)
     assert res.document["meshes"] == [] and len(res.failures) == 1
-    assert "no such file or directory" in res.html_path.read_text()
+    assert "nothing-here: no such file or folder" in res.html_path.read_text()
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(NoInputError, match="no mesh files found in"):
+        write_report([tmp_path / "empty"], tmp_path / "out2")
+    assert not (tmp_path / "out2").exists()
+    assert main(["report", str(tmp_path / "empty"), "-o", str(tmp_path / "out2")]) == 1
+    assert f"no mesh files found in {tmp_path / 'empty'}" in capsys.readouterr().err
 
 
 def test_bench_report_smoke(tmp_path):
@@ -326,7 +346,8 @@ def test_bench_report_smoke(tmp_path):
     for lv in m["levels"]:
         assert res["skip_rate_eta"][lv["name"]] == _rate(lv, "eta", 0.005)["skip_rate"]
     assert {"read + first normals (meshtool.load)", "simplify (fast-simplification)",
-            "criteria (face_criteria)", "page (HTML, base64)"} <= set(res["stages"])
+            "criteria (of the stored normals)", "normals per level (the normals policy)",
+            "page (HTML, base64)"} <= set(res["stages"])
 
 
 @pytest.mark.parametrize("max_polygons", [10**9, 0])            # polygons / centroid pixels
@@ -369,7 +390,8 @@ def test_a_failing_picture_or_bug_does_not_lose_the_report(tmp_path, monkeypatch
             raise ZeroDivisionError("boom")
         return real(level, **k)
     monkeypatch.setattr(lod, "level_statistics", buggy)
-    res = write_report([tmp_path], tmp_path / "out", ratios=(), refine=(), render=False)
+    # jobs=1: the patched functions are this process's (worker processes import their own)
+    res = write_report([tmp_path], tmp_path / "out", ratios=(), refine=(), render=False, jobs=1)
     p1 = str(tmp_path / "s1.ply")
     assert res.failures == ((p1, f"{p1}: unexpected error: ZeroDivisionError: boom"),)
     (m,) = res.document["meshes"]

@@ -7,6 +7,13 @@ no refined level) and prints where the time goes. Writes ``bench_report.json`` (
 and the report itself (``index.html``, ``report.json``) into ``--out``.
 
     python scripts/bench_report.py --faces 1000000 --out /tmp/bench_report
+
+With ``--library DIR``, instead: the report of the ``--largest N`` meshes of a folder (by
+their bytes, a .gltf with its buffers), ``meshtool report ... --jobs J`` as whole processes
+for each J of ``--jobs`` (default 1,2), interleaved, ``--repeats`` times; prints the medians
+and each one's ratio to the first.
+
+    python scripts/bench_report.py --library ../shared/data/meshes --largest 16 --jobs 1,2
 """
 
 from __future__ import annotations
@@ -67,15 +74,15 @@ class StageClock:
 
     @staticmethod
     def stages():
-        from .. import criteria, lod
+        from .. import lod
         from ..report import atomic, data, html, pictures, plots
         return [
             ("read + first normals (meshtool.load)", lod, "_load"),
             ("weld", lod, "_weld"),
             ("simplify (fast-simplification)", lod, "_simplify"),
             ("subdivide (pymeshlab Loop)", lod, "_subdivide"),
-            ("normals per level (compute_normals)", lod, "_compute_normals"),
-            ("criteria (face_criteria)", criteria, "face_criteria"),
+            ("normals per level (the normals policy)", lod, "_level_mesh"),
+            ("criteria (of the stored normals)", lod, "stored_criteria"),
             ("statistics (rates, angles, histograms)", lod, "level_statistics"),
             ("flag picture (matplotlib)", pictures, "flag_picture"),
             ("renderer images (render_views)", pictures, "render_pictures"),
@@ -119,13 +126,81 @@ class StageClock:
         return False
 
 
+def largest_meshes(folder, n: int) -> list:
+    """The ``n`` largest mesh files of a folder (searched recursively), by their bytes (a
+    .gltf counts its folder's .bin buffers), largest first."""
+    from ..batch import expand_inputs
+    sizes = []
+    for f in expand_inputs([folder]).files:
+        p = f.path
+        size = os.path.getsize(p)
+        if p.lower().endswith(".gltf"):
+            size += sum(os.path.getsize(q) for q in
+                        (os.path.join(os.path.dirname(p), x) for x in os.listdir(os.path.dirname(p)))
+                        if q.lower().endswith(".bin"))
+        sizes.append((size, p))
+    return [p for _, p in sorted(sizes, key=lambda t: (-t[0], t[1]))[:n]]
+
+
+def compare_jobs(files, jobs=(1, 2), repeats: int = 3, extra=()) -> dict:
+    """Seconds of ``meshtool report FILES --jobs J`` (whole processes), interleaved."""
+    import statistics
+    import subprocess
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    times: dict = {j: [] for j in jobs}
+    loads = []
+    with tempfile.TemporaryDirectory(prefix="meshtool-bench-report-") as d:
+        for _ in range(repeats):
+            for j in jobs:
+                cmd = [sys.executable, "-m", "meshtool", "report", *files, "-o",
+                       os.path.join(d, f"j{j}"), "-q", "--jobs", str(j), *extra]
+                loads.append(os.getloadavg()[0])
+                t0 = time.perf_counter()
+                r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+                times[j].append(time.perf_counter() - t0)
+                if r.returncode not in (0, 1):
+                    raise RuntimeError(f"{' '.join(cmd)} failed ({r.returncode}): {r.stderr[-2000:]}")
+    med = {j: statistics.median(t) for j, t in times.items()}
+    return {"files": list(files), "jobs": list(jobs), "repeats": repeats, "seconds": times,
+            "median_s": med, "ratio_to_first": {j: med[j] / med[jobs[0]] for j in jobs},
+            "load_average": [min(loads), max(loads)]}
+
+
+def _main_library(args) -> int:
+    files = largest_meshes(args.library, args.largest)
+    jobs = tuple(int(j) for j in args.jobs.split(","))
+    extra = ["--no-render"] if args.no_render else []
+    res = compare_jobs(files, jobs, args.repeats, extra)
+    res["machine"] = {"python": platform.python_version(), "cpus": os.cpu_count(),
+                      "platform": platform.platform()}
+    print(f"report of the {len(files)} largest meshes of {args.library}, {args.repeats} "
+          f"interleaved runs, load average {res['load_average'][0]:.1f}-{res['load_average'][1]:.1f}")
+    for j in jobs:
+        runs = ", ".join(f"{t:.1f}" for t in res["seconds"][j])
+        print(f"  --jobs {j}: median {res['median_s'][j]:.2f} s ({runs}); "
+              f"{res['ratio_to_first'][j]:.2f}x of --jobs {jobs[0]}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(res, fh, indent=1)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="meshtool bench report", description=__doc__.split("\n")[0])
     ap.add_argument("--faces", type=int, default=1_000_000, help="faces of the generated mesh")
     ap.add_argument("--levels", type=int, default=5, help="levels of the chain (original + simplified)")
     ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
     ap.add_argument("--no-render", action="store_true", help="leave out the renderer images")
+    ap.add_argument("--library", default=None,
+                    help="a folder of meshes: compare --jobs on its --largest meshes instead")
+    ap.add_argument("--largest", type=int, default=16, help="with --library: how many meshes")
+    ap.add_argument("--jobs", default="1,2", help="with --library: the --jobs values to compare")
+    ap.add_argument("--repeats", type=int, default=3, help="with --library: interleaved runs")
+    ap.add_argument("--json", default=None, help="with --library: write the figures here")
     args = ap.parse_args(argv)
+    if args.library:
+        return _main_library(args)
 
     from ..report import write_report
 

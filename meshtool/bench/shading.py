@@ -35,6 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
+# the figure is drawn by the report layer (report never imports bench)
+from ..report.plots import pareto
+from ..report.plots import shading_error_time_figure as figure
+
 __all__ = ["main", "measure", "format_table", "plot", "figure", "sphere_mesh", "DEFAULT_SHARED"]
 
 TIMED = ("exact", "rsqrt", "taylor", "newton", "slerp", "none")
@@ -252,18 +256,6 @@ def density_table(result) -> str:
     return "\n".join(lines)
 
 
-def pareto(points):
-    """Indices of the non-dominated (time, error) points, by increasing time."""
-    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
-    front = []
-    best = np.inf
-    for i in order:
-        if points[i][1] < best:
-            front.append(i)
-            best = points[i][1]
-    return front
-
-
 def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path:
     """Write :func:`figure` as a PNG to ``path``."""
     import matplotlib.pyplot as plt
@@ -272,46 +264,6 @@ def plot(result, path, set_name: str | None = None, floor: float = 1e-9) -> Path
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def figure(result, set_name: str | None = None, floor: float = 1e-9, figsize=(18, 5.5)):
-    """Error against time (log axes): diffuse max, diffuse mean, specular n = 32 max; Pareto fronts.
-
-    A matplotlib figure of one set (default ``all``, else the last); errors below ``floor``
-    (exact) are drawn at ``floor``; ``figsize`` in inches.
-    """
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    sets = result["sets"]
-    s = next((x for x in sets if x["name"] == (set_name or "all")), sets[-1])
-    fig, axes = plt.subplots(1, 3, figsize=figsize)
-    panels = [("diffuse", None, "max"), ("diffuse", None, "mean"), ("specular, n = 32", "32", "max")]
-    for ax, (title, key, stat) in zip(axes, panels):
-        pts, labels = [], []
-        for label, e in s["methods"].items():
-            err = e["diffuse"][stat] if key is None else e["specular"][key][stat]
-            pts.append((e["ns_per_fragment_best"], max(err, floor)))
-            labels.append(label)
-        for (x, y), label in zip(pts, labels):
-            adaptive = label.startswith("adaptive")
-            e = s["methods"][label]
-            ax.plot([x], [y], "s" if adaptive else "o", color="tab:orange" if adaptive else "tab:blue")
-            tag = label if not adaptive else f"{label} ({100 * e['skip_rate_fragments']:.0f} % skip)"
-            ax.annotate(tag, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
-        front = pareto(pts)
-        ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "--", color="gray",
-                lw=1, label="Pareto front")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("ns per fragment (best of the rounds per chunk, 1 thread)")
-        ax.set_ylabel(f"{stat} relative error ({floor:g} = exact)")
-        ax.set_title(f"{title}: {s['name']}, {s['n_fragments']} fragments")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="center right", fontsize=8)
-    fig.tight_layout()
-    return fig
 
 
 def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:

@@ -12,8 +12,9 @@ __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh"
            "flag_values"]
 
 
-def load_mesh(path, *, normals: str = "auto"):
-    """:func:`meshtool.load` (imported here, so that this module stays cheap to import).
+def load_mesh(path, *, normals: str = "auto", crease_angle_deg="auto"):
+    """:func:`meshtool.load` (imported here, so that this module stays cheap to import), with
+    the normals policy of every command.
 
     Raises
     ------
@@ -21,7 +22,7 @@ def load_mesh(path, *, normals: str = "auto"):
         The file cannot be read.
     """
     from ..loading import load
-    return load(path, normals=normals)
+    return load(path, normals=normals, crease_angle_deg=crease_angle_deg)
 
 
 def read_baked_flags(path) -> np.ndarray | None:
@@ -161,7 +162,7 @@ def read_gltf_flags(path, mesh) -> np.ndarray | None:
     return flags
 
 
-def load_for_render(path, *, normals: str = "auto"):
+def load_for_render(path, *, normals: str = "auto", crease_angle_deg="auto"):
     """Load a mesh with :func:`meshtool.load`, and the flags baked into it, if any.
 
     With baked flags (a PLY with a ``normalize`` face property, or a glTF in the "split"
@@ -178,4 +179,4 @@ def load_for_render(path, *, normals: str = "auto"):
     if _gltf_primitive_flags(path):
         mesh = load_mesh(path, normals="file")
         return mesh, read_gltf_flags(path, mesh)
-    return load_mesh(path, normals=normals), None
+    return load_mesh(path, normals=normals, crease_angle_deg=crease_angle_deg), None

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
+import numpy as np
+
 __all__ = ["write_report", "ReportResult"]
 
 
@@ -42,12 +44,12 @@ class ReportResult:
 def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                  ratios: Sequence[float] | None = None, refine: Sequence[int] | None = None,
                  thresholds: Sequence[float] | None = None,
-                 criteria: Sequence[str] | None = None, normals: str = "angle",
-                 crease_angle_deg: float | None = None,
+                 criteria: Sequence[str] | None = None, normals: str = "auto",
+                 crease_angle_deg: float | str | None = "auto",
                  reference_threshold: float | None = None, pictures: bool = True,
                  render: bool = True, picture_size: tuple[int, int] = (360, 360),
                  max_refined_faces: int | None = None, bench=None,
-                 progress=None, executor=None) -> ReportResult:
+                 progress=None, jobs: int | None = None, executor=None) -> ReportResult:
     """Write ``out_dir/index.html`` and ``out_dir/report.json`` for meshes (files or folders).
 
     Parameters
@@ -58,6 +60,9 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         Created when missing; both files are written atomically.
     ratios, refine, thresholds, criteria, normals, crease_angle_deg, max_refined_faces
         LOD chain and statistics options (:func:`meshtool.lod.lod_statistics`); None = default.
+        ``normals`` and ``crease_angle_deg`` are the normals policy of every command: the
+        original level of each mesh is the file as ``meshtool bake`` reads it (its flags are
+        the bake's), derived levels get their normals from the same policy.
     reference_threshold : float, optional
         The threshold of the plots, pictures and main tables (default: the middle threshold).
     pictures : bool
@@ -71,6 +76,8 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         numbers under ``"bench"``.
     progress : callable, optional
         ``progress(i, n, record)`` after each mesh (see :func:`meshtool.lod.lod_statistics_files`).
+    jobs : int, optional
+        Worker processes for the meshes (default: the cores; 1 = in this process).
     executor : concurrent.futures.Executor or distributed.Client, optional
         Make each mesh's chain, statistics and pictures there (one task per file); the page
         and JSON are written here.
@@ -84,11 +91,14 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     BadParameterError
         An option is invalid. Files that cannot be read do not raise: they are listed as
         failures in the page and the JSON.
+    NoInputError
+        The inputs hold no mesh file (nothing is written).
     MeshtoolError
         The output folder or files cannot be written (``"PATH: cannot write: reason"``).
     """
     from .. import lod
     from ..errors import BadParameterError, MeshtoolError
+    from ..normals import NormalsPolicy
     from . import data, html, plots
     from .atomic import write_json_atomic, write_text_atomic
 
@@ -100,7 +110,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                 refine=lod.DEFAULT_REFINE if refine is None else tuple(refine),
                 thresholds=lod.DEFAULT_THRESHOLDS if thresholds is None else tuple(thresholds),
                 criteria=lod.DEFAULT_CRITERIA if criteria is None else tuple(criteria),
-                normals=normals, crease_angle_deg=crease_angle_deg,
+                normals=NormalsPolicy(normals, crease_angle_deg),
                 max_refined_faces=(lod.DEFAULT_MAX_REFINED_FACES if max_refined_faces is None
                                    else int(max_refined_faces)))
     _, _, ts, crits = lod._check_options(opts["ratios"], opts["refine"], opts["thresholds"],
@@ -125,20 +135,26 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
 
     keep = _Pictures(ref_t, picture_size, pictures=pictures, render=render)
     t0 = time.perf_counter()
-    records = lod.lod_statistics_files(inputs, keep=keep, progress=progress, executor=executor,
-                                       **opts)
+    records = lod.lod_statistics_files(inputs, keep=keep, progress=progress, jobs=jobs,
+                                       executor=executor, **opts)
     pics_meta, pics_png = keep.meta, keep.png
     if renderer is None:
         renderer = keep.renderer
     timings["pictures"], timings["render"] = keep.seconds["pictures"], keep.seconds["render"]
-    # on an executor the pictures' seconds were spent on the workers, not in this wall time
+    # in worker processes the pictures' seconds were spent there, not in this wall time
+    in_process = executor is None and (jobs == 1 or len(records) <= 1)
     timings["chains_and_statistics"] = max(0.0, time.perf_counter() - t0 - (
-        0.0 if executor is not None else timings["pictures"] + timings["render"]))
+        timings["pictures"] + timings["render"] if in_process else 0.0))
     for stage in ("load", "weld", "simplify", "subdivide", "normals", "criteria", "statistics"):
         timings[f"meshes_{stage}"] = float(sum(r.seconds.get(stage, 0.0) for r in records))
 
+    policy = opts.pop("normals")
     params = dict(opts, thresholds=ts, criteria=crits, reference_threshold=ref_t,
-                  reference_criterion="eta", inputs=[str(p) for p in inputs])
+                  reference_criterion="eta", inputs=[str(p) for p in inputs],
+                  normals=policy.normals, crease_angle_deg=policy.crease_angle_deg,
+                  normals_policy=(policy.describe() + "; the original level of each mesh is "
+                                  "the file as meshtool bake reads it, derived levels get "
+                                  "their normals from the same policy"))
     t0 = time.perf_counter()
     doc = data.report_document(records, params, pictures=pics_meta,
                                renderer=renderer or {"available": False, "note": "no mesh was read"},
@@ -225,14 +241,19 @@ class _Pictures:
         t1 = time.perf_counter()
         self.seconds["pictures"] += t1 - t0
         if self.render:
-            from ..guard import decide_normalize
-            # the flags exactly as `meshtool bake --threshold ref_t` (no scene) decides them
-            normalize = decide_normalize(c, criterion="eta", threshold=ref_t,
-                                         face_degenerate=m.face_degenerate, mesh=m).normalize
+            from ..guard import flags_digest
+            # the flags `meshtool bake --threshold ref_t` (no scene) writes for the file
+            normalize = arrays.get("normalize", {}).get(("eta", float(ref_t)))
+            if normalize is None:
+                from ..guard import decide_normalize
+                normalize = decide_normalize(c, criterion="eta", threshold=ref_t,
+                                             face_degenerate=m.face_degenerate, mesh=m).normalize
             rimgs, info = render_pictures(m, normalize, size=self.picture_size)
             imgs.update({f"render_{k}": v for k, v in rimgs.items()})
             meta["render"] = {"available": info["available"], "note": info["note"],
                               "criterion": "eta", "threshold": ref_t,
+                              "flags_sha256": flags_digest(normalize),
+                              "faces_normalize": int(np.count_nonzero(normalize)),
                               "metrics": _same_keys(info.get("metrics", {}))}
             self._note_renderer(info)
             self.seconds["render"] += time.perf_counter() - t1

@@ -420,7 +420,7 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
              "most the threshold (relative diffuse error budget). <code>bound</code> is the "
              "exact worst error of a face; a false skip is a face a criterion lets skip whose "
              "bound is above the threshold. Normals: "
-             f'{esc(p.get("normals", ""))}, recomputed per level. All numbers are in '
+             f'{esc(p.get("normals_policy") or p.get("normals", ""))}. All numbers are in '
              "<code>report.json</code>.</p>",
              ("" if doc["renderer"].get("available") else
               f'<p class="note">Shading simulator: {esc(doc["renderer"].get("note", ""))}.</p>'),
