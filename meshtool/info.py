@@ -41,7 +41,9 @@ def mesh_summary(mesh, *, threshold: float = 0.005, criterion: str = "eta") -> d
         threshold, criteria`` (per criterion: ``quantiles`` over finite values, ``infinite``
         count, ``skip_faces``, ``skip_rate`` by count and ``skip_rate_area`` by area, with
         the bake's rule), ``flags`` (the bake's flags at ``criterion`` and ``threshold``:
-        ``criterion``, ``faces_normalize``, ``sha256``), ``warnings``.
+        ``criterion``, ``faces_normalize``, ``sha256``), ``warnings``; for a glTF whose meshes
+        are placed more than once, ``faces_world_instances`` (= ``faces``, every instance)
+        and ``faces_mesh_space`` (each primitive once, what ``bake`` counts).
     """
     from .guard import flags_digest
     from .guard import check_threshold, decide_normalize
@@ -66,6 +68,10 @@ def mesh_summary(mesh, *, threshold: float = 0.005, criterion: str = "eta") -> d
                   "sha256": flags_digest(result.normalize)},
         "warnings": list(mesh.warnings),
     }
+    placed = _mesh_space_faces(mesh)
+    if placed is not None and placed != mesh.n_faces:
+        out["faces_world_instances"] = mesh.n_faces
+        out["faces_mesh_space"] = placed
     n = mesh.n_faces
     for name in SUMMARY_CRITERIA:
         v = crit.get(name)
@@ -82,6 +88,17 @@ def mesh_summary(mesh, *, threshold: float = 0.005, criterion: str = "eta") -> d
                                if total_area > 0 else None),
         }
     return out
+
+
+def _mesh_space_faces(mesh) -> int | None:
+    """Faces of a glTF counted in its meshes, each primitive once (what the bake counts),
+    where the loaded mesh lists them per node instance; None without a glTF face source."""
+    fs = getattr(mesh, "face_source", None)
+    if fs is None or not len(np.asarray(fs.face_mesh)):
+        return None
+    key = np.stack([np.asarray(fs.face_mesh), np.asarray(fs.face_primitive),
+                    np.asarray(fs.face_local)], axis=1).astype(np.int64)
+    return int(len(np.unique(key, axis=0)))
 
 
 @dataclass(frozen=True)

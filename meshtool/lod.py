@@ -834,7 +834,10 @@ def _lod_task(args) -> tuple:
         return MeshStatistics(path=item.path, levels=(), error=(
             f"{item.path}: no such file on {worker_name()} (the workers must see the inputs "
             "at the same absolute path; docs/distributed.md)")), keep
-    return _lod_one(item.path, options, keep), keep
+    record = _lod_one(item.path, options, keep)
+    if keep is not None and hasattr(keep, "finish"):
+        keep.finish(record)          # what keep makes of the whole record, here (a worker)
+    return record, keep
 
 
 def _input_bytes(args):
@@ -863,7 +866,9 @@ def lod_statistics_files(inputs: Iterable, *, jobs: int | None = None, executor=
     **options
         As for :func:`lod_statistics`. ``keep`` is called with a third argument, the path;
         with worker processes it is sent to them and needs a ``merge(other)`` method that
-        takes a worker's copy back (without one, the files run in this process).
+        takes a worker's copy back (without one, the files run in this process); its
+        ``finish(record)``, when it has one, is called with each file's record where the
+        file was processed.
         ``progress(i, n, record)``, when given, is called after each file (i from 1 to n).
 
     Returns

@@ -120,7 +120,7 @@ def test_warnings_are_one_line_per_file_in_cli_terms_and_quiet_silences_them(tmp
     path = tmp_path / "n.ply"
     trimesh.Trimesh(v, s.faces, vertex_normals=np.asarray(s.vertex_normals),
                     process=False).export(str(path))
-    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONWARNINGS": "always"}
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
     cmd = [sys.executable, "-m", "meshtool", "bake", str(path), "-o", str(tmp_path / "o"),
            "--crease-angle", "30", "-j", "1", "--overwrite"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=REPO)

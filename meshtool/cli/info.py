@@ -35,8 +35,13 @@ def _pct(x) -> str:
 
 def format_summary(s: dict) -> str:
     """The plain-text block ``info`` prints for one summary from :func:`mesh_summary`."""
+    faces = f"{s['faces']:,} faces"
+    if "faces_mesh_space" in s:
+        faces = (f"{s['faces_world_instances']:,} faces as placed by its nodes (world "
+                 f"instances; {s['faces_mesh_space']:,} in its meshes, each primitive once, "
+                 "as bake counts them)")
     lines = [f"{s['path']}",
-             f"  format {s['format']}, {s['faces']:,} faces, {s['vertices']:,} vertices, "
+             f"  format {s['format']}, {faces}, {s['vertices']:,} vertices, "
              f"normals {s['normals_source']}, {s['degenerate_faces']:,} degenerate faces, "
              f"{s['undefined_faces']:,} undefined (normalize = 1)"]
     head = ["criterion"] + [k for k, _ in QUANTILES] + ["inf", f"skip@{s['threshold']:g}",

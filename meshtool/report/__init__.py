@@ -133,7 +133,9 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     elif not pictures:
         renderer = {"available": False, "note": "pictures disabled"}
 
-    keep = _Pictures(ref_t, picture_size, pictures=pictures, render=render)
+    keep = _Pictures(ref_t, picture_size, pictures=pictures, render=render,
+                     plot_parameters={"criteria": list(crits), "thresholds": list(ts),
+                                      "reference_threshold": ref_t})
     t0 = time.perf_counter()
     records = lod.lod_statistics_files(inputs, keep=keep, progress=progress, jobs=jobs,
                                        executor=executor, **opts)
@@ -141,10 +143,12 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     if renderer is None:
         renderer = keep.renderer
     timings["pictures"], timings["render"] = keep.seconds["pictures"], keep.seconds["render"]
-    # in worker processes the pictures' seconds were spent there, not in this wall time
-    in_process = executor is None and (jobs == 1 or len(records) <= 1)
+    # in worker processes the pictures' and plots' seconds were spent there, not in this
+    # wall time
+    in_process = keep.ran_in <= {os.getpid()}
+    mesh_plots = keep.seconds.get("plots", 0.0)
     timings["chains_and_statistics"] = max(0.0, time.perf_counter() - t0 - (
-        timings["pictures"] + timings["render"] if in_process else 0.0))
+        timings["pictures"] + timings["render"] + mesh_plots if in_process else 0.0))
     for stage in ("load", "weld", "simplify", "subdivide", "normals", "criteria", "statistics"):
         timings[f"meshes_{stage}"] = float(sum(r.seconds.get(stage, 0.0) for r in records))
 
@@ -169,10 +173,11 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     images = {}
     for m in doc["meshes"]:
         imgs = dict(pics_png.get(m["path"], {}))
-        imgs["skip"] = plots.mesh_skip_figure(doc, m)
-        imgs["dist"] = plots.mesh_distribution_figure(doc, m)
+        if "skip" not in imgs:     # made beside the mesh's chain (worker), else here
+            imgs["skip"] = plots.mesh_skip_figure(doc, m)
+            imgs["dist"] = plots.mesh_distribution_figure(doc, m)
         images[m["id"]] = imgs
-    timings["plots"] = time.perf_counter() - t0
+    timings["plots"] = time.perf_counter() - t0 + mesh_plots
     out_dir = Path(out_dir)
     t0 = time.perf_counter()
     # the page shows the timings table, so the document's timings are final before rendering
@@ -199,9 +204,12 @@ class _Pictures:
     level, made where the level's criteria are (in this process, or on an executor's worker,
     whose copy comes back through :meth:`merge`)."""
 
-    def __init__(self, ref_t: float, picture_size, *, pictures: bool, render: bool):
+    def __init__(self, ref_t: float, picture_size, *, pictures: bool, render: bool,
+                 plot_parameters: dict | None = None):
         self.ref_t, self.picture_size = ref_t, picture_size
         self.pictures, self.render = pictures, render
+        self.plot_parameters = plot_parameters
+        self.ran_in: set = set()          # the processes that made pictures
         self.meta: dict = {}
         self.png: dict = {}
         self.seconds = {"pictures": 0.0, "render": 0.0}
@@ -209,10 +217,26 @@ class _Pictures:
 
     def merge(self, other: "_Pictures") -> None:
         self.meta.update(other.meta)
-        self.png.update(other.png)
-        for k in self.seconds:
-            self.seconds[k] += other.seconds[k]
+        for path, imgs in other.png.items():
+            self.png.setdefault(path, {}).update(imgs)
+        for k, v in other.seconds.items():
+            self.seconds[k] = self.seconds.get(k, 0.0) + v
+        self.ran_in |= other.ran_in
         self._note_renderer(other.renderer)
+
+    def finish(self, record) -> None:
+        """After a mesh's chain: its two plots (skip rate, distributions), drawn where the
+        chain was made (a worker), from its record as the document will hold it."""
+        if self.plot_parameters is None or record.error:
+            return
+        self.ran_in.add(os.getpid())
+        from . import plots
+        t0 = time.perf_counter()
+        doc, m = {"parameters": self.plot_parameters}, record.to_dict()
+        imgs = self.png.setdefault(record.path, {})
+        imgs["skip"] = plots.mesh_skip_figure(doc, m)
+        imgs["dist"] = plots.mesh_distribution_figure(doc, m)
+        self.seconds["plots"] = self.seconds.get("plots", 0.0) + time.perf_counter() - t0
 
     def _note_renderer(self, info) -> None:
         if info is not None and (self.renderer is None
