@@ -1,4 +1,4 @@
-"""CLI basics: --help is fast to import (no numba/pymeshlab/matplotlib) and lists every command."""
+"""CLI basics: --help is fast to import (no numba/pymeshlab/matplotlib/pxr) and lists every command."""
 
 import subprocess
 import sys
@@ -8,7 +8,7 @@ from meshtool.cli import COMMANDS
 
 def test_help_does_not_import_heavy_modules():
     code = ("import sys; from meshtool.cli import main; rc = main(['--help']); "
-            "heavy = [m for m in ('numba', 'pymeshlab', 'matplotlib', 'igl', 'trimesh', 'moderngl') if m in sys.modules]; "
+            "heavy = [m for m in ('numba', 'pymeshlab', 'matplotlib', 'igl', 'trimesh', 'moderngl', 'pxr') if m in sys.modules]; "
             "print('HEAVY', heavy); sys.exit(rc)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
