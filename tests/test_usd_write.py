@@ -369,8 +369,8 @@ def test_without_usd_core_the_error_says_what_to_install(tmp_path, monkeypatch):
 
 
 def test_importing_the_adapter_does_not_import_usd_core():
-    code = ("import sys, meshtool, meshtool.io.usd_write, meshtool.io.usd_read; "
-            "print('PXR' if 'pxr' in sys.modules else 'NONE')")
+    code = ("import sys, meshtool, meshtool.io.usd_write, meshtool.io.usd_read, "
+            "meshtool.usd_export; print('PXR' if 'pxr' in sys.modules else 'NONE')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr

@@ -139,8 +139,9 @@ class UsdTexture:
 
     def __post_init__(self):
         name = str(self.file_name).replace("\\", "/")
-        parts = name.split("/")
-        if not name or name.startswith("/") or ".." in parts or "" in parts:
+        parts = [p for p in name.split("/") if p != "."]     # "./a.png" is "a.png"
+        name = "/".join(parts)
+        if not name or str(self.file_name).startswith("/") or ".." in parts or "" in parts:
             raise BadParameterError(f"texture file name {self.file_name!r} must be a relative "
                                     "path inside the output folder")
         object.__setattr__(self, "file_name", name)
