@@ -44,6 +44,7 @@ def test_readme_api_example_runs(tmp_path, monkeypatch):
     ns = {}
     exec(compile(code, "README.md", "exec"), ns)
     assert (tmp_path / "out" / "default.ply").is_file()
+    assert (tmp_path / "out" / "default.usd").read_bytes().startswith(b"PXR-USDC")
     assert ns["result"].normalize.shape == (ns["mesh"].n_faces,)
     assert [r.status for r in ns["results"]] == ["baked"]
     assert (tmp_path / "baked" / "summary.json").is_file()

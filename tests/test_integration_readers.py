@@ -1,4 +1,5 @@
-"""The split layout as real readers see it: three.js, gltf-transform (Node) and Blender (bpy).
+"""The split layout as real readers see it: three.js, gltf-transform (Node) and Blender (bpy);
+and the OpenUSD output as Blender's USD importer sees it (tests/blender/check_usd.py).
 
 Each reader runs a script (tests/js/three_split.mjs, tests/js/gltf_transform_split.mjs,
 tests/blender/check_split.py) on split GLBs baked here by ``meshtool.bake_files``, from
@@ -9,6 +10,7 @@ docs/integration.md quotes the scripts; ``test_doc_snippets_are_the_scripts`` ke
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -28,11 +30,13 @@ from conftest import shared_mesh_files
 REPO = Path(__file__).resolve().parent.parent
 JS = REPO / "tests" / "js"
 BLENDER_SCRIPT = REPO / "tests" / "blender" / "check_split.py"
+BLENDER_USD_SCRIPT = REPO / "tests" / "blender" / "check_usd.py"
 DOC = REPO / "docs" / "integration.md"
 NPM_PACKAGES = ("three", "@gltf-transform/core", "@gltf-transform/extensions",
                 "@gltf-transform/functions", "meshoptimizer")
 GLTF_INPUTS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", ".glb")]
-SCRIPTS = [JS / "three_split.mjs", JS / "gltf_transform_split.mjs", BLENDER_SCRIPT]
+SCRIPTS = [JS / "three_split.mjs", JS / "gltf_transform_split.mjs", BLENDER_SCRIPT,
+           BLENDER_USD_SCRIPT, REPO / "tests" / "usd_flags.py"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -396,16 +400,23 @@ def _blender_python():
     return None
 
 
-@pytest.fixture(scope="module")
-def blender(baked):
+def _blender_reports(script: Path, paths) -> list:
+    """The JSON lines a Blender check script prints for ``paths`` (skips without bpy)."""
     exe = _blender_python()
     if exe is None:
         pytest.skip("bpy (Blender as a Python module) is not importable: scripts/setup.sh "
                     "--test installs it into .venv-blender (Python 3.11), or set "
                     "MESHTOOL_BLENDER_PYTHON")
+    paths = list(paths)
+    reports = _run([exe, str(script), *map(str, paths)])
+    assert len(reports) == len(paths)
+    return reports
+
+
+@pytest.fixture(scope="module")
+def blender(baked):
     files, _ = baked
-    reports = _run([exe, str(BLENDER_SCRIPT), *map(str, files.values())])
-    assert len(reports) == len(files)
+    reports = _blender_reports(BLENDER_SCRIPT, files.values())
     return {Path(r["file"]).name: r for r in reports}
 
 
@@ -451,6 +462,95 @@ def test_blender_portable_layout_is_point_attributes(portable, blender):
     assert obj["polygons"] == faces and obj["vertices"] == 3 * faces
     assert {"_ETA", "_NORMALIZE"} <= set(obj["attributes"])
     assert obj["portable_normalize_faces"] == n_normalize and obj["skip_faces"] == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Blender's USD importer (bpy, optional)
+
+# The Y-up stage as Blender places it (Z up): a rotation of +90 degrees about x at the root.
+Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+
+
+@pytest.fixture(scope="module")
+def usd_files(tmp_path_factory):
+    """USD outputs (meshtool.usd_export + write_usd) of data/default.ply (text, .usda), the
+    shared set's cycloidal.ply (vertex colours) and every glTF asset (crate, .usd)."""
+    from usd_checks import require_usd
+    require_usd()
+    from meshtool.io.usd_write import write_usd
+    from meshtool.usd_export import stage_input_from_bake
+    from conftest import SHARED_MESHES
+    out = tmp_path_factory.mktemp("usd")
+    inputs = [REPO / "data" / "default.ply", *GLTF_INPUTS]
+    if (SHARED_MESHES / "ply" / "trimesh" / "cycloidal.ply").is_file():
+        inputs.append(SHARED_MESHES / "ply" / "trimesh" / "cycloidal.ply")
+    files = {}
+    for path in inputs:
+        mesh = meshtool.load(path)
+        ext = ".usda" if path.name == "default.ply" else ".usd"
+        folder = out / path.stem
+        report = write_usd(folder / (path.stem + ext),
+                           stage_input_from_bake(mesh, meshtool.bake(mesh)))
+        files[path.name] = report.path
+    return files
+
+
+@pytest.fixture(scope="module")
+def blender_usd(usd_files):
+    reports = _blender_reports(BLENDER_USD_SCRIPT, usd_files.values())
+    return {Path(r["file"]).name: r for r in reports}
+
+
+def _usd_core_meshes(path):
+    """What usd-core's own API reads (tests/test_usd_export.usd_meshes), per mesh: polygons,
+    the flags' digest, material subset sizes, primvar names, world matrix."""
+    from test_usd_export import usd_meshes
+    from usd_checks import require_usd
+    out = []
+    for _, d in usd_meshes(path, require_usd())[1]:
+        flags = d["normalize"].astype(np.uint8)
+        out.append({"polygons": len(d["counts"]), "normalize_faces": int(flags.sum()),
+                    "normalize_digest": hashlib.sha256(flags.tobytes()).hexdigest(),
+                    "materials": d["material_faces"] or [len(flags)],
+                    "primvars": d["primvars"], "world": d["world"]})
+    return out
+
+
+def test_blender_usd_face_attributes_hold_the_flags(usd_files, blender_usd):
+    """Blender's USD importer (bpy 5.0.1): one mesh object per USD mesh, its polygons in the
+    file's order, meshtool:normalize / eta / bound as FACE attributes (uniform primvars become
+    face attributes of the same name); usd_normalize_flags gives exactly the file's flags
+    (digest of the per-polygon values). The meshtool:normalize GeomSubsets are not imported
+    (no attribute, face map or slot of theirs); materialBind subsets are material slots with
+    their face counts; st is a UV map; placed at the file's world matrix, turned Z-up."""
+    checked = 0
+    for name, path in usd_files.items():
+        want = _usd_core_meshes(path)
+        got = [o for o in blender_usd[path.name]["objects"] if o["type"] == "MESH"]
+        key = lambda o: (o["polygons"], o["normalize_digest"])  # noqa: E731
+        assert sorted(map(key, got)) == sorted(map(key, want)), name
+        for o in got:
+            attrs = o["attributes"]
+            assert attrs["meshtool:normalize"] == ["FACE", "INT"], name
+            assert attrs["meshtool:eta"] == attrs["meshtool:bound"] == ["FACE", "FLOAT"]
+            assert not {"normalize", "skip"} & set(attrs) and not o["mesh_properties"]
+            match = [w for w in want if key(w) == key(o)]
+            assert sorted(s["polygons"] for s in o["slots"]) in [w["materials"] for w in match] \
+                or (not o["slots"] and all(len(w["materials"]) == 1 for w in match)), name
+            if any("st" in w["primvars"] for w in match):
+                assert "st" in o["uv_layers"], name
+            blender_world = np.array(o["matrix_world"])
+            scale = max(1.0, float(np.abs(blender_world).max()))
+            assert any(np.allclose(blender_world, Y_UP_TO_Z_UP @ w["world"], atol=1e-5 * scale)
+                       for w in match), (name, o["object"])
+            checked += 1
+    assert checked >= (100 if GLTF_INPUTS else 1)
+    (obj,) = [o for o in blender_usd["default.usda"]["objects"] if o["type"] == "MESH"]
+    summary = meshtool.bake(meshtool.load(REPO / "data" / "default.ply")).stats
+    assert (obj["polygons"], obj["normalize_faces"]) == (summary.faces, summary.faces_normalize)
+    if "cycloidal.ply" in usd_files:
+        (obj,) = [o for o in blender_usd["cycloidal.usd"]["objects"] if o["type"] == "MESH"]
+        assert "displayColor" in obj["color_attributes"]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -67,6 +67,10 @@ def usd_meshes(path, pxr):
         d["subsets"] = {x.GetPrim().GetName(): np.array(x.GetIndicesAttr().Get(), dtype=int)
                         for x in UsdGeom.Subset.GetGeomSubsets(m, "face", "meshtool:normalize")}
         d["valid"] = UsdGeom.Subset.ValidateFamily(m, "face", "meshtool:normalize")
+        d["material_faces"] = sorted(
+            len(x.GetIndicesAttr().Get())
+            for x in UsdGeom.Subset.GetGeomSubsets(m, "face", "materialBind"))
+        d["primvars"] = sorted(p.GetPrimvarName() for p in api.GetAuthoredPrimvars())
         out.append((m, d))
     return s, out
 
@@ -214,6 +218,7 @@ def test_gltf_scene_keeps_nodes_faces_normals_and_flags(tmp_path, pxr, path):
     world = node_world_matrices(open_gltf(path))
     s, meshes = usd_meshes(report.path, pxr)
     seen = 0
+    skip = {}
     for m, d in meshes:
         node = d["record"]["source"]["node"]
         sel = _source_faces(mesh, node)
@@ -240,8 +245,11 @@ def test_gltf_scene_keeps_nodes_faces_normals_and_flags(tmp_path, pxr, path):
             assert d["normalize"].all() and d["record"]["transform_warning"] is True
         check_subsets(d)
         check_flags_hold_for_stored_normals(d, result.params)
+        skip[m.GetPath().pathString] = np.flatnonzero(d["normalize"] == 0).tolist()
         seen += len(sel)
     assert seen == mesh.n_faces == sum(len(d["counts"]) for _, d in meshes)
+    from usd_flags import skip_faces_of_file       # the docs' usd-core snippet
+    assert skip_faces_of_file(report.path) == skip
     rec = dict(s.GetRootLayer().customLayerData["meshtool"])
     assert dict(rec["stats"])["faces"] == mesh.n_faces
     assert dict(rec["stats"])["faces_normalize"] == sum(int(d["normalize"].sum())

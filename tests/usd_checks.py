@@ -21,9 +21,11 @@ def require_usd():
 
 
 def assert_usd_clean(path):
-    """usd-core's validators (and ComplianceChecker where it exists) report no error."""
+    """usd-core's validators (and ComplianceChecker where it exists) report no error and no
+    warning."""
     from meshtool.io.usd_read import usd_validation_errors
     verdict = usd_validation_errors(path)
     assert verdict.checkers, "no usd-core checker ran"
-    assert verdict.errors == (), (str(path), verdict.errors)
+    assert (verdict.errors, verdict.warnings) == ((), ()), str(path)
     return verdict
+

@@ -302,9 +302,24 @@ def usd_validation_errors(path) -> UsdValidation:
     Returns
     -------
     UsdValidation
+
+    Raises
+    ------
+    MeshtoolError
+        usd-core is missing, or cannot run its own checks (the 25.x wheels lack the shader
+        definitions the UsdPreviewSurface checks read).
     """
     Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, Vt = require_pxr()
     p = os.fspath(path)
+    try:
+        return _validate(p, Usd)
+    except Tf.ErrorException as err:
+        version = "%d.%d" % Usd.GetVersion()[1:]
+        raise MeshtoolError(f"usd-core {version} cannot run its checks ({_first_line(err)}); "
+                            "usd-core 26.11 can", p) from None
+
+
+def _validate(p: str, Usd) -> UsdValidation:
     errors, warnings, checkers = [], [], []
     try:
         from pxr import UsdValidation as UV
