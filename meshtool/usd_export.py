@@ -257,18 +257,23 @@ def _from_mesh(mesh: Mesh, result: BakeResult, name: str, record: dict, scene) -
         record={"source": {"file": record.get("input", {}).get("name", name)},
                 **({"normal_placeholders": n_fixed} if n_fixed else {})})
     return StageInput(name=name, children=(usd_mesh,),
-                      record=_stage_record(record, [usd_mesh], mesh), dropped=tuple(notes))
+                      record=_stage_record(record, mesh, result, normalize),
+                      dropped=tuple(notes))
 
 
-def _stage_record(record: dict, meshes, mesh: Mesh) -> dict:
-    """The bake record with the counts of the flags as written."""
+def _stage_record(record: dict, mesh: Mesh, result: BakeResult, written: np.ndarray) -> dict:
+    """The bake record with the statistics of the flags as written (``written``: (F,) bool in
+    the Mesh's face order), where they differ from the bake's."""
     rec = dict(record)
     stats = dict(rec.get("stats") or {})
-    n = sum(m.n_faces for m in meshes)
-    n_norm = sum(int(np.count_nonzero(m.face_normalize)) for m in meshes)
-    if stats.get("faces_normalize") != n_norm or stats.get("faces") != n:
+    if not np.array_equal(written, result.normalize):
+        n = len(written)
+        n_norm = int(np.count_nonzero(written))
+        areas = mesh.face_areas()
+        total = float(areas.sum())
         stats.update(faces=n, faces_normalize=n_norm, faces_skip=n - n_norm,
-                     skip_rate=(n - n_norm) / n if n else 0.0)
+                     skip_rate=(n - n_norm) / n if n else 0.0,
+                     skip_rate_area=float(areas[~written].sum()) / total if total > 0 else 0.0)
     rec["stats"] = stats
     rec["layout"] = "usd"
     return rec
@@ -288,13 +293,16 @@ def _from_gltf(mesh: Mesh, result: BakeResult, name: str, record: dict, scene) -
     order = np.argsort(fs.face_node, kind="stable")
     starts = np.searchsorted(fs.face_node[order], np.arange(len(gltf.nodes) + 1))
     built: dict = {}
+    written = result.normalize.copy()
     for n, w in world.items():
         node = gltf.nodes[n]
         sel = order[starts[n]:starts[n + 1]]
         children = []
         if node.mesh is not None and len(sel):
-            children.append(_node_mesh(mesh, result, gltf, doc, n, w, sel, mat_map, materials,
-                                       dropped, scene))
+            usd_mesh = _node_mesh(mesh, result, gltf, doc, n, w, sel, mat_map, materials,
+                                  dropped, scene)
+            written[sel] = usd_mesh.face_normalize
+            children.append(usd_mesh)
         built[n] = (node, children)
     n_unused = int(np.count_nonzero(np.bincount(mesh.faces.reshape(-1),
                                                 minlength=mesh.n_vertices) == 0))
@@ -309,17 +317,9 @@ def _from_gltf(mesh: Mesh, result: BakeResult, name: str, record: dict, scene) -
 
     children_of = {c for n in built for c in (gltf.nodes[n].children or [])}
     roots = [xform(n) for n in built if n not in children_of]
-    meshes = [m for r in roots for m in _walk(r)]
     return StageInput(name=name, children=tuple(roots), materials=tuple(materials),
-                      record=_stage_record(record, meshes, mesh), dropped=tuple(dropped))
-
-
-def _walk(node):
-    if isinstance(node, UsdMesh):
-        yield node
-        return
-    for c in node.children:
-        yield from _walk(c)
+                      record=_stage_record(record, mesh, result, written),
+                      dropped=tuple(dropped))
 
 
 def _compact(faces: np.ndarray):

@@ -219,6 +219,7 @@ def test_gltf_scene_keeps_nodes_faces_normals_and_flags(tmp_path, pxr, path):
     s, meshes = usd_meshes(report.path, pxr)
     seen = 0
     skip = {}
+    written = np.zeros(mesh.n_faces, dtype=bool)
     for m, d in meshes:
         node = d["record"]["source"]["node"]
         sel = _source_faces(mesh, node)
@@ -246,14 +247,18 @@ def test_gltf_scene_keeps_nodes_faces_normals_and_flags(tmp_path, pxr, path):
         check_subsets(d)
         check_flags_hold_for_stored_normals(d, result.params)
         skip[m.GetPath().pathString] = np.flatnonzero(d["normalize"] == 0).tolist()
+        written[sel] = d["normalize"] == 1
         seen += len(sel)
     assert seen == mesh.n_faces == sum(len(d["counts"]) for _, d in meshes)
     from usd_flags import skip_faces_of_file       # the docs' usd-core snippet
     assert skip_faces_of_file(report.path) == skip
     rec = dict(s.GetRootLayer().customLayerData["meshtool"])
     assert dict(rec["stats"])["faces"] == mesh.n_faces
-    assert dict(rec["stats"])["faces_normalize"] == sum(int(d["normalize"].sum())
-                                                       for _, d in meshes)
+    stats = dict(rec["stats"])
+    assert stats["faces_normalize"] == int(written.sum())
+    areas = mesh.face_areas()
+    assert stats["skip_rate_area"] == pytest.approx(areas[~written].sum() / areas.sum(),
+                                                    rel=1e-12, abs=1e-15)
     assert_usd_clean(report.path)
 
 
