@@ -516,13 +516,26 @@ def _usd_core_meshes(path):
     return out
 
 
+def _usd_texture_files(path) -> set:
+    """File names of the images the file's UsdUVTexture shaders read."""
+    from pxr import Usd, UsdShade
+    names = set()
+    stage = Usd.Stage.Open(str(path))          # held: a prim range needs its stage
+    for prim in stage.Traverse():
+        shader = UsdShade.Shader(prim)
+        if shader and shader.GetIdAttr().Get() == "UsdUVTexture":
+            names.add(Path(shader.GetInput("file").Get().path).name)
+    return names
+
+
 def test_blender_usd_face_attributes_hold_the_flags(usd_files, blender_usd):
     """Blender's USD importer (bpy 5.0.1): one mesh object per USD mesh, its polygons in the
     file's order, meshtool:normalize / eta / bound as FACE attributes (uniform primvars become
     face attributes of the same name); usd_normalize_flags gives exactly the file's flags
     (digest of the per-polygon values). The meshtool:normalize GeomSubsets are not imported
     (no attribute, face map or slot of theirs); materialBind subsets are material slots with
-    their face counts; st is a UV map; placed at the file's world matrix, turned Z-up."""
+    their face counts; st is a UV map; the base colour textures are image nodes; placed at
+    the file's world matrix, turned Z-up."""
     checked = 0
     for name, path in usd_files.items():
         want = _usd_core_meshes(path)
@@ -544,6 +557,8 @@ def test_blender_usd_face_attributes_hold_the_flags(usd_files, blender_usd):
             assert any(np.allclose(blender_world, Y_UP_TO_Z_UP @ w["world"], atol=1e-5 * scale)
                        for w in match), (name, o["object"])
             checked += 1
+        images = {s["image"] for o in got for s in o["slots"] if s["image"]}
+        assert images == _usd_texture_files(path), name     # UsdUVTexture -> image nodes
     assert checked >= (100 if GLTF_INPUTS else 1)
     (obj,) = [o for o in blender_usd["default.usda"]["objects"] if o["type"] == "MESH"]
     summary = meshtool.bake(meshtool.load(REPO / "data" / "default.ply")).stats
