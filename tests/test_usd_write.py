@@ -220,7 +220,8 @@ def test_usd_core_reads_back_everything(tmp_path, pxr, name):
     layer_record = dict(s.GetRootLayer().customLayerData["meshtool"])
     assert layer_record["schema"] == "meshtool/1" and list(layer_record["dropped"]) == [
         "2 animations"]
-    assert "scene" not in layer_record["parameters"]          # JSON null: left out
+    assert "scene" not in layer_record["parameters"]          # JSON null: listed in nulls
+    assert list(layer_record["nulls"]) == ["parameters/scene"]
     rec = dict(mesh.GetPrim().GetCustomDataByKey("meshtool"))
     assert (rec["faces"], rec["faces_normalize"], rec["faces_skip"]) == (2, 1, 1)
     assert rec["source"] == {"node": 3}
@@ -399,6 +400,22 @@ def test_read_usd_gives_the_stored_arrays(tmp_path, pxr):
     np.testing.assert_array_equal(m.world_matrix, np.diag([2.0, 2, 2, 1]))
     assert m.primvars["temperature"].interpolation == "uniform"
     assert m.record["faces_normalize"] == 1 and m.geometry_changed is False
+
+
+def test_records_come_back_exactly(tmp_path, pxr):
+    """Nulls, nested dicts, lists of strings and numbers: read_usd and read_usd_record give
+    the record that was written (what a rerun compares with its parameters)."""
+    from meshtool.io.usd_read import read_usd, read_usd_record
+    record = {"schema": "meshtool/1", "parameters": {"criterion": "eta", "threshold": 0.005,
+                                                     "crease_angle_deg": None, "scene": None},
+              "stats": {"faces": 2, "eta_max": None, "effects": {"rule": "none"}},
+              "input": {"name": "a.ply", "size": 10, "mtime_ns": 1765950000123456789},
+              "list": [1, 2], "floats": [0.5, 1], "names": ["a", "b"]}
+    report = write(tmp_path, stage(record=record, dropped=()))
+    assert read_usd_record(report.path) == record
+    assert read_usd(report.path).record == record
+    assert read_usd_record(tmp_path / "t.png") is None
+    assert read_usd_record(tmp_path / "missing.usd") is None
 
 
 def test_read_usd_sees_a_changed_geometry(tmp_path, pxr):

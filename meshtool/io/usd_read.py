@@ -18,10 +18,10 @@ import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
 from .usd_stage import geometry_checksum
-from .usd_write import NORMALIZE_FAMILY, require_pxr
+from .usd_write import NORMALIZE_FAMILY, NULLS_KEY, require_pxr
 
-__all__ = ["read_usd", "UsdFile", "UsdMeshData", "UsdPrimvarData", "usd_validation_errors",
-           "UsdValidation"]
+__all__ = ["read_usd", "read_usd_record", "UsdFile", "UsdMeshData", "UsdPrimvarData",
+           "usd_validation_errors", "UsdValidation"]
 
 _MESHTOOL_PRIMVARS = {"meshtool:eta": "face_eta", "meshtool:bound": "face_bound",
                       "meshtool:normalize": "face_normalize",
@@ -133,6 +133,38 @@ def _plain(value):
     return value
 
 
+def _record(value):
+    """A record dictionary as written by ``usd_write.record_dict``: plain Python, its nulls
+    put back (None when there is no record)."""
+    if value is None:
+        return None
+    rec = _plain(value)
+    if not isinstance(rec, dict):
+        return rec
+    for path in rec.pop(NULLS_KEY, None) or []:
+        *parents, last = str(path).split("/")
+        d = rec
+        for k in parents:
+            d = d.setdefault(k, {})
+        if isinstance(d, dict):
+            d[last] = None
+    return rec
+
+
+def read_usd_record(path) -> dict | None:
+    """The bake record of a USD file (``customLayerData["meshtool"]`` of its root layer), read
+    without composing the stage; None when the file has none or cannot be opened (what a
+    rerun checks to skip up-to-date outputs, like ``read_ply_record``)."""
+    Gf, Sdf, Tf, Usd, UsdGeom, UsdShade, Vt = require_pxr()
+    try:
+        layer = Sdf.Layer.FindOrOpen(os.fspath(path))
+    except Tf.ErrorException:
+        return None
+    if layer is None:
+        return None
+    return _record(layer.customLayerData.get("meshtool"))
+
+
 def _array(value, dtype, width=None):
     if value is None:
         return None
@@ -189,7 +221,7 @@ def read_usd(path) -> UsdFile:
         return UsdFile(path=p, up_axis=str(UsdGeom.GetStageUpAxis(stage)),
                        meters_per_unit=float(UsdGeom.GetStageMetersPerUnit(stage)),
                        default_prim=str(default.GetPath()) if default else None,
-                       record=None if record is None else _plain(record), meshes=meshes)
+                       record=_record(record), meshes=meshes)
     except MeshtoolError as err:
         raise err if err.path else err.with_path(p) from err
     except (Tf.ErrorException, ValueError, TypeError) as err:
@@ -260,8 +292,7 @@ def _read_mesh(prim, Usd, UsdGeom, UsdShade) -> UsdMeshData:
         bindings[""] = str(own.GetPath())
     world = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(
         Usd.TimeCode.Default()), dtype=np.float64).T
-    record = prim.GetCustomDataByKey("meshtool")
-    record = None if record is None else _plain(record)
+    record = _record(prim.GetCustomDataByKey("meshtool"))
     changed = None
     if isinstance(record, dict) and isinstance(record.get("checksum"), str):
         changed = record["checksum"] != geometry_checksum(points, counts, indices, normals,

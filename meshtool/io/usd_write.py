@@ -33,7 +33,8 @@ from ..errors import BadFileError, BadParameterError, MeshtoolError
 from .atomic import atomic_path, atomic_write_bytes
 from .usd_stage import StageInput, UsdMaterial, UsdMesh, UsdPrimvar, geometry_checksum
 
-__all__ = ["write_usd", "UsdWriteReport", "USD_FORMATS", "require_pxr", "usd_format_for"]
+__all__ = ["write_usd", "UsdWriteReport", "USD_FORMATS", "require_pxr", "usd_format_for",
+           "record_dict", "NULLS_KEY"]
 
 #: ``fmt`` values: ``usd`` is USD's crate (binary) encoding under the .usd extension.
 USD_FORMATS = ("usd", "usda", "usdc")
@@ -101,6 +102,35 @@ def usd_format_for(path, fmt: str | None) -> str:
 
 
 # ----------------------------------------------------------------------------- values
+#: Key of a record dictionary listing the "/"-joined key paths whose JSON value was null.
+NULLS_KEY = "nulls"
+
+
+def _null_paths(value, prefix=""):
+    if not isinstance(value, dict):
+        return []
+    out = []
+    for k, v in value.items():
+        path = f"{prefix}{k}"
+        if v is None:
+            out.append(path)
+        else:
+            out.extend(_null_paths(v, path + "/"))
+    return out
+
+
+def record_dict(record: dict):
+    """A JSON record as a VtDictionary value: :func:`_vt_dict`, and the key paths of its nulls
+    under ``"nulls"`` (a VtDictionary cannot hold None), so that a reader gets the record back
+    exactly (:func:`meshtool.io.usd_read.read_usd_record`)."""
+    from pxr import Vt
+    out = _vt_dict(record)
+    nulls = _null_paths(record)
+    if nulls:
+        out[NULLS_KEY] = Vt.StringArray(nulls)
+    return out
+
+
 def _vt_dict(value):
     """A JSON-able value as something a VtDictionary holds: dicts nest, None is left out,
     lists become string / int / double arrays (other lists: their JSON text)."""
@@ -285,7 +315,7 @@ def _build_stage(si: StageInput, px: _Pxr):
     record = dict(si.record)
     if si.dropped:
         record["dropped"] = list(si.dropped)
-    stage.GetRootLayer().customLayerData = {"meshtool": _vt_dict(record)}
+    stage.GetRootLayer().customLayerData = {"meshtool": record_dict(record)}
     child_names = [c.name for c in si.children]
     looks = None
     if si.materials:
@@ -404,7 +434,7 @@ def _define_mesh(stage, path, m: UsdMesh, materials, px: _Pxr):
               "faces_skip": int(m.n_faces - np.count_nonzero(m.face_normalize)),
               "checksum": geometry_checksum(pts32, counts32, idx32, nrm32,
                                             m.normals_interpolation)}
-    mesh.GetPrim().SetCustomDataByKey("meshtool", _vt_dict(record))
+    mesh.GetPrim().SetCustomDataByKey("meshtool", record_dict(record))
     return mesh
 
 
