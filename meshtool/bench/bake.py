@@ -80,7 +80,8 @@ def write_input_ply(path, n_faces: int, *, seed: int = 0) -> int:
     """
     from ..bench.kernels import bumpy_sphere
     v, f = bumpy_sphere(n_faces, seed=seed)
-    # positions only: the bake computes the normals (angle weighted), as for a scan
+    # positions only: the bake computes the normals (angle weighted, no crease split), as for
+    # a scan
     write_positions_ply(path, v, f)
     return int(len(f))
 
@@ -108,8 +109,10 @@ def _timed(cmd) -> float:
 
 
 def _bake_cmd(inputs, out, jobs=1):
+    # --crease-angle none: the smooth bumpy sphere's angle-weighted normals, one per vertex,
+    # as the bare I/O writes them (the default 30 degree split would add a few vertices)
     return [sys.executable, "-m", "meshtool", "bake", *map(str, inputs), "-o", str(out), "-q",
-            "--overwrite", "--jobs", str(jobs)]
+            "--overwrite", "--jobs", str(jobs), "--crease-angle", "none"]
 
 
 def bench_io(work: Path, n_faces: int, repeats: int) -> dict:
