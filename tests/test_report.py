@@ -402,3 +402,89 @@ def test_unwritable_output_is_an_error_with_the_path(tmp_path, capsys):
                "--json", str(blocker / "lod.json")])
     assert rc == 1
     assert f"Error: {blocker / 'lod.json'}: cannot write: File exists" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the folder and its size
+def _spheres(folder, levels):
+    folder.mkdir(parents=True, exist_ok=True)
+    for s in levels:
+        (folder / f"s{s}.ply").write_bytes(trimesh.exchange.ply.export_ply(
+            trimesh.creation.icosphere(subdivisions=s), encoding="binary"))
+    return folder
+
+
+@pytest.fixture
+def cheap_plots(monkeypatch):
+    """The report's plots as tiny pictures that still depend on the document (drawing them is
+    what makes a report slow; these tests are about the page and its folder)."""
+    import io
+
+    from PIL import Image
+
+    from meshtool.report import plots
+
+    def tiny(*args):
+        key = json.dumps([a.get("name", "") for a in args[1:]] + [len(args[0]["meshes"])])
+        buf = io.BytesIO()
+        Image.frombytes("RGB", (4, 4), key.encode()[:48].ljust(48, b".")).save(buf, "PNG")
+        return buf.getvalue()
+    for name in ("library_skip_figure", "library_false_skip_figure",
+                 "library_conservative_figure", "mesh_skip_figure", "mesh_distribution_figure"):
+        monkeypatch.setattr(plots, name, tiny)
+
+
+def test_report_json_layout(tmp_path, cheap_plots):
+    from meshtool import lod
+    from meshtool.report import write_report
+    from meshtool.report.data import histogram_edges
+    res = write_report([_spheres(tmp_path / "in", (1, 2))], tmp_path / "out", ratios=(1 / 2,),
+                       refine=(), render=False)
+    text = res.json_path.read_text()
+    doc = json.loads(text)
+    assert doc == res.document and doc["schema"] == "meshtool-report/2"
+    # a line per top-level key and per mesh, nothing indented
+    lines = text.splitlines()
+    assert lines[0] == "{" and lines[-1] == "}" and not any(ln.startswith(" ") for ln in lines)
+    assert sum(ln.startswith('{"path":') for ln in lines) == len(doc["meshes"]) == 2
+    # the histogram edges once for the library, none in the levels
+    assert doc["library"]["histogram_edges"] == {"eta": list(lod.LOG_HIST_EDGES),
+                                                 "bound": list(lod.LOG_HIST_EDGES),
+                                                 "bound_over_eta": list(lod.RATIO_HIST_EDGES)}
+    for m in doc["meshes"]:
+        for lv in m["levels"]:
+            for key, d in lv["distributions"].items():
+                assert "edges" not in d
+                assert len(histogram_edges(doc, d, key)) == len(d["counts"]) + 1
+        # times to the microsecond; counts and rates exactly as counted
+        for t in list(m["seconds"].values()) + [m["summary"]["seconds"]]:
+            assert t == round(t, 6)
+        orig = next(lv for lv in m["levels"] if lv["kind"] == "original")
+        r = _rate(orig, "eta", 0.005)
+        assert r["skip_rate"] == r["skip_count"] / orig["faces"]
+    assert all(v == round(v, 6) for v in doc["timings"].values())
+
+
+def test_json_lines_is_the_same_json():
+    from meshtool.report.atomic import json_lines
+    obj = {"a": [1, {"b": [2.5, None]}, "x\ny"], "c": {"d": []}, "e": [], "f": 1e-300}
+    assert json.loads(json_lines(obj)) == obj
+    assert json_lines(obj).splitlines() == [
+        "{", '"a":[', "1,", '{"b":[2.5,null]},', '"x\\ny"', "],", '"c":{"d":[]},', '"e":[],',
+        '"f":1e-300', "}"]
+    assert json.loads(json_lines([1, 2])) == [1, 2]
+    with pytest.raises(ValueError):
+        json_lines({"nan": float("nan")})
+
+
+def test_histogram_edges_stay_per_level_where_they_differ():
+    from meshtool.report.data import histogram_edges, hoist_histogram_edges
+    lv = lambda e: {"distributions": {"eta": {"edges": e, "counts": [0] * (len(e) - 1)},
+                                      "bound": {"edges": [0, 1], "counts": [3]}}}
+    meshes = [{"levels": [lv([0, 1, 2]), lv([0, 1, 2])]}, {"levels": [lv([0, 2, 4])]}]
+    hoisted = hoist_histogram_edges(meshes)
+    assert hoisted == {"bound": [0, 1]}
+    doc = {"library": {"histogram_edges": hoisted}}
+    assert [histogram_edges(doc, x["distributions"]["eta"], "eta")
+            for m in meshes for x in m["levels"]] == [[0, 1, 2], [0, 1, 2], [0, 2, 4]]
+    assert histogram_edges(doc, meshes[1]["levels"][0]["distributions"]["bound"], "bound") == [0, 1]
+    assert "edges" not in meshes[1]["levels"][0]["distributions"]["bound"]

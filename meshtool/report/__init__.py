@@ -161,13 +161,13 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     t0 = time.perf_counter()
     # the page shows the timings table, so the document's timings are final before rendering
     timings["total_before_write"] = time.perf_counter() - t_start
-    doc["timings"] = dict(timings)
+    doc["timings"] = data.round_times(timings, data.TIME_DECIMALS["timings"])
     page = html.render_page(doc, figures, images)
     target = out_dir
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         target = out_dir / "report.json"
-        json_path = write_json_atomic(target, doc)
+        json_path = write_json_atomic(target, doc, compact=True)
         target = out_dir / "index.html"
         html_path = write_text_atomic(target, page)
     except OSError as exc:

@@ -14,13 +14,18 @@ import numpy as np
 
 from ..lod import _jsonable
 
-__all__ = ["lod_document", "report_document", "aggregate_bins", "LOD_SCHEMA", "REPORT_SCHEMA"]
+__all__ = ["lod_document", "report_document", "aggregate_bins", "hoist_histogram_edges",
+           "histogram_edges", "round_times", "LOD_SCHEMA", "REPORT_SCHEMA"]
 
 LOD_SCHEMA = "meshtool-lod/1"
-REPORT_SCHEMA = "meshtool-report/1"
+REPORT_SCHEMA = "meshtool-report/2"
 
 #: Face-count bins of the library aggregate: half decades (edges 10^(k/2)).
 AGG_BIN_EDGES = tuple(float(10.0 ** (k / 2)) for k in range(0, 19))
+
+#: Decimals kept of measured times: seconds to the microsecond, milliseconds to the
+#: microsecond (the digits below are the clock's noise, not the run's).
+TIME_DECIMALS = {"seconds": 6, "timings": 6, "ms": 3}
 
 
 def _version() -> str:
@@ -85,6 +90,52 @@ def aggregate_bins(meshes: list[dict], criteria, thresholds) -> list[dict]:
                     "faces_geomean": float(np.exp(np.log(faces).mean())),
                     "levels": len(lvs), "faces_total": int(faces.sum()), "rates": rates})
     return out
+
+
+def hoist_histogram_edges(meshes: list[dict]) -> dict:
+    """Take the histogram edges out of the levels' distributions where every level has the
+    same ones (:mod:`meshtool.lod` bins every level on the same fixed edges).
+
+    Returns
+    -------
+    dict
+        ``{distribution key: edges}`` of the hoisted edges, removed from every level; a key
+        whose edges differ between levels keeps them in each level.
+    """
+    shared: dict = {}
+    for m in meshes:
+        for lv in m["levels"]:
+            for key, d in lv["distributions"].items():
+                e = d.get("edges")
+                if key not in shared:
+                    shared[key] = e
+                elif shared[key] != e:
+                    shared[key] = None
+    hoisted = {k: e for k, e in shared.items() if e is not None}
+    for m in meshes:
+        for lv in m["levels"]:
+            for key in hoisted:
+                lv["distributions"][key].pop("edges", None)
+    return hoisted
+
+
+def histogram_edges(doc: dict, distribution: dict, key: str) -> list:
+    """The edges of a level's distribution ``key``: its own, else the library's hoisted ones."""
+    if "edges" in distribution:
+        return distribution["edges"]
+    return doc["library"]["histogram_edges"][key]
+
+
+def round_times(obj, decimals: int | None = None):
+    """A copy of ``obj`` with its floats under the keys of :data:`TIME_DECIMALS` (at any depth)
+    rounded to those decimals; ``decimals``: round every float of ``obj`` (a timings dict)."""
+    if isinstance(obj, dict):
+        return {k: round_times(v, TIME_DECIMALS.get(k, decimals)) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [round_times(v, decimals) for v in obj]
+    if isinstance(obj, float) and decimals is not None:
+        return round(obj, decimals)
+    return obj
 
 
 def _summary(m: dict, criteria, ref_t) -> dict:
@@ -174,14 +225,17 @@ def report_document(records: Sequence, parameters: dict, *, pictures: dict | Non
         d["name"] = names.get(r.path, d["id"])
         d["pictures"] = _jsonable(pictures.get(r.path, {}))
         meshes.append(d)
+    meshes = round_times(meshes)
     for d in meshes:
-        d["summary"] = _summary(d, criteria, ref_t)
+        d["summary"] = round_times(_summary(d, criteria, ref_t))
+    library = _library(meshes, criteria, thresholds, ref_t)
+    library["histogram_edges"] = hoist_histogram_edges(meshes)
     return {
         "schema": REPORT_SCHEMA, "meshtool_version": _version(),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "parameters": params,
         "meshes": meshes, "failures": failures,
-        "library": _library(meshes, criteria, thresholds, ref_t),
+        "library": library,
         "renderer": _jsonable(renderer or {"available": False, "note": ""}),
-        "timings": _jsonable(timings or {}),
+        "timings": round_times(_jsonable(timings or {}), TIME_DECIMALS["timings"]),
     }

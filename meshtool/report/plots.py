@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .data import histogram_edges
 from .pictures import png_bytes
 
 __all__ = ["library_skip_figure", "library_false_skip_figure", "library_conservative_figure",
@@ -139,7 +140,7 @@ def library_conservative_figure(doc: dict) -> bytes:
                 lo.append(d["quantiles"]["p5"])
                 hi.append(d["quantiles"]["p95"])
             cnt = np.asarray(d["counts"], dtype=np.float64)
-            edges = np.asarray(d["edges"])
+            edges = np.asarray(histogram_edges(doc, d, "bound_over_eta"))
             pooled = cnt if pooled is None else pooled + cnt
         if x:
             line, = a1.plot(x, med, marker=".", lw=0.8,
@@ -196,7 +197,7 @@ def mesh_distribution_figure(doc: dict, mesh: dict) -> bytes:
             d = lv["distributions"][key]
             cnt = np.asarray(d["counts"], dtype=np.float64)
             if cnt.sum() > 0:
-                ax.stairs(100 * cnt / max(d["n"], 1), d["edges"], color=col,
+                ax.stairs(100 * cnt / max(d["n"], 1), histogram_edges(doc, d, key), color=col,
                           label=f"{lv['name']} ({lv['faces']:,})")
     for ax, key in zip(axes[:2], ("eta", "bound")):
         ax.set_xscale("log")
@@ -205,8 +206,8 @@ def mesh_distribution_figure(doc: dict, mesh: dict) -> bytes:
         ax.set_ylabel("faces (% of level)")
         ax.set_title(f"{key} per level (dashed: threshold {t:g})")
     if mesh["levels"]:
-        _ratio_xlim(axes[2], mesh["levels"][0]["distributions"]["bound_over_eta"]["edges"],
-                    ratio_counts)
+        first = mesh["levels"][0]["distributions"]["bound_over_eta"]
+        _ratio_xlim(axes[2], histogram_edges(doc, first, "bound_over_eta"), ratio_counts)
     axes[2].set_xlabel("bound / eta (ratio)")
     axes[2].set_ylabel("faces (% of level)")
     axes[2].set_title("how conservative eta is")
