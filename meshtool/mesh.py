@@ -45,7 +45,8 @@ class FaceSource:
         (the baked flags only hold for those, PAPER.md weakness 4).
     materials : tuple of dict
         Per glTF material index: ``{"name", "metallic", "roughness", "base_color"}`` (the
-        pbrMetallicRoughness factors, glTF defaults filled in).
+        pbrMetallicRoughness factors, glTF defaults filled in), and ``"textures"`` (the names
+        of the texture slots it uses, e.g. ``("baseColorTexture",)``) where it uses any.
     mesh_names : tuple of str
         Per glTF mesh index, its name ("" when unnamed).
     """

@@ -9,6 +9,7 @@ import pytest
 
 from meshtool.cli import main
 from meshtool.render.images import read_png, write_png
+from textured import textured_glb as _textured_glb
 
 
 def _sphere_ply(path, level=2, flags=None):
@@ -232,3 +233,88 @@ def test_backend_gl_without_egl_is_a_clear_error(tmp_path, capsys, monkeypatch):
             "found 0 devices); on Debian/Ubuntu without a GPU install Mesa's EGL: apt-get "
             "install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1") in err
     assert "Traceback" not in err
+
+
+# ------------------------------------------------------------------ glTF colour from textures
+def _render_compare(path, out, capsys, *extra):
+    rc = main(["render", str(path), "-o", str(out), "--compare", "--size", "64x64", *extra])
+    cap = capsys.readouterr()
+    return rc, cap, json.loads(out.with_suffix(".json").read_text())
+
+
+def _printed_bound_line(cap):
+    (line,) = [ln for ln in (cap.out + cap.err).splitlines() if ln.startswith("bound check")]
+    return line
+
+
+def test_textured_metal_says_what_it_shades_and_checks(tmp_path, capsys):
+    # glTF's default factors (metallic 1, roughness 1) with the colour in a texture: shaded
+    # with the factors, a metal with no diffuse term, so the bound check has nothing to check,
+    # and the line says so with the numbers of OUT.json (it printed '0 lit pixels' while the
+    # JSON said n_lit 6089)
+    from meshtool.render.metrics import bound_check_line
+    glb = _textured_glb(tmp_path / "metal.glb")
+    rc, cap, rep = _render_compare(glb, tmp_path / "o.png", capsys)
+    assert rc == 0
+    warn = [ln for ln in cap.err.splitlines() if ln.startswith("warning:")]
+    assert warn == [f"warning: {glb}: {rep['warnings'][0]}"] and len(rep["warnings"]) == 1
+    assert ("1 glTF material takes its colour from textures, which the renderer does not "
+            "sample: shaded with its factors: 'Painted' (baseColorTexture; base colour 1, 1, 1, "
+            "metallic 1, roughness 1)") == rep["warnings"][0]
+    bc = rep["bound_check"]
+    assert _printed_bound_line(cap) == bound_check_line(bc)
+    assert bc["n_lit_pixels"] == rep["metrics"]["n_lit"] > 100
+    assert bc["n_checked_pixels"] == 0
+    assert f"none of the {rep['metrics']['n_lit']} lit pixels has a diffuse term" in cap.out
+
+
+def test_textured_dielectric_is_shaded_with_its_factors(tmp_path, capsys):
+    from meshtool.render.metrics import bound_check_line
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    textured = _textured_glb(tmp_path / "a" / "t.glb", metallic=0.0, base=[0.5, 0.4, 0.3, 1.0])
+    plain = _textured_glb(tmp_path / "b" / "t.glb", metallic=0.0, base=[0.5, 0.4, 0.3, 1.0],
+                          texture=False)
+    rc, cap, rep = _render_compare(textured, tmp_path / "t.png", capsys)
+    assert rc == 0 and "'Painted' (baseColorTexture; base colour 0.5, 0.4, 0.3, metallic 0," \
+        in rep["warnings"][0]
+    bc = rep["bound_check"]
+    assert _printed_bound_line(cap) == bound_check_line(bc)
+    assert 0 < bc["n_checked_pixels"] <= bc["n_lit_pixels"] == rep["metrics"]["n_lit"]
+    assert (f"bound check: {bc['n_checked_pixels']} of {bc['n_lit_pixels']} lit pixels have a "
+            "diffuse term, every one within its face's bound") in cap.out
+    # the same factors without the texture: the same image, and no warning
+    rc, cap, rep_plain = _render_compare(plain, tmp_path / "p.png", capsys)
+    assert rc == 0 and rep_plain["warnings"] == [] and "warning" not in cap.err
+    import matplotlib.image as mimg
+    np.testing.assert_array_equal(mimg.imread(tmp_path / "t.png"), mimg.imread(tmp_path / "p.png"))
+    assert rep_plain["bound_check"] == bc
+
+
+def test_no_texture_warning_where_a_scene_material_applies(tmp_path):
+    from meshtool.render.core import material_warnings
+    from meshtool.render.flags import load_mesh
+    from meshtool.scene import Material, Scene
+    m = load_mesh(_textured_glb(tmp_path / "t.glb"))
+    assert len(material_warnings(m)) == 1
+    assert material_warnings(m, Scene(materials={"Painted": Material(kd=0.7)})) == ()
+    assert material_warnings(m, Scene(gltf_materials="default")) == ()
+
+
+def test_bound_check_line_doctests():
+    import doctest
+
+    from meshtool.render import metrics
+    res = doctest.testmod(metrics, optionflags=doctest.ELLIPSIS)
+    assert res.attempted == 2 and res.failed == 0
+
+
+def test_lantern_says_its_texture_is_not_sampled(shared_meshes, tmp_path, capsys):
+    from meshtool.render.metrics import bound_check_line
+    lantern = shared_meshes / "gltf" / "Lantern-glTF-Quantized" / "Lantern.gltf"
+    rc, cap, rep = _render_compare(lantern, tmp_path / "l.png", capsys)
+    assert rc == 0
+    assert "'LanternPost_Mat' (baseColorTexture and metallicRoughnessTexture" in rep["warnings"][0]
+    assert f"warning: {lantern}: {rep['warnings'][0]}" in cap.err
+    assert _printed_bound_line(cap) == bound_check_line(rep["bound_check"])
+    assert rep["bound_check"]["n_lit_pixels"] == rep["metrics"]["n_lit"] > 0

@@ -116,6 +116,10 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
         rr = render_views(m, normalize=flags, scene=scene, size=wh, methods=methods, camera=cam,
                           criterion=criterion, threshold=threshold,
                           dtype=np.float64 if use_f64 else np.float32)
+        for w in rr.warnings:
+            click.echo(f"warning: {mesh}: {w}", err=True)
+        # the bound check's record: OUT.json holds it, the printed line is made from it
+        bc_summary = rr.bound_check.summary() if rr.bound_check is not None else None
         out = Path(output)
         if compare:
             from ..render.metrics import relative_error
@@ -127,7 +131,7 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
                 "flags": "file" if flags is not None else _computed_note(criterion, threshold,
                                                                          scene),
                 "terms": rr.terms, "metrics": rr.metrics[method],
-                "reference": "exact", "bound_check": rr.bound_check.summary(),
+                "reference": "exact", "bound_check": bc_summary, "warnings": list(rr.warnings),
                 "timings_s": rr.timings,
             }
             jpath = out.with_suffix(".json")
@@ -145,16 +149,16 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
     except OSError as exc:
         raise click.ClickException(f"{output}: {exc.strerror or exc}") from None
 
-    bc = rr.bound_check
-    if bc is not None and not bc.ok:
-        click.echo(f"bound check FAILED: {len(bc.violations)} of {bc.n_checked} lit pixels have a "
-                   "diffuse error of skipping above their face's bound:", err=True)
-        for w in bc.summary(limit=10)["worst"]:
-            click.echo(f"  pixel (row {w['row']}, col {w['col']}) face {w['face']}: measured "
-                       f"{w['measured']:.6g} > bound {w['bound']:.6g}", err=True)
-        raise click.exceptions.Exit(1)
-    if bc is not None:
-        click.echo(f"bound check: {bc.n_checked} lit pixels, every one within its face's bound")
+    if bc_summary is not None:
+        from ..render.metrics import bound_check_line
+        line = bound_check_line(bc_summary)
+        if bc_summary["n_violations"]:
+            click.echo(line, err=True)
+            for w in bc_summary["worst"]:
+                click.echo(f"  pixel (row {w['row']}, col {w['col']}) face {w['face']}: measured "
+                           f"{w['measured']:.6g} > bound {w['bound']:.6g}", err=True)
+            raise click.exceptions.Exit(1)
+        click.echo(line)
     return 0
 
 

@@ -531,6 +531,12 @@ def _source_material_name(m) -> str:
     return name[:-len(_CLONE_SUFFIX)] if name.endswith(_CLONE_SUFFIX) else name
 
 
+#: Texture slots of a glTF material: (name, in pbrMetallicRoughness).
+_TEXTURE_SLOTS = (("baseColorTexture", True), ("metallicRoughnessTexture", True),
+                  ("normalTexture", False), ("occlusionTexture", False),
+                  ("emissiveTexture", False))
+
+
 def _materials(gltf) -> tuple:
     out = []
     for m in gltf.materials or []:
@@ -539,8 +545,13 @@ def _materials(gltf) -> tuple:
         rough = 1.0 if pbr is None or pbr.roughnessFactor is None else float(pbr.roughnessFactor)
         base = [1.0, 1.0, 1.0, 1.0] if pbr is None or pbr.baseColorFactor is None else \
             [float(c) for c in pbr.baseColorFactor]
-        out.append({"name": _source_material_name(m), "metallic": metallic, "roughness": rough,
-                    "base_color": base})
+        info = {"name": _source_material_name(m), "metallic": metallic, "roughness": rough,
+                "base_color": base}
+        textures = tuple(name for name, in_pbr in _TEXTURE_SLOTS
+                         if getattr(pbr if in_pbr else m, name, None) is not None)
+        if textures:                    # the texture slots it uses (the renderers sample none)
+            info["textures"] = textures
+        out.append(info)
     return tuple(out)
 
 

@@ -13,7 +13,10 @@ from ..scene import DEFAULT_SCENE, Camera, DirectionalLight, PointLight, Scene
 from .metrics import BoundCheck, check_bound, image_metrics, relative_error, to_uint8
 
 __all__ = ["render_views", "RenderResult", "ShadingParams", "shading_params", "rasterize_mesh",
-           "face_flags"]
+           "face_flags", "material_warnings", "TEXTURED_COLOUR"]
+
+#: glTF texture slots that make a material's colour (kd, ks, n) come from a texture.
+TEXTURED_COLOUR = ("baseColorTexture", "metallicRoughnessTexture")
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +65,41 @@ def face_materials(mesh, scene: Scene | None):
     fm = _fm(mesh, scene)
     return (np.asarray(fm.kd, np.float64), np.asarray(fm.ks, np.float64),
             np.asarray(fm.shininess, np.float64))
+
+
+def material_warnings(mesh, scene: Scene | None = None) -> tuple[str, ...]:
+    """What the shading leaves out of the mesh's own materials, as lines for a user.
+
+    A glTF material whose base colour or metallic-roughness comes from a texture
+    (:data:`TEXTURED_COLOUR`) is shaded with its factors (:func:`meshtool.scene.gltf_material`
+    derives kd, ks and n from them): textures are not sampled. Faces given a scene material
+    (by mesh or material name, or ``gltf_materials = "default"``) are not concerned.
+
+    Returns
+    -------
+    tuple of str
+        One line for all such materials, or none.
+    """
+    from ..scene import face_materials as _fm
+    fs = getattr(mesh, "face_source", None)
+    if fs is None or not fs.materials or mesh.n_faces == 0:
+        return ()
+    derived = _fm(mesh, None if scene is DEFAULT_SCENE else scene).source == 3
+    used = set(np.unique(np.asarray(fs.face_material)[derived]).tolist())
+    names = []
+    for i, info in enumerate(fs.materials):
+        slots = [t for t in info.get("textures", ()) if t in TEXTURED_COLOUR]
+        if i in used and slots:
+            bc = ", ".join(f"{c:g}" for c in info.get("base_color", (1, 1, 1, 1))[:3])
+            names.append(f"'{info.get('name') or i}' ({' and '.join(slots)}; base colour {bc}, "
+                         f"metallic {info.get('metallic', 1.0):g}, "
+                         f"roughness {info.get('roughness', 1.0):g})")
+    if not names:
+        return ()
+    one = len(names) == 1
+    return (f"{len(names)} glTF material{'' if one else 's'} take{'s' if one else ''} "
+            f"{'its' if one else 'their'} colour from textures, which the renderer does not "
+            f"sample: shaded with {'its' if one else 'their'} factors: " + "; ".join(names),)
 
 
 def shading_params(mesh, scene: Scene, proj, dtype) -> ShadingParams:
@@ -162,6 +200,7 @@ class RenderResult:
     camera : Camera; terms : dict of the evaluated shading terms
     timings : dict, seconds of ``raster`` and of each method
     error_method : str or None, the method shown in ``images["error"]``
+    warnings : tuple of str, what the shading leaves out of the file (:func:`material_warnings`)
     """
 
     images: dict
@@ -176,6 +215,7 @@ class RenderResult:
     terms: dict
     timings: dict = field(default_factory=dict)
     error_method: str | None = None
+    warnings: tuple = ()
 
 
 FLAG_COLOURS = np.array([[0.30, 0.55, 1.00],    # normalize = 0 (skips)
@@ -274,7 +314,9 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     if check:
         d_exact, d_none, d_abs = diffuse_pair((face_id, bary), cn, verts, faces, params)
         bound = np.asarray(crit.bound, dtype=np.float64)
-        bcheck = check_bound(face_id, d_exact, d_none, d_abs, bound, eps=float(np.finfo(dt).eps))
+        n_lit = int(np.count_nonzero(covered & (np.asarray(ref) > 0)))   # image_metrics' n_lit
+        bcheck = check_bound(face_id, d_exact, d_none, d_abs, bound, eps=float(np.finfo(dt).eps),
+                             n_lit=n_lit)
         vf = bcheck.violations[:, 2].astype(np.int64)
         n_adaptive_viol = int(np.count_nonzero(~flags[vf]))   # on the faces that skip
 
@@ -311,4 +353,4 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     return RenderResult(images=images, intensity=intensity, metrics=metrics, face_id=face_id,
                         bary=bary, covered=covered, normalize=flags, bound_check=bcheck,
                         camera=camera, terms=params.terms, timings=timings,
-                        error_method=error_method)
+                        error_method=error_method, warnings=material_warnings(mesh, scene))

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["image_metrics", "BoundCheck", "check_bound", "to_uint8", "HALF_LEVEL"]
+__all__ = ["image_metrics", "BoundCheck", "check_bound", "bound_check_line", "to_uint8",
+           "HALF_LEVEL"]
 
 #: Half of one 8-bit level, in intensity units (1 = white).
 HALF_LEVEL = 0.5 / 255
@@ -85,7 +86,11 @@ class BoundCheck:
         dtype, ``d_abs = sum_l kd I |n_x L_x| + |n_y L_y| + |n_z L_z|`` (the condition of the
         dot products); this is its largest value over the lit pixels.
     n_checked : int
-        Lit pixels checked.
+        Pixels checked: lit pixels with a diffuse term (``D_exact > 0``).
+    n_lit : int or None
+        Lit pixels of the image (covered, reference intensity > 0: ``n_lit`` of
+        :func:`image_metrics`); more than ``n_checked`` where some lit faces have no diffuse
+        term (``kd = 0``, a metal) or face away from every light. None when not given.
     """
 
     face_max_error: np.ndarray
@@ -93,6 +98,7 @@ class BoundCheck:
     violations: np.ndarray
     tolerance: float
     n_checked: int
+    n_lit: int | None = None
 
     @property
     def ok(self) -> bool:
@@ -100,6 +106,7 @@ class BoundCheck:
 
     def summary(self, limit: int = 10) -> dict:
         return {
+            "n_lit_pixels": self.n_lit,
             "n_checked_pixels": self.n_checked,
             "n_violations": int(len(self.violations)),
             "max_tolerance": self.tolerance,
@@ -108,7 +115,8 @@ class BoundCheck:
         }
 
 
-def check_bound(face_id, d_exact, d_none, d_abs, face_bound, *, eps, faces_mask=None):
+def check_bound(face_id, d_exact, d_none, d_abs, face_bound, *, eps, faces_mask=None,
+                n_lit=None):
     """Compare the measured relative diffuse error of skipping with ``bound`` per pixel.
 
     Parameters
@@ -120,6 +128,8 @@ def check_bound(face_id, d_exact, d_none, d_abs, face_bound, *, eps, faces_mask=
     eps : float, machine epsilon of the working dtype
     faces_mask : (F,) bool, optional
         Check only these faces (e.g. the faces that skip under ``adaptive``).
+    n_lit : int, optional
+        Lit pixels of the image, for the record (:attr:`BoundCheck.n_lit`).
     """
     fid = np.asarray(face_id)
     de = np.asarray(d_exact, dtype=np.float64)
@@ -142,4 +152,32 @@ def check_bound(face_id, d_exact, d_none, d_abs, face_bound, *, eps, faces_mask=
     viol = np.column_stack([rows[bad], cols[bad], f[bad], meas[bad], bound[f[bad]]]).astype(
         np.float64) if len(bad) else np.zeros((0, 5))
     return BoundCheck(face_max_error=face_max, face_bound=bound, violations=viol,
-                      tolerance=float(tol.max()) if len(tol) else 0.0, n_checked=int(len(f)))
+                      tolerance=float(tol.max()) if len(tol) else 0.0, n_checked=int(len(f)),
+                      n_lit=None if n_lit is None else int(n_lit))
+
+
+def bound_check_line(summary: dict) -> str:
+    """The line ``meshtool render`` prints for a bound check, from its JSON record
+    (:meth:`BoundCheck.summary`, the ``bound_check`` of ``OUT.json``): one source for both.
+
+    Examples
+    --------
+    >>> bound_check_line({"n_lit_pixels": 90, "n_checked_pixels": 80, "n_violations": 0})
+    "bound check: 80 of 90 lit pixels have a diffuse term, every one within its face's bound"
+    >>> bound_check_line({"n_lit_pixels": 90, "n_checked_pixels": 0, "n_violations": 0})
+    ... # doctest: +ELLIPSIS
+    'bound check: nothing to check: none of the 90 lit pixels has a diffuse term (kd = 0, ...)'
+    """
+    lit, checked, bad = (summary.get("n_lit_pixels"), summary["n_checked_pixels"],
+                         summary["n_violations"])
+    of_lit = f" of {lit}" if lit is not None else ""
+    if bad:
+        return (f"bound check FAILED: {bad} of {checked} lit pixels with a diffuse term have a "
+                "diffuse error of skipping above their face's bound:")
+    if checked == 0:
+        if not lit:
+            return "bound check: nothing to check: no lit pixel"
+        return (f"bound check: nothing to check: none of the {lit} lit pixels has a diffuse "
+                "term (kd = 0, e.g. a metallic glTF material, or facing away from every light)")
+    return (f"bound check: {checked}{of_lit} lit pixels have a diffuse term, every one within "
+            "its face's bound")
