@@ -333,7 +333,8 @@ def test_report_on_dask_equals_the_local_report(library, cluster, tmp_path):
     assert all(m["pictures"]["flags"]["counts"] for m in d_remote["meshes"])
     page_local = local.html_path.read_text()
     page_remote = remote.html_path.read_text()
-    assert page_remote.count("data:image/png;base64,") == page_local.count("data:image/png;base64,") > 0
+    assert page_remote.count("<img ") == page_local.count("<img ") > 0
+    assert sorted(p.name for p in remote.pictures) == sorted(p.name for p in local.pictures)
 
 
 def test_cli_lod_on_dask(library, tmp_path):

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import base64
 import json
 import os
 import re
-from html.parser import HTMLParser
+import shutil
 
 import numpy as np
 import pytest
 import trimesh
+from report_page import check_cell, parse, rates_cells, resolve
 
 from meshtool.errors import BadParameterError
 
@@ -90,80 +90,7 @@ def test_corrupt_file_still_gives_a_report(sphere_report):
     assert [c["text"] for c in row] == [corrupt, fail["reason"]]
 
 
-class _Page(HTMLParser):
-    """Tables (by id: rows of cells with attributes and text), images, links, scripts."""
-
-    def __init__(self):
-        super().__init__()
-        self.tables, self.images, self.refs, self.scripts = {}, [], [], []
-        self._table = self._row = self._cell = None
-
-    def handle_starttag(self, tag, attrs):
-        a = dict(attrs)
-        for key in ("href", "src"):
-            if key in a and tag != "img":
-                self.refs.append(a[key])
-        if tag == "table":
-            self._table = self.tables.setdefault(a.get("id", f"t{len(self.tables)}"), [])
-        elif tag == "tr" and self._table is not None:
-            self._row = []
-        elif tag == "td" and self._row is not None:
-            self._cell = {"attrs": a, "text": ""}
-        elif tag == "img":
-            self.images.append(a)
-        elif tag == "script":
-            self.scripts.append(a)
-        elif tag == "link":
-            self.refs.append(a.get("href", ""))
-
-    def handle_endtag(self, tag):
-        if tag == "td" and self._cell is not None:
-            self._cell["text"] = self._cell["text"].strip()
-            self._row.append(self._cell)
-            self._cell = None
-        elif tag == "tr" and self._row is not None:
-            if self._row:
-                self._table.append(self._row)
-            self._row = None
-        elif tag == "table":
-            self._table = None
-
-    def handle_data(self, data):
-        if self._cell is not None:
-            self._cell["text"] += data
-
-
-def _parse(page) -> _Page:
-    p = _Page()
-    p.feed(page)
-    return p
-
-
-def _resolve(doc, pointer):
-    node = doc
-    for part in pointer.lstrip("/").split("/"):
-        part = part.replace("~1", "/").replace("~0", "~")
-        node = node[int(part)] if isinstance(node, list) else node[part]
-    return node
-
-
-def _check_cell(cell, value):
-    text = cell["text"]
-    if value is None:
-        assert text == "\u2013", cell
-        return
-    if isinstance(value, str):
-        assert text == value, cell
-        return
-    scale = float(cell["attrs"].get("data-scale", 1))
-    num = text.replace(",", "").replace("%", "").strip()
-    shown = float(num)
-    want = value * scale
-    if "e" in num:
-        assert shown == pytest.approx(want, rel=5e-4), cell
-    else:
-        decimals = len(num.split(".")[1]) if "." in num else 0
-        assert abs(shown - want) <= 0.5 * 10.0 ** -decimals * (1 + 1e-9) + 1e-12, (cell, value)
+_parse, _resolve, _check_cell = parse, resolve, check_cell
 
 
 def test_every_table_value_comes_from_the_json(sphere_report):
@@ -186,8 +113,15 @@ def test_every_table_value_comes_from_the_json(sphere_report):
         (row,) = parsed.tables[f"levels-{m['id']}"]
         assert row[0]["text"] == "original"
         assert row[2]["text"] == f"{m['levels'][0]['faces']:,}"
-        rates = parsed.tables[f"rates-{m['id']}"]
-        assert len(rates) == 4 * 3                       # criteria x thresholds
+        # the folded table of every criterion at every threshold: its cells are made by the
+        # page's script from its JSON (test_report_browser checks the cells it makes)
+        assert parsed.tables[f"rates-{m['id']}"] == []
+        rows = rates_cells(parsed.rates_data[f"rates-{m['id']}"])
+        assert len(rows) == 4 * 3                       # criteria x thresholds
+        for row in rows:
+            for pointer, value, _ in row:
+                assert _resolve(doc, pointer) == value, pointer
+                n_cells += 1
     agg = parsed.tables["aggregate"]
     assert sum(int(r[3]["text"]) for r in agg) == 5      # every level pooled exactly once
 
@@ -226,24 +160,36 @@ def test_bad_bench_file_names_the_file(tmp_path, content, why):
     assert str(e.value).startswith(f"{p}: ") and why in str(e.value)
 
 
-def test_page_is_self_contained(sphere_report):
-    parsed = _parse(sphere_report["page"])
+def test_page_links_only_relative_pictures_that_exist(sphere_report, tmp_path):
+    page, out = sphere_report["page"], sphere_report["out"]
+    parsed = _parse(page)
+    links = [r for r in parsed.refs if not r.startswith("#")]
     assert parsed.scripts and all("src" not in s for s in parsed.scripts)
-    assert all(r.startswith("#") for r in parsed.refs), parsed.refs
-    assert "http://" not in sphere_report["page"] and "https://" not in sphere_report["page"]
+    assert "http://" not in page and "https://" not in page and "file:" not in page
+    # no absolute path, nothing outside the folder: the output folder's own path is not in the
+    # page (the input paths are, as text: the failures table and each mesh's section)
+    assert str(out) not in page
+    assert links and all(re.fullmatch(r"img/[a-z0-9_-]+-[0-9a-f]{16}\.png", r) for r in links)
     assert len(parsed.images) >= 4 + 5 * 3
     for img in parsed.images:
-        assert img["src"].startswith("data:image/png;base64,")
-        png = base64.b64decode(img["src"].split(",", 1)[1], validate=True)
+        assert img.get("alt") and img["src"] in links
+        png = (out / img["src"]).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n"
-        assert img.get("alt")
-    # only the two outputs in the folder: no temporary files left behind, readable by others
-    out = sphere_report["out"]
-    assert sorted(os.listdir(out)) == ["index.html", "report.json"]
+        size = (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
+        assert (int(img["width"]), int(img["height"])) == size
+    # the folder: the page, its JSON and exactly the pictures it links, nothing temporary,
+    # readable by others (atomic writes keep the umask's mode)
+    assert sorted(os.listdir(out)) == ["img", "index.html", "report.json"]
+    assert sorted(f"img/{n}" for n in os.listdir(out / "img")) == sorted(set(links))
     mask = os.umask(0)
     os.umask(mask)
-    for name in ("index.html", "report.json"):
-        assert os.stat(out / name).st_mode & 0o777 == 0o666 & ~mask
+    for rel in ["index.html", "report.json", *set(links)]:
+        assert os.stat(out / rel).st_mode & 0o777 == 0o666 & ~mask
+    # a copy of the folder elsewhere has every file its page links
+    copy = tmp_path / "elsewhere" / "copy"
+    shutil.copytree(out, copy)
+    assert all((copy / r).is_file() for r in links)
+    assert (copy / "index.html").read_text() == page
 
 
 def test_flag_picture_counts(sphere_report):
@@ -433,6 +379,30 @@ def cheap_plots(monkeypatch):
         monkeypatch.setattr(plots, name, tiny)
 
 
+def test_page_and_json_stay_small(tmp_path, cheap_plots):
+    # The 77-mesh library (563 levels) was a 36 MB page (pictures inline as base64, 98,000
+    # cells of folded rates tables) and 5.9 MB of JSON (indented, the histogram edges repeated
+    # in every level). Per level the page now takes about 3 kB and the JSON about 4.5 kB; the
+    # bounds below give 4.3 MB and 4 MB for that library, and fail for either old layout.
+    from meshtool.report import write_report
+    src = _spheres(tmp_path / "in", (1, 2, 3))
+    for k in (1, 2, 3):
+        t = trimesh.creation.torus(1.0, 0.3, major_sections=8 * k, minor_sections=6 * k)
+        (src / f"t{k}.ply").write_bytes(trimesh.exchange.ply.export_ply(t, encoding="binary"))
+    res = write_report([src], tmp_path / "out", ratios=(1 / 2, 1 / 4), refine=(1,),
+                       picture_size=(48, 48))
+    n_levels = sum(len(m["levels"]) for m in res.document["meshes"])
+    assert len(res.document["meshes"]) == 6 and n_levels == 24
+    page = res.html_path.read_text()
+    assert len(page.encode()) <= 30_000 + 7_500 * n_levels, len(page)
+    assert "base64" not in page and page.count("<td") <= 40 * n_levels + 40 * 6
+    assert res.json_path.stat().st_size <= 20_000 + 7_000 * n_levels, res.json_path.stat()
+    # every picture is a file of its own, linked from the page (none inline)
+    assert len(res.pictures) == len(set(res.pictures)) >= 6 * 4 + 3
+    assert all(f'src="{p.relative_to(res.html_path.parent).as_posix()}"' in page
+               for p in res.pictures)
+
+
 def test_report_json_layout(tmp_path, cheap_plots):
     from meshtool import lod
     from meshtool.report import write_report
@@ -488,3 +458,118 @@ def test_histogram_edges_stay_per_level_where_they_differ():
             for m in meshes for x in m["levels"]] == [[0, 1, 2], [0, 1, 2], [0, 2, 4]]
     assert histogram_edges(doc, meshes[1]["levels"][0]["distributions"]["bound"], "bound") == [0, 1]
     assert "edges" not in meshes[1]["levels"][0]["distributions"]["bound"]
+
+
+def test_rerun_rewrites_no_picture_and_removes_the_unlinked(tmp_path, cheap_plots):
+    import subprocess
+    import sys
+
+    from meshtool.io.atomic import TEMP_SUFFIX, _host_tag
+    from meshtool.report import write_report
+    fast = dict(ratios=(), refine=(), picture_size=(48, 48))
+    out = tmp_path / "out"
+    first = write_report([_spheres(tmp_path / "a", (1, 2))], out, **fast)
+    img = out / "img"
+    names = sorted(p.name for p in first.pictures)
+    assert sorted(os.listdir(img)) == names
+    stamp = {n: ((img / n).stat().st_ino, (img / n).stat().st_mtime_ns) for n in names}
+    # a file of the user's and a temporary file of a killed run (its process is gone)
+    (img / "notes.txt").write_text("mine")
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    temp = img / f".x.png.{_host_tag()}~{dead}.abcd{TEMP_SUFFIX}"
+    temp.write_bytes(b"partial")
+    again = write_report([tmp_path / "a"], out, **fast)
+    assert sorted(p.name for p in again.pictures) == names      # the same pictures, same names
+    assert all(((img / n).stat().st_ino, (img / n).stat().st_mtime_ns) == stamp[n]
+               for n in names)                                    # ... not written again
+    assert not temp.exists()
+    other = write_report([_spheres(tmp_path / "b", (3,))], out, **fast)
+    left = sorted(os.listdir(img))
+    assert left == sorted([p.name for p in other.pictures] + ["notes.txt"])
+    assert not set(names) & set(left) - {p.name for p in other.pictures}
+    page = other.html_path.read_text()
+    assert all(f"img/{n}" in page for n in left if n != "notes.txt")
+
+
+def test_pictures_are_in_place_before_the_page(tmp_path, cheap_plots, monkeypatch):
+    from meshtool.report import folder, write_report
+    seen = []
+    real = folder.write_text_atomic
+
+    def check(path, text):
+        links = set(re.findall(r'src="(img/[^"]+)"', text))
+        seen.append(all((path.parent / rel).is_file() for rel in links) and bool(links))
+        return real(path, text)
+    monkeypatch.setattr(folder, "write_text_atomic", check)
+    write_report([_spheres(tmp_path / "a", (1,))], tmp_path / "out", ratios=(), refine=())
+    assert seen == [True]
+
+
+def test_unwritable_picture_folder_keeps_the_old_page(tmp_path, cheap_plots):
+    from meshtool.errors import MeshtoolError
+    from meshtool.report import write_report
+    fast = dict(ratios=(), refine=(), render=False)
+    out = tmp_path / "out"
+    write_report([_spheres(tmp_path / "a", (1,))], out, **fast)
+    old = (out / "index.html").read_text()
+    for p in (out / "img").iterdir():
+        p.unlink()
+    (out / "img").rmdir()
+    (out / "img").write_text("a file where the pictures' folder should be")
+    with pytest.raises(MeshtoolError) as err:
+        write_report([_spheres(tmp_path / "b", (2,))], out, **fast)
+    assert str(err.value).startswith(f"{out / 'img'}") and "cannot write" in str(err.value)
+    assert (out / "index.html").read_text() == old
+
+
+@pytest.mark.parametrize("kind", ["grey", "rgb-grey", "few", "shaded", "rgba"])
+def test_encode_png(kind):
+    # grey and at most 256 colours: lossless; more (a shaded picture): 256 by median cut
+    import io
+
+    from PIL import Image
+
+    from meshtool.report.pictures import encode_png
+    rng = np.random.default_rng(3)
+    g = rng.integers(0, 256, (30, 40), dtype=np.uint8)
+    ramp = np.linspace(0.2, 1.0, 40)[None, :, None] * np.linspace(0.5, 1.0, 30)[:, None, None]
+    few = (rng.integers(0, 5, (30, 40, 3)) * 60).astype(np.uint8)             # 125 colours
+    img = {"grey": g, "rgb-grey": np.dstack([g, g, g]), "few": few,
+           "shaded": np.rint(255 * ramp * np.array([0.9, 0.5, 0.2])).astype(np.uint8),
+           "rgba": np.dstack([few, rng.choice([0, 128, 255], (30, 40)).astype(np.uint8)])}[kind]
+    png = Image.open(io.BytesIO(encode_png(img)))
+    back = np.asarray(png.convert("RGB")).astype(int)
+    want = np.dstack([img] * 3) if img.ndim == 2 else img[..., :3].astype(int)
+    if kind == "rgba":                                   # composited onto white
+        a = img[..., 3:].astype(float) / 255
+        want = img[..., :3] * a + 255 * (1 - a)
+    err = np.abs(back - want)
+    if kind in ("grey", "rgb-grey"):
+        assert png.mode == "L" and err.max() == 0
+    elif kind == "few":
+        assert png.mode == "P" and err.max() == 0
+    elif kind == "rgba":
+        assert png.mode == "P" and err.max() <= 0.5 + 1e-9    # rounded once
+    else:
+        assert len(np.unique(img.reshape(-1, 3), axis=0)) > 256
+        assert png.mode == "P" and len(png.getcolors()) <= 256
+        assert 0 < err.max() <= 8 and err.mean() < 1.5
+    with pytest.raises(ValueError, match="uint8"):
+        encode_png(img.astype(np.float32))
+
+
+def test_page_says_what_the_renderer_leaves_out(tmp_path, cheap_plots):
+    from textured import textured_glb
+
+    from meshtool.render.core import material_warnings
+    from meshtool.render.flags import load_mesh
+    from meshtool.report import write_report
+    (tmp_path / "in").mkdir()
+    glb = textured_glb(tmp_path / "in" / "t.glb", metallic=0.0)
+    res = write_report([glb], tmp_path / "out", ratios=(), refine=(), picture_size=(48, 48))
+    (m,) = res.document["meshes"]
+    (w,) = material_warnings(load_mesh(glb))
+    assert m["pictures"]["render"]["warnings"] == [w] and "baseColorTexture" in w
+    from html import escape
+    assert f'<p class="note">Shading simulator: {escape(w)}.</p>' in res.html_path.read_text()

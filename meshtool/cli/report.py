@@ -28,8 +28,9 @@ def command(inputs, out_dir, ratios, refine, thresholds, reference_threshold, cr
     """HTML + JSON report of skip rate against mesh density.
 
     INPUT... are mesh files or folders (searched recursively). Writes OUT/index.html (one
-    self-contained page) and OUT/report.json (every number of the page). Exit code 1 when
-    some inputs failed (the page lists them with their reason).
+    page, its pictures in OUT/img/, linked relatively: the folder can be copied) and
+    OUT/report.json (every number of the page). Exit code 1 when some inputs failed (the
+    page lists them with their reason).
     """
     from ..errors import BadParameterError, MeshtoolError
     from ..report import write_report

@@ -1,10 +1,11 @@
 """The report: skip rate against mesh density, as one HTML page and the JSON of its numbers.
 
-    result = write_report(["meshes/"], "out/")     # out/index.html, out/report.json
+    result = write_report(["meshes/"], "out/")     # out/index.html, report.json, img/*.png
 
 Stages: LOD chain and statistics per mesh (:mod:`meshtool.lod`), pictures of the original
 level (:mod:`.pictures`), the document (:mod:`.data`), plots drawn from the document
-(:mod:`.plots`), the page (:mod:`.html`), atomic writes (:mod:`.atomic`).
+(:mod:`.plots`), the page (:mod:`.html`), the folder with its pictures (:mod:`.folder`),
+atomic writes (:mod:`.atomic`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ class ReportResult:
     html_path, json_path : Path
     document : dict
         The content of ``report.json``.
+    pictures : tuple of Path
+        The picture files the page links (``out_dir/img/*.png``).
     failures : tuple of (path, reason)
     seconds : dict[str, float]
         Seconds by stage (also in ``document["timings"]``).
@@ -35,6 +38,7 @@ class ReportResult:
     html_path: Path
     json_path: Path
     document: dict = field(repr=False)
+    pictures: tuple = ()
     failures: tuple = ()
     seconds: dict = field(default_factory=dict)
 
@@ -48,14 +52,16 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                  render: bool = True, picture_size: tuple[int, int] = (360, 360),
                  max_refined_faces: int | None = None, bench=None,
                  progress=None, executor=None) -> ReportResult:
-    """Write ``out_dir/index.html`` and ``out_dir/report.json`` for meshes (files or folders).
+    """Write ``out_dir/index.html``, ``out_dir/report.json`` and the pictures of the page
+    (``out_dir/img/*.png``, :mod:`.folder`) for meshes (files or folders).
 
     Parameters
     ----------
     inputs : path or iterable of paths
         Mesh files and folders (searched recursively for :data:`meshtool.io.MESH_EXTENSIONS`).
     out_dir : path
-        Created when missing; both files are written atomically.
+        Created when missing; every file is written atomically, the pictures before the page,
+        and pictures of an earlier report that the new page does not link are removed.
     ratios, refine, thresholds, criteria, normals, crease_angle_deg, max_refined_faces
         LOD chain and statistics options (:func:`meshtool.lod.lod_statistics`); None = default.
     reference_threshold : float, optional
@@ -89,8 +95,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     """
     from .. import lod
     from ..errors import BadParameterError, MeshtoolError
-    from . import data, html, plots
-    from .atomic import write_json_atomic, write_text_atomic
+    from . import data, folder, html, plots
 
     t_start = time.perf_counter()
     if isinstance(inputs, (str, os.PathLike)):
@@ -162,20 +167,17 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     # the page shows the timings table, so the document's timings are final before rendering
     timings["total_before_write"] = time.perf_counter() - t_start
     doc["timings"] = data.round_times(timings, data.TIME_DECIMALS["timings"])
+    figures, images, files = folder.link_pictures(doc, figures, images)
     page = html.render_page(doc, figures, images)
-    target = out_dir
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        target = out_dir / "report.json"
-        json_path = write_json_atomic(target, doc, compact=True)
-        target = out_dir / "index.html"
-        html_path = write_text_atomic(target, page)
+        written = folder.write_folder(out_dir, doc, page, files)
     except OSError as exc:
-        raise MeshtoolError(f"cannot write: {exc.strerror or exc}", target) from exc
+        raise MeshtoolError(f"cannot write: {exc.strerror or exc}",
+                            exc.filename or out_dir) from exc
     seconds = dict(timings, write=time.perf_counter() - t0)
     failures = tuple((f["path"], f["reason"]) for f in doc["failures"])
-    return ReportResult(html_path=html_path, json_path=json_path, document=doc,
-                        failures=failures, seconds=seconds)
+    return ReportResult(html_path=written.html_path, json_path=written.json_path, document=doc,
+                        pictures=written.pictures, failures=failures, seconds=seconds)
 
 
 class _Pictures:
@@ -233,7 +235,8 @@ class _Pictures:
             imgs.update({f"render_{k}": v for k, v in rimgs.items()})
             meta["render"] = {"available": info["available"], "note": info["note"],
                               "criterion": "eta", "threshold": ref_t,
-                              "metrics": _same_keys(info.get("metrics", {}))}
+                              "metrics": _same_keys(info.get("metrics", {})),
+                              "warnings": list(info.get("warnings", []))}
             self._note_renderer(info)
             self.seconds["render"] += time.perf_counter() - t1
         self.meta[path] = meta

@@ -1,17 +1,50 @@
-"""The report page: one self-contained HTML file (inline CSS, a few lines of inline JS for
-sorting, PNGs as base64 data URIs; no network access needed).
+"""The report page: one HTML file (inline CSS and JS, no network access) and its pictures.
+
+Pictures are PNG files next to the page (``img/NAME.png``, relative links, so the folder can be
+copied; :mod:`.folder`), or embedded as base64 data URIs where :func:`render_page` is given
+their bytes instead of a :class:`Picture`.
 
 Every table cell is written from the report document and names where its value lives in
 ``report.json``: ``<td data-path="/meshes/0/levels/2/faces" data-value="20480">20,480</td>``
-(``data-path`` is a JSON pointer, RFC 6901; ``data-scale="100"`` marks percentages).
+(``data-path`` is a JSON pointer, RFC 6901; ``data-scale="100"`` marks percentages). The
+largest table of each mesh, every criterion at every threshold, is written as the JSON of its
+values (``<script type="application/json" class="rates-data">``) inside its folded
+``<details>``, and the inline script builds its cells, with the same attributes, when it is
+first opened: a library of 77 meshes has about 100,000 such cells, which made the page slow to
+open (docs/report.md).
 """
 
 from __future__ import annotations
 
 import base64
 import html as _html
+import json
+import struct
+from dataclasses import dataclass
 
-__all__ = ["render_page", "img_tag"]
+__all__ = ["render_page", "img_tag", "Picture", "RATES_FIELDS"]
+
+#: Columns of the folded rates table after the level name: the keys of a ``rates`` entry and
+#: their display kind (:func:`cell`).
+RATES_FIELDS = (("criterion", "text"), ("threshold", "float"), ("skip_count", "int"),
+                ("skip_rate", "pct"), ("skip_area_rate", "pct"), ("false_skip_count", "int"),
+                ("false_skip_rate", "pct"))
+
+
+@dataclass(frozen=True)
+class Picture:
+    """A picture linked from the page: ``src`` relative to the page, size in pixels."""
+
+    src: str
+    width: int
+    height: int
+
+    @classmethod
+    def of_png(cls, src: str, png: bytes) -> "Picture":
+        """The picture at ``src`` whose PNG bytes are ``png`` (size from the IHDR chunk)."""
+        w, h = struct.unpack(">II", png[16:24])
+        return cls(src=src, width=int(w), height=int(h))
+
 
 CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px auto;max-width:1180px;
@@ -32,7 +65,7 @@ JS = """
 // Click a column header of a sortable table to sort by it (again: the other way). Values come
 // from data-value (numbers numerically, text alphabetically); empty cells go last.
 // index.html#sort=TABLE_ID:COLUMN:asc|desc sorts on opening (e.g. #sort=library:1:desc).
-document.querySelectorAll('table.sortable').forEach(function(table){
+function sortable(table){
   table.querySelectorAll('th').forEach(function(th, col){
     th.addEventListener('click', function(){
       var body = table.tBodies[0], rows = Array.prototype.slice.call(body.rows);
@@ -50,6 +83,48 @@ document.querySelectorAll('table.sortable').forEach(function(table){
         return asc ? d : -d;});
       rows.forEach(function(r){body.appendChild(r);});
     });
+  });
+}
+document.querySelectorAll('table.sortable').forEach(sortable);
+// The folded table of every criterion at every threshold: its values are the JSON in the
+// <script class="rates-data"> beside it; its cells are made when it is first opened, formatted
+// as the page's Python writer formats them (meshtool/report/html.py: cell).
+function fmtG4(v){  // Python's format(v, '.4g')
+  if (v === 0) return '0';
+  var e = v.toExponential(3), i = e.indexOf('e'), x = Number(e.slice(i + 1));
+  var strip = function(s){ return s.indexOf('.') < 0 ? s : s.replace(/0+$/, '').replace(/\\.$/, ''); };
+  if (x < -4 || x >= 4) return strip(e.slice(0, i)) + 'e' + (x < 0 ? '-' : '+') + (Math.abs(x) < 10 ? '0' : '') + Math.abs(x);
+  return strip(v.toFixed(3 - x));
+}
+function fmtCell(td, v, kind){
+  if (v === null) { td.setAttribute('data-value', ''); td.textContent = '\\u2013'; return; }
+  td.setAttribute('data-value', String(v));
+  if (kind === 'text') { td.className = 't'; td.textContent = v; return; }
+  if (kind === 'pct') { td.setAttribute('data-scale', '100'); td.textContent = (100 * v).toFixed(1) + ' %'; return; }
+  if (kind === 'int') { td.textContent = String(Math.trunc(v)).replace(/\\B(?=(\\d{3})+(?!\\d))/g, ','); return; }
+  td.textContent = fmtG4(v);
+}
+function buildRates(det){
+  var data = JSON.parse(det.querySelector('script.rates-data').textContent);
+  var body = det.querySelector('table').tBodies[0];
+  data.levels.forEach(function(lv, j){
+    lv.rates.forEach(function(r, k){
+      var tr = document.createElement('tr'), td = document.createElement('td');
+      td.setAttribute('data-path', data.base + '/' + j + '/name'); fmtCell(td, lv.name, 'text');
+      tr.appendChild(td);
+      data.fields.forEach(function(f, c){
+        td = document.createElement('td');
+        td.setAttribute('data-path', data.base + '/' + j + '/rates/' + k + '/' + f[0]);
+        fmtCell(td, r[c], f[1]); tr.appendChild(td);
+      });
+      body.appendChild(tr);
+    });
+  });
+  det.setAttribute('data-built', 'ok');
+}
+document.querySelectorAll('details.rates').forEach(function(det){
+  det.addEventListener('toggle', function(){
+    if (det.open && !det.hasAttribute('data-built')) buildRates(det);
   });
 });
 (function(){
@@ -73,9 +148,16 @@ def esc(s) -> str:
     return _html.escape(str(s), quote=True)
 
 
-def img_tag(png: bytes, alt: str) -> str:
-    """An <img> with the PNG embedded as a base64 data URI."""
-    b64 = base64.b64encode(png).decode("ascii")
+def img_tag(image, alt: str, *, lazy: bool = False) -> str:
+    """An <img> of a :class:`Picture` (a relative link, with its size, inside a link to the
+    full picture) or of PNG bytes (embedded as a base64 data URI). ``lazy``: the browser loads
+    it when it scrolls near (the pictures of each mesh; the library's plots load at once)."""
+    if isinstance(image, Picture):
+        attrs = (f' width="{image.width}" height="{image.height}"'
+                 + (' loading="lazy" decoding="async"' if lazy else ""))
+        return (f'<a href="{esc(image.src)}"><img alt="{esc(alt)}" src="{esc(image.src)}"'
+                f"{attrs}></a>")
+    b64 = base64.b64encode(image).decode("ascii")
     return f'<img alt="{esc(alt)}" src="data:image/png;base64,{b64}">'
 
 
@@ -222,24 +304,20 @@ def _levels_table(doc, i, m) -> str:
 
 
 def _rates_table(doc, i, m) -> str:
+    """Every criterion at every threshold of every level, folded: the values as JSON, the
+    cells made by the page's script when it is first opened (module doc)."""
     head = ["~level", "~criterion", "threshold", "skipping faces", "skip (%)", "skip area (%)",
             "false skips", "false skip (%)"]
-    rows = []
-    for j, lv in enumerate(m["levels"]):
-        for k, r in enumerate(lv["rates"]):
-            b = ("meshes", i, "levels", j, "rates", k)
-            rows.append("<tr>" + "".join([
-                cell(lv["name"], _ptr("meshes", i, "levels", j, "name"), "text"),
-                cell(r["criterion"], _ptr(*b, "criterion"), "text"),
-                cell(r["threshold"], _ptr(*b, "threshold")),
-                cell(r["skip_count"], _ptr(*b, "skip_count"), "int"),
-                cell(r["skip_rate"], _ptr(*b, "skip_rate"), "pct"),
-                cell(r["skip_area_rate"], _ptr(*b, "skip_area_rate"), "pct"),
-                cell(r["false_skip_count"], _ptr(*b, "false_skip_count"), "int"),
-                cell(r["false_skip_rate"], _ptr(*b, "false_skip_rate"), "pct")]) + "</tr>")
-    return (f'<details><summary>Every criterion at every threshold ({len(rows)} rows)</summary>'
-            f'<div class="wrap"><table id="rates-{m["id"]}" class="sortable rates">{_th(head)}'
-            "<tbody>" + "".join(rows) + "</tbody></table></div></details>")
+    names = [f for f, _ in RATES_FIELDS]
+    data = {"base": _ptr("meshes", i, "levels"), "fields": [list(f) for f in RATES_FIELDS],
+            "levels": [{"name": lv["name"], "rates": [[r[f] for f in names] for r in lv["rates"]]}
+                       for lv in m["levels"]]}
+    n = sum(len(lv["rates"]) for lv in m["levels"])
+    text = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
+    return (f'<details class="rates"><summary>Every criterion at every threshold ({n} rows)'
+            f'</summary><div class="wrap"><table id="rates-{m["id"]}" class="sortable rates">'
+            f"{_th(head)}<tbody></tbody></table></div>"
+            f'<script type="application/json" class="rates-data">{text}</script></details>')
 
 
 def _timings_table(doc) -> str:
@@ -272,7 +350,7 @@ def _pictures(m, images) -> str:
                f'({esc(fl["method"])}): {c["skip_both"]:,} skip with eta and bound, '
                f'{c["skip_bound_only"]:,} with bound only, {c["normalize"]:,} must normalize, '
                f'{c["undefined"]:,} degenerate or undefined.')
-        out.append(f'<figure>{img_tag(images["flags"], "faces coloured by flag")}'
+        out.append(f'<figure>{img_tag(images["flags"], "faces coloured by flag", lazy=True)}'
                    f"<figcaption>{cap}</figcaption></figure>")
     names = {"exact": "reference (exact normalization)", "adaptive": "adaptive (baked flags)",
              "error": "error heat map", "flags": "renderer: faces by flag"}
@@ -295,10 +373,12 @@ def _pictures(m, images) -> str:
     for key, label in names.items():
         if f"render_{key}" in images:
             cap = f"<b>{esc(label)}</b>. {esc(notes[key])}" if notes[key] else esc(label)
-            out.append(f'<figure>{img_tag(images[f"render_{key}"], label)}'
+            out.append(f'<figure>{img_tag(images[f"render_{key}"], label, lazy=True)}'
                        f"<figcaption>{cap}</figcaption></figure>")
     if rend and not rend.get("available", False):
         out.append(f'<p class="note">Shading simulator: {esc(rend.get("note", ""))}.</p>')
+    for w in rend.get("warnings") or ():
+        out.append(f'<p class="note">Shading simulator: {esc(w)}.</p>')
     return "".join(out)
 
 
@@ -401,10 +481,11 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
     ----------
     doc : dict
         The report document (``report.json``).
-    figures : dict[str, bytes]
+    figures : dict[str, Picture or bytes]
         Library plots: ``"skip"``, ``"false_skip"``, ``"conservative"``; ``"bench_shading"``
-        with a benchmark in ``doc["bench"]``.
-    images : dict[str, dict[str, bytes]]
+        with a benchmark in ``doc["bench"]``. A :class:`Picture` is linked, bytes (PNG) are
+        embedded.
+    images : dict[str, dict[str, Picture or bytes]]
         Per mesh id: ``"skip"``, ``"dist"`` plots and pictures (``"flags"``, ``"render_*"``).
     """
     p = doc["parameters"]
@@ -450,11 +531,11 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
         parts.append(_levels_table(doc, i, m))
         parts.append(_rates_table(doc, i, m))
         if "skip" in imgs:
-            parts.append(f'<figure>{img_tag(imgs["skip"], "skip rate per threshold")}'
+            parts.append(f'<figure>{img_tag(imgs["skip"], "skip rate per threshold", lazy=True)}'
                          "<figcaption>Skip rate against face count, a line per threshold."
                          "</figcaption></figure>")
         if "dist" in imgs:
-            parts.append(f'<figure>{img_tag(imgs["dist"], "distributions per level")}'
+            parts.append(f'<figure>{img_tag(imgs["dist"], "distributions per level", lazy=True)}'
                          "<figcaption>Distribution of eta, bound and bound / eta per level."
                          "</figcaption></figure>")
     parts.append(_bench(doc, figures))

@@ -4,6 +4,11 @@ The flag picture is drawn with matplotlib from an orthographic view: polygons so
 front (painter's algorithm) for meshes up to :data:`MAX_POLYGONS` faces; above that, faces are
 smaller than a pixel anyway and each face is drawn as the pixel of its centroid, the nearest
 face winning (a z-buffer of centroids), which takes a fraction of the time.
+
+Every picture and plot of the report is encoded by :func:`encode_png` (Pillow): grey images as
+8-bit greyscale and images of at most 256 colours as palette PNGs, both lossless; anything
+else (the antialiased plots) as a 256-colour palette by median cut. About a third of the bytes
+of matplotlib's RGBA PNGs (docs/report.md).
 """
 
 from __future__ import annotations
@@ -12,7 +17,8 @@ import io
 
 import numpy as np
 
-__all__ = ["flag_classes", "flag_picture", "render_pictures", "png_bytes", "FLAG_CLASSES"]
+__all__ = ["flag_classes", "flag_picture", "render_pictures", "png_bytes", "encode_png",
+           "FLAG_CLASSES"]
 
 #: Faces drawn as polygons up to this count; above it as centroid pixels.
 MAX_POLYGONS = 150_000
@@ -62,15 +68,55 @@ def _view(vertices):
     return ((v - c) / r) @ (rx @ ry).T
 
 
+def encode_png(image) -> bytes:
+    """Compact PNG bytes of an (H, W) or (H, W, 3|4) uint8 image.
+
+    Grey (all channels equal): 8-bit greyscale, lossless. At most 256 distinct colours: a
+    palette of exactly those colours, lossless. More: Pillow's median-cut quantization to 256
+    colours, no dithering (lossy; the report's antialiased plots, whose numbers are all in
+    ``report.json``). An alpha channel is composited onto white (the page's background).
+    """
+    from PIL import Image
+
+    a = np.asarray(image)
+    if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (3, 4)):
+        raise ValueError(f"image must be (H, W[, 3 or 4]) uint8, got {a.shape} {a.dtype}")
+    if a.ndim == 3 and a.shape[2] == 4:
+        alpha = a[..., 3:].astype(np.uint16)
+        a = ((a[..., :3].astype(np.uint16) * alpha + 255 * (255 - alpha) + 127) // 255
+             ).astype(np.uint8)
+    if a.ndim == 3 and (a[..., 0] == a[..., 1]).all() and (a[..., 1] == a[..., 2]).all():
+        a = a[..., 0]
+    if a.ndim == 2:
+        img = Image.fromarray(np.ascontiguousarray(a))                   # mode L
+    else:
+        h, w, _ = a.shape
+        code = (a[..., 0].astype(np.uint32) << 16) | (a[..., 1].astype(np.uint32) << 8) | a[..., 2]
+        colours, index = np.unique(code.ravel(), return_inverse=True)
+        if len(colours) <= 256:
+            img = Image.frombytes("P", (w, h), index.astype(np.uint8).tobytes())
+            rgb = np.stack([colours >> 16, (colours >> 8) & 255, colours & 255], axis=1)
+            img.putpalette(rgb.astype(np.uint8).ravel().tolist())
+        else:
+            img = Image.fromarray(np.ascontiguousarray(a)).quantize(             # from RGB
+                256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", compress_level=6)
+    return buf.getvalue()
+
+
 def png_bytes(fig, *, tight: bool = False) -> bytes:
-    """Save a matplotlib figure as PNG bytes and close it (``tight``: tight_layout first)."""
+    """A matplotlib figure as compact PNG bytes (:func:`encode_png`), and close it
+    (``tight``: tight_layout first)."""
     import matplotlib.pyplot as plt
     if tight:
         fig.tight_layout(pad=0.6)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue()
+    try:
+        fig.canvas.draw()
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        return encode_png(rgba)
+    finally:
+        plt.close(fig)
 
 
 def flag_picture(vertices, faces, classes, *, size=(360, 360), title=None) -> tuple[bytes, str]:
@@ -152,7 +198,8 @@ def render_pictures(mesh, normalize, *, size=(320, 320)):
     images : dict[str, bytes]
         PNG bytes by image name (empty when the renderer is not available).
     info : dict
-        ``{"available": bool, "note": str, "metrics": dict}``.
+        ``{"available": bool, "note": str, "metrics": dict, "warnings": list of str}``
+        (what the shading leaves out: :func:`meshtool.render.core.material_warnings`).
     """
     try:
         from ..render import render_views
@@ -165,20 +212,8 @@ def render_pictures(mesh, normalize, *, size=(320, 320)):
                           size=tuple(size), methods=("exact", "adaptive"))
         images = {}
         for name, arr in dict(rr.images).items():
-            images[name] = _rgb_png(np.asarray(arr))
-        return images, {"available": True, "note": "", "metrics": dict(rr.metrics)}
+            images[name] = encode_png(np.asarray(arr))
+        return images, {"available": True, "note": "", "metrics": dict(rr.metrics),
+                        "warnings": list(rr.warnings)}
     except Exception as exc:  # noqa: BLE001 - a renderer failure is a note in the page
         return {}, {"available": False, "note": f"renderer failed: {type(exc).__name__}: {exc}"}
-
-
-def _rgb_png(arr: np.ndarray) -> bytes:
-    """PNG bytes of an (H, W, 3) uint8 image (matplotlib's writer, no extra dependency)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.image as mimg
-    buf = io.BytesIO()
-    a = np.asarray(arr)
-    if a.dtype != np.uint8:
-        a = np.clip(a, 0, 255).astype(np.uint8)
-    mimg.imsave(buf, a, format="png")
-    return buf.getvalue()

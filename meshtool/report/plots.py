@@ -1,6 +1,7 @@
 """The report's plots (matplotlib, Agg), drawn only from the report document (``report.json``).
 
-Each function takes the document (and a mesh entry of it) and returns PNG bytes.
+Each function takes the document (and a mesh entry of it) and returns PNG bytes
+(:func:`meshtool.report.pictures.png_bytes`: a compact palette PNG).
 """
 
 from __future__ import annotations
