@@ -23,11 +23,18 @@ this is the GPU measurement of the adaptive method.
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
+from pathlib import Path
+
 import numpy as np
 
-__all__ = ["gl_available", "gl_measure", "FRAGMENT_METHODS", "fragment_source"]
+from ..errors import ResourceError
+from ..render.gl import gl_available  # re-exported: one test of the context
 
-from ..render.gl import gl_available  # noqa: E402  (re-exported: one test of the context)
+__all__ = ["gl_available", "gl_measure", "FRAGMENT_METHODS", "fragment_source", "device_info",
+           "summarize", "main"]
 
 #: GLSL body of each method: from ``vec3 n`` (interpolated) to ``vec3 m`` (shading normal).
 FRAGMENT_METHODS = {
@@ -230,3 +237,111 @@ def _time_draws(ctx, mesh, flags, cam, size, light, draws, rounds, covered):
         for g in views.values():
             g.release()
     return times, calls, images
+
+
+# --------------------------------------------------------------- scripts/gpu_bench.sh's Python
+def device_info() -> dict:
+    """What the EGL context reports: ``renderer``, ``vendor``, ``version`` (GL strings) and
+    ``gpu`` (False for Mesa's software rasterizers llvmpipe / softpipe / lavapipe).
+
+    Raises
+    ------
+    ResourceError
+        No moderngl, or no EGL context (:func:`meshtool.render.gl.create_context`).
+    """
+    from ..render.gl import create_context
+
+    ctx = create_context()
+    try:
+        info = {k: str(ctx.info.get(f"GL_{k.upper()}")) for k in ("renderer", "vendor", "version")}
+    finally:
+        ctx.release()
+    software = ("llvmpipe", "softpipe", "lavapipe", "swrast")
+    info["gpu"] = not any(s in info["renderer"].lower() for s in software)
+    return info
+
+
+#: The renders of gpu_bench.sh (``OUT/render/NAME.json`` of ``meshtool render --backend gl
+#: --compare``): methods exact and none, adaptive with the split and the per-face variant.
+RENDERS = ("exact", "none", "adaptive-split", "adaptive-per-face")
+
+
+def summarize(out_dir) -> dict:
+    """``OUT/gpu_bench.json``: the figures of a :file:`scripts/gpu_bench.sh` run in one record.
+
+    Reads ``OUT/device.json``, ``OUT/bench/shading_gl.json`` (``meshtool bench shading --gl``)
+    and ``OUT/render/*.json`` (``meshtool render --backend gl --compare``). Per measured set:
+    ns per covered pixel (min over rounds) of the reference renderer's programs (``draws``:
+    every face normalizing = ``exact``, every face skipping = ``none``, the flags as two draws
+    = ``adaptive_split`` or one draw with a bit per triangle = ``adaptive_per_face``) and of the
+    benchmark's one-program shaders (``shader_*``), the faces skipping, and the max diffuse
+    error against exact.
+    """
+    out = Path(out_dir)
+    device = json.loads((out / "device.json").read_text())
+    gl = json.loads((out / "bench" / "shading_gl.json").read_text())
+    sets = []
+    for s in gl.get("sets") or []:
+        d, m = s.get("draws") or {}, s["methods"]
+        entry = {"name": s["name"], "faces": s["faces"], "covered_pixels": s["covered_pixels"],
+                 "adaptive_threshold": s.get("adaptive_threshold"),
+                 "skip_rate_faces": s.get("adaptive_skip_rate_faces"), "ns_per_pixel": {},
+                 "diffuse_max": {}}
+        for key, rec in (("exact", d.get("exact")), ("none", d.get("none")),
+                         ("adaptive_split", d.get("split")),
+                         ("adaptive_per_face", d.get("per-face")),
+                         *((f"shader_{k}", v) for k, v in m.items())):
+            if rec is not None:
+                entry["ns_per_pixel"][key] = rec["ns_per_pixel"]["min"]
+                entry["diffuse_max"][key] = (rec.get("diffuse") or {}).get("max")
+        sets.append(entry)
+    renders = {}
+    for name in RENDERS:
+        p = out / "render" / f"{name}.json"
+        if p.is_file():
+            r = json.loads(p.read_text())
+            renders[name] = {"gl_renderer": r.get("gl_renderer"), "draw_calls": r.get("draw_calls"),
+                             "metrics": r.get("metrics")}
+    return {"schema": "meshtool-gpu-bench/1", "device": device,
+            "measures": "GPU" if device.get("gpu") else
+            "no GPU: Mesa's software rasterizer on the CPU (the timings say nothing about GPUs)",
+            "gl_renderer_of_benchmark": gl.get("renderer"), "sets": sets, "renders": renders,
+            "files": {"benchmark": "bench/shading_gl.json", "renders": "render/"}}
+
+
+def main(argv=None) -> int:
+    """``python -m meshtool.bench.shading_gl device [FILE]`` (print / write the GL device,
+    exit 1 without an EGL context) or ``summarize OUT`` (write ``OUT/gpu_bench.json``)."""
+    ap = argparse.ArgumentParser(prog="python -m meshtool.bench.shading_gl",
+                                 description="The Python steps of scripts/gpu_bench.sh.")
+    sub = ap.add_subparsers(dest="step", required=True)
+    dev = sub.add_parser("device", help="the GL device of an EGL context, as JSON")
+    dev.add_argument("file", nargs="?", help="also write it there")
+    summ = sub.add_parser("summarize", help="OUT/gpu_bench.json from the run's outputs")
+    summ.add_argument("out")
+    a = ap.parse_args(argv)
+    if a.step == "device":
+        try:
+            info = device_info()
+        except ResourceError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        text = json.dumps(info, indent=1)
+        if a.file:
+            Path(a.file).write_text(text + "\n")
+        print(text)
+        return 0
+    res = summarize(a.out)
+    path = Path(a.out) / "gpu_bench.json"
+    path.write_text(json.dumps(res, indent=1) + "\n")
+    for s in res["sets"]:
+        ns = s["ns_per_pixel"]
+        print(f"{s['name']}: {s['covered_pixels']} px, skip {100 * (s['skip_rate_faces'] or 0):.0f} %"
+              " of faces; ns per pixel " + ", ".join(f"{k} {v:.3g}" for k, v in ns.items()
+                                                     if not k.startswith("shader_")))
+    print(f"wrote {path} ({res['measures']})")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
