@@ -171,9 +171,15 @@ def test_page_links_only_relative_pictures_that_exist(sphere_report, tmp_path):
     assert str(out) not in page
     assert links and all(re.fullmatch(r"img/[a-z0-9_-]+-[0-9a-f]{16}\.png", r) for r in links)
     assert len(parsed.images) >= 4 + 5 * 3
+    # each mesh's pictures are loaded by the page's script (data-src), the library's at once
+    later = [i for i in parsed.images if "data-src" in i]
+    assert len(later) >= 5 * 3 and not [i for i in later if "src" in i]
+    assert all(i["alt"].startswith(("skip rate against", "false-skip", "bound over", "shading "))
+               for i in parsed.images if "src" in i)
     for img in parsed.images:
-        assert img.get("alt") and img["src"] in links
-        png = (out / img["src"]).read_bytes()
+        src = img.get("src") or img["data-src"]
+        assert img.get("alt") and src in links
+        png = (out / src).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n"
         size = (int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big"))
         assert (int(img["width"]), int(img["height"])) == size
@@ -523,7 +529,7 @@ def test_unwritable_picture_folder_keeps_the_old_page(tmp_path, cheap_plots):
     assert (out / "index.html").read_text() == old
 
 
-@pytest.mark.parametrize("kind", ["grey", "rgb-grey", "few", "shaded", "rgba"])
+@pytest.mark.parametrize("kind", ["grey", "rgb-grey", "few", "256", "shaded", "rgba"])
 def test_encode_png(kind):
     # grey and at most 256 colours: lossless; more (a shaded picture): 256 by median cut
     import io
@@ -535,7 +541,10 @@ def test_encode_png(kind):
     g = rng.integers(0, 256, (30, 40), dtype=np.uint8)
     ramp = np.linspace(0.2, 1.0, 40)[None, :, None] * np.linspace(0.5, 1.0, 30)[:, None, None]
     few = (rng.integers(0, 5, (30, 40, 3)) * 60).astype(np.uint8)             # 125 colours
-    img = {"grey": g, "rgb-grey": np.dstack([g, g, g]), "few": few,
+    k = np.arange(256)
+    full = np.stack([k % 7 * 36, k // 7 % 7 * 36, k // 49 * 40], axis=-1).astype(np.uint8)
+    full = np.tile(rng.permutation(full)[None], (8, 2, 1))                 # 256 colours
+    img = {"grey": g, "rgb-grey": np.dstack([g, g, g]), "few": few, "256": full,
            "shaded": np.rint(255 * ramp * np.array([0.9, 0.5, 0.2])).astype(np.uint8),
            "rgba": np.dstack([few, rng.choice([0, 128, 255], (30, 40)).astype(np.uint8)])}[kind]
     png = Image.open(io.BytesIO(encode_png(img)))
@@ -547,7 +556,8 @@ def test_encode_png(kind):
     err = np.abs(back - want)
     if kind in ("grey", "rgb-grey"):
         assert png.mode == "L" and err.max() == 0
-    elif kind == "few":
+    elif kind in ("few", "256"):
+        assert len(np.unique(img.reshape(-1, 3), axis=0)) == {"few": 125, "256": 256}[kind]
         assert png.mode == "P" and err.max() == 0
     elif kind == "rgba":
         assert png.mode == "P" and err.max() <= 0.5 + 1e-9    # rounded once

@@ -68,14 +68,30 @@ def test_page_runs_without_script_errors(page, tmp_path):
     n = out.stdout.count("<img")
     assert n >= 4 + 3 * 3                                  # library, bench, per mesh
     assert 'alt="shading error against time"' in out.stdout
-    # the library's plots load with the page, each mesh's pictures when scrolled near
+    # the library's plots load with the page, each mesh's pictures when the window comes near
+    text = html.read_text()
+    eager = text.count("<img ") - text.count(" data-src=")
     shown, total = map(int, re.search(r'data-images-shown="(\d+)/(\d+)"', out.stdout).groups())
-    assert total == n and shown >= out.stdout.count("<img") - out.stdout.count('loading="lazy"')
+    assert total == n and eager == 4 and shown >= eager
+
+
+def test_pictures_load_when_the_window_comes_near(page, tmp_path):
+    # opened at the last mesh: its pictures are loaded (data-src moved to src), while those of
+    # the first are still waiting, thousands of pixels above
+    _, html, doc = page
+    last, first = doc["meshes"][-1]["id"], doc["meshes"][0]["id"]
+    out = _chromium(tmp_path, "--virtual-time-budget=5000", "--window-size=1200,900",
+                    "--dump-dom", html.resolve().as_uri() + f"#{last}")
+    assert out.returncode == 0, out.stderr[-2000:]
+    sections = {m: re.search(rf'<h2 id="{m}">.*?(?=<h2 |$)', out.stdout, re.S).group(0)
+                for m in (first, last)}
+    assert "<img " in sections[last] and " data-src=" not in sections[last]
+    assert " data-src=" in sections[first]
 
 
 def test_every_picture_decodes(page, tmp_path):
     _, html, _ = page
-    eager = _variant(html, tmp_path, lambda text: text.replace(' loading="lazy"', ""))
+    eager = _variant(html, tmp_path, lambda text: text.replace(" data-src=", " src="))
     out = _chromium(tmp_path, "--dump-dom", eager.resolve().as_uri())
     assert out.returncode == 0, out.stderr[-2000:]
     n = out.stdout.count("<img")

@@ -1,8 +1,9 @@
 """The report page: one HTML file (inline CSS and JS, no network access) and its pictures.
 
 Pictures are PNG files next to the page (``img/NAME.png``, relative links, so the folder can be
-copied; :mod:`.folder`), or embedded as base64 data URIs where :func:`render_page` is given
-their bytes instead of a :class:`Picture`.
+copied; :mod:`.folder`), each mesh's loaded by the page's script as it comes near the window
+(:func:`img_tag`), or embedded as base64 data URIs where :func:`render_page` is given their
+bytes instead of a :class:`Picture`.
 
 Every table cell is written from the report document and names where its value lives in
 ``report.json``: ``<td data-path="/meshes/0/levels/2/faces" data-value="20480">20,480</td>``
@@ -133,6 +134,18 @@ document.querySelectorAll('details.rates').forEach(function(det){
   var th = t && t.tHead && t.tHead.rows[0].cells[Number(m[2])];
   if (th) { th.click(); if (m[3] === 'desc') th.click(); }
 })();
+// Pictures with data-src (each mesh's): loaded when they come near the window, or printed.
+(function(){
+  function show(img){ if (img.hasAttribute('data-src')) {
+    img.src = img.getAttribute('data-src'); img.removeAttribute('data-src'); } }
+  var later = Array.prototype.slice.call(document.querySelectorAll('img[data-src]'));
+  window.addEventListener('beforeprint', function(){ later.forEach(show); });
+  if (!('IntersectionObserver' in window)) { later.forEach(show); return; }
+  var io = new IntersectionObserver(function(entries){
+    entries.forEach(function(e){ if (e.isIntersecting) { show(e.target); io.unobserve(e.target); } });
+  }, {rootMargin: '1500px 0px'});
+  later.forEach(function(img){ io.observe(img); });
+})();
 window.addEventListener('load', function(){
   var ok = Array.prototype.filter.call(document.images, function(i){
     return i.complete && i.naturalWidth > 0;}).length;
@@ -150,13 +163,18 @@ def esc(s) -> str:
 
 def img_tag(image, alt: str, *, lazy: bool = False) -> str:
     """An <img> of a :class:`Picture` (a relative link, with its size, inside a link to the
-    full picture) or of PNG bytes (embedded as a base64 data URI). ``lazy``: the browser loads
-    it when it scrolls near (the pictures of each mesh; the library's plots load at once)."""
+    picture's file) or of PNG bytes (embedded as a base64 data URI).
+
+    ``lazy``: the link is in ``data-src`` and the page's script moves it to ``src`` when the
+    picture comes within 1500 px of the window (or the page is printed), so that opening the
+    page waits for the library's plots only, not for the hundreds of pictures of its meshes
+    (``loading="lazy"`` did not defer them in headless Chromium 156). Without scripts such a
+    picture is its link, named by its ``alt`` text.
+    """
     if isinstance(image, Picture):
-        attrs = (f' width="{image.width}" height="{image.height}"'
-                 + (' loading="lazy" decoding="async"' if lazy else ""))
-        return (f'<a href="{esc(image.src)}"><img alt="{esc(alt)}" src="{esc(image.src)}"'
-                f"{attrs}></a>")
+        src = esc(image.src)
+        return (f'<a href="{src}"><img alt="{esc(alt)}" {"data-src" if lazy else "src"}="{src}"'
+                f' width="{image.width}" height="{image.height}"></a>')
     b64 = base64.b64encode(image).decode("ascii")
     return f'<img alt="{esc(alt)}" src="data:image/png;base64,{b64}">'
 

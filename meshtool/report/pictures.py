@@ -6,9 +6,9 @@ smaller than a pixel anyway and each face is drawn as the pixel of its centroid,
 face winning (a z-buffer of centroids), which takes a fraction of the time.
 
 Every picture and plot of the report is encoded by :func:`encode_png` (Pillow): grey images as
-8-bit greyscale and images of at most 256 colours as palette PNGs, both lossless; anything
-else (the antialiased plots) as a 256-colour palette by median cut. About a third of the bytes
-of matplotlib's RGBA PNGs (docs/report.md).
+8-bit greyscale, colour ones as a 256-colour palette by median cut (lossless up to 256
+colours, lossy for the antialiased plots). About a third of the bytes of matplotlib's RGBA
+PNGs (docs/report.md).
 """
 
 from __future__ import annotations
@@ -71,9 +71,9 @@ def _view(vertices):
 def encode_png(image) -> bytes:
     """Compact PNG bytes of an (H, W) or (H, W, 3|4) uint8 image.
 
-    Grey (all channels equal): 8-bit greyscale, lossless. At most 256 distinct colours: a
-    palette of exactly those colours, lossless. More: Pillow's median-cut quantization to 256
-    colours, no dithering (lossy; the report's antialiased plots, whose numbers are all in
+    Grey (all channels equal): 8-bit greyscale, lossless. Colour: a 256-colour palette by
+    Pillow's median cut, no dithering, lossless for images of at most 256 colours (the flag
+    pictures, the heat maps) and lossy above (the antialiased plots, whose numbers are all in
     ``report.json``). An alpha channel is composited onto white (the page's background).
     """
     from PIL import Image
@@ -87,19 +87,10 @@ def encode_png(image) -> bytes:
              ).astype(np.uint8)
     if a.ndim == 3 and (a[..., 0] == a[..., 1]).all() and (a[..., 1] == a[..., 2]).all():
         a = a[..., 0]
-    if a.ndim == 2:
-        img = Image.fromarray(np.ascontiguousarray(a))                   # mode L
-    else:
-        h, w, _ = a.shape
-        code = (a[..., 0].astype(np.uint32) << 16) | (a[..., 1].astype(np.uint32) << 8) | a[..., 2]
-        colours, index = np.unique(code.ravel(), return_inverse=True)
-        if len(colours) <= 256:
-            img = Image.frombytes("P", (w, h), index.astype(np.uint8).tobytes())
-            rgb = np.stack([colours >> 16, (colours >> 8) & 255, colours & 255], axis=1)
-            img.putpalette(rgb.astype(np.uint8).ravel().tolist())
-        else:
-            img = Image.fromarray(np.ascontiguousarray(a)).quantize(             # from RGB
-                256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    img = Image.fromarray(np.ascontiguousarray(a))                       # mode L or RGB
+    if a.ndim == 3:
+        # median cut keeps every colour of an image that has at most 256 (a box per colour)
+        img = img.quantize(256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     buf = io.BytesIO()
     img.save(buf, format="PNG", compress_level=6)
     return buf.getvalue()
