@@ -46,6 +46,18 @@ def test_gpu_bench_quick_on_this_machine(tmp_path):
         assert all(v > 0 for v in ns.values()) and s["covered_pixels"] > 0
         assert err["exact"] == 0 and err["adaptive_split"] == err["adaptive_per_face"]
         assert err["adaptive_split"] <= err["none"] + 1e-7
+    # the summary's figures are the benchmark's, each under its name
+    gl = json.loads((out / "bench" / "shading_gl.json").read_text())
+    names = {"exact": "exact", "none": "none", "adaptive_split": "split",
+             "adaptive_per_face": "per-face"}
+    for raw in gl["sets"]:
+        s = sets[raw["name"]]
+        for key, draw in names.items():
+            assert s["ns_per_pixel"][key] == raw["draws"][draw]["ns_per_pixel"]["min"]
+            assert s["diffuse_max"][key] == raw["draws"][draw]["diffuse"]["max"]
+        for method, rec in raw["methods"].items():
+            assert s["ns_per_pixel"][f"shader_{method}"] == rec["ns_per_pixel"]["min"]
+        assert s["skip_rate_faces"] == raw["adaptive_skip_rate_faces"]
     # the bundled mesh's flags skip part of its faces: its error lies between exact and none
     assert 0 < sets["default.ply"]["skip_rate_faces"] < 1
     # the GL renderer on the baked split GLB: the renders and their metrics against exact

@@ -171,7 +171,9 @@ def test_page_links_only_relative_pictures_that_exist(sphere_report, tmp_path):
     assert str(out) not in page
     assert links and all(re.fullmatch(r"img/[a-z0-9_-]+-[0-9a-f]{16}\.png", r) for r in links)
     assert len(parsed.images) >= 4 + 5 * 3
-    # each mesh's pictures are loaded by the page's script (data-src), the library's at once
+    # each mesh in a section laid out only near the window (content-visibility: auto), its
+    # pictures loaded by the page's script (data-src); the library's plots load at once
+    assert page.count('<section class="mesh"><h2 id="m') == len(sphere_report["doc"]["meshes"])
     later = [i for i in parsed.images if "data-src" in i]
     assert len(later) >= 5 * 3 and not [i for i in later if "src" in i]
     assert all(i["alt"].startswith(("skip rate against", "false-skip", "bound over", "shading "))

@@ -12,7 +12,8 @@ largest table of each mesh, every criterion at every threshold, is written as th
 values (``<script type="application/json" class="rates-data">``) inside its folded
 ``<details>``, and the inline script builds its cells, with the same attributes, when it is
 first opened: a library of 77 meshes has about 100,000 such cells, which made the page slow to
-open (docs/report.md).
+open. Each mesh's section is laid out only when it comes near the window
+(``content-visibility: auto``; docs/report.md has the measurements).
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ tr:nth-child(even) td{background:#fafafa}
 img{max-width:100%;border:1px solid #eee} figure{display:inline-block;margin:6px;vertical-align:top}
 figcaption{font-size:0.8em;color:#555;max-width:420px} .note{color:#8a5a00} .fail{color:#b00}
 .wrap{overflow-x:auto} details{margin:0.6em 0} code{background:#f4f4f4;padding:0 3px}
+section.mesh{content-visibility:auto;contain-intrinsic-size:auto 2400px}
 """
 
 JS = """
@@ -540,7 +542,7 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
              "<h3>Failures</h3>", _failures(doc)]
     for i, m in enumerate(doc["meshes"]):
         imgs = images.get(m["id"], {})
-        parts.append(f'<h2 id="{m["id"]}">{esc(m["name"])}</h2>')
+        parts.append(f'<section class="mesh"><h2 id="{m["id"]}">{esc(m["name"])}</h2>')
         parts.append(f'<p><code>{esc(m["path"])}</code></p>')
         for note in m.get("notes", []):
             parts.append(f'<p class="note">{esc(note)}</p>')
@@ -556,6 +558,7 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
             parts.append(f'<figure>{img_tag(imgs["dist"], "distributions per level", lazy=True)}'
                          "<figcaption>Distribution of eta, bound and bound / eta per level."
                          "</figcaption></figure>")
+        parts.append("</section>")
     parts.append(_bench(doc, figures))
     parts += ["<h2>Time</h2>", _timings_table(doc), f"<script>{JS}</script>", "</body></html>"]
     return "\n".join(parts)
