@@ -522,13 +522,13 @@ def test_a_mesh_without_glTF_materials_gets_a_lit_stand_in(tmp_path, layout):
     from meshtool.scene import face_materials
     src = Path(__file__).resolve().parent.parent / "data" / "default.ply"
     meshtool.bake_files([src], tmp_path, jobs=1, format="glb", gltf_layout=layout)
-    doc = load_gltf(tmp_path / "default.glb").doc
+    doc = load_gltf(tmp_path / "default.ply.glb").doc
     prims = doc["meshes"][0]["primitives"]
     assert all("material" in p for p in prims)
-    fm = face_materials(meshtool.load(tmp_path / "default.glb"))
+    fm = face_materials(meshtool.load(tmp_path / "default.ply.glb"))
     assert np.all(fm.kd == pytest.approx(0.8)) and np.all(fm.ks == pytest.approx(0.04))
     from meshtool.render.core import render_views
-    rr = render_views(meshtool.load(tmp_path / "default.glb"), size=(64, 48),
+    rr = render_views(meshtool.load(tmp_path / "default.ply.glb"), size=(64, 48),
                       methods=("exact",), check=False)
     shade = rr.intensity["exact"][rr.covered]
     assert shade.size > 500
