@@ -12,7 +12,7 @@ __all__ = ["command"]
 
 @click.command(name="report")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path())
-@output_option("Output folder: index.html and report.json are written there.", folder=True,
+@output_option("Output folder: index.html, report.json and img/ are written there.", folder=True,
                aliases=("--out",))
 @chain_options
 @click.option("--reference-threshold", type=float, default=None,
@@ -28,8 +28,9 @@ def command(inputs, output, ratios, refine, thresholds, reference_threshold, cri
     """HTML + JSON report of skip rate against mesh density.
 
     INPUT... are mesh files or folders (searched recursively). Writes OUTPUT/index.html (one
-    self-contained page) and OUTPUT/report.json (every number of the page). Exit code 1 when
-    some inputs failed (the page lists them with their reason) or no mesh file was found.
+    page, its pictures in OUTPUT/img/, linked relatively: the folder can be copied) and
+    OUTPUT/report.json (every number of the page). Exit code 1 when some inputs failed (the
+    page lists them with their reason) or no mesh file was found.
     """
     from ..batch import NoInputError
     from ..errors import BadParameterError, MeshtoolError
