@@ -13,6 +13,14 @@ with the seed file and the mutation that caused it, and the run goes on with the
 
 ``--record`` writes the number of cases tried and the outcome counts into the marked block of
 docs/robustness.md. Failing inputs are kept under ``--failures`` (default ./fuzz-failures).
+
+``--properties`` instead runs the property tests (every hypothesis test of ``tests/`` but the
+reader fuzzing above, which this script covers with its own cases) with the random ``fuzz``
+hypothesis profile (tests/conftest.py): ``--runs`` pytest runs, each with its own hypothesis
+seed (``--seed`` + run number, printed, so a failing run can be repeated) and ``--examples``
+examples per test. CI runs the same tests derandomized (the ``ci`` profile):
+
+    python scripts/fuzz_long.py --properties --runs 20 --examples 2000 --workers 2
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -201,6 +210,34 @@ def record(doc_path: Path, summary: dict) -> None:
     doc_path.write_text(text[:a] + block + text[b:])
 
 
+def run_properties(args) -> dict:
+    """``--runs`` pytest runs of the property tests with the random ``fuzz`` profile; returns
+    ``{"runs", "failed_runs", "seeds", "examples_per_test", "tests", "seconds"}``."""
+    t0 = time.monotonic()
+    env = dict(os.environ, MESHTOOL_FUZZ_EXAMPLES=str(args.examples),
+               PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    failed, seeds, n_tests = [], [], 0
+    for run in range(args.runs):
+        seed = args.seed + run
+        seeds.append(seed)
+        cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "hypothesis",
+               "--hypothesis-profile=fuzz", f"--hypothesis-seed={seed}",
+               "--ignore", str(ROOT / "tests" / "test_fuzz_readers.py"), str(ROOT / "tests")]
+        if args.workers > 1:
+            cmd[3:3] = ["-n", str(args.workers)]
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+        tail = proc.stdout.strip().splitlines()[-1:] or [""]
+        print(f"run {run + 1}/{args.runs} (hypothesis seed {seed}): {tail[0]}", flush=True)
+        m = re.search(r"(\d+) passed", tail[0])
+        n_tests = max(n_tests, int(m.group(1)) if m else 0)
+        if proc.returncode != 0:
+            failed.append({"seed": seed, "returncode": proc.returncode,
+                           "output": proc.stdout[-4000:] + proc.stderr[-2000:]})
+    return {"runs": args.runs, "failed_runs": failed, "seeds": seeds,
+            "examples_per_test": args.examples, "tests": n_tests,
+            "seconds": round(time.monotonic() - t0, 1)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Long fuzz run of meshtool's readers and bake.")
     ap.add_argument("--cases", type=int, default=None, help="number of cases (default 5000)")
@@ -213,6 +250,11 @@ def main(argv=None) -> int:
     ap.add_argument("--failures", type=Path, default=Path("fuzz-failures"))
     ap.add_argument("--record", type=Path, default=None, help="docs/robustness.md to update")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--properties", action="store_true",
+                    help="run the property tests with the random fuzz profile instead")
+    ap.add_argument("--runs", type=int, default=10, help="with --properties: pytest runs")
+    ap.add_argument("--examples", type=int, default=2000,
+                    help="with --properties: examples per property test and run")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--start", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--count", type=int, default=0, help=argparse.SUPPRESS)
@@ -220,6 +262,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.worker:
         return worker(args)
+    if args.properties:
+        summary = run_properties(args)
+        print(json.dumps({k: v for k, v in summary.items() if k != "failed_runs"}, indent=1))
+        for f in summary["failed_runs"]:
+            print(f"failed run, hypothesis seed {f['seed']}:\n{f['output']}")
+        if args.json:
+            args.json.write_text(json.dumps(summary, indent=1) + "\n")
+        return 1 if summary["failed_runs"] else 0
     if args.cases is None and args.minutes is None:
         args.cases = 5000
     summary = run(args)

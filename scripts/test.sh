@@ -5,4 +5,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --test
 . .venv/bin/activate
-exec python -m pytest -n "${PYTEST_WORKERS:-2}" "$@"
+# property tests run derandomized (tests/conftest.py: the ci hypothesis profile); random
+# exploration is scripts/fuzz_long.py --properties
+exec python -m pytest -n "${PYTEST_WORKERS:-2}" --hypothesis-profile=ci "$@"

@@ -1,4 +1,17 @@
-"""Shared fixtures: the public mesh set in ../shared (skipped with a reason when absent)."""
+"""Shared fixtures: the public mesh set in ../shared (skipped with a reason when absent), and
+the hypothesis settings profiles.
+
+Hypothesis profiles (``--hypothesis-profile=NAME`` or ``HYPOTHESIS_PROFILE=NAME``; default ``ci``):
+
+- ``ci``: derandomized (the examples are a function of the test's code, the same on every run
+  and machine), no deadline (a loaded CI machine must not turn slowness into a failure), a fixed
+  number of examples, no example database (nothing carried between runs), and the blob that
+  reproduces a failure printed. ``scripts/test.sh`` selects it.
+- ``dev``: random examples on every run (new ones each time), the local example database, so a
+  failure found once is replayed first next time.
+- ``fuzz``: random, many examples (``MESHTOOL_FUZZ_EXAMPLES``, default 2,000), no database;
+  what ``scripts/fuzz_long.py --properties`` runs.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +20,19 @@ import signal
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+#: examples per property test in CI (the ``ci`` profile); the fuzz profile runs many more
+CI_EXAMPLES = 40
+
+settings.register_profile("ci", derandomize=True, deadline=None, max_examples=CI_EXAMPLES,
+                          database=None, print_blob=True)
+settings.register_profile("dev", derandomize=False, deadline=None, max_examples=CI_EXAMPLES,
+                          print_blob=True)
+settings.register_profile("fuzz", derandomize=False, deadline=None, database=None,
+                          max_examples=int(os.environ.get("MESHTOOL_FUZZ_EXAMPLES", "2000")),
+                          print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED_MESHES = Path(os.environ.get("MESHTOOL_SHARED_MESHES", REPO.parent / "shared" / "data" / "meshes"))

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, strategies as st
 
 import meshtool
+import rounding
 from meshtool.errors import BadParameterError
 from meshtool.kernels import criteria as ref
 
@@ -266,29 +267,75 @@ def test_float32_bound_naive_form_would_cancel():
 
 # ----------------------------------------------------------------------------- invariance
 
-@settings(max_examples=40, deadline=None)
+SHININESS = 32.0
+CRITERIA_CHECKED = ("eta", "eta_quadratic", "eta_linear", "eta_naive", "bound", "specular")
+
+
+def _assert_same_up_to_rounding(base, other, cn_base, cn_other, delta, dtype):
+    """Each criterion of ``other`` (inputs within ``delta`` of ``cn_base``'s, in exact
+    arithmetic) equals ``base``'s within what the rounding of the inputs and of both
+    evaluations allows (tests/rounding.py), not within a bare rtol."""
+    moved = rounding.perturbation_bounds(cn_base, delta, SHININESS)
+    ev_b = rounding.evaluation_bounds(cn_base, {k: base.get(k) for k in CRITERIA_CHECKED},
+                                      dtype, SHININESS)
+    ev_o = rounding.evaluation_bounds(cn_other, {k: other.get(k) for k in CRITERIA_CHECKED},
+                                      dtype, SHININESS)
+    for name in CRITERIA_CHECKED:
+        rounding.assert_close_by_conditioning(name, other.get(name), base.get(name),
+                                              moved[name] + ev_b[name] + ev_o[name])
+
+
 @given(seed=st.integers(0, 2 ** 32 - 1), spread=st.sampled_from([1e-3, 0.05, 0.5, 2.0]),
-       perm=st.permutations([0, 1, 2]), unit=st.booleans())
-def test_invariant_under_rotation_and_corner_permutation(seed, spread, perm, unit):
+       perm=st.permutations([0, 1, 2]), unit=st.booleans(),
+       dtype=st.sampled_from([np.float64, np.float32]))
+@example(seed=1797094, spread=1e-3, perm=[0, 1, 2], unit=True, dtype=np.float64)   # issue 13
+def test_invariant_under_rotation_and_corner_permutation(seed, spread, perm, unit, dtype):
+    """Rotating every normal, permuting a face's corners or reversing its winding changes no
+    criterion beyond rounding: the rotated input is itself rounded (within
+    ``rounding.rotation_error`` of the exact rotation; hypothesis seed 1797094 at spread 1e-3
+    moved the bound by 4e-8 relative, 5e-16 absolute, against the exact bound's own change of
+    3.6e-8 relative), and each evaluation rounds. A permutation changes no input number."""
     rng = np.random.default_rng(seed)
-    cn = random_faces(rng, 64, spread, unit)
+    cn64 = random_faces(rng, 64, spread, unit)
     q = rotation(rng)
-    base = meshtool.face_criteria(cn, shininess=32)
-    rot = meshtool.face_criteria(cn @ q.T, shininess=32)
-    per = meshtool.face_criteria(cn[:, list(perm)], shininess=32)
-    rev = meshtool.face_criteria(cn[:, ::-1], shininess=32)          # reversed winding
-    for name in ("eta", "eta_quadratic", "bound", "eta_linear", "specular"):
-        b = base.get(name)
-        for other in (rot, per, rev):
-            np.testing.assert_allclose(other.get(name), b, rtol=1e-8, atol=1e-15)
-    # eta_naive cancels (1 - sqrt((1 + d) / 2)): a rotation changes the rounding of d, so
-    # only to eps / eta_naive relative; the corner order does not matter at all
-    for other in (rot, per, rev):
-        np.testing.assert_allclose(other.eta_naive, base.eta_naive, rtol=1e-6, atol=1e-15)
-    for other in (per, rev):
-        np.testing.assert_allclose(other.eta_naive, base.eta_naive, rtol=4e-16, atol=0)
-    for other in (per, rev):
-        np.testing.assert_allclose(other.eta, base.eta, rtol=4e-16, atol=0)
+    cn = cn64.astype(dtype)
+    rot = (cn.astype(np.float64) @ q.T).astype(dtype)          # rotated in float64, stored in dtype
+    base = meshtool.face_criteria(cn, shininess=SHININESS)
+    other = meshtool.face_criteria(rot, shininess=SHININESS)
+    delta = rounding.rotation_error(cn, q, dtype)
+    _assert_same_up_to_rounding(base, other, cn, rot, delta, dtype)
+    zero = np.zeros((len(cn), 3))
+    for order in (list(perm), [2, 1, 0]):                     # a permutation; reversed winding
+        other = meshtool.face_criteria(cn[:, order], shininess=SHININESS)
+        _assert_same_up_to_rounding(base, other, cn, cn[:, order], zero, dtype)
+        # eta's three edge terms are the same numbers in another order (e(a, b) = e(b, a)
+        # bit for bit): only the two additions differ, each within u of its sum
+        g2 = 2 * rounding.gamma(2, rounding.unit_roundoff(dtype))
+        rounding.assert_close_by_conditioning("eta (summation order)", other.eta, base.eta,
+                                              g2 * np.abs(base.eta))
+
+
+def test_conditioning_tolerance_catches_a_real_change():
+    """The invariance test's tolerance is not vacuous: lengthening every normal by 64 times the
+    rotation's rounding (in exact arithmetic the bound then drops by about that much) breaks
+    it on every face, for the bound and for eta_naive, while the rotation itself passes."""
+    rng = np.random.default_rng(4)
+    cn = random_faces(rng, 64, 1e-3, True)
+    q = rotation(rng)
+    delta = rounding.rotation_error(cn, q)
+    rot = cn @ q.T
+    base = meshtool.face_criteria(cn, shininess=SHININESS)
+    _assert_same_up_to_rounding(base, meshtool.face_criteria(rot, shininess=SHININESS), cn,
+                                rot, delta, np.float64)
+    longer = rot * (1 + 64 * delta.max())
+    other = meshtool.face_criteria(longer, shininess=SHININESS)
+    moved = rounding.perturbation_bounds(cn, delta, SHININESS)
+    for name in ("bound", "eta_naive"):
+        ev = rounding.evaluation_bounds(cn, {k: base.get(k) for k in CRITERIA_CHECKED},
+                                        np.float64, SHININESS)[name]
+        ev2 = rounding.evaluation_bounds(longer, {k: other.get(k) for k in CRITERIA_CHECKED},
+                                         np.float64, SHININESS)[name]
+        assert np.all(np.abs(other.get(name) - base.get(name)) > moved[name] + ev + ev2), name
 
 
 # ----------------------------------------------------------------------------- undefined

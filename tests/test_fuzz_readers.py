@@ -6,8 +6,6 @@ than a bound. CI runs a few hundred cases (``CASES_PER_SEED`` x seeds); the long
 
 from __future__ import annotations
 
-from datetime import timedelta
-
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -47,8 +45,11 @@ def op_strategy(size: int):
     )
 
 
-FUZZ_SETTINGS = settings(max_examples=CASES_PER_SEED, deadline=timedelta(seconds=5),
-                         derandomize=True, database=None,
+# derandomize, database and deadline come from the profile (tests/conftest.py: derandomized, no
+# database and no deadline in CI; a deadline would turn a slow case on a loaded machine into a
+# "flaky" failure: hypothesis re-runs it and fails when the second run is fast. run_case's
+# BOUND_S is the hang guard). The case count stays fixed: the check below counts them.
+FUZZ_SETTINGS = settings(max_examples=CASES_PER_SEED,
                          suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                 HealthCheck.too_slow])
 
