@@ -38,10 +38,6 @@ Criterion = Literal["eta", "eta-quadratic", "eta-linear", "bound"]
 NormalsMode = Literal["auto", "file", "area", "angle", "uniform"]
 OutFormat = Literal["ply", "glb", "gltf", "same"]
 
-#: Faces per chunk when gathering corner normals for the criteria (bounds peak memory).
-CHUNK_FACES = 1 << 20
-
-
 # --------------------------------------------------------------------------- records
 
 @dataclass(frozen=True)
@@ -232,17 +228,6 @@ def _json_safe(obj):
 
 # --------------------------------------------------------------------------- the bake
 
-def _criteria_module():
-    try:
-        from .kernels import criteria_fast as fast
-        if hasattr(fast, "face_eta") and hasattr(fast, "face_bound"):
-            return fast
-    except ImportError:  # pragma: no cover
-        pass
-    from .kernels import criteria as ref
-    return ref
-
-
 def stored_normals(mesh: Mesh) -> tuple[np.ndarray | None, np.ndarray | None]:
     """The normals as they will be written: float32 per vertex, or per corner after a crease split.
 
@@ -260,9 +245,9 @@ def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
                          criterion: str = "eta"):
     """Per-face criteria from float32 normals, evaluated in float64.
 
-    ``eta`` and ``bound`` come from one compiled pass that reads the normals through the
-    faces (no (F, 3, 3) gather); another criterion is evaluated on corner normals gathered in
-    chunks of :data:`CHUNK_FACES` faces.
+    ``eta``, ``bound`` and the chosen criterion come from one compiled pass that reads the
+    normals through the faces (no (F, 3, 3) gather): :func:`meshtool.face_criteria` with
+    ``dtype=float64``.
 
     Parameters
     ----------
@@ -278,33 +263,13 @@ def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
         ``eta``, ``bound`` and the chosen criterion filled (float64, +inf where undefined);
         the other fields are None.
     """
-    from .criteria import CRITERIA, FaceCriteria
-    from .kernels.bake_stats import face_eta_bound_stored
-    field_name = CRITERIA[criterion]
-    faces = np.asarray(faces)
-    n = len(faces)
-    # eta and bound in one compiled pass that reads the float32 normals through the faces
-    eta, bound = face_eta_bound_stored(faces, vertex_normals32, corner_normals32)
-    extra = None
-    if field_name not in ("eta", "bound"):   # another criterion: gathered in chunks
-        from .kernels import criteria as ref
-        mod = _criteria_module()
-        extra_fn = getattr(mod, "face_" + field_name, None) or getattr(ref, "face_" + field_name)
-        extra = np.empty(n)
-        buf = np.empty((min(n, CHUNK_FACES), 3, 3))
-        for s in range(0, n, CHUNK_FACES):
-            e = min(n, s + CHUNK_FACES)
-            cn = buf[: e - s]
-            if vertex_normals32 is not None:
-                cn[...] = vertex_normals32[faces[s:e]]
-            else:
-                cn[...] = corner_normals32[s:e]
-            extra[s:e] = extra_fn(cn)
-    kw = {"eta": eta, "bound": bound, "eta_naive": None, "eta_linear": None,
-          "eta_quadratic": None}
-    if extra is not None:
-        kw[field_name] = extra
-    return FaceCriteria(**kw)
+    from .criteria import face_criteria
+    want = ("eta", "bound", criterion)
+    if vertex_normals32 is not None:
+        return face_criteria(vertex_normals=vertex_normals32, faces=faces, criteria=want,
+                             dtype=np.float64)
+    return face_criteria(np.asarray(corner_normals32).reshape(-1, 3, 3), criteria=want,
+                         dtype=np.float64)
 
 
 def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):

@@ -172,10 +172,10 @@ def test_fused_stored_kernel_equals_the_reference_on_hard_normals(serial_faces, 
     on the gathered float64 corner normals, bit for bit, also for zero, NaN, non-unit and huge
     normals; the corner (crease-split) path too; out-of-range indices are refused."""
     from meshtool.kernels import criteria as ref
-    from meshtool.kernels import bake_stats
+    from meshtool.kernels import criteria_fast
     from meshtool.kernels.bake_stats import face_eta_bound_stored
     from meshtool.pipeline import criteria_from_stored
-    monkeypatch.setattr(bake_stats, "SERIAL_FACES", serial_faces)
+    monkeypatch.setattr(criteria_fast, "SERIAL_FACES", serial_faces)
     rng = np.random.default_rng(3)
     vn = rng.normal(size=(500, 3)).astype(np.float32)
     vn /= np.linalg.norm(vn, axis=1, keepdims=True)

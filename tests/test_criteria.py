@@ -403,6 +403,53 @@ def test_bad_input_raises_bad_parameter():
         meshtool.face_criteria(np.zeros((1, 3, 3)), shininess="shiny")
 
 
+def test_through_the_faces_equals_the_corner_normals():
+    """vertex_normals + faces gives what the gathered corner normals give, bit for bit;
+    ``criteria`` picks the fields (the others stay None) and ``dtype`` the compute type."""
+    rng = np.random.default_rng(22)
+    vn = rng.normal(size=(300, 3)).astype(np.float32)
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    faces = rng.integers(0, 300, size=(1000, 3))
+    full = meshtool.face_criteria(vn[faces], shininess=8)
+    through = meshtool.face_criteria(vertex_normals=vn, faces=faces, shininess=8)
+    for name in FIELDS + ("specular",):
+        np.testing.assert_array_equal(through.get(name), full.get(name))
+        assert through.get(name).dtype == np.float32
+    some = meshtool.face_criteria(vertex_normals=vn, faces=faces.astype(np.int32),
+                                  criteria=["eta-quadratic", "excess"], dtype=np.float64)
+    assert some.eta is None and some.bound is None and some.eta_naive is None
+    np.testing.assert_array_equal(some.eta_quadratic,
+                                  ref.face_eta_quadratic(vn.astype(np.float64)[faces]))
+    np.testing.assert_array_equal(some.excess, ref.face_excess(vn.astype(np.float64)[faces]))
+    # the specular error needs the bound: asked for with a shininess, it comes too
+    spec = meshtool.face_criteria(vn[faces], criteria=["eta"], shininess=4)
+    assert spec.bound is not None and spec.specular is not None and spec.eta_linear is None
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({}, "give corner_normals, or vertex_normals"),
+    ({"corner_normals": np.zeros((2, 3, 3)), "vertex_normals": np.zeros((3, 3))}, "not both"),
+    ({"corner_normals": np.zeros((2, 3, 3)), "faces": [[0, 1, 2]]}, "faces go with"),
+    ({"vertex_normals": np.zeros((3, 3))}, "vertex_normals need faces"),
+    ({"vertex_normals": np.zeros((3, 2)), "faces": [[0, 1, 2]]}, r"shape \(V, 3\)"),
+    ({"vertex_normals": np.zeros((3, 3)), "faces": [[0, 1]]}, r"\(F, 3\) integer"),
+    ({"vertex_normals": np.zeros((3, 3)), "faces": [[0, 1.5, 2]]}, r"\(F, 3\) integer"),
+    ({"vertex_normals": np.zeros((3, 3)), "faces": [[0, 1, 3]]}, r"in \[0, 3\), got 0\.\.3"),
+    ({"vertex_normals": np.zeros((3, 3)), "faces": [[0, -1, 2]]}, r"in \[0, 3\), got -1\.\.2"),
+    ({"corner_normals": np.zeros((2, 3, 3)), "criteria": ["eta", "angle"]}, "unknown criteria"),
+    ({"corner_normals": np.zeros((2, 3, 3)), "dtype": np.float16}, "dtype must be"),
+])
+def test_bad_normals_input_raises_bad_parameter(kw, msg):
+    with pytest.raises(BadParameterError, match=msg):
+        meshtool.face_criteria(**kw)
+
+
+def test_last_vertex_index_is_in_range():
+    vn = np.tile([0.0, 0.0, 1.0], (3, 1))
+    c = meshtool.face_criteria(vertex_normals=vn, faces=[[0, 1, 2]])
+    assert c.eta[0] == 0 and c.bound[0] == 0
+
+
 def test_empty_and_integer_input():
     crit = meshtool.face_criteria(np.zeros((0, 3, 3), np.float32), shininess=2)
     assert crit.eta.shape == (0,) and crit.eta.dtype == np.float32

@@ -18,7 +18,8 @@ from ..errors import BadParameterError
 
 __all__ = [
     "edge_error", "face_eta", "face_eta_naive", "face_eta_linear", "face_eta_quadratic",
-    "face_bound", "face_specular", "undefined_faces", "EDGES",
+    "face_bound", "face_excess", "face_method_error", "face_specular", "undefined_faces",
+    "EDGES",
 ]
 
 #: Corner pairs (a, b), (a, c), (b, c) of a face, in that order.
@@ -255,8 +256,9 @@ def face_bound(corner_normals) -> np.ndarray:
         det = (cx * cx + cy * cy) + cz * cz                 # = dxy dxz - g12^2
         r1 = ((uX - uY) - dxy) * 0.5                        # X . (Y - X)
         r2 = ((uX - uZ) - dxz) * 0.5                        # X . (Z - X)
-        s = (-r1 * dxz + r2 * g12) / det
-        t = (-r2 * dxy + r1 * g12) / det
+        inv = 1 / det
+        s = (-r1 * dxz + r2 * g12) * inv
+        t = (-r2 * dxy + r1 * g12) * inv
         l0 = (1 - s) - t
         inside = (det > 0) & (s >= 0) & (t >= 0) & (l0 >= 0) & np.isfinite(s) & np.isfinite(t)
         f_in = ((((l0 * s) * dxy + (l0 * t) * dxz) + (s * t) * dyz)
@@ -277,9 +279,78 @@ def face_bound(corner_normals) -> np.ndarray:
         if near.any():
             p = (la[:, None] * cn[:, 0] + lb[:, None] * cn[:, 1]) + lc[:, None] * cn[:, 2]
             under = np.where(near, 1 - np.sqrt(_sq3(p)), under)
-        over = ((nsq - 1) / (1 + np.sqrt(nsq))).max(axis=1).astype(dt)   # max |N_i| - 1
+        over = _excess(u)                                   # max |N_i| - 1
         bound = np.maximum(under, over).astype(dt, copy=False)
     return _undefined_to_inf(bound, cn)
+
+
+def _excess(u):
+    """``max_i |N_i| - 1`` from the (F, 3) ``u_i = 1 - |N_i|^2`` (in the compute dtype), as
+    ``-u / (1 + sqrt(1 - u))`` of the smallest ``u`` (no cancellation near 1)."""
+    m = u.min(axis=1)
+    return (-m) / (1 + np.sqrt(1 - m))
+
+
+def face_excess(corner_normals) -> np.ndarray:
+    """How far an interpolated normal can exceed unit length: ``max_i |N_i| - 1`` per face.
+
+    ``|N'|`` is convex in the barycentric coordinates, so its maximum over the triangle is at
+    a corner. Negative when every corner normal is shorter than 1; about the float32 rounding
+    of a unit normal (6e-8) for stored float32 normals.
+
+    Parameters
+    ----------
+    corner_normals : (F, 3, 3) float32 or float64
+
+    Returns
+    -------
+    (F,) same dtype; +inf for undefined faces.
+    """
+    cn = _as_corners(corner_normals)
+    with np.errstate(all="ignore"):
+        out = _excess((1 - _corner_sq64(cn)).astype(cn.dtype))
+    return _undefined_to_inf(out, cn)
+
+
+def face_method_error(corner_normals, method: str) -> np.ndarray:
+    """Worst relative length error of a normalization method over each face.
+
+    The error functions of :mod:`meshtool.kernels.tiers` (proofs: docs/numerics.md) of the
+    face's bound ``b`` and excess ``x``, evaluated in the input dtype in the compiled kernel's
+    operation order: ``none`` the bound, ``newton`` ``max(b^2 (3 - b) / 2, x^2 (3 + x) / 2)``,
+    ``taylor`` ``max(b^3 (20 - 15 b + 3 b^2) / 8, x^3 (20 + 15 x + 3 x^2) / 8)``, ``exact`` 0,
+    with ``b`` clipped to [0, 1] and ``x`` to [0, b].
+
+    Parameters
+    ----------
+    corner_normals : (F, 3, 3) float32 or float64
+    method : {"none", "newton", "taylor", "exact"}
+
+    Returns
+    -------
+    (F,) same dtype; +inf for undefined faces.
+    """
+    cn = _as_corners(corner_normals)
+    dt = cn.dtype.type
+    bound = face_bound(cn)
+    if method == "none":
+        return bound
+    if method == "exact":
+        return np.where(np.isfinite(bound), dt(0), dt(np.inf))
+    if method not in ("newton", "taylor"):
+        raise BadParameterError(f"unknown normalization method {method!r}")
+    with np.errstate(all="ignore"):
+        bp = np.maximum(bound, dt(0))
+        b = np.minimum(bp, dt(1))
+        x = np.minimum(np.maximum(face_excess(cn), dt(0)), bp)
+        if method == "newton":
+            lo = ((b * b) * (dt(3) - b)) * dt(0.5)
+            hi = ((x * x) * (dt(3) + x)) * dt(0.5)
+        else:
+            lo = ((b * b) * b) * (((dt(20) - dt(15) * b) + dt(3) * (b * b)) * dt(0.125))
+            hi = ((x * x) * x) * (((dt(20) + dt(15) * x) + dt(3) * (x * x)) * dt(0.125))
+        err = np.maximum(lo, hi)
+    return _undefined_to_inf(err.astype(cn.dtype, copy=False), cn)
 
 
 def face_specular(bound, shininess) -> np.ndarray:
