@@ -105,15 +105,6 @@ def _normals_input(corner_normals, vertex_normals, faces):
     return None, vn, f.astype(np.int64, copy=False) if f.dtype.kind == "u" else f, len(f)
 
 
-def _reference(cn, vn, faces, want, dtype):
-    """The numpy reference of the fused pass (numba unavailable)."""
-    if cn is None:
-        cn = vn[faces]
-    cn = np.asarray(cn, dtype=dtype)
-    return {name: (_ref.face_method_error(cn, name[6:]) if name.startswith("error_")
-                   else getattr(_ref, "face_" + name)(cn)) for name in want}
-
-
 def _method_errors(methods, out) -> Mapping[str, np.ndarray]:
     """name -> (F,) worst length error, from the pass's outputs (none = the bound)."""
     errors = {}
@@ -201,7 +192,7 @@ def face_criteria(corner_normals=None, *, vertex_normals=None, faces=None, shini
     try:
         from .kernels import criteria_fast as _fast
     except ImportError:  # pragma: no cover - compiled path not available
-        out = _reference(cn, vn, f, want, dt)
+        out = _ref.face_outputs(np.asarray(vn[f] if cn is None else cn, dtype=dt), want)
     else:
         out = _fast.fused(cn, vertex_normals=vn, faces=f, want=want, dtype=dt, check_faces=False)
     spec = None if shininess is None else _ref.face_specular(out["bound"], shininess)

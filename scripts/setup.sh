@@ -61,3 +61,6 @@ if [ "${1:-}" = "--test" ]; then
 else
   python -m pip install -q -e .
 fi
+# compile the kernels of bake, lod, report and render into numba's cache now, not on a first
+# command (docs/numerics.md, "Cold start"); best-effort
+python -m meshtool warmup -q || echo "warning: meshtool warmup failed; the first commands will compile" >&2

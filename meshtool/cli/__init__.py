@@ -21,6 +21,7 @@ COMMANDS = {
     "report": ("meshtool.cli.report", "command", "HTML + JSON report of skip rate against mesh density."),
     "render": ("meshtool.cli.render", "command", "Render a mesh with a normalization method (software, or OpenGL); compare errors."),
     "bench": ("meshtool.cli.bench", "command", "Benchmarks: kernels, bake, shading (print figures, write JSON)."),
+    "warmup": ("meshtool.cli.warmup", "command", "Compile the kernels of bake, lod, report and render into numba's cache."),
 }
 
 

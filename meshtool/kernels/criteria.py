@@ -19,7 +19,7 @@ from ..errors import BadParameterError
 __all__ = [
     "edge_error", "face_eta", "face_eta_naive", "face_eta_linear", "face_eta_quadratic",
     "face_bound", "face_excess", "face_method_error", "face_specular", "undefined_faces",
-    "EDGES",
+    "face_outputs", "EDGES",
 ]
 
 #: Corner pairs (a, b), (a, c), (b, c) of a face, in that order.
@@ -351,6 +351,15 @@ def face_method_error(corner_normals, method: str) -> np.ndarray:
             hi = ((x * x) * x) * (((dt(20) + dt(15) * x) + dt(3) * (x * x)) * dt(0.125))
         err = np.maximum(lo, hi)
     return _undefined_to_inf(err.astype(cn.dtype, copy=False), cn)
+
+
+def face_outputs(corner_normals, want) -> dict:
+    """The numpy reference of the fused pass (:func:`meshtool.kernels.criteria_fast.fused`):
+    name -> (F,) array for each name of ``want`` (``eta`` ... ``excess``, ``error_newton``,
+    ``error_taylor``), in the dtype of ``corner_normals``."""
+    cn = _as_corners(corner_normals)
+    return {name: (face_method_error(cn, name[6:]) if name.startswith("error_")
+                   else globals()["face_" + name](cn)) for name in dict.fromkeys(want)}
 
 
 def face_specular(bound, shininess) -> np.ndarray:

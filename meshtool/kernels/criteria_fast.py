@@ -36,7 +36,8 @@ from meshtool.kernels import jit as _jit
 from numba import njit, types
 from numba.extending import overload
 
-from .criteria import LINEAR_C0, LINEAR_C1, NSQ_MAX, NSQ_MIN, QUAD_C1, QUAD_C2, _as_corners
+from .criteria import (LINEAR_C0, LINEAR_C1, NSQ_MAX, NSQ_MIN, QUAD_C1, QUAD_C2, _as_corners,
+                       face_outputs)
 
 __all__ = [
     "OUTPUTS", "fused", "face_eta", "face_eta_naive", "face_eta_linear", "face_eta_quadratic",
@@ -52,6 +53,13 @@ OUTPUTS = ("eta", "eta_naive", "eta_linear", "eta_quadratic", "bound", "excess",
 #: Below this many faces the pass runs on the calling thread: a thread pool costs more than it
 #: gains (a glTF file of 123 primitives of ~8,500 faces baked 1.4x faster on one thread).
 SERIAL_FACES = 1 << 16
+
+#: Below this many faces, a pass whose kernel is not compiled yet (neither in memory nor in
+#: numba's disk cache) runs the numpy reference instead, bit for bit the same numbers: at 20k
+#: faces the reference takes ~20 ms, compiling the kernel 5 to 20 s (docs/numerics.md, cold
+#: start). 0: always compile (``meshtool warmup``; the test suite sets the environment variable
+#: ``MESHTOOL_COLD_FACES=0``, so that the compiled kernels are what it tests).
+COLD_FACES = int(os.environ.get("MESHTOOL_COLD_FACES", 200_000))
 
 #: Faces per kernel call inside one thread's range (the size of the scratch buffers that take
 #: the values nobody asked for).
@@ -507,10 +515,23 @@ def fused(corner_normals=None, *, vertex_normals=None, faces=None, want=OUTPUTS[
     if unknown:
         raise ValueError(f"unknown outputs {sorted(unknown)}; choose from {OUTPUTS}")
     all_values = not set(want) <= set(_WRITES[False])
+    kernel = _KERNELS[layout, all_values]
+    if 0 < n < COLD_FACES and not _ready(kernel, inputs, dt):
+        cn = inputs[0] if layout == "corner" else inputs[0][inputs[1]]
+        return face_outputs(cn.astype(dt, copy=False), want)
     outs = {name: np.empty(n, dtype=dt) for name in dict.fromkeys(want)}
     if n:
-        _run(_KERNELS[layout, all_values], inputs, n, outs, _WRITES[all_values], dt)
+        _run(kernel, inputs, n, outs, _WRITES[all_values], dt)
     return outs
+
+
+def _ready(kernel, inputs, dtype) -> bool:
+    """Whether ``kernel`` runs on these inputs without compiling (:func:`jit.is_ready`, with
+    the argument types :func:`_run` passes)."""
+    out = np.empty(1, dtype=dtype)
+    n_out = len(_WRITES[kernel in (_all_corner, _all_vertex)])
+    return _jit.is_ready(kernel, *inputs, np.uint64(0), np.uint64(1), *([out] * n_out),
+                         dtype.type(0))
 
 
 def face_all(corner_normals):

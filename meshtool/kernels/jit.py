@@ -15,10 +15,38 @@ import contextlib
 import threading
 
 import numba
+from numba.core import sigutils
+from numba.core.compiler_lock import global_compiler_lock
 
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
 _local = threading.local()
+
+
+def is_ready(dispatcher, *args) -> bool:
+    """Whether ``dispatcher(*args)`` runs without compiling: the specialization for these
+    argument types is in memory, or in numba's disk cache (then it is loaded here, as the call
+    would load it, in milliseconds). Never compiles.
+
+    The check uses numba's dispatcher internals (``overloads``, ``_cache.load_overload``, as
+    ``Dispatcher.compile`` does); where they are missing it answers True (the call compiles,
+    as before).
+    """
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        if sig in dispatcher.overloads:
+            return True
+        with global_compiler_lock:
+            cres = dispatcher._cache.load_overload(sigutils.normalize_signature(sig)[0],
+                                                   dispatcher.targetctx)
+            if cres is None:
+                return False
+            dispatcher.targetctx.insert_user_function(cres.entry_point, cres.fndesc,
+                                                      [cres.library])
+            dispatcher.add_overload(cres)
+        return True
+    except AttributeError:  # pragma: no cover - another numba's internals
+        return True
 
 
 def max_threads() -> int:

@@ -1,0 +1,137 @@
+"""Cold start (issue 17 item 1): the numpy stand-in of an uncompiled criteria kernel gives the
+compiled numbers bit for bit, ``jit.is_ready`` never compiles and finds the disk cache, and
+``meshtool warmup`` fills the cache (docs/numerics.md, "Cold start")."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numba
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from meshtool.cli import cli
+from meshtool.kernels import jit
+
+fast = pytest.importorskip("meshtool.kernels.criteria_fast")
+
+
+def _corpus(rng):
+    vn = rng.normal(size=(400, 3))
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    vn[:100] = vn[100:200] + 1e-3 * rng.normal(size=(100, 3))          # small angles
+    vn[200:250] *= rng.uniform(0.5, 1.5, size=(50, 1))                  # not unit
+    vn[250] = 0
+    vn[251] = np.nan
+    vn[252] *= 1e30
+    faces = rng.integers(0, 400, size=(3000, 3))
+    faces[:4] = [[250, 1, 2], [251, 3, 4], [252, 5, 6], [7, 7, 8]]
+    return vn, faces
+
+
+@pytest.mark.parametrize("want", [fast.OUTPUTS, ("eta", "bound")], ids=["all", "bake"])
+@pytest.mark.parametrize("layout", ["vertex", "corner"])
+@pytest.mark.parametrize("in_dtype, dtype", [(np.float32, np.float64), (np.float32, None),
+                                             (np.float64, None)])
+def test_stand_in_equals_the_compiled_pass_bit_for_bit(monkeypatch, want, layout, in_dtype,
+                                                        dtype):
+    vn, faces = _corpus(np.random.default_rng(5))
+    with np.errstate(over="ignore"):
+        vn = vn.astype(in_dtype)
+    src = ({"vertex_normals": vn, "faces": faces} if layout == "vertex"
+           else {"corner_normals": vn[faces]})
+    monkeypatch.setattr(fast, "COLD_FACES", 0)
+    compiled = fast.fused(**src, want=want, dtype=dtype)
+    calls = []
+    monkeypatch.setattr(fast, "COLD_FACES", 10 ** 6)
+    monkeypatch.setattr(fast, "_ready", lambda *a: calls.append(a) or False)
+    stand_in = fast.fused(**src, want=want, dtype=dtype)
+    assert calls, "the stand-in was not taken"
+    assert list(stand_in) == list(compiled)
+    for name in want:
+        assert stand_in[name].dtype == compiled[name].dtype, name
+        np.testing.assert_array_equal(stand_in[name], compiled[name], err_msg=name)
+
+
+def test_large_inputs_and_ready_kernels_run_compiled(monkeypatch):
+    vn, faces = _corpus(np.random.default_rng(6))
+    monkeypatch.setattr(fast, "face_outputs", lambda *a: pytest.fail("stand-in taken"))
+    monkeypatch.setattr(fast, "COLD_FACES", len(faces))          # not below: compiled
+    fast.fused(vertex_normals=vn, faces=faces)
+    monkeypatch.setattr(fast, "COLD_FACES", 10 ** 6)
+    fast.fused(vertex_normals=vn, faces=faces)                   # compiled now: ready
+
+
+def test_is_ready_never_compiles():
+    @numba.njit
+    def twice(x):
+        return 2 * x
+
+    assert not jit.is_ready(twice, 1.0)
+    assert not twice.overloads                                   # the check compiled nothing
+    assert twice(1.0) == 2.0
+    assert jit.is_ready(twice, 3.0) and not jit.is_ready(twice, np.int64(3))
+
+
+def test_is_ready_loads_from_the_disk_cache(tmp_path):
+    """A second process finds the kernel the first one compiled (and does not compile it)."""
+    (tmp_path / "kern.py").write_text(textwrap.dedent("""
+        import numba
+
+        @numba.njit(cache=True)
+        def triple(x):
+            return 3 * x
+    """))
+    script = textwrap.dedent("""
+        import sys
+        sys.path.insert(0, sys.argv[1])
+        from kern import triple
+        from meshtool.kernels import jit
+        ready = jit.is_ready(triple, 2.0)
+        n_before = len(triple.overloads)
+        assert triple(2.0) == 6.0
+        print(ready, n_before)
+    """)
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    import os
+    env = dict(os.environ, **env)
+    runs = [subprocess.run([sys.executable, "-c", script, str(tmp_path)], env=env, text=True,
+                           capture_output=True, check=True).stdout.split() for _ in range(2)]
+    assert runs[0] == ["False", "0"]                # cold: nothing to load
+    assert runs[1] == ["True", "1"]                 # warm: loaded from disk by the check
+
+
+def test_warmup_compiles_the_bakes_kernels(monkeypatch):
+    from meshtool.cli import warmup
+    monkeypatch.setattr(fast, "COLD_FACES", 123)
+    seen = []
+    real = fast.fused
+
+    def spy(*a, **kw):
+        seen.append(fast.COLD_FACES)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(fast, "fused", spy)
+    secs = warmup.warm(["bake"])
+    assert set(secs) == {"bake"} and secs["bake"] > 0
+    assert seen and set(seen) == {0}                 # compiled, not the stand-in
+    assert fast.COLD_FACES == 123                    # put back
+    # the bake's pass (float32 vertex normals through int64 faces, in float64) is ready now
+    vn = np.zeros((3, 3), np.float32)
+    vn.setflags(write=False)
+    f = np.zeros((1, 3), np.int64)
+    f.setflags(write=False)
+    assert fast._ready(fast._eta_bound_vertex, (vn, f), np.dtype(np.float64))
+
+
+def test_warmup_command_line():
+    r = CliRunner().invoke(cli, ["warmup", "--commands", "bake,paint"])
+    assert r.exit_code == 2 and "paint (choose from bake, lod, report, render)" in r.output
+    r = CliRunner().invoke(cli, ["warmup", "--commands", "bake"])
+    assert r.exit_code == 0, r.output
+    assert "warmup: bake" in r.output and "warmup: done in" in r.output
+    r = CliRunner().invoke(cli, ["warmup", "--commands", "bake", "-q"])
+    assert r.exit_code == 0 and r.output == ""
