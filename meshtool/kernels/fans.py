@@ -155,6 +155,7 @@ def fan_corner_normals_reference(vertices, faces, crease_angle_deg: float,
 
 
 _FAN_KERNEL = None
+_fan_find = _fan_angle_at = None        # set by _fan_kernel (compiled helpers)
 
 
 def _fan_kernel():
@@ -183,6 +184,13 @@ def _fan_kernel():
                    + (v[b, 1] - v[a, 1]) * (v[c, 1] - v[a, 1])
                    + (v[b, 2] - v[a, 2]) * (v[c, 2] - v[a, 2]))
             return np.arctan2(area2, dot)
+
+        # the kernel calls these through module globals, not as closure variables: numba's
+        # cache key hashes a closure's variables, pickled dispatchers that differ in every
+        # process, so a closure over them missed the cache every time (7.6 s of compile in
+        # every bake of a mesh without normals)
+        global _fan_find, _fan_angle_at
+        _fan_find, _fan_angle_at = find, angle_at
 
         @nb.njit(cache=True, nogil=True)
         def kernel(v, f, valid, cos_t, smooth_vn, out, split):  # pragma: no cover - compiled
@@ -260,8 +268,8 @@ def _fan_kernel():
                         continue
                     # join the corners of a (c, c2) and of b (next in i, previous in g)
                     for c1, c3 in ((c, c2), (3 * i + (k + 1) % 3, 3 * g + (kk + 2) % 3)):
-                        r1 = find(parent, c1)
-                        r2 = find(parent, c3)
+                        r1 = _fan_find(parent, c1)
+                        r2 = _fan_find(parent, c3)
                         if r1 != r2:
                             if r1 < r2:
                                 parent[r2] = r1
@@ -270,9 +278,9 @@ def _fan_kernel():
             # split vertices: their valid corners in more than one fan
             for a in range(nv):
                 if start[a + 1] - start[a] > 1:
-                    r0 = find(parent, corners[start[a]])
+                    r0 = _fan_find(parent, corners[start[a]])
                     for j in range(start[a] + 1, start[a + 1]):
-                        if find(parent, corners[j]) != r0:
+                        if _fan_find(parent, corners[j]) != r0:
                             split[a] = True
                             break
             # fan sums, only where a vertex is split: corner-angle weights as in the smooth
@@ -283,7 +291,7 @@ def _fan_kernel():
                 if ok[i] and (split[f[i, 0]] or split[f[i, 1]] or split[f[i, 2]]):
                     for k in range(3):
                         if split[f[i, k]]:
-                            r = find(parent, 3 * i + k)
+                            r = _fan_find(parent, 3 * i + k)
                             if slot[r] < 0:
                                 slot[r] = n_slots
                                 n_slots += 1
@@ -295,8 +303,8 @@ def _fan_kernel():
                     a = f[i, k]
                     if not split[a]:
                         continue
-                    wk = angle_at(v, a, f[i, (k + 1) % 3], f[i, (k + 2) % 3], area2[i])
-                    q = slot[find(parent, 3 * i + k)]
+                    wk = _fan_angle_at(v, a, f[i, (k + 1) % 3], f[i, (k + 2) % 3], area2[i])
+                    q = slot[_fan_find(parent, 3 * i + k)]
                     for d in range(3):
                         acc[q, d] += wk * fn[i, d]
             for i in range(nf):
@@ -307,7 +315,7 @@ def _fan_kernel():
                         out[i, k, 1] = smooth_vn[a, 1]
                         out[i, k, 2] = smooth_vn[a, 2]
                         continue
-                    q = slot[find(parent, 3 * i + k)]
+                    q = slot[_fan_find(parent, 3 * i + k)]
                     x, y, z = acc[q, 0], acc[q, 1], acc[q, 2]
                     m = max(abs(x), abs(y), abs(z))
                     if m > 0.0 and np.isfinite(m):
