@@ -1,22 +1,71 @@
-"""One place that configures numba for meshtool's parallel kernels (import before using them).
+"""One place that configures numba for meshtool's compiled kernels (import before using them).
 
 numba tries the TBB threading layer first and warns when the installed TBB is too old; meshtool
 prefers OpenMP, then numba's own workqueue, so no such warning reaches a user. The layer is
 chosen at the first parallel launch, so this only has to run before that.
+
+The thread count the kernels may use is kept here too (:func:`set_num_threads`,
+:func:`get_num_threads`, per Python thread as numba keeps its own): the criteria kernels are
+serial and split a large input over a thread pool of that many threads
+(:mod:`meshtool.kernels.criteria_fast`), the ``parallel=True`` kernels read numba's setting,
+which is set to the same number.
 """
 
 import contextlib
+import threading
 
 import numba
+from numba.core import sigutils
+from numba.core.compiler_lock import global_compiler_lock
 
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
+_local = threading.local()
+
+
+def is_ready(dispatcher, *args) -> bool:
+    """Whether ``dispatcher(*args)`` runs without compiling: the specialization for these
+    argument types is in memory, or in numba's disk cache (then it is loaded here, as the call
+    would load it, in milliseconds). Never compiles.
+
+    The check uses numba's dispatcher internals (``overloads``, ``_cache.load_overload``, as
+    ``Dispatcher.compile`` does); where they are missing it answers True (the call compiles,
+    as before).
+    """
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        if sig in dispatcher.overloads:
+            return True
+        with global_compiler_lock:
+            cres = dispatcher._cache.load_overload(sigutils.normalize_signature(sig)[0],
+                                                   dispatcher.targetctx)
+            if cres is None:
+                return False
+            dispatcher.targetctx.insert_user_function(cres.entry_point, cres.fndesc,
+                                                      [cres.library])
+            dispatcher.add_overload(cres)
+        return True
+    except AttributeError:  # pragma: no cover - another numba's internals
+        return True
+
+
+def max_threads() -> int:
+    """The most threads any kernel may use: ``NUMBA_NUM_THREADS`` (default: the CPU count)."""
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def get_num_threads() -> int:
+    """Threads the kernels may use in this Python thread (default :func:`max_threads`); unlike
+    ``numba.get_num_threads`` this does not start numba's threading layer."""
+    return getattr(_local, "n", max_threads())
+
 
 def set_num_threads(n: int) -> int:
-    """Let the parallel kernels use at most ``n`` threads (in this thread); returns the
-    previous count. The threading layer is chosen above, before numba launches it."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+    """Let the kernels use at most ``n`` threads (in this thread); returns the previous count.
+    The threading layer is chosen above, before numba launches it."""
+    before = get_num_threads()
+    _local.n = max(1, min(int(n), max_threads()))
+    numba.set_num_threads(_local.n)
     return before
 
 
@@ -28,4 +77,4 @@ def num_threads(n: int):
     try:
         yield
     finally:
-        numba.set_num_threads(before)
+        set_num_threads(before)
