@@ -5,7 +5,7 @@ Public API (imported lazily, so ``import meshtool`` stays cheap)::
     mesh = meshtool.load(path)                      # Mesh, file face order
     crit = meshtool.face_criteria(mesh.corner_normals)
     result = meshtool.bake(mesh, criterion="eta", threshold=0.005)
-    meshtool.save(mesh, result, "out.ply")
+    meshtool.save(result, "out.ply")                # what it wrote and what it dropped
     results = meshtool.bake_files(["meshes/"], "out/")
     results = meshtool.bake_files(["s3://lib/"], "s3://baked/", executor=dask_client)
 """
@@ -28,6 +28,10 @@ _LAZY = {
     "face_criteria": "meshtool.criteria",
     "FaceCriteria": "meshtool.criteria",
     "load": "meshtool.loading",
+    "Asset": "meshtool.asset",
+    "world_view": "meshtool.asset",
+    "read_asset": "meshtool.io",
+    "bake_file": "meshtool.bake",
     "compute_normals": "meshtool.normals",
     "bake": "meshtool.pipeline",
     "save": "meshtool.pipeline",

@@ -11,65 +11,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .asset import Asset, FaceSource, MeshCounts, frozen_array as _frozen
 from .errors import BadMeshError
 
 __all__ = ["Mesh", "FaceSource"]
 
 
-def _frozen(a, dtype=None):
-    if a is None:
-        return None
-    a = np.ascontiguousarray(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
-
-
 @dataclass(frozen=True, eq=False)
-class FaceSource:
-    """Where each face of a flattened (glTF) scene came from.
-
-    Attributes
-    ----------
-    face_node : (F,) int32
-        Index of the glTF node whose instance produced the face.
-    face_mesh : (F,) int32
-        Index of the glTF mesh.
-    face_primitive : (F,) int32
-        Index of the primitive inside that mesh.
-    face_local : (F,) int64
-        Index of the face inside that primitive, after strips and fans are converted to lists.
-    face_material : (F,) int32
-        glTF material index of the face's primitive (-1 when it has none).
-    node_similarity : dict[int, bool]
-        Per node index: True when its world transform is a rotation times a uniform scale
-        (the baked flags only hold for those, PAPER.md weakness 4).
-    materials : tuple of dict
-        Per glTF material index: ``{"name", "metallic", "roughness", "base_color"}`` (the
-        pbrMetallicRoughness factors, glTF defaults filled in).
-    mesh_names : tuple of str
-        Per glTF mesh index, its name ("" when unnamed).
-    """
-
-    face_node: np.ndarray
-    face_mesh: np.ndarray
-    face_primitive: np.ndarray
-    face_local: np.ndarray
-    face_material: np.ndarray | None = None
-    node_similarity: dict = field(default_factory=dict)
-    materials: tuple = ()
-    mesh_names: tuple = ()
-
-    def __post_init__(self):
-        if self.face_material is None:
-            object.__setattr__(self, "face_material", np.full(len(self.face_mesh), -1))
-        for name, dt in (("face_node", np.int32), ("face_mesh", np.int32),
-                         ("face_primitive", np.int32), ("face_local", np.int64),
-                         ("face_material", np.int32)):
-            object.__setattr__(self, name, _frozen(getattr(self, name), dt))
-
-
-@dataclass(frozen=True, eq=False)
-class Mesh:
+class Mesh(MeshCounts):
     """A triangle mesh with per-corner normals, in file face order.
 
     Attributes
@@ -103,6 +52,9 @@ class Mesh:
         ``"ply"``, ``"obj"``, ``"stl"``, ``"off"``, ``"gltf"`` or ``"glb"``.
     warnings : tuple of str
         What was wrong with the input and how it was handled (counted).
+    asset : Asset or None
+        The asset the mesh is the geometric view of (everything else the file carries:
+        attributes, materials, comments, glTF instances); None for a mesh built in memory.
     """
 
     vertices: np.ndarray
@@ -117,6 +69,7 @@ class Mesh:
     path: str | None = None
     format: str | None = None
     warnings: tuple = ()
+    asset: Asset | None = None
 
     def __post_init__(self):
         v = np.asarray(self.vertices)
@@ -165,14 +118,6 @@ class Mesh:
             object.__setattr__(self, "corner_normals", cn)
             return cn
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-
-    @property
-    def n_faces(self) -> int:
-        return int(self.faces.shape[0])
-
-    @property
-    def n_vertices(self) -> int:
-        return int(self.vertices.shape[0])
 
     def face_areas(self) -> np.ndarray:
         """(F,) float64 triangle areas (0 for degenerate faces)."""

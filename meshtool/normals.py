@@ -12,6 +12,7 @@ from typing import Literal
 
 import numpy as np
 
+from .asset import Asset
 from .errors import BadMeshError, BadParameterError
 from .mesh import Mesh
 
@@ -173,4 +174,5 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
                 normals_source=source, authored_normals=authored,
                 vertex_attributes=dict(getattr(raw, "vertex_attributes", None) or {}),
                 face_source=getattr(raw, "face_source", None), path=path,
-                format=getattr(raw, "format", None), warnings=tuple(warnings))
+                format=getattr(raw, "format", None), warnings=tuple(warnings),
+                asset=raw if isinstance(raw, Asset) else getattr(raw, "asset", None))

@@ -1,29 +1,31 @@
-"""The bake: normals -> criteria -> flags -> files, for one mesh and for a batch of files.
+"""The bake of a batch of files (and, re-exported from :mod:`meshtool.bake`, of one mesh).
 
 Stages (each a function of plain records)::
 
     mesh = meshtool.load(path)                       # Mesh: file face order, corner normals
     result = bake(mesh, criterion="eta")             # BakeResult: per-face eta, bound, flags
-    save(mesh, result, "out.ply")                    # PLY / glTF / GLB, atomic
+    save(result, "out.ply")                          # PLY / glTF / GLB, atomic
     results = bake_files(["in/"], "out/", jobs=2)    # list of FileResult -> summary.json
 
-The flags are computed from the normals exactly as they are written (float32), so a reader
-that recomputes the criteria from the file's normals gets the same flags (docs/schema.md).
+The single-mesh bake (records, :func:`bake`, :func:`save`) lives in :mod:`meshtool.bake`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
-
+from .bake import (SCHEMA_VERSION, BakeParameters, BakeResult, BakeStats, FileResult, bake,
+                   bake_file, criteria_from_stored, ply_vertex_properties, save, split_corners,
+                   stored_normals)
+from .bake.core import Criterion, NormalsMode, _threshold_for
+from .bake.records import json_safe as _json_safe
+from .bake.save import _input_stamp
 from .errors import BadParameterError, MeshtoolError
 from .io.remote import is_url
 from .mesh import Mesh
@@ -31,592 +33,13 @@ from .mesh import Mesh
 __all__ = ["bake", "save", "bake_files", "BakeResult", "BakeStats", "BakeParameters",
            "FileResult", "SCHEMA_VERSION", "output_path_for", "write_summary"]
 
-#: Version tag written into every output (PLY header record, glTF extras).
-SCHEMA_VERSION = "meshtool/1"
-
-Criterion = Literal["eta", "eta-quadratic", "eta-linear", "bound"]
-NormalsMode = Literal["auto", "file", "area", "angle", "uniform"]
 OutFormat = Literal["ply", "glb", "gltf", "same"]
-
-#: Faces per chunk when gathering corner normals for the criteria (bounds peak memory).
-CHUNK_FACES = 1 << 20
-
-
-# --------------------------------------------------------------------------- records
-
-@dataclass(frozen=True)
-class BakeParameters:
-    """Everything that decides the flags; recorded in every output and compared on reruns."""
-
-    criterion: str = "eta"
-    threshold: float = 0.005
-    normals: str = "auto"
-    crease_angle_deg: float | None = None
-    scene: str | None = None          # content hash of the scene file, None without a scene
-
-    def __post_init__(self):
-        from .criteria import CRITERIA
-        if self.criterion not in CRITERIA:
-            raise BadParameterError(
-                f"unknown criterion {self.criterion!r}; choose from {', '.join(CRITERIA)}")
-        thr = float(self.threshold)
-        if not math.isfinite(thr):
-            raise BadParameterError(f"threshold must be a finite number, got {self.threshold!r}")
-        object.__setattr__(self, "threshold", thr)
-        if self.normals not in ("auto", "file", "area", "angle", "uniform"):
-            raise BadParameterError(
-                f"unknown normals mode {self.normals!r}; choose from auto, file, area, angle, uniform")
-        if self.crease_angle_deg is not None:
-            c = float(self.crease_angle_deg)
-            if not (0 <= c <= 180):
-                raise BadParameterError(f"crease angle must be in [0, 180] degrees, got {c}")
-            object.__setattr__(self, "crease_angle_deg", c)
-
-    def to_json(self) -> dict:
-        return asdict(self)
-
-
-@dataclass(frozen=True)
-class BakeStats:
-    """Per-mesh statistics of a bake (what summary.json and the report show).
-
-    Attributes
-    ----------
-    faces, vertices : int
-        Counts of the mesh baked (vertices before any crease split).
-    faces_normalize : int
-        Faces with normalize = 1 (the renderer must renormalize).
-    faces_skip : int
-        Faces that may skip normalization.
-    skip_rate : float
-        ``faces_skip / faces`` (0 for an empty mesh).
-    skip_rate_area : float
-        Fraction of the surface area that may skip (0 when the total area is 0).
-    faces_undefined : int
-        Faces whose criterion is undefined (+inf: zero or non-finite normal).
-    faces_degenerate : int
-        Zero-area faces or faces with a repeated vertex (always normalize = 1).
-    faces_highlight : int or None
-        Faces where a highlight is possible (None when nothing specular was evaluated).
-    eta_max, eta_mean : float or None
-        Over faces with a finite eta (None when there is none).
-    normals_source : str
-        Where the normals came from (``Mesh.normals_source``).
-    effects : dict
-        What the guard evaluated and the seconds each took.
-    seconds : dict
-        Seconds per stage of :func:`bake` (``normals``, ``criteria``, ``decide``).
-    """
-
-    faces: int
-    vertices: int
-    faces_normalize: int
-    faces_skip: int
-    skip_rate: float
-    skip_rate_area: float
-    faces_undefined: int
-    faces_degenerate: int
-    faces_highlight: int | None
-    eta_max: float | None
-    eta_mean: float | None
-    normals_source: str
-    effects: dict = field(default_factory=dict)
-    seconds: dict = field(default_factory=dict)
-
-    def to_json(self) -> dict:
-        return _json_safe(asdict(self))
-
-
-@dataclass(frozen=True, eq=False)
-class BakeResult:
-    """The per-face outcome of :func:`bake`, keyed by the mesh's face index.
-
-    Attributes
-    ----------
-    eta : (F,) float64
-        Paper eq. (1) from the stored (float32) normals; +inf where undefined.
-    bound : (F,) float64
-        Exact worst relative diffuse error; +inf where undefined.
-    value : (F,) float64
-        The chosen criterion's values (``eta`` itself for ``criterion="eta"``).
-    normalize : (F,) bool
-        True = the renderer must renormalize on this face.
-    highlight : (F,) bool or None
-        True = a highlight is possible (None when no specular material was evaluated).
-    vertex_normals : (V, 3) float32 or None
-        The normals written with the flags (None when corners were split at creases).
-    corner_normals : (F, 3, 3) float32 or None
-        The written corner normals when ``vertex_normals`` is None.
-    mesh : Mesh
-        The mesh that was baked (its normals may have been recomputed for ``normals=``).
-    params : BakeParameters
-    stats : BakeStats
-    warnings : tuple of str
-    """
-
-    eta: np.ndarray
-    bound: np.ndarray
-    value: np.ndarray
-    normalize: np.ndarray
-    highlight: np.ndarray | None
-    vertex_normals: np.ndarray | None
-    corner_normals: np.ndarray | None
-    mesh: Mesh
-    params: BakeParameters
-    stats: BakeStats
-    warnings: tuple = ()
-
-
-@dataclass(frozen=True)
-class FileResult:
-    """One file of a batch: what summary.json lists (a failed file is data, not a crash).
-
-    Attributes
-    ----------
-    input, output : str
-        Paths (output None when no output path could be made).
-    status : str
-        ``"baked"``, ``"skipped"`` (output up to date) or ``"failed"``.
-    faces, faces_normalize : int or None
-    skip_rate, skip_rate_area : float or None
-    faces_highlight : int or None
-    seconds : float
-        Wall time spent on the file in this run.
-    error : str or None
-        ``"PATH: reason"`` when the file failed.
-    warnings : tuple of str
-    effects : dict
-        What the guard evaluated (and seconds), when reported.
-    """
-
-    input: str
-    output: str | None
-    status: str
-    faces: int | None = None
-    faces_normalize: int | None = None
-    skip_rate: float | None = None
-    skip_rate_area: float | None = None
-    faces_highlight: int | None = None
-    seconds: float = 0.0
-    error: str | None = None
-    warnings: tuple = ()
-    effects: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.status != "failed"
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["warnings"] = list(self.warnings)
-        return _json_safe(d)
-
-
-def _json_safe(obj):
-    """Replace non-finite floats by None and numpy scalars by Python ones (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    return obj
-
-
-# --------------------------------------------------------------------------- the bake
-
-def _criteria_module():
-    try:
-        from .kernels import criteria_fast as fast
-        if hasattr(fast, "face_eta") and hasattr(fast, "face_bound"):
-            return fast
-    except ImportError:  # pragma: no cover
-        pass
-    from .kernels import criteria as ref
-    return ref
-
-
-def stored_normals(mesh: Mesh) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """The normals as they will be written: float32 per vertex, or per corner after a crease split.
-
-    Returns
-    -------
-    vertex_normals : (V, 3) float32 or None
-    corner_normals : (F, 3, 3) float32 or None (only when ``vertex_normals`` is None)
-    """
-    if mesh.vertex_normals is not None:
-        return np.ascontiguousarray(mesh.vertex_normals, dtype=np.float32), None
-    return None, np.ascontiguousarray(mesh.corner_normals, dtype=np.float32)
-
-
-def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
-                         criterion: str = "eta"):
-    """Per-face criteria from float32 normals, evaluated in float64.
-
-    ``eta`` and ``bound`` come from one compiled pass that reads the normals through the
-    faces (no (F, 3, 3) gather); another criterion is evaluated on corner normals gathered in
-    chunks of :data:`CHUNK_FACES` faces.
-
-    Parameters
-    ----------
-    faces : (F, 3) int
-    vertex_normals32 : (V, 3) float32, optional
-    corner_normals32 : (F, 3, 3) float32, optional (when ``vertex_normals32`` is None)
-    criterion : str
-        Also evaluated when it is not ``eta`` or ``bound``.
-
-    Returns
-    -------
-    FaceCriteria
-        ``eta``, ``bound`` and the chosen criterion filled (float64, +inf where undefined);
-        the other fields are None.
-    """
-    from .criteria import CRITERIA, FaceCriteria
-    from .kernels.bake_stats import face_eta_bound_stored
-    field_name = CRITERIA[criterion]
-    faces = np.asarray(faces)
-    n = len(faces)
-    # eta and bound in one compiled pass that reads the float32 normals through the faces
-    eta, bound = face_eta_bound_stored(faces, vertex_normals32, corner_normals32)
-    extra = None
-    if field_name not in ("eta", "bound"):   # another criterion: gathered in chunks
-        from .kernels import criteria as ref
-        mod = _criteria_module()
-        extra_fn = getattr(mod, "face_" + field_name, None) or getattr(ref, "face_" + field_name)
-        extra = np.empty(n)
-        buf = np.empty((min(n, CHUNK_FACES), 3, 3))
-        for s in range(0, n, CHUNK_FACES):
-            e = min(n, s + CHUNK_FACES)
-            cn = buf[: e - s]
-            if vertex_normals32 is not None:
-                cn[...] = vertex_normals32[faces[s:e]]
-            else:
-                cn[...] = corner_normals32[s:e]
-            extra[s:e] = extra_fn(cn)
-    kw = {"eta": eta, "bound": bound, "eta_naive": None, "eta_linear": None,
-          "eta_quadratic": None}
-    if extra is not None:
-        kw[field_name] = extra
-    return FaceCriteria(**kw)
-
-
-def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):
-    """Recompute the mesh's normals when ``normals``/``crease_angle_deg`` ask for it."""
-    if normals is None and crease_angle_deg is None:
-        return mesh
-    from .io.base import RawMesh
-    from .normals import compute_normals
-    raw = RawMesh(vertices=mesh.vertices, faces=mesh.faces, normals=mesh.authored_normals,
-                  format=mesh.format or "ply", path=mesh.path or "",
-                  vertex_attributes=dict(mesh.vertex_attributes), face_source=mesh.face_source,
-                  warnings=list(mesh.warnings))
-    return compute_normals(raw, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
-
-
-def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
-         normals: NormalsMode | None = None, crease_angle_deg: float | None = None,
-         scene=None) -> BakeResult:
-    """Compute the per-face flags of a mesh.
-
-    Parameters
-    ----------
-    mesh : Mesh or path
-        A :class:`~meshtool.mesh.Mesh` (from :func:`meshtool.load`) or a file path (loaded
-        with ``normals`` and ``crease_angle_deg``).
-    criterion : {"eta", "eta-quadratic", "eta-linear", "bound"}
-        Which value is compared with ``threshold`` (``eta`` = paper eq. 1).
-    threshold : float, optional
-        A face may skip normalization where its value is at most this (and the guard agrees).
-        Default: the scene's diffuse budget with a scene, else 0.005.
-    normals : {"auto", "file", "area", "angle", "uniform"}, optional
-        When given with a Mesh, its normals are recomputed that way (None keeps them).
-    crease_angle_deg : float, optional
-        Split corner normals at sharper edges (computed normals only).
-    scene : meshtool.scene.Scene, optional
-        Enables the specular guard (lights, cameras, materials).
-
-    Returns
-    -------
-    BakeResult
-
-    Raises
-    ------
-    MeshtoolError
-        Bad parameters (``BadParameterError``) or a mesh that cannot be processed.
-
-    Examples
-    --------
-    >>> import numpy as np, meshtool
-    >>> from meshtool.mesh import Mesh
-    >>> n = np.tile([0.0, 0.0, 1.0], (1, 3, 1))
-    >>> m = Mesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]],
-    ...          corner_normals=n, vertex_normals=n[0])
-    >>> r = meshtool.bake(m)
-    >>> bool(r.normalize[0]), float(r.eta[0]), r.stats.skip_rate
-    (False, 0.0, 1.0)
-    """
-    threshold = _threshold_for(threshold, scene)
-    params = BakeParameters(criterion=criterion, threshold=threshold,
-                            normals=normals or "auto", crease_angle_deg=crease_angle_deg,
-                            scene=None if scene is None else _scene_tag(scene))
-    t0 = time.perf_counter()
-    if not isinstance(mesh, Mesh):
-        from .loading import load
-        mesh = load(mesh, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
-    else:
-        mesh = _renormal(mesh, normals, crease_angle_deg)
-    t1 = time.perf_counter()
-    vn32, cn32 = stored_normals(mesh)
-    crit = criteria_from_stored(mesh.faces, vn32, cn32, criterion=criterion)
-    t2 = time.perf_counter()
-    from .guard import decide_normalize
-    kw = {}
-    if scene is not None:   # the highlight test reads the normals: give it the stored ones
-        kw["corner_normals"] = (vn32.astype(np.float64)[mesh.faces] if vn32 is not None
-                                else cn32.astype(np.float64))
-    decision = decide_normalize(crit, criterion=criterion, threshold=params.threshold,
-                                face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh,
-                                **kw)
-    t3 = time.perf_counter()
-    normalize = np.asarray(decision.normalize, dtype=bool)
-    highlight = None if decision.highlight is None else np.asarray(decision.highlight, dtype=bool)
-    value = crit.get(criterion)
-    stats = _stats(mesh, crit.eta, value, normalize, highlight, dict(decision.effects),
-                   {"normals": t1 - t0, "criteria": t2 - t1, "decide": t3 - t2})
-    return BakeResult(eta=crit.eta, bound=crit.bound, value=value, normalize=normalize,
-                      highlight=highlight, vertex_normals=vn32, corner_normals=cn32, mesh=mesh,
-                      params=params, stats=stats, warnings=tuple(mesh.warnings))
-
-
-def _threshold_for(threshold, scene) -> float:
-    """The explicit threshold, else the scene's diffuse budget, else 0.005."""
-    if threshold is not None:
-        return threshold
-    if scene is not None and getattr(scene, "diffuse_budget", None) is not None:
-        return float(scene.diffuse_budget)
-    return 0.005
-
-
-def _scene_tag(scene) -> str:
-    tag = getattr(scene, "source_hash", None) or getattr(scene, "path", None)
-    return str(tag) if tag else "scene"
-
-
-def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStats:
-    n = mesh.n_faces
-    n_norm = int(np.count_nonzero(normalize))
-    skip = ~normalize
-    areas = mesh.face_areas()        # compiled, scale-robust (no overflow at 1e100)
-    total = float(areas.sum())
-    skip_area = float(np.add.reduce(areas, where=skip)) if n else 0.0  # no BLAS (np.dot)
-    del areas
-    finite = np.isfinite(eta)
-    eta_f = eta[finite]
-    return BakeStats(
-        faces=n, vertices=mesh.n_vertices, faces_normalize=n_norm, faces_skip=n - n_norm,
-        skip_rate=(n - n_norm) / n if n else 0.0,
-        skip_rate_area=skip_area / total if total > 0 else 0.0,
-        faces_undefined=int(np.count_nonzero(~np.isfinite(value))),
-        faces_degenerate=int(np.count_nonzero(mesh.face_degenerate)),
-        faces_highlight=None if highlight is None else int(np.count_nonzero(highlight)),
-        eta_max=float(eta_f.max()) if eta_f.size else None,
-        eta_mean=float(eta_f.mean()) if eta_f.size else None,
-        normals_source=mesh.normals_source, effects=effects, seconds=seconds)
-
-
-# --------------------------------------------------------------------------- writing
 
 _GLTF_FORMATS = ("gltf", "glb")
 
-
-def _format_for(path, fmt) -> str:
-    ext = os.path.splitext(str(path))[1].lower()
-    if fmt in (None, "same"):
-        if ext in (".ply", ".gltf", ".glb"):
-            return ext[1:]
-        raise BadParameterError(f"cannot tell the output format from extension {ext!r}", path)
-    if fmt not in ("ply", "gltf", "glb"):
-        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf or same")
-    return fmt
-
-
-def _input_stamp(path) -> dict | None:
-    try:
-        st = os.stat(path)
-    except (OSError, TypeError):
-        return None
-    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
-
-
-def _record(result: BakeResult, source=None) -> dict:
-    from .io.base import record_stats
-    rec = {"schema": SCHEMA_VERSION, "parameters": result.params.to_json(),
-           "stats": record_stats(result.stats.to_json())}
-    if source is not None:
-        rec["input"] = {"name": os.path.basename(str(source)), **(_input_stamp(source) or {})}
-    return _json_safe(rec)
-
-
-def ply_vertex_properties(vertex_attributes: dict, n_vertices: int) -> dict:
-    """Flatten a Mesh's ``vertex_attributes`` into scalar PLY vertex properties.
-
-    Colours (``color``, ``colors``, ``rgba``, ``vertex_colors``; (V, 3|4)) become
-    ``red green blue [alpha]`` (uchar when integer, else float), texture coordinates
-    (``texcoord``, ``uv``, ``texcoord_0``; (V, 2)) become ``s t``; other (V, k) arrays
-    become ``NAME_0 .. NAME_k-1``; 1-D arrays keep their name. Floats are written as float32
-    (like the positions), 64-bit integers as int32. Names that would clash with
-    ``x y z nx ny nz`` are dropped.
-    """
-    out: dict = {}
-    reserved = {"x", "y", "z", "nx", "ny", "nz"}
-    for key, arr in (vertex_attributes or {}).items():
-        a = np.asarray(arr)
-        if a.ndim == 0 or len(a) != n_vertices or a.dtype.kind not in "uif" or a.ndim > 2:
-            continue
-        if a.dtype == np.int64 or a.dtype == np.uint64:
-            a = a.astype(np.int32)
-        if a.dtype.kind == "f" and a.dtype != np.float32:   # float32 like the positions
-            a = a.astype(np.float32)
-        lk = str(key).lower()
-        if a.ndim == 1:
-            names = [str(key)]
-            cols = [a]
-        elif lk in ("color", "colors", "rgba", "rgb", "vertex_colors", "color_0") and a.shape[1] in (3, 4):
-            names = ["red", "green", "blue", "alpha"][: a.shape[1]]
-            cols = [a[:, i] for i in range(a.shape[1])]
-        elif lk in ("texcoord", "uv", "texcoord_0", "st") and a.shape[1] == 2:
-            names = ["s", "t"]
-            cols = [a[:, 0], a[:, 1]]
-        else:
-            names = [f"{key}_{i}" for i in range(a.shape[1])]
-            cols = [a[:, i] for i in range(a.shape[1])]
-        for nm, col in zip(names, cols):
-            # PLY headers are ASCII: a non-ASCII name (e.g. a corrupt input's) is dropped
-            if nm in reserved or nm in out or not (nm.isascii() and nm.isidentifier()):
-                continue
-            out[nm] = np.ascontiguousarray(col)
-    return out
-
-
-def split_corners(faces, corner_normals32):
-    """Split vertices so that each corner's normal is a vertex normal (crease-split normals).
-
-    Parameters
-    ----------
-    faces : (F, 3) int
-    corner_normals32 : (F, 3, 3) float32
-
-    Returns
-    -------
-    new_faces : (F, 3) int64
-    source_vertex : (V', ) int64
-        The original vertex of every new vertex.
-    vertex_normals32 : (V', 3) float32
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    n = len(faces)
-    key = np.empty((3 * n, 4), dtype=np.uint32)
-    key[:, 0] = faces.reshape(-1).astype(np.uint32)
-    key[:, 1:] = np.ascontiguousarray(corner_normals32).reshape(-1, 3).view(np.uint32)
-    hi = (faces.reshape(-1) >> 32).astype(np.uint32)
-    k = np.concatenate([hi[:, None], key], axis=1) if hi.any() else key
-    kv = np.ascontiguousarray(k).view(np.dtype((np.void, k.dtype.itemsize * k.shape[1]))).ravel()
-    _, first, inverse = np.unique(kv, return_index=True, return_inverse=True)
-    new_faces = inverse.reshape(n, 3).astype(np.int64)
-    source_vertex = faces.reshape(-1)[first]
-    normals = np.ascontiguousarray(corner_normals32).reshape(-1, 3)[first]
-    return new_faces, source_vertex, normals
-
-
-def _ply_face_properties(result: BakeResult) -> dict:
-    # the writer casts each block to float32 (as astype would): no (F,) float32 copies here.
-    # quality = eta in float32 with +inf (undefined, or beyond float32) as the float32 maximum
-    with np.errstate(over="ignore"):
-        quality = np.fmin(result.eta, np.finfo(np.float32).max, dtype=np.float32)
-    props = {"eta": result.eta, "bound": result.bound, "normalize": result.normalize,
-             "quality": quality}
-    if result.highlight is not None:
-        props["highlight"] = result.highlight
-    return props
-
-
-def _save_ply(mesh: Mesh, result: BakeResult, path, source=None) -> None:
-    from .io.ply_write import write_ply
-    faces, vertices = mesh.faces, mesh.vertices
-    vprops = ply_vertex_properties(mesh.vertex_attributes, mesh.n_vertices)
-    if result.vertex_normals is not None:
-        vn = result.vertex_normals
-    else:
-        faces, src, vn = split_corners(mesh.faces, result.corner_normals)
-        vertices = mesh.vertices[src]
-        vprops = {k: v[src] for k, v in vprops.items()}
-    write_ply(path, vertices, faces, vn, face_properties=_ply_face_properties(result),
-              vertex_properties=vprops, record=_record(result, source))
-
-
-def save(mesh: Mesh, result: BakeResult, path, *, format: OutFormat | None = None,
-         gltf_layout: Literal["split", "portable"] = "split", source=None) -> Path:
-    """Write a baked mesh with its flags (atomically: temporary file, then rename).
-
-    Parameters
-    ----------
-    mesh : Mesh
-    result : BakeResult
-        From ``bake(mesh, ...)``.
-    path : str or PathLike
-        Output file; its extension gives the format unless ``format`` is given.
-    format : {"ply", "glb", "gltf"}, optional
-    gltf_layout : {"split", "portable"}
-        glTF only: two primitives per primitive (default) or unwelded with ``_ETA`` and
-        ``_NORMALIZE`` vertex attributes.
-    source : path, optional
-        The input file, recorded (name, size, mtime) so that reruns can skip up-to-date outputs.
-
-    Returns
-    -------
-    Path
-        The written file.
-
-    Raises
-    ------
-    MeshtoolError
-        The mesh and result do not match, or the file cannot be written.
-    """
-    path = Path(path)
-    fmt = _format_for(path, format)
-    if result.mesh is not mesh and result.mesh.n_faces != mesh.n_faces:
-        raise BadParameterError(
-            f"result is for a mesh of {result.mesh.n_faces} faces, not {mesh.n_faces}", path)
-    if source is None:
-        source = mesh.path
-    if source is not None and os.path.exists(str(source)) and _same_file(source, path):
-        raise BadParameterError(f"refusing to overwrite the input {source}", path)
-    try:
-        if fmt == "ply":
-            _save_ply(result.mesh, result, path, source)
-        else:
-            from .io import gltf_write
-            gltf_write.save_gltf(result.mesh, result, path, fmt=fmt, layout=gltf_layout,
-                                 record=_record(result, source))
-    except MeshtoolError:
-        raise
-    except OSError as exc:
-        raise MeshtoolError(f"cannot write: {exc.strerror or exc}", path) from exc
-    return path
-
-
-def _same_file(a, b) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.abspath(a) == os.path.abspath(b)
+# names earlier versions of this module defined (kept importable from here)
+_KEPT = (Mesh, BakeStats, criteria_from_stored, ply_vertex_properties, split_corners,
+         stored_normals)
 
 
 # --------------------------------------------------------------------------- batch
@@ -729,6 +152,8 @@ class _Job:
     overwrite: bool
     scene: object | None    # the parsed Scene: workers need not reach the scene file
     fresh: bool = False     # the output did not exist when the batch began (executor runs)
+    asset_root: str | None = None        # where the inputs' resources may lie
+    skip_outside_resources: bool = False
 
 
 def _file_result(src, dst, status, t0, stats: dict | None = None, error=None, warnings=(),
@@ -779,28 +204,11 @@ def _bake_one(job: _Job) -> FileResult:
                 raise BadParameterError(
                     f"output {dst} exists and was not written by meshtool "
                     "(use --overwrite to replace it)", src)
-        scene = job.scene
-        from .io import format_of
-        in_fmt = format_of(src)
-        try:
-            from .resources import check_file_memory
-            check_file_memory(src)
-        except ImportError:  # pragma: no cover
-            pass
-        if in_fmt in _GLTF_FORMATS and job.fmt in _GLTF_FORMATS:
-            from .io import gltf_write
-            stats, warns = gltf_write.bake_gltf_file(
-                src, dst, job.params, fmt=job.fmt, layout=job.layout, scene=scene,
-                record_extra={"input": {"name": src.name, **(_input_stamp(src) or {})}})
-            return _file_result(src, dst, "baked", t0, stats, warnings=warns)
-        from .loading import load
-        mesh = load(src, normals=job.params.normals, crease_angle_deg=job.params.crease_angle_deg)
-        result = bake(mesh, criterion=job.params.criterion, threshold=job.params.threshold,
-                      scene=scene)
-        result = _with_params(result, job.params)
-        save(mesh, result, dst, format=job.fmt, gltf_layout=job.layout, source=src)
-        return _file_result(src, dst, "baked", t0, result.stats.to_json(),
-                            warnings=result.warnings)
+        fb = bake_file(src, dst, params=job.params, fmt=job.fmt, layout=job.layout,
+                       scene=job.scene, asset_root=job.asset_root,
+                       skip_outside_resources=job.skip_outside_resources)
+        return replace(_file_result(src, dst, "baked", t0, fb.stats, warnings=fb.warnings),
+                       dropped=fb.dropped)
     except MeshtoolError as exc:
         err = exc if exc.path else exc.with_path(src)
         return _file_result(src, dst, "failed", t0, error=str(err))
@@ -1035,7 +443,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                normals: NormalsMode = "auto", crease_angle_deg: float | None = None,
                format: OutFormat = "same", gltf_layout: Literal["split", "portable"] = "split",
                jobs: int | None = None, overwrite: bool = False, scene=None,
-               summary: bool = True, progress=None, executor=None) -> list[FileResult]:
+               summary: bool = True, progress=None, executor=None, asset_root=None,
+               skip_outside_resources: bool = False) -> list[FileResult]:
     """Bake files and folders into ``outdir`` (mirroring relative paths); a bad file is data.
 
     Parameters
@@ -1067,6 +476,11 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         parsed. A worker that dies is retried by
         the executor (Dask does); a file written by a try whose worker died before reporting
         is listed as baked, once.
+    asset_root : path, optional
+        The folder every input's resources (glTF buffers and images, OBJ ``mtllib`` and
+        maps, PLY ``TextureFile``) must lie in; default: each input's own folder.
+    skip_outside_resources : bool
+        A resource outside that folder is listed under ``dropped`` instead of failing the file.
 
     Returns
     -------
@@ -1126,7 +540,9 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         fresh = executor is not None and not (str(dst) in existing if remote_out
                                               else Path(dst).exists())
         jobs_list.append((i, _Job(str(src), str(dst), params, fmt, gltf_layout, overwrite,
-                                  scene_obj, fresh=fresh)))
+                                  scene_obj, fresh=fresh,
+                                  asset_root=None if asset_root is None else str(asset_root),
+                                  skip_outside_resources=skip_outside_resources)))
     n_jobs = jobs or os.cpu_count() or 1
     if executor is not None:
         _run_on_executor(executor, jobs_list, plan, results, progress)

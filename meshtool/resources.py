@@ -18,12 +18,11 @@ True
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import struct
 
-from .errors import ResourceError
+from .errors import MeshtoolError, ResourceError
 
 #: BLAS thread pools: meshtool only calls BLAS on (N, 3) arrays, and OpenBLAS's idle threads
 #: spin after each such call (one np.dot per bake cost ~1 s of CPU over a 20-file batch and
@@ -153,7 +152,8 @@ def _off_counts(head: bytes):
 
 
 def _gltf_counts(doc: dict):
-    """(faces, vertices) over the default scene's node tree; None if it is not a tree."""
+    """(faces, vertices) over the default scene's mesh instances (the glTF layer's traversal);
+    None if the node graph is not a tree."""
     acc = doc.get("accessors") or []
 
     def count(i):
@@ -162,34 +162,26 @@ def _gltf_counts(doc: dict):
         except (IndexError, TypeError, AttributeError, ValueError):
             return 0
 
+    from .gltf import mesh_instances     # numpy: kept off the CLI's start (BLAS settings)
+
     mesh_cost = []
     for m in doc.get("meshes") or []:
         f = v = 0
-        for p in (m or {}).get("primitives") or []:
+        for p in (m or {}).get("primitives") or [] if isinstance(m, dict) else []:
+            if not isinstance(p, dict):
+                continue
             mode = p.get("mode", 4)
             nv = count((p.get("attributes") or {}).get("POSITION", -1))
             ni = count(p["indices"]) if "indices" in p else nv
             v += nv
             f += ni // 3 if mode == 4 else max(ni - 2, 0) if mode in (5, 6) else 0
         mesh_cost.append((f, v))
-    nodes = doc.get("nodes") or []
-    scenes = doc.get("scenes") or []
-    roots = (scenes[doc.get("scene", 0)] or {}).get("nodes", []) if scenes else range(len(nodes))
-    total_f = total_v = 0
-    stack, seen = list(roots), set()
-    while stack:
-        i = stack.pop()
-        if not isinstance(i, int) or not 0 <= i < len(nodes):
-            continue
-        if i in seen:      # a cycle or two parents (invalid glTF): the reader reports it
-            return None
-        seen.add(i)
-        node = nodes[i] or {}
-        m = node.get("mesh")
-        if isinstance(m, int) and 0 <= m < len(mesh_cost):
-            total_f += mesh_cost[m][0]
-            total_v += mesh_cost[m][1]
-        stack.extend(node.get("children") or [])
+    try:
+        instances = mesh_instances(doc)
+    except MeshtoolError:            # a cycle or two parents (invalid glTF): the reader says so
+        return None
+    total_f = sum(mesh_cost[i.mesh][0] for i in instances if i.mesh < len(mesh_cost))
+    total_v = sum(mesh_cost[i.mesh][1] for i in instances if i.mesh < len(mesh_cost))
     return total_f, total_v
 
 
@@ -244,23 +236,15 @@ def declared_counts(path) -> tuple[int, int] | None:
                 fh.seek(0)
                 nf = _count_records(fh, (b"endfacet",), lower=True)[0]
                 return nf, 3 * nf
-            if ext == ".glb":
-                if len(head) < 20 or head[:4] != b"glTF":
-                    return None
-                jlen = struct.unpack_from("<I", head, 12)[0]
-                fh.seek(20)
-                doc = json.loads(fh.read(min(jlen, 1 << 28)).decode("utf-8", "replace"))
-                return _gltf_counts(doc)
-            if ext == ".gltf":
-                fh.seek(0)
-                doc = json.loads(fh.read(1 << 28).decode("utf-8", "replace"))
-                return _gltf_counts(doc)
+            if ext in (".glb", ".gltf"):
+                from .gltf import read_json
+                return _gltf_counts(read_json(p))
             if ext == ".obj":
                 fh.seek(0)
                 nf, nv = _count_records(fh, (b"\nf ", b"\nv "))
                 return nf, nv
     except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError, struct.error,
-            RecursionError):
+            RecursionError, MeshtoolError):
         return None
     return None
 

@@ -468,7 +468,7 @@ def _bake_and_check(mesh, path, bake_dir):
     assert norm.dtype == bool and norm.shape == (mesh.n_faces,)
     assert norm[~np.isfinite(result.value)].all()
     out = Path(bake_dir) / (Path(path).stem + ".ply")
-    save(mesh, result, out)
+    save(result, out)
     face = PlyData.read(str(out))["face"]
     assert face.count == mesh.n_faces
     assert np.array_equal(np.asarray(face["normalize"]) == 1.0, norm)

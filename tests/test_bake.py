@@ -133,7 +133,7 @@ def test_bake_accepts_a_path(tmp_path):
     pytest.importorskip("meshtool.normals")
     m = sphere_mesh(1)
     out = tmp_path / "s.ply"
-    meshtool.save(m, bake(m), out)
+    meshtool.save(bake(m), out)
     try:
         r = meshtool.bake(out)
     except NotImplementedError:

@@ -32,7 +32,7 @@ def _stage_peaks(path, out) -> dict:
         peaks["bake"] = tracemalloc.get_traced_memory()[1]
         peaks["held"] = tracemalloc.get_traced_memory()[0]
         tracemalloc.reset_peak()
-        save(mesh, result, out)
+        save(result, out)
         peaks["save"] = tracemalloc.get_traced_memory()[1]
         return peaks
     finally:

@@ -59,7 +59,7 @@ def test_highlight_vetoes_only_and_is_written(tmp_path):
     assert r.stats.faces_highlight == int(r.highlight.sum())
     assert r.stats.effects
     out = tmp_path / "s.ply"
-    meshtool.save(m, r, out)
+    meshtool.save(r, out)
     f = plyfile.PlyData.read(str(out))["face"]
     assert [p.name for p in f.properties][-1] == "highlight"
     np.testing.assert_array_equal(f["highlight"], r.highlight.astype(np.float32))
@@ -89,14 +89,15 @@ def test_cli_scene_summary(tmp_path):
 
 def test_gltf_with_scene_writes_highlight(shared_meshes, tmp_path):
     import base64
-    from meshtool.io.gltf_write import bake_gltf_file, load_gltf
-    from meshtool.pipeline import BakeParameters
+    from meshtool.bake import BakeParameters, bake_file
+    from meshtool.gltf import read_json
     src = shared_meshes / "gltf" / "Suzanne-glTF" / "Suzanne.gltf"
     scene = _scene(0.5)
-    stats, _ = bake_gltf_file(src, tmp_path / "o.glb", BakeParameters(threshold=0.01),
-                              fmt="glb", scene=scene)
-    plain, _ = bake_gltf_file(src, tmp_path / "p.glb", BakeParameters(threshold=0.01), fmt="glb")
+    stats = bake_file(src, tmp_path / "o.glb", params=BakeParameters(threshold=0.01),
+                      fmt="glb", scene=scene).stats
+    plain = bake_file(src, tmp_path / "p.glb", params=BakeParameters(threshold=0.01),
+                      fmt="glb").stats
     assert stats["faces_highlight"] and stats["faces_normalize"] >= 0
-    info = load_gltf(tmp_path / "o.glb").doc["meshes"][0]["extras"]["meshtool"]["primitives"][0]
+    info = read_json(tmp_path / "o.glb")["meshes"][0]["extras"]["meshtool"]["primitives"][0]
     hl = np.frombuffer(base64.b64decode(info["highlight"]), np.uint8)
     assert len(hl) == info["faces"] and hl.sum() == stats["faces_highlight"]

@@ -164,8 +164,8 @@ def test_gltf_input_and_transform_warning(shared_meshes, tmp_path):
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "out" / "Box.glb").read_bytes()[:4] == b"glTF"
     assert "not a rotation times a uniform scale" in r.stderr and "VertexColorTest" in r.stderr
-    from meshtool.io.gltf_write import load_gltf
-    doc = load_gltf(tmp_path / "out" / "VertexColorTest.glb").doc
+    from meshtool.gltf import read_json
+    doc = read_json(tmp_path / "out" / "VertexColorTest.glb")
     warned = [m for m in doc["meshes"] if m["extras"]["meshtool"]["transform_warning"]]
     assert len(warned) == 1                   # one of its two meshes is under scale (1, 1, 0.074)...
     for p in warned[0]["primitives"]:         # ... and all its faces normalize
@@ -185,18 +185,18 @@ def test_internal_error_is_one_line_and_a_traceback_only_with_verbose(tmp_path, 
     the other file baked; the traceback only with --verbose (in-process, jobs 1)."""
     from click.testing import CliRunner
 
-    from meshtool import pipeline
+    import meshtool.bake.file as bake_file_module
     from meshtool.cli.bake import command
     _sphere(tmp_path / "good.ply", 1)
     _sphere(tmp_path / "bug.ply", 1)
-    real = pipeline.bake
+    real = bake_file_module.bake         # what meshtool.bake.bake_file calls per file
 
     def buggy(mesh, **kw):
         if mesh.path and mesh.path.endswith("bug.ply"):
             raise RuntimeError("boom")
         return real(mesh, **kw)
 
-    monkeypatch.setattr(pipeline, "bake", buggy)
+    monkeypatch.setattr(bake_file_module, "bake", buggy)
     for flags, traceback in (([], False), (["-v"], True)):
         r = CliRunner().invoke(command, [str(tmp_path / "good.ply"), str(tmp_path / "bug.ply"),
                                          "-o", str(tmp_path / "out"), "-j", "1", "--overwrite",

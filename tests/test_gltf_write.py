@@ -16,11 +16,10 @@ import pytest
 from conftest import shared_mesh_files
 from meshtool.criteria import face_criteria
 from meshtool.guard import skip_allowed
-from meshtool.io.gltf_write import (accessor_values, bake_gltf_file, load_gltf,
-                                    primitive_triangles_local, read_gltf_record)
+from meshtool.bake import BakeParameters, bake_file
+from meshtool.gltf import primitive_triangles, read_accessor, read_document, read_record
+from meshtool.gltf.materials import material_infos
 from meshtool.kernels.geometry import face_degenerate
-from meshtool.errors import BadParameterError
-from meshtool.pipeline import BakeParameters
 
 pytest.importorskip("meshtool.normals", reason="normals (compute_normals) not available yet")
 
@@ -37,6 +36,13 @@ CASES = [(p, lay) for p in ASSETS for lay in LAYOUTS]
 #: Lantern references Lantern_baseColor.png, which is absent from the data set (IO_ERROR). The
 #: output keeps the reference (meshtool never drops content) and warns; tangent-space warnings
 #: (no TANGENT for a normal-mapped material) come from the inputs. Everything else must be clean.
+
+
+def bake_gltf_file(src, dst, params, *, fmt, layout="split", scene=None, record_extra=None):
+    """meshtool.bake.bake_file, as (statistics, warnings)."""
+    fb = bake_file(src, dst, params=params, fmt=fmt, layout=layout, scene=scene,
+                   record_extra=record_extra)
+    return fb.stats, list(fb.warnings)
 
 
 def _validator():
@@ -165,9 +171,9 @@ def _split_groups(out, mesh):
         mt = (prim.get("extras") or {}).get("meshtool")
         if mt is None:
             continue
-        t = primitive_triangles_local(out, prim)
-        groups.append((mt, t, accessor_values(out, prim["attributes"]["NORMAL"], raw=True),
-                       accessor_values(out, prim["attributes"]["POSITION"]), prim))
+        t = primitive_triangles(out, prim)
+        groups.append((mt, t, read_accessor(out, prim["attributes"]["NORMAL"], raw=True),
+                       read_accessor(out, prim["attributes"]["POSITION"]), prim))
     return groups
 
 
@@ -178,7 +184,6 @@ def recompute(doc_in, mi, mt, t, normals, positions):
     a specular material from glTF metallic-roughness): diffuse criterion, then the guard.
     """
     from meshtool.guard import decide_normalize
-    from meshtool.io.gltf_write import _material_info
     from meshtool.mesh import FaceSource, Mesh
     n64 = normals.astype(np.float64)
     crit = face_criteria(n64[t])
@@ -186,7 +191,7 @@ def recompute(doc_in, mi, mt, t, normals, positions):
     k = len(t)
     fs = FaceSource(face_node=np.zeros(k), face_mesh=np.full(k, mi), face_primitive=np.zeros(k),
                     face_local=np.arange(k), face_material=np.full(k, mat),
-                    materials=_material_info(doc_in))
+                    materials=material_infos(doc_in))
     mesh = Mesh(vertices=positions, faces=t, corner_normals=n64[t], vertex_normals=n64,
                 face_source=fs)
     return decide_normalize(crit, criterion="eta", threshold=THRESHOLD,
@@ -196,12 +201,12 @@ def recompute(doc_in, mi, mt, t, normals, positions):
 def _outputs(baked, src, layout):
     """(output GltfSource, input document, bake statistics) of one baked case."""
     dst, stats, _ = baked[(src, layout)]
-    return load_gltf(dst), load_gltf(src).doc, stats
+    return read_document(dst), read_document(src).json, stats
 
 
 def _baked_meshes(out):
     """(mesh index, mesh, its extras.meshtool) of every mesh meshtool baked."""
-    for mi, mesh in enumerate(out.doc.get("meshes", [])):
+    for mi, mesh in enumerate(out.json.get("meshes", [])):
         info = (mesh.get("extras") or {}).get("meshtool")
         if info is not None:
             yield mi, mesh, info
@@ -240,7 +245,7 @@ def test_split_flags_equal_recomputation_from_stored_normals(src, baked):
 @pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
 def test_split_keeps_everything_else(src, baked):
     dst = baked[(src, "split")][0]
-    a, b = load_gltf(src).doc, load_gltf(dst).doc
+    a, b = read_document(src).json, read_document(dst).json
     for key in ("nodes", "textures", "samplers", "skins", "animations", "scenes", "scene",
                 "extensionsUsed", "extensionsRequired", "extensions", "cameras"):
         assert a.get(key) == b.get(key), key
@@ -273,12 +278,12 @@ def test_split_preserves_attribute_values(baked):
     """Vertex data read back through the accessors equals the input's (merged buffers)."""
     for src in ASSETS:
         dst = baked[(src, "split")][0]
-        a, b = load_gltf(src), load_gltf(dst)
-        for i in range(len(a.doc.get("accessors", []))):
-            if a.doc["accessors"][i].get("bufferView") is None and not a.doc["accessors"][i].get("sparse"):
+        a, b = read_document(src), read_document(dst)
+        for i in range(len(a.json.get("accessors", []))):
+            if a.json["accessors"][i].get("bufferView") is None and not a.json["accessors"][i].get("sparse"):
                 continue
-            np.testing.assert_array_equal(accessor_values(a, i, raw=True),
-                                          accessor_values(b, i, raw=True))
+            np.testing.assert_array_equal(read_accessor(a, i, raw=True),
+                                          read_accessor(b, i, raw=True))
 
 
 def _asset(name) -> Path:
@@ -311,8 +316,8 @@ def test_non_uniform_scale_warns_and_sets_all_flags(tmp_path):
     assert stats["meshes_transform_warning"] == 1
     ref, _ = bake_gltf_file(src, tmp_path / "ref" / "plain.gltf", BakeParameters(), fmt="gltf")
     assert ref["faces_normalize"] < ref["faces"]            # the flags really changed
-    out = load_gltf(dst)
-    assert out.doc["meshes"][0]["extras"]["meshtool"]["transform_warning"] is True
+    out = read_document(dst)
+    assert out.json["meshes"][0]["extras"]["meshtool"]["transform_warning"] is True
     assert validate([dst])[str(dst)]["numErrors"] == 0
 
 
@@ -329,20 +334,20 @@ def test_rotation_and_uniform_scale_keep_flags(tmp_path):
 def test_portable_layout_attributes(baked):
     src = next(p for p in ASSETS if p.name == "Suzanne.gltf")
     dst = baked[(src, "portable")][0]
-    out = load_gltf(dst)
-    prim = out.doc["meshes"][0]["primitives"][0]
+    out = read_document(dst)
+    prim = out.json["meshes"][0]["primitives"][0]
     assert "indices" not in prim
-    eta = accessor_values(out, prim["attributes"]["_ETA"], raw=True).ravel()
-    flag = accessor_values(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
-    normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
+    eta = read_accessor(out, prim["attributes"]["_ETA"], raw=True).ravel()
+    flag = read_accessor(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
+    normals = read_accessor(out, prim["attributes"]["NORMAL"], raw=True)
     assert eta.dtype == np.float32 and flag.dtype == np.float32
     n = len(eta) // 3
     assert np.all(eta.reshape(n, 3) == eta[::3, None]) and set(np.unique(flag)) <= {0.0, 1.0}
     t = np.arange(3 * n).reshape(n, 3)
     crit = face_criteria(normals.astype(np.float64)[t])
     np.testing.assert_array_equal(eta[::3], crit.eta.astype(np.float32))
-    pos = accessor_values(out, prim["attributes"]["POSITION"])
-    expect = recompute(load_gltf(src).doc, 0, prim["extras"]["meshtool"], t, normals, pos)
+    pos = read_accessor(out, prim["attributes"]["POSITION"])
+    expect = recompute(read_document(src).json, 0, prim["extras"]["meshtool"], t, normals, pos)
     np.testing.assert_array_equal(flag[::3] == 1.0, expect)
     assert 0 < expect.sum() < n
 
@@ -363,9 +368,9 @@ def test_portable_flags_equal_recomputation_from_stored_normals(src, baked):
             n_norm += mt["faces_normalize"]
             if mi >= 12:      # MetalRoughSpheres: 102 meshes; recompute the first 12, count all
                 continue
-            eta = accessor_values(out, prim["attributes"]["_ETA"], raw=True).ravel()
-            flag = accessor_values(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
-            normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
+            eta = read_accessor(out, prim["attributes"]["_ETA"], raw=True).ravel()
+            flag = read_accessor(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
+            normals = read_accessor(out, prim["attributes"]["NORMAL"], raw=True)
             assert normals.dtype == np.float32 and len(eta) == len(flag) == 3 * mt["faces"]
             k = mt["faces"]
             assert np.all(eta.reshape(k, 3) == eta[::3, None])
@@ -374,7 +379,7 @@ def test_portable_flags_equal_recomputation_from_stored_normals(src, baked):
             crit = face_criteria(normals.astype(np.float64)[t])
             np.testing.assert_array_equal(
                 eta[::3], np.minimum(crit.eta, np.finfo(np.float32).max).astype(np.float32))
-            pos = accessor_values(out, prim["attributes"]["POSITION"])
+            pos = read_accessor(out, prim["attributes"]["POSITION"])
             expect = recompute(doc_in, mi, mt, t, normals, pos)
             if info["transform_warning"]:
                 expect[:] = True
@@ -388,10 +393,10 @@ def test_record_and_glb_conversion(tmp_path):
     dst = tmp_path / "chair.glb"
     stats, _ = bake_gltf_file(src, dst, BakeParameters(), fmt="glb",
                               record_extra={"input": {"name": src.name}})
-    rec = read_gltf_record(dst)
+    rec = read_record(dst)
     assert rec["schema"] == "meshtool/1" and rec["stats"]["faces"] == stats["faces"]
-    out = load_gltf(dst)
-    assert all("uri" not in im and "bufferView" in im for im in out.doc["images"])
+    out = read_document(dst)
+    assert all("uri" not in im and "bufferView" in im for im in out.json["images"])
     rep = validate([dst])[str(dst)]
     assert _codes(rep) <= {"MESH_PRIMITIVE_GENERATED_TANGENT_SPACE"} and rep["numErrors"] == 0
 
@@ -407,19 +412,19 @@ def test_mesh_to_glb_and_gltf_valid_and_flags_from_stored_normals(tmp_path):
     m = Mesh(vertices=s.vertices, faces=s.faces, corner_normals=vn[s.faces], vertex_normals=vn)
     r = bake(m)
     assert 0 < r.normalize.sum() < m.n_faces
-    paths = [save(m, r, tmp_path / "s.glb"), save(m, r, tmp_path / "s.gltf"),
-             save(m, r, tmp_path / "p.glb", gltf_layout="portable")]
+    paths = [save(r, tmp_path / "s.glb").path, save(r, tmp_path / "s.gltf").path,
+             save(r, tmp_path / "p.glb", gltf_layout="portable").path]
     reps = validate(paths)
     for p in paths:
         assert reps[str(p)]["numErrors"] == 0 and reps[str(p)]["numWarnings"] == 0, reps[str(p)]
-    out = load_gltf(paths[0])
+    out = read_document(paths[0])
     got = np.zeros(m.n_faces, dtype=bool)
-    info = out.doc["meshes"][0]["extras"]["meshtool"]["primitives"][0]
+    info = out.json["meshes"][0]["extras"]["meshtool"]["primitives"][0]
     order = np.frombuffer(base64.b64decode(info["face_order"]), "<u4")
     k = 0
-    for prim in out.doc["meshes"][0]["primitives"]:
-        t = primitive_triangles_local(out, prim)
-        normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
+    for prim in out.json["meshes"][0]["primitives"]:
+        t = primitive_triangles(out, prim)
+        normals = read_accessor(out, prim["attributes"]["NORMAL"], raw=True)
         np.testing.assert_array_equal(t, m.faces[order[k:k + len(t)]])    # source order kept
         crit = face_criteria(normals.astype(np.float64)[t])
         assert np.all(~skip_allowed(crit.eta, THRESHOLD) == prim["extras"]["meshtool"]["normalize"])
@@ -433,49 +438,45 @@ def test_save_of_a_loaded_gltf_rewrites_the_file(tmp_path):
     src = _asset("Box.glb")
     m = meshtool.load(src)
     r = meshtool.bake(m)
-    out = meshtool.save(m, r, tmp_path / "box.glb")
-    doc = load_gltf(out).doc
+    out = meshtool.save(r, tmp_path / "box.glb")
+    doc = read_document(out).json
     assert doc["meshes"][0]["extras"]["meshtool"]["primitives"][0]["faces"] == 12
     assert doc["asset"]["extras"]["meshtool"]["input"]["name"] == "Box.glb"
 
 
-def test_triangles_match_the_reader_on_every_asset():
-    """Our primitive triangles equal meshtool.io.gltf_read's (strips and fans included)."""
-    from meshtool.io.gltf_read import open_gltf, primitive_triangles
-    for src in ASSETS:
-        ours = load_gltf(src)
-        g = open_gltf(src)
-        for mi, mesh in enumerate(ours.doc.get("meshes", [])):
-            for pi, prim in enumerate(mesh["primitives"]):
-                t = primitive_triangles_local(ours, prim)
-                if t is None:
-                    continue
-                ref = primitive_triangles(g, g.meshes[mi].primitives[pi])
-                np.testing.assert_array_equal(t, ref, err_msg=f"{src.name} {mi} {pi}")
-
-
-def test_crease_split_normals_portable_only(tmp_path):
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_crease_split_normals_in_both_layouts(tmp_path, layout):
+    """Crease-split normals (one normal per corner): the split layout splits each primitive's
+    vertices where its corner normals differ (new accessors for that primitive), the portable
+    layout unwelds; both hold the flags recomputed from what they store."""
     src = _asset("pins.glb")      # welded CAD, no NORMAL
     params = BakeParameters(normals="angle", crease_angle_deg=30.0)
-    with pytest.raises(BadParameterError, match="portable"):
-        bake_gltf_file(src, tmp_path / "s.glb", params, fmt="glb", layout="split")
-    dst = tmp_path / "p.glb"
-    stats, _ = bake_gltf_file(src, dst, params, fmt="glb", layout="portable")
+    dst = tmp_path / f"{layout}.glb"
+    stats, _ = bake_gltf_file(src, dst, params, fmt="glb", layout=layout)
     plain, _ = bake_gltf_file(src, tmp_path / "q.glb", BakeParameters(normals="angle"),
-                              fmt="glb", layout="portable")
+                              fmt="glb", layout=layout)
     assert stats["faces"] == plain["faces"]
     assert stats["faces_normalize"] < plain["faces_normalize"]     # split at the hard edges
-    out = load_gltf(dst)
-    doc_in = load_gltf(src).doc
-    for mi, mesh in enumerate(out.doc["meshes"]):
+    out = read_document(dst)
+    doc_in = read_document(src).json
+    n_faces = 0
+    for mi, mesh in enumerate(out.json["meshes"]):
         for prim in mesh["primitives"]:
-            normals = accessor_values(out, prim["attributes"]["NORMAL"], raw=True)
-            flag = accessor_values(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
-            pos = accessor_values(out, prim["attributes"]["POSITION"])
-            n = len(normals) // 3
-            t = np.arange(3 * n).reshape(n, 3)
-            expect = recompute(doc_in, mi, prim["extras"]["meshtool"], t, normals, pos)
-            np.testing.assert_array_equal(flag[::3] == 1.0, expect)
+            mt = prim["extras"]["meshtool"]
+            normals = read_accessor(out, prim["attributes"]["NORMAL"], raw=True)
+            pos = read_accessor(out, prim["attributes"]["POSITION"])
+            if layout == "portable":
+                flag = read_accessor(out, prim["attributes"]["_NORMALIZE"], raw=True).ravel()
+                n = len(normals) // 3
+                t = np.arange(3 * n).reshape(n, 3)
+                got = flag[::3] == 1.0
+            else:
+                t = primitive_triangles(out, prim)
+                got = np.full(len(t), mt["normalize"])
+            expect = recompute(doc_in, mi, mt, t, normals, pos)
+            np.testing.assert_array_equal(got, expect)
+            n_faces += len(t)
+    assert n_faces == stats["faces"]
     assert validate([dst])[str(dst)]["numErrors"] == 0
 
 
@@ -502,7 +503,7 @@ def test_scene_material_by_name_applies_to_both_split_groups(tmp_path):
     diffuse = tmp_path / "diffuse.toml"      # bake without a specular term: both groups
     diffuse.write_text("[materials.paint]\nkd = 0.5\nks = 0.0\n")
     meshtool.bake_files([src], out, jobs=1, scene=diffuse)
-    doc = load_gltf(out / "painted.glb").doc
+    doc = read_document(out / "painted.glb").json
     names = {m["name"] for m in doc["materials"]}
     assert names == {"paint", "paint (meshtool normalize)"}
     assert doc["materials"][1]["extras"]["meshtool"] == {"normalize": True, "material": "paint"}
@@ -522,7 +523,7 @@ def test_a_mesh_without_glTF_materials_gets_a_lit_stand_in(tmp_path, layout):
     from meshtool.scene import face_materials
     src = Path(__file__).resolve().parent.parent / "data" / "default.ply"
     meshtool.bake_files([src], tmp_path, jobs=1, format="glb", gltf_layout=layout)
-    doc = load_gltf(tmp_path / "default.glb").doc
+    doc = read_document(tmp_path / "default.glb").json
     prims = doc["meshes"][0]["primitives"]
     assert all("material" in p for p in prims)
     fm = face_materials(meshtool.load(tmp_path / "default.glb"))

@@ -445,13 +445,13 @@ def test_merge_effects_adds_face_counts_and_keeps_scene_counts():
 
 def test_gltf_of_several_primitives_reports_the_scene_once(shared_meshes, tmp_path):
     """A glTF baked primitive by primitive: lights and cameras of the scene are counted once."""
-    from meshtool.io.gltf_write import bake_gltf_file
-    from meshtool.pipeline import BakeParameters
+    from meshtool.bake import BakeParameters, bake_file
     src = shared_meshes / "gltf" / "OrientationTest-glTF-Binary" / "OrientationTest.glb"
     scene = Scene(lights=(DirectionalLight(direction=(0, 0, -1)), PointLight(position=(0, 9, 9))),
                   cameras=(Camera(position=(0, 0, 30), target=(0, 0, 0)),),
                   default_material=Material(kd=0.7, ks=0.5, shininess=64))
-    stats, _ = bake_gltf_file(src, tmp_path / "o.glb", BakeParameters(), fmt="glb", scene=scene)
+    stats = bake_file(src, tmp_path / "o.glb", params=BakeParameters(), fmt="glb",
+                      scene=scene).stats
     eff = stats["effects"]
     assert eff["n_lights"] == 2 and eff["n_cameras"] == 1
     assert "highlight_test" in eff["rule"].split("+")

@@ -118,7 +118,7 @@ def portable(tmp_path_factory):
     mesh = meshtool.load(REPO / "data" / "default.ply")
     result = meshtool.bake(mesh)
     path = tmp_path_factory.mktemp("portable") / "default_portable.glb"
-    meshtool.save(mesh, result, path, gltf_layout="portable")
+    meshtool.save(result, path, gltf_layout="portable")
     return path, mesh.n_faces, int(result.normalize.sum())
 
 

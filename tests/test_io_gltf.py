@@ -1,7 +1,8 @@
 """glTF / GLB reader: accessors (stride, sparse, normalized), modes, node transforms, errors.
 
 Tiny assets are written in tmp_path as plain JSON + binary (independent of pygltflib); the
-expected values are worked out by hand in the comments.
+expected values are worked out by hand in the comments. ``read_mesh`` gives the canonical
+mesh-space faces (every instanced mesh once); ``world_view`` expands the instances.
 """
 
 from __future__ import annotations
@@ -13,75 +14,14 @@ import struct
 import numpy as np
 import pytest
 
+from asset_fixtures import GltfBuilder as Asset
+from meshtool.asset import world_normals, world_view
 from meshtool.errors import BadFileError, UnsupportedFormatError
+from meshtool.gltf import primitive_triangles, read_accessor, read_document, world_matrices
 from meshtool.io import read_mesh
-from meshtool.io.gltf_read import (node_world_matrices, open_gltf, primitive_triangles,
-                                   read_accessor, world_normals)
 from meshtool.normals import compute_normals
 
 TRI = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float32)
-
-
-class Asset:
-    """Builds a glTF document with one buffer; ``add`` appends an accessor and returns its index."""
-
-    def __init__(self):
-        self.blob = bytearray()
-        self.doc = {"asset": {"version": "2.0"}, "buffers": [], "bufferViews": [],
-                    "accessors": [], "meshes": [], "nodes": [], "scenes": [{"nodes": []}],
-                    "scene": 0}
-
-    def view(self, data: bytes, stride=None):
-        while len(self.blob) % 4:
-            self.blob.append(0)
-        bv = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
-        if stride:
-            bv["byteStride"] = stride
-        self.blob += data
-        self.doc["bufferViews"].append(bv)
-        return len(self.doc["bufferViews"]) - 1
-
-    def add(self, array, ctype, kind, normalized=False, **extra):
-        a = np.ascontiguousarray(array)
-        acc = {"bufferView": self.view(a.tobytes()), "componentType": ctype,
-               "count": len(a), "type": kind, **extra}
-        if normalized:
-            acc["normalized"] = True
-        self.doc["accessors"].append(acc)
-        return len(self.doc["accessors"]) - 1
-
-    def mesh(self, *prims, name=""):
-        self.doc["meshes"].append({"primitives": list(prims), "name": name})
-        return len(self.doc["meshes"]) - 1
-
-    def node(self, root=True, **fields):
-        self.doc["nodes"].append(fields)
-        if root:
-            self.doc["scenes"][0]["nodes"].append(len(self.doc["nodes"]) - 1)
-        return len(self.doc["nodes"]) - 1
-
-    def write(self, path, uri="data.bin", glb=False):
-        doc = json.loads(json.dumps(self.doc))
-        blob = bytes(self.blob)
-        if glb:
-            doc["buffers"] = [{"byteLength": len(blob)}]
-            js = json.dumps(doc).encode()
-            js += b" " * (-len(js) % 4)
-            bb = blob + b"\0" * (-len(blob) % 4)
-            out = struct.pack("<4sII", b"glTF", 2, 28 + len(js) + len(bb))
-            out += struct.pack("<II", len(js), 0x4E4F534A) + js
-            out += struct.pack("<II", len(bb), 0x004E4942) + bb
-            path.write_bytes(out)
-            return path
-        if uri is None:
-            doc["buffers"] = [{"byteLength": len(blob),
-                               "uri": "data:application/octet-stream;base64,"
-                                      + base64.b64encode(blob).decode()}]
-        else:
-            doc["buffers"] = [{"byteLength": len(blob), "uri": uri}]
-            (path.parent / uri).write_bytes(blob)
-        path.write_text(json.dumps(doc))
-        return path
 
 
 def _triangle_asset(**node):
@@ -105,14 +45,20 @@ def test_node_trs_hierarchy_and_instances(tmp_path):
     a.node(root=False, mesh=0, translation=[0, 0, 5])
     a.node(translation=[10, 0, 0], children=[0, 1])
     raw = read_mesh(a.write(tmp_path / "h.gltf"))
-    np.testing.assert_allclose(raw.vertices[:3], [[10, 0, 0], [10, 2, 0], [8, 0, 0]], atol=1e-12)
-    np.testing.assert_allclose(raw.vertices[3:], [[10, 0, 5], [11, 0, 5], [10, 1, 5]], atol=1e-12)
-    assert raw.faces.tolist() == [[0, 1, 2], [3, 4, 5]]
+    # mesh space: the mesh once, as stored; its two instances listed
+    np.testing.assert_array_equal(raw.vertices, TRI)
+    assert raw.faces.tolist() == [[0, 1, 2]]
+    assert [(i.node, i.mesh) for i in raw.instances] == [(0, 0), (1, 0)]
     fs = raw.face_source
-    assert fs.face_node.tolist() == [0, 1] and fs.face_mesh.tolist() == [0, 0]
-    assert fs.face_local.tolist() == [0, 0] and fs.mesh_names == ("tri",)
-    assert fs.node_similarity == {2: True, 0: True, 1: True}
-    world = node_world_matrices(open_gltf(tmp_path / "h.gltf"))
+    assert fs.face_node.tolist() == [0] and fs.face_mesh.tolist() == [0]
+    assert fs.face_local.tolist() == [0] and fs.mesh_names == ("tri",)
+    assert fs.node_similarity == {0: True, 1: True}
+    w = world_view(raw)
+    np.testing.assert_allclose(w.vertices[:3], [[10, 0, 0], [10, 2, 0], [8, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(w.vertices[3:], [[10, 0, 5], [11, 0, 5], [10, 1, 5]], atol=1e-12)
+    assert w.faces.tolist() == [[0, 1, 2], [3, 4, 5]]
+    assert w.face_canonical.tolist() == [0, 0] and w.face_instance.tolist() == [0, 1]
+    world = world_matrices(read_document(tmp_path / "h.gltf").json)
     assert list(world) == [2, 0, 1]                       # depth first, children in order
 
 
@@ -122,8 +68,10 @@ def test_non_uniform_scale_normals_inverse_transpose(tmp_path):
     right."""
     a = _triangle_asset(scale=[1, 2, 0.5])
     raw = read_mesh(a.write(tmp_path / "s.gltf"))
-    np.testing.assert_allclose(raw.normals, [[0, 0, 1]] * 3)
-    np.testing.assert_allclose(raw.vertices, [[0, 0, 0], [1, 0, 0], [0, 2, 0]])
+    w = world_view(raw)
+    np.testing.assert_allclose(w.normals, [[0, 0, 1]] * 3)
+    np.testing.assert_allclose(w.vertices, [[0, 0, 0], [1, 0, 0], [0, 2, 0]])
+    np.testing.assert_array_equal(raw.vertices, TRI)              # mesh space: as stored
     assert raw.face_source.node_similarity == {0: False}
     assert any("not a rotation times a uniform scale" in w for w in raw.warnings)
 
@@ -143,7 +91,8 @@ def test_node_scale_does_not_make_file_normals_non_unit(tmp_path, scale):
     f64 = file_n.astype(np.float64)
     w = f64 / np.array(scale)
     w[:2] *= (np.linalg.norm(f64[:2], axis=1) / np.linalg.norm(w[:2], axis=1))[:, None]
-    np.testing.assert_allclose(raw.normals, w, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(world_view(raw).normals, w, rtol=1e-14, atol=0)
+    np.testing.assert_array_equal(raw.normals, f64)               # mesh space: as stored
     mesh = compute_normals(raw)
     assert mesh.normals_source == "file+angle"
     unit = [x for x in mesh.warnings if "not unit length" in x]
@@ -171,27 +120,31 @@ def test_matrix_node_and_mirror(tmp_path):
     m = np.diag([-1.0, 1, 1, 1])
     m[:3, 3] = [0, 0, 3]
     a = _triangle_asset(matrix=m.T.reshape(-1).tolist())
-    raw = read_mesh(a.write(tmp_path / "m.gltf"))
+    asset = read_mesh(a.write(tmp_path / "m.gltf"))
+    assert asset.faces.tolist() == [[0, 1, 2]] and asset.instances[0].mirrored
+    raw = world_view(asset)
     np.testing.assert_allclose(raw.vertices, [[0, 0, 3], [-1, 0, 3], [0, 1, 3]])
     assert raw.faces.tolist() == [[0, 2, 1]]
     np.testing.assert_allclose(raw.normals, [[0, 0, 1]] * 3)     # inv(M).T keeps +z
     n = np.cross(*(raw.vertices[raw.faces[0, 1:]] - raw.vertices[raw.faces[0, 0]]))
     assert n[2] > 0
-    assert raw.face_source.node_similarity == {0: True}          # orthogonal times scale 1
+    assert asset.face_source.node_similarity == {0: True}        # orthogonal times scale 1
 
 
 def test_orientation_test_world_positions(shared_meshes):
+    import meshtool
+    from meshtool.loading import world_mesh
     path = shared_meshes / "gltf" / "OrientationTest-glTF-Binary" / "OrientationTest.glb"
-    raw = read_mesh(path)
-    gltf = open_gltf(path)
-    world = node_world_matrices(gltf)
+    raw = world_mesh(meshtool.load(path))
+    doc = read_document(path)
+    world = world_matrices(doc.json)
     fs = raw.face_source
     assert len(set(fs.face_node.tolist())) == 13
     for node in np.unique(fs.face_node):
         m = world[int(node)]
-        prim = gltf.meshes[gltf.nodes[node].mesh].primitives[0]
-        local = read_accessor(gltf, prim.attributes.POSITION)
-        tri = primitive_triangles(gltf, prim)
+        prim = doc.json["meshes"][doc.json["nodes"][node]["mesh"]]["primitives"][0]
+        local = read_accessor(doc, prim["attributes"]["POSITION"])
+        tri = primitive_triangles(doc, prim)
         sel = np.flatnonzero(fs.face_node == node)
         expect = local[tri[fs.face_local[sel]]] @ m[:3, :3].T + m[:3, 3]
         got = raw.vertices[raw.faces[sel]]
@@ -218,7 +171,9 @@ def test_strip_fan_and_non_indexed(tmp_path):
     fs = raw.face_source
     assert fs.face_primitive.tolist() == [0, 0, 0, 1, 1, 1, 3, 3]
     assert fs.face_local.tolist() == [0, 1, 2, 0, 1, 2, 0, 1]
-    local = raw.faces - np.repeat([0, 6, 12], [3, 3, 2])[:, None]
+    # the three triangle primitives have the same attribute accessors: one vertex block
+    assert len(raw.vertices) == 6 and [p.vertex_start for p in raw.primitives] == [0, 0, 0]
+    local = raw.faces
     assert local.tolist() == [[0, 1, 2], [1, 3, 2], [2, 3, 4], [1, 2, 0], [2, 3, 0], [3, 4, 0],
                               [0, 1, 2], [3, 4, 5]]
     assert fs.face_material.tolist() == [-1] * 6 + [0, 0]
@@ -256,7 +211,7 @@ def test_normalized_integer_formulas(tmp_path):
     }
     idx = {ct: a.add(v, ct, "SCALAR", normalized=True) for ct, (v, _, _) in vals.items()}
     raw_i = a.add(np.array([3, 65535], np.uint16), 5123, "SCALAR")
-    gltf = open_gltf(a.write(tmp_path / "n.gltf"))
+    gltf = read_document(a.write(tmp_path / "n.gltf"))
     for ct, (v, d, signed) in vals.items():
         got = read_accessor(gltf, idx[ct]).reshape(-1)
         want = np.maximum(v / d, -1.0) if signed else v / d
@@ -269,12 +224,12 @@ def test_normalized_integer_formulas(tmp_path):
                                   "AnimatedMorphCube-glTF-Quantized/AnimatedMorphCube.gltf"])
 def test_quantized_normals_decode_near_unit(shared_meshes, name):
     path = shared_meshes / "gltf" / name
-    gltf = open_gltf(path)
+    gltf = read_document(path)
     doc = json.loads(path.read_text())
-    prim = gltf.meshes[0].primitives[0]
-    acc = doc["accessors"][prim.attributes.NORMAL]
+    prim = doc["meshes"][0]["primitives"][0]
+    acc = doc["accessors"][prim["attributes"]["NORMAL"]]
     assert acc["normalized"] and acc["componentType"] in (5120, 5122)
-    n = read_accessor(gltf, prim.attributes.NORMAL)
+    n = read_accessor(gltf, prim["attributes"]["NORMAL"])
     # independent decode from the .bin bytes
     bv = doc["bufferViews"][acc["bufferView"]]
     blob = (path.parent / doc["buffers"][bv["buffer"]]["uri"]).read_bytes()
@@ -290,12 +245,14 @@ def test_quantized_normals_decode_near_unit(shared_meshes, name):
     # scales by 0.00157, AnimatedMorphCube's by 3.6e-4: inv(M3).T alone makes them 638 and
     # 2740 long), so no "not unit length" warning: these normals are fine
     out = read_mesh(path)
-    m3 = node_world_matrices(gltf)[int(out.face_source.face_node[0])][:3, :3]
+    np.testing.assert_array_equal(out.normals[:len(n)], n)     # mesh space: as decoded
+    m3 = world_matrices(gltf.json)[int(out.face_source.face_node[0])][:3, :3]
     w = n @ np.linalg.inv(m3)
     assert not np.allclose(np.linalg.norm(w, axis=1), 1, atol=0.1)
     w *= (length / np.linalg.norm(w, axis=1))[:, None]
-    np.testing.assert_allclose(out.normals[:len(n)], w, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(np.linalg.norm(out.normals[:len(n)], axis=1), length, rtol=1e-14)
+    wn = world_view(out).normals
+    np.testing.assert_allclose(wn[:len(n)], w, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(wn[:len(n)], axis=1), length, rtol=1e-14)
     mesh = compute_normals(out)
     assert mesh.normals_source == "file"
     assert not [x for x in mesh.warnings if "unit length" in x], mesh.warnings
@@ -304,9 +261,8 @@ def test_quantized_normals_decode_near_unit(shared_meshes, name):
 def test_sparse_accessor_differs_where_indices_say(shared_meshes):
     path = shared_meshes / "gltf" / "SimpleSparseAccessor-glTF" / "SimpleSparseAccessor.gltf"
     doc = json.loads(path.read_text())
-    gltf = open_gltf(path)
-    prim = gltf.meshes[0].primitives[0]
-    ai = prim.attributes.POSITION
+    gltf = read_document(path)
+    ai = doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
     acc = doc["accessors"][ai]
     blob = (path.parent / doc["buffers"][0]["uri"]).read_bytes()
 
@@ -433,14 +389,15 @@ def test_default_scene_selection(tmp_path):
     a.doc["scenes"] = [{"nodes": [0]}, {"nodes": [1]}]
     a.doc["scene"] = 1
     raw = read_mesh(a.write(tmp_path / "s1.gltf"))
-    assert raw.face_source.face_node.tolist() == [1]
-    np.testing.assert_allclose(raw.vertices[0], [0, 5, 0])
+    assert [i.node for i in raw.instances] == [1]
+    np.testing.assert_allclose(world_view(raw).vertices[0], [0, 5, 0])
     del a.doc["scene"]
-    assert read_mesh(a.write(tmp_path / "s0.gltf")).face_source.face_node.tolist() == [0, 2]
+    assert [i.node for i in read_mesh(a.write(tmp_path / "s0.gltf")).instances] == [0, 2]
     del a.doc["scenes"]
     raw = read_mesh(a.write(tmp_path / "none.gltf"))
-    assert raw.face_source.face_node.tolist() == [0, 2, 1]
-    np.testing.assert_allclose(raw.vertices[3], [1, 0, 7])       # child of the translated root
+    assert [i.node for i in raw.instances] == [0, 2, 1]
+    assert raw.face_source.face_node.tolist() == [0]             # the mesh once: first node
+    np.testing.assert_allclose(world_view(raw).vertices[3], [1, 0, 7])   # the root's child
 
 
 def test_sparse_without_buffer_view(tmp_path):
@@ -478,14 +435,18 @@ def test_morph_target_default_weights(tmp_path):
     a.doc["meshes"][0]["primitives"][0]["targets"] = [{"POSITION": dz, "NORMAL": dn},
                                                       {"POSITION": big}]
     a.doc["meshes"][0]["weights"] = [0.5, 0]
-    raw = read_mesh(a.write(tmp_path / "morph.gltf"))
+    asset = read_mesh(a.write(tmp_path / "morph.gltf"))
+    np.testing.assert_array_equal(asset.vertices, TRI)        # mesh space: the base pose
+    np.testing.assert_array_equal(world_view(asset, morph=False).vertices, TRI)
+    raw = world_view(asset)                                   # a renderer's: the default pose
     np.testing.assert_array_equal(raw.vertices, TRI + [0, 0, 1])
     # direction of the morphed normal, length of the file's base NORMAL (1): a sum with
     # target displacements is not a normal whose length the file vouches for
     np.testing.assert_allclose(raw.normals, [[0, 0.5 / np.sqrt(1.25), 1 / np.sqrt(1.25)]] * 3,
                                rtol=1e-15)
     a.doc["nodes"][0]["weights"] = [0, 0]                 # node weights override the mesh's
-    np.testing.assert_array_equal(read_mesh(a.write(tmp_path / "m2.gltf")).vertices, TRI)
+    np.testing.assert_array_equal(world_view(read_mesh(a.write(tmp_path / "m2.gltf"))).vertices,
+                                  TRI)
 
 
 @pytest.mark.parametrize("name", ["Lantern-glTF-Quantized/Lantern.gltf",
@@ -499,13 +460,13 @@ def test_not_unit_warning_counts_the_files_normals(shared_meshes, name):
     scale) have none; BoxBadNormals has 4 zero and 4 more non-unit ones (MANIFEST.md: "4
     zero-length authored normals; 8 non-unit authored normals", the 8 counting the zeros)."""
     path = shared_meshes / "gltf" / name
-    gltf = open_gltf(path)
+    gltf = read_document(path)
     lengths = []
-    for node in gltf.nodes:                   # every node with a mesh is in the default scene
-        if node.mesh is not None:
-            for prim in gltf.meshes[node.mesh].primitives:
-                n = read_accessor(gltf, prim.attributes.NORMAL)
-                lengths.append(np.linalg.norm(n, axis=1))
+    meshes = sorted({n["mesh"] for n in gltf.json["nodes"] if "mesh" in n})   # each mesh once
+    for mi in meshes:                         # every node with a mesh is in the default scene
+        for prim in gltf.json["meshes"][mi]["primitives"]:
+            n = read_accessor(gltf, prim["attributes"]["NORMAL"])
+            lengths.append(np.linalg.norm(n, axis=1))
     lengths = np.concatenate(lengths)
     zero = int(np.count_nonzero(lengths == 0))
     off = int(np.count_nonzero(np.abs(lengths - 1) > 1e-2)) - zero

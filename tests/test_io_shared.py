@@ -14,6 +14,7 @@ import pytest
 
 from conftest import SHARED_MESHES, shared_mesh_files
 import meshtool
+from meshtool.asset import world_view
 from meshtool.io import read_mesh
 from meshtool.normals import compute_normals
 
@@ -66,6 +67,10 @@ def test_shared_file_loads_with_manifest_face_count(path, manifest):
     raw = read_mesh(path)
     mesh = compute_normals(raw)                # = meshtool.load(path), without a second read
     expected = DIFFERENT[rel][0] if rel in DIFFERENT else manifest[_key(rel, manifest)]
+    # MANIFEST counts glTF scenes in world space (instances repeat); meshtool's canonical
+    # faces are mesh space (every instanced mesh once), the world view expands them
+    assert world_view(raw).n_faces == expected
+    expected = len(raw.faces) if raw.instances else expected
     assert len(raw.faces) == mesh.n_faces == expected
     assert mesh.corner_normals.shape == (expected, 3, 3)
     cn = mesh.corner_normals
@@ -276,7 +281,7 @@ SAME_SET_AS_TRIMESH = [
 def test_same_triangles_as_trimesh_scene(shared_meshes, rel):
     trimesh = pytest.importorskip("trimesh")
     from scipy.spatial import cKDTree
-    raw = read_mesh(shared_meshes / rel)
+    raw = world_view(read_mesh(shared_meshes / rel))     # trimesh flattens to world space
     ref = trimesh.load(shared_meshes / rel, process=False, force="mesh")
     a = np.sort(raw.vertices[raw.faces].reshape(-1, 9), axis=1)
     b = np.sort((np.asarray(ref.vertices)[np.asarray(ref.faces)]).reshape(-1, 9), axis=1)

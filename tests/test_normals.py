@@ -335,8 +335,8 @@ def test_crease_normals_match_libigl_and_the_rule_on_fandisk(shared_meshes, crea
     libigl's per_vertex_normals for each weighting."""
     igl = pytest.importorskip("igl")
     from meshtool.io import read_mesh
-    r = read_mesh(shared_meshes / "obj/trimesh/fandisk.obj")
-    r.normals = None                                # compute, do not use the file's
+    # compute, do not use the file's normals (an Asset is frozen: a copy without them)
+    r = read_mesh(shared_meshes / "obj/trimesh/fandisk.obj").replace(normals=None)
     v, f = r.vertices, r.faces
     mesh = compute_normals(r, crease_angle_deg=crease)
     assert mesh.normals_source == "area+crease" and not mesh.face_degenerate.any()

@@ -34,7 +34,7 @@ def baked():
 
 def _write(tmp_path, m, r, name="o.ply"):
     out = tmp_path / name
-    meshtool.save(m, r, out)
+    meshtool.save(r, out)
     return out
 
 
@@ -191,6 +191,10 @@ def test_save_refuses_to_overwrite_its_input(tmp_path, baked):
     src = _write(tmp_path, m, r, "in.ply")
     m2 = m.replace(path=str(src))
     with pytest.raises(meshtool.MeshtoolError, match="refusing to overwrite the input"):
+        meshtool.save(r, src, source=src)
+    # the earlier form save(mesh, result, path): deprecated, the mesh's path is the input
+    with pytest.warns(DeprecationWarning), \
+            pytest.raises(meshtool.MeshtoolError, match="refusing to overwrite the input"):
         meshtool.save(m2, r, src)
 
 

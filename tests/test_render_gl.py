@@ -248,7 +248,7 @@ def test_shared_gltf_assets(shared_meshes, tmp_path, rel, scene):
     src = shared_meshes / "gltf" / rel
     mesh = meshtool.load(src)
     out = tmp_path / "baked.glb"
-    meshtool.save(mesh, meshtool.bake(mesh), out)
+    meshtool.save(meshtool.bake(mesh), out)
     _m, _flags, rr = _cpu(out, scene, methods=("exact", "adaptive"))
     asset = read_gl_asset(out, scene=scene)
     assert asset.source == "gltf-split" and len(asset.draws) >= 2

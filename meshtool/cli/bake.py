@@ -39,6 +39,12 @@ def _echo_err(msg: str) -> None:
               help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE.")
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file (lights, cameras, materials) for the specular guard.")
+@click.option("--asset-root", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="Inputs may read resources (glTF buffers and images, OBJ mtllib and maps, PLY "
+                   "TextureFile) from anywhere inside DIR [default: each input's own folder].")
+@click.option("--skip-outside-resources", is_flag=True,
+              help="A resource outside the input's folder (or --asset-root) is listed under "
+                   "'dropped' instead of failing the file.")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=None, metavar="N",
               help="Worker processes (default: the number of cores; with --executor dask and "
                    "no --scheduler, the LocalCluster's workers).")
@@ -47,7 +53,8 @@ def _echo_err(msg: str) -> None:
 @click.option("-q", "--quiet", is_flag=True, help="Print errors only.")
 @click.option("-v", "--verbose", is_flag=True, help="Print warnings and tracebacks of failures.")
 def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
-            scene, jobs, executor, scheduler, overwrite, quiet, verbose):
+            scene, asset_root, skip_outside_resources, jobs, executor, scheduler, overwrite,
+            quiet, verbose):
     """Compute per-face normalize flags and write them into PLY / glTF files.
 
     INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json.
@@ -78,6 +85,9 @@ def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt
                 _echo_err(f"warning: {r.input}: {w}")
         elif not quiet and r.warnings:
             _echo_err(f"warning: {r.input}: {len(r.warnings)} warning(s), e.g. {r.warnings[0]}")
+        if not quiet and r.status != "failed" and getattr(r, "dropped", ()):
+            _echo_err(f"warning: {r.input}: dropped (the output cannot hold it): "
+                      + "; ".join(r.dropped))
         if bar:
             bar.advance(r)
 
@@ -88,7 +98,9 @@ def command(inputs, outdir, criterion, threshold, normals, crease_angle_deg, fmt
             results = bake_files(inputs, outdir, criterion=criterion, threshold=threshold,
                                  normals=normals, crease_angle_deg=crease_angle_deg, format=fmt,
                                  gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
-                                 scene=scene, progress=on_result, executor=pool)
+                                 scene=scene, progress=on_result, executor=pool,
+                                 asset_root=asset_root,
+                                 skip_outside_resources=skip_outside_resources)
     except BadParameterError as exc:
         raise click.UsageError(str(exc)) from None
     except MeshtoolError as exc:

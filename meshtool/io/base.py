@@ -6,24 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..mesh import FaceSource
+from ..asset import FaceSource
+from ..resolve import read_file_bytes
 
-__all__ = ["RawMesh", "record_stats"]
-
-
-def record_stats(stats: dict) -> dict:
-    """The bake statistics as written into an output file's record: without timings.
-
-    Seconds (``seconds``, and the float entries of ``effects``, which are the seconds each
-    effect took) differ from run to run and machine to machine; an output must not, so that
-    the same input and parameters give the same bytes wherever and however often it is baked
-    (a batch on a cluster and one in this process give identical files). The timings stay in
-    ``summary.json``.
-    """
-    out = {k: v for k, v in stats.items() if k != "seconds"}
-    if isinstance(out.get("effects"), dict):
-        out["effects"] = {k: v for k, v in out["effects"].items() if not isinstance(v, float)}
-    return out
+__all__ = ["RawMesh", "read_bytes", "decode_text", "parse_numbers", "is_number"]
 
 
 @dataclass(eq=False)
@@ -77,24 +63,18 @@ class RawMesh:
 
 
 def read_bytes(path) -> bytes:
-    """The whole content of ``path``; BadFileError when missing, a folder, unreadable or empty."""
-    import os
+    """The whole content of ``path``; BadFileError when missing, a folder, unreadable or empty
+    (:func:`meshtool.resolve.read_file_bytes`)."""
+    return read_file_bytes(path)
 
-    from ..errors import BadFileError
 
-    p = os.fspath(path)
-    if not os.path.exists(p):
-        raise BadFileError("file not found", p)
-    if os.path.isdir(p):
-        raise BadFileError("is a directory, not a mesh file", p)
+def is_number(token) -> bool:
+    """Whether a text token (str or bytes) is a number Python's ``float`` reads."""
     try:
-        with open(p, "rb") as fh:
-            data = fh.read()
-    except OSError as err:
-        raise BadFileError(f"cannot read file ({err.strerror or err})", p) from err
-    if not data:
-        raise BadFileError("empty file (0 bytes)", p)
-    return data
+        float(token)
+        return True
+    except ValueError:
+        return False
 
 
 def decode_text(data: bytes, path, warnings: list) -> str:

@@ -1,754 +1,375 @@
-"""glTF 2.0 / GLB reader: pygltflib for the document, numpy for the accessors.
+"""glTF 2.0 / GLB reader: the canonical mesh-space :class:`~meshtool.asset.Asset` of a document.
+
+The canonical face set is every triangle primitive (modes 4, 5, 6; strips and fans as lists)
+of every glTF mesh instanced by the default scene, once, in (mesh, primitive, triangle)
+order. Primitives with the same attribute accessors share one vertex block. The default
+scene's instances (node -> mesh, world matrix) are listed; :func:`meshtool.asset.world_view`
+expands them. Everything is decoded through :mod:`meshtool.gltf` (the one glTF layer).
 
 trimesh ignores ``accessor.normalized`` (KHR_mesh_quantization normals come out as raw
-integers), skips triangle-fan primitives and drops normals when merging primitives, so the
-scene is flattened here.
-
-Public helpers (stable; the glTF writer uses them):
-
-* :func:`open_gltf` - the document with every buffer's bytes resolved;
-* :func:`read_accessor` - one accessor decoded (byteStride, sparse, ``normalized``);
-* :func:`primitive_triangles` - (T, 3) triangle-list indices of a primitive, the order
-  ``FaceSource.face_local`` counts in;
-* :func:`node_world_matrices` - world matrices of the default scene's nodes;
-* :func:`world_normals` - mesh-space normals to world space, keeping the file's lengths;
-* :func:`read_gltf` - the flattened :class:`~meshtool.io.base.RawMesh`.
-
-Every error is a :class:`~meshtool.errors.MeshtoolError` naming the file.
+integers), skips triangle-fan primitives and drops normals when merging primitives; hence this
+reader.
 """
 
 from __future__ import annotations
 
 import base64
 import binascii
-import json
-import os
-import struct
-from urllib.parse import unquote
 
 import numpy as np
 
-from ..errors import BadFileError, MeshtoolError, UnsupportedFormatError
-from ..mesh import FaceSource
-from .base import RawMesh, read_bytes
+from ..asset import (Asset, Attribute, FaceSource, GltfPrimitive, Image, Material, Provenance,
+                     TextureRef)
+from ..errors import BadFileError, UnsupportedFormatError
+from ..gltf.accessors import (MODE_NAMES, TRIANGLE_MODES, decode_normalized,
+                              primitive_triangles, read_accessor)
+from ..gltf.document import MIME_TYPES, Document, read_document
+from ..gltf.materials import material_infos, texture_transform, uv_transform_of
+from ..gltf.nodes import mesh_instances
 
-__all__ = ["open_gltf", "read_accessor", "primitive_triangles", "node_world_matrices",
-           "world_normals", "read_gltf", "buffer_bytes", "TRIANGLE_MODES"]
+__all__ = ["read_gltf", "texture_ref", "UV_PREFIX"]
 
-#: glTF primitive modes meshtool reads as faces (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN).
-TRIANGLE_MODES = (4, 5, 6)
-_MODE_NAMES = {0: "POINTS", 1: "LINES", 2: "LINE_LOOP", 3: "LINE_STRIP", 4: "TRIANGLES",
-               5: "TRIANGLE_STRIP", 6: "TRIANGLE_FAN"}
-_COMP = {5120: "i1", 5121: "u1", 5122: "i2", 5123: "u2", 5125: "u4", 5126: "f4"}
-_NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-#: Divisors of the glTF normalized-integer formulas (f = max(c / d, -1) for signed types).
-_NORM = {"i1": 127.0, "u1": 255.0, "i2": 32767.0, "u2": 65535.0, "u4": 4294967295.0}
-#: Largest count of an accessor without bufferView (all zeros but sparse entries): a cap so a
-#: tiny corrupt file cannot ask for gigabytes.
-_MAX_ZERO_ACCESSOR = 1 << 26
-#: Required extensions that change geometry in a way meshtool cannot decode.
-UNDECODABLE_EXTENSIONS = ("KHR_draco_mesh_compression", "EXT_meshopt_compression",
-                          "KHR_meshopt_compression", "EXT_mesh_gpu_instancing")
-#: Required extensions that do not change the geometry meshtool reads (prefixes).
-_HARMLESS_PREFIXES = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_lights_",
-                      "KHR_xmp", "KHR_mesh_quantization", "KHR_animation_pointer",
-                      "MSFT_texture_dds", "EXT_lights_")
+UV_PREFIX = "TEXCOORD_"
+_KINDS = {"TEXCOORD": "uv", "COLOR": "color", "TANGENT": "tangent", "JOINTS": "joints",
+          "WEIGHTS": "weights"}
+_SLOTS = (("base_color", ("pbrMetallicRoughness", "baseColorTexture")),
+          ("metallic_roughness", ("pbrMetallicRoughness", "metallicRoughnessTexture")),
+          ("normal", ("normalTexture",)), ("occlusion", ("occlusionTexture",)),
+          ("emissive", ("emissiveTexture",)))
 
 
-# ----------------------------------------------------------------------------- document
-def _path_of(gltf):
-    return getattr(gltf, "_meshtool_path", None)
+def _kind(semantic: str) -> str:
+    return _KINDS.get(semantic.split("_")[0], "scalar")
 
 
-def _split_glb(data: bytes, path):
-    """(json text, BIN chunk bytes or None) of a GLB container, validated."""
-    if len(data) < 12:
-        raise BadFileError(f"GLB truncated: {len(data)} bytes, the header needs 12", path)
-    _, version, length = struct.unpack_from("<4sII", data, 0)
-    if version != 2:
-        raise BadFileError(f"GLB version {version} is not supported (glTF 2.0 only)", path)
-    if length != len(data):
-        what = "truncated" if length > len(data) else "has trailing bytes"
-        raise BadFileError(f"GLB {what}: header declares {length} bytes, the file has "
-                           f"{len(data)}", path)
-    pos = 12
-    json_text = None
-    blob = None
-    index = 0
-    while pos < length:
-        if pos + 8 > length:
-            raise BadFileError(f"GLB chunk {index} header truncated at byte {pos}", path)
-        clen, ctype = struct.unpack_from("<II", data, pos)
-        pos += 8
-        if pos + clen > length:
-            raise BadFileError(f"GLB chunk {index} truncated: declares {clen} bytes, "
-                               f"{length - pos} left", path)
-        chunk = data[pos:pos + clen]
-        if index == 0:
-            if ctype != 0x4E4F534A:
-                raise BadFileError("GLB first chunk is not JSON", path)
-            try:
-                json_text = chunk.decode("utf-8").rstrip("\x00 \t\r\n")   # padding
-            except UnicodeDecodeError:
-                raise BadFileError("GLB JSON chunk is not valid UTF-8", path) from None
-        elif ctype == 0x004E4942 and blob is None:
-            blob = chunk
-        pos += clen
-        index += 1
-    if json_text is None:
-        raise BadFileError("GLB has no JSON chunk", path)
-    return json_text, blob
+def read_gltf(path, resolver=None) -> Asset:
+    """Read a .gltf / .glb file into its canonical mesh-space :class:`~meshtool.asset.Asset`.
 
-
-def open_gltf(path):
-    """Parse a .gltf/.glb file and resolve its buffers.
-
-    Parameters
-    ----------
-    path : str or PathLike
-
-    Returns
-    -------
-    pygltflib.GLTF2
-        With three attributes added: ``_meshtool_path`` (str), ``_meshtool_buffers`` (list of
-        bytes, or None for a buffer without data, e.g. an EXT_meshopt_compression fallback)
-        and ``_meshtool_warnings`` (list of str); ``_meshtool_json`` holds the parsed JSON
-        dict. Use :func:`buffer_bytes` rather than the attributes.
-
-    Raises
-    ------
-    BadFileError
-        Not glTF, truncated GLB, bad JSON, a missing or short buffer file, bad base64.
-    UnsupportedFormatError
-        A required extension meshtool cannot decode (e.g. KHR_draco_mesh_compression).
-    """
-    from pygltflib import GLTF2
-
-    p = os.fspath(path)
-    data = read_bytes(p)
-    warnings: list[str] = []
-    blob = None
-    if data[:4] == b"glTF":
-        text, blob = _split_glb(data, p)
-    else:
-        try:
-            text = data.decode("utf-8-sig")
-        except UnicodeDecodeError:
-            raise BadFileError("not a glTF file (neither GLB nor UTF-8 JSON)", p) from None
-    try:
-        doc = json.loads(text)
-    except (ValueError, RecursionError) as err:
-        raise BadFileError(f"glTF JSON is invalid ({err})", p) from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("asset"), dict):
-        raise BadFileError("not a glTF file (no 'asset' object in the JSON)", p)
-    version = str(doc["asset"].get("version", ""))
-    if not version.startswith("2"):
-        raise BadFileError(f"glTF version {version or '?'} is not supported (glTF 2.0 only)", p)
-    required = doc.get("extensionsRequired") or []
-    for ext in required:
-        if ext in UNDECODABLE_EXTENSIONS or not str(ext).startswith(_HARMLESS_PREFIXES):
-            raise UnsupportedFormatError(f"the file requires glTF extension {ext}, which meshtool "
-                                         "cannot decode", p)
-    try:
-        gltf = GLTF2.from_json(text, infer_missing=True)
-    except Exception as err:
-        raise BadFileError(f"glTF JSON does not follow the glTF schema ({type(err).__name__}: "
-                           f"{err})", p) from err
-    gltf._meshtool_path = p
-    gltf._meshtool_json = doc
-    gltf._meshtool_warnings = warnings
-    gltf._meshtool_buffers = _resolve_buffers(doc, blob, os.path.dirname(p), p, warnings)
-    return gltf
-
-
-def _resolve_buffers(doc, blob, base_dir, path, warnings):
-    out = []
-    for i, buf in enumerate(doc.get("buffers") or []):
-        if not isinstance(buf, dict):
-            raise BadFileError(f"buffer {i} is not an object", path)
-        n = buf.get("byteLength")
-        if not isinstance(n, int) or n < 0:
-            raise BadFileError(f"buffer {i} has no valid byteLength", path)
-        uri = buf.get("uri")
-        if uri is None:
-            if i == 0 and blob is not None:
-                if len(blob) < n:
-                    raise BadFileError(f"GLB binary chunk holds {len(blob)} bytes, buffer 0 "
-                                       f"declares byteLength {n}", path)
-                if len(blob) > n + 3:
-                    warnings.append(f"GLB binary chunk has {len(blob) - n} bytes more than "
-                                    "buffer 0's byteLength")
-                out.append(blob[:n])
-            elif "EXT_meshopt_compression" in (buf.get("extensions") or {}):
-                out.append(None)
-            else:
-                raise BadFileError(f"buffer {i} has no uri and the file has no GLB binary chunk",
-                                   path)
-            continue
-        if not isinstance(uri, str):
-            raise BadFileError(f"buffer {i} uri is not a string", path)
-        if uri.startswith("data:"):
-            head, sep, payload = uri.partition(",")
-            if not sep or not head.endswith(";base64"):
-                raise BadFileError(f"buffer {i} data URI is not base64", path)
-            try:
-                got = base64.b64decode(payload, validate=True)
-            except (binascii.Error, ValueError):
-                raise BadFileError(f"buffer {i} data URI holds invalid base64", path) from None
-            where = "data URI"
-        else:
-            name = unquote(uri)
-            full = os.path.join(base_dir, name)
-            if not os.path.isfile(full):
-                raise BadFileError(f"buffer {i} file {name!r} not found (looked for {full})",
-                                   path)
-            try:
-                with open(full, "rb") as fh:
-                    got = fh.read()
-            except OSError as err:
-                raise BadFileError(f"buffer {i} file {name!r} cannot be read ({err})",
-                                   path) from err
-            where = f"file {name!r}"
-        if len(got) != n:
-            raise BadFileError(f"buffer {i} {where} holds {len(got)} bytes, its byteLength is "
-                               f"{n}", path)
-        out.append(got)
-    return out
-
-
-def buffer_bytes(gltf, index: int, base_dir=None) -> bytes:
-    """The bytes of buffer ``index`` (resolved by :func:`open_gltf`, or here from ``base_dir``).
-
-    Raises
-    ------
-    BadFileError
-        No such buffer, or its data cannot be found.
-    UnsupportedFormatError
-        The buffer is an EXT_meshopt_compression fallback without data.
-    """
-    bufs = getattr(gltf, "_meshtool_buffers", None)
-    path = _path_of(gltf)
-    if bufs is None:
-        doc = json.loads(gltf.to_json())
-        bufs = _resolve_buffers(doc, gltf.binary_blob(), base_dir or getattr(gltf, "_path", "")
-                                or ".", path, [])
-        gltf._meshtool_buffers = bufs
-    if not isinstance(index, int) or not 0 <= index < len(bufs):
-        raise BadFileError(f"buffer {index} does not exist ({len(bufs)} buffers)", path)
-    if bufs[index] is None:
-        raise UnsupportedFormatError(f"buffer {index} is an EXT_meshopt_compression fallback "
-                                     "without data; meshtool cannot decode meshopt", path)
-    return bufs[index]
-
-
-def _get(items, index, what, path):
-    if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(items):
-        raise BadFileError(f"{what} {index!r} does not exist (the file has {len(items)})", path)
-    return items[index]
-
-
-def _nonneg_int(x, what, path, default=None):
-    if x is None and default is not None:
-        return default
-    if not isinstance(x, int) or isinstance(x, bool) or x < 0:
-        raise BadFileError(f"{what} must be a non-negative integer, got {x!r}", path)
-    return x
-
-
-# ----------------------------------------------------------------------------- accessors
-def _strided(gltf, view_index, byte_offset, count, ncomp, code, what, base_dir, allow_stride,
-             check_only=False):
-    """(count, ncomp) little-endian array read from a bufferView (bounds checked; with
-    ``check_only`` only the bounds are checked and None is returned)."""
-    path = _path_of(gltf)
-    bv = _get(gltf.bufferViews, view_index, "bufferView", path)
-    buf = buffer_bytes(gltf, _nonneg_int(bv.buffer, f"bufferView {view_index} buffer", path),
-                       base_dir)
-    bv_off = _nonneg_int(bv.byteOffset, f"bufferView {view_index} byteOffset", path, 0)
-    bv_len = _nonneg_int(bv.byteLength, f"bufferView {view_index} byteLength", path)
-    if bv_off + bv_len > len(buf):
-        raise BadFileError(f"bufferView {view_index} (bytes {bv_off}..{bv_off + bv_len}) runs "
-                           f"past the end of buffer {bv.buffer} ({len(buf)} bytes)", path)
-    csize = int(code[1])
-    elem = csize * ncomp
-    stride = bv.byteStride if (allow_stride and bv.byteStride) else elem
-    stride = _nonneg_int(stride, f"bufferView {view_index} byteStride", path)
-    if stride < elem:
-        raise BadFileError(f"bufferView {view_index} byteStride {stride} is smaller than the "
-                           f"{elem}-byte elements of {what}", path)
-    start = bv_off + byte_offset
-    end = start + (stride * (count - 1) + elem if count else 0)
-    if end > bv_off + bv_len:
-        raise BadFileError(f"{what} needs bytes {start}..{end} but bufferView {view_index} "
-                           f"ends at {bv_off + bv_len}", path)
-    if check_only:
-        return None
-    if count == 0:
-        return np.zeros((0, ncomp), dtype="<" + code)
-    arr = np.ndarray((count, ncomp), dtype="<" + code, buffer=buf, offset=start,
-                     strides=(stride, csize))
-    return np.array(arr)
-
-
-def read_accessor(gltf, accessor_index: int, base_dir=None) -> np.ndarray:
-    """Decode one accessor.
-
-    Parameters
-    ----------
-    gltf : pygltflib.GLTF2
-        From :func:`open_gltf` (or any GLTF2; then buffers are resolved from ``base_dir``).
-    accessor_index : int
-    base_dir : str, optional
-        Folder of external buffer files when ``gltf`` did not come from :func:`open_gltf`.
-
-    Returns
-    -------
-    (count, ncomp) ndarray
-        float64 for FLOAT and for ``normalized`` integer accessors (glTF formulas:
-        ``max(c / 127, -1)`` int8, ``c / 255`` uint8, ``max(c / 32767, -1)`` int16,
-        ``c / 65535`` uint16); int64 for other integer accessors. byteStride honoured,
-        sparse substitution applied, an accessor without bufferView starts as zeros.
-        ncomp is 1 (SCALAR) to 16 (MAT4).
-
-    Raises
-    ------
-    BadFileError
-        Bad indices, sizes or types, or data past the end of a bufferView or buffer.
-    """
-    path = _path_of(gltf)
-    try:
-        return _read_accessor(gltf, accessor_index, base_dir, path)
-    except MeshtoolError:
-        raise
-    except Exception as err:   # malformed document fields of unexpected types
-        raise BadFileError(f"accessor {accessor_index} cannot be decoded "
-                           f"({type(err).__name__}: {err})", path) from err
-
-
-def _read_accessor(gltf, accessor_index, base_dir, path, check_only=False):
-    acc = _get(gltf.accessors, accessor_index, "accessor", path)
-    what = f"accessor {accessor_index}"
-    code = _COMP.get(acc.componentType)
-    ncomp = _NCOMP.get(acc.type)
-    if code is None or ncomp is None:
-        raise BadFileError(f"{what} has an invalid componentType {acc.componentType!r} or "
-                           f"type {acc.type!r}", path)
-    count = _nonneg_int(acc.count, f"{what} count", path)
-    offset = _nonneg_int(acc.byteOffset, f"{what} byteOffset", path, 0)
-    if acc.bufferView is None:
-        if count > _MAX_ZERO_ACCESSOR:
-            raise BadFileError(f"{what} has no bufferView and a count of {count} (more than "
-                               f"{_MAX_ZERO_ACCESSOR}); refusing to allocate it", path)
-        if check_only:
-            return None
-        out = np.zeros((count, ncomp), dtype=code)
-    else:
-        out = _strided(gltf, acc.bufferView, offset, count, ncomp, code, what, base_dir, True,
-                       check_only)
-        if check_only:
-            return None
-    sp = acc.sparse
-    if sp is not None:
-        n = _nonneg_int(sp.count, f"{what} sparse count", path)
-        if n > count:
-            raise BadFileError(f"{what} sparse count {n} exceeds its count {count}", path)
-        icode = _COMP.get(sp.indices.componentType)
-        if icode not in ("u1", "u2", "u4"):
-            raise BadFileError(f"{what} sparse indices have componentType "
-                               f"{sp.indices.componentType!r}", path)
-        idx = _strided(gltf, sp.indices.bufferView,
-                       _nonneg_int(sp.indices.byteOffset, f"{what} sparse byteOffset", path, 0),
-                       n, 1, icode, f"{what} sparse indices", base_dir, False).reshape(-1)
-        vals = _strided(gltf, sp.values.bufferView,
-                        _nonneg_int(sp.values.byteOffset, f"{what} sparse byteOffset", path, 0),
-                        n, ncomp, code, f"{what} sparse values", base_dir, False)
-        if n and int(idx.max()) >= count:
-            raise BadFileError(f"{what} sparse index {int(idx.max())} is outside [0, {count})",
-                               path)
-        out = np.array(out)
-        out[idx.astype(np.int64)] = vals
-    if code == "f4":
-        return out.astype(np.float64)
-    if acc.normalized:
-        f = out.astype(np.float64) / _NORM[code]
-        if code[0] == "i":
-            np.maximum(f, -1.0, out=f)
-        return f
-    return out.astype(np.int64)
-
-
-def primitive_triangles(gltf, primitive) -> np.ndarray:
-    """Triangle-list indices of a primitive, in the order ``FaceSource.face_local`` counts.
-
-    Parameters
-    ----------
-    gltf : pygltflib.GLTF2
-    primitive : pygltflib.Primitive
-
-    Returns
-    -------
-    (T, 3) int64
-        Indices into the primitive's vertex arrays. TRIANGLES: consecutive triples; strips:
-        triangle i is ``(v_i, v_{i+1+i%2}, v_{i+2-i%2})``; fans: ``(v_{i+1}, v_{i+2}, v_0)``
-        (glTF 2.0 spec, 3.7.2.1); non-indexed primitives use ``0 .. count-1``. (0, 3) for
-        points and lines.
-
-    Raises
-    ------
-    BadFileError
-        No POSITION, a TRIANGLES index count not a multiple of 3, or an index outside the
-        vertex count.
-    """
-    path = _path_of(gltf)
-    mode = 4 if primitive.mode is None else primitive.mode
-    if mode not in TRIANGLE_MODES:
-        return np.zeros((0, 3), dtype=np.int64)
-    pos = getattr(primitive.attributes, "POSITION", None)
-    if pos is None:
-        raise BadFileError("a triangle primitive has no POSITION attribute", path)
-    n_vert = _nonneg_int(_get(gltf.accessors, pos, "accessor", path).count,
-                         f"accessor {pos} count", path)
-    if primitive.indices is None:
-        _read_accessor(gltf, pos, None, path, check_only=True)   # the count is backed by data
-        idx = np.arange(n_vert, dtype=np.int64)
-    else:
-        a = _get(gltf.accessors, primitive.indices, "accessor", path)
-        if a.type != "SCALAR" or _COMP.get(a.componentType) not in ("u1", "u2", "u4") or \
-                a.normalized:
-            raise BadFileError(f"index accessor {primitive.indices} is not an unsigned integer "
-                               "SCALAR", path)
-        idx = read_accessor(gltf, primitive.indices).reshape(-1)
-        if len(idx) and int(idx.max()) >= n_vert:
-            bad = int(np.count_nonzero(idx >= n_vert))
-            raise BadFileError(f"{bad} indices of accessor {primitive.indices} are outside the "
-                               f"primitive's {n_vert} vertices (max {int(idx.max())})", path)
-    n = len(idx)
-    if mode == 4:
-        if n % 3:
-            raise BadFileError(f"a TRIANGLES primitive has {n} indices, not a multiple of 3", path)
-        return idx.reshape(-1, 3).copy()
-    if n < 3:
-        return np.zeros((0, 3), dtype=np.int64)
-    i = np.arange(n - 2)
-    if mode == 5:
-        odd = i % 2
-        return np.stack([idx[i], idx[i + 1 + odd], idx[i + 2 - odd]], axis=1)
-    return np.stack([idx[i + 1], idx[i + 2], np.full(n - 2, idx[0])], axis=1)
-
-
-# ----------------------------------------------------------------------------- nodes
-def _local_matrix(node, index, path) -> np.ndarray:
-    try:
-        if node.matrix is not None:
-            m = np.asarray(node.matrix, dtype=np.float64)
-            if m.shape != (16,):
-                raise ValueError("matrix needs 16 numbers")
-            return m.reshape(4, 4).T           # glTF matrices are column-major
-        t = np.asarray(node.translation if node.translation is not None else [0, 0, 0], float)
-        q = np.asarray(node.rotation if node.rotation is not None else [0, 0, 0, 1], float)
-        s = np.asarray(node.scale if node.scale is not None else [1, 1, 1], float)
-        if t.shape != (3,) or q.shape != (4,) or s.shape != (3,):
-            raise ValueError("translation/rotation/scale need 3/4/3 numbers")
-    except (TypeError, ValueError) as err:
-        raise BadFileError(f"node {index} has an invalid transform ({err})", path) from None
-    x, y, z, w = q
-    r = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-    m = np.eye(4)
-    m[:3, :3] = r * s[None, :]
-    m[:3, 3] = t
-    return m
-
-
-def _scene_roots(gltf, path) -> list:
-    if gltf.scenes:
-        s = 0 if gltf.scene is None else gltf.scene
-        scene = _get(gltf.scenes, s, "scene", path)
-        return list(scene.nodes or [])
-    children = {c for n in gltf.nodes for c in (n.children or [])}
-    return [i for i in range(len(gltf.nodes)) if i not in children]
-
-
-def node_world_matrices(gltf) -> dict:
-    """World matrices of the nodes of the default scene.
-
-    The default scene is ``gltf.scene``, else scene 0, else (no scenes) every root node.
-
-    Returns
-    -------
-    dict[int, (4, 4) float64]
-        Node index -> parent chain product ``M_root @ ... @ M_node`` (column vectors), in
-        depth-first order (roots in scene order, children in their order): the order in which
-        :func:`read_gltf` emits faces.
-
-    Raises
-    ------
-    BadFileError
-        A node index that does not exist, a node reached twice (cycle or two parents), or an
-        invalid transform.
-    """
-    path = _path_of(gltf)
-    world: dict[int, np.ndarray] = {}
-    stack = [(r, np.eye(4)) for r in reversed(_scene_roots(gltf, path))]
-    while stack:
-        index, parent = stack.pop()
-        node = _get(gltf.nodes, index, "node", path)
-        if index in world:
-            raise BadFileError(f"node {index} is reached twice in the scene graph (a cycle or "
-                               "two parents)", path)
-        m = parent @ _local_matrix(node, index, path)
-        world[index] = m
-        stack.extend((c, m) for c in reversed(node.children or []))
-    return world
-
-
-def _is_similarity(m3: np.ndarray, rtol: float = 1e-6) -> bool:
-    """True when m3 is an orthogonal matrix times a uniform scale (within rtol)."""
-    g = m3.T @ m3
-    s2 = np.trace(g) / 3.0
-    if not np.isfinite(s2) or s2 <= 0:
-        return False
-    return bool(np.max(np.abs(g - s2 * np.eye(3))) <= rtol * s2)
-
-
-# ----------------------------------------------------------------------------- scene
-_CLONE_SUFFIX = " (meshtool normalize)"
-
-
-def _source_material_name(m) -> str:
-    """A material's name, or for the normalize group's clone written by a split bake, the name
-    of the material it was cloned from (``extras.meshtool.material``; files written before
-    that key: the name without its suffix), so a scene naming the material means both."""
-    name = m.name or ""
-    ext = m.extras.get("meshtool") if isinstance(m.extras, dict) else None
-    if not (isinstance(ext, dict) and ext.get("normalize") is True):
-        return name
-    if "material" in ext:
-        return str(ext["material"] or "")
-    return name[:-len(_CLONE_SUFFIX)] if name.endswith(_CLONE_SUFFIX) else name
-
-
-def _materials(gltf) -> tuple:
-    out = []
-    for m in gltf.materials or []:
-        pbr = m.pbrMetallicRoughness
-        metallic = 1.0 if pbr is None or pbr.metallicFactor is None else float(pbr.metallicFactor)
-        rough = 1.0 if pbr is None or pbr.roughnessFactor is None else float(pbr.roughnessFactor)
-        base = [1.0, 1.0, 1.0, 1.0] if pbr is None or pbr.baseColorFactor is None else \
-            [float(c) for c in pbr.baseColorFactor]
-        out.append({"name": _source_material_name(m), "metallic": metallic, "roughness": rough,
-                    "base_color": base})
-    return tuple(out)
-
-
-def _row_lengths(a):
-    """(N,) Euclidean lengths of the rows of an (N, 3) float64 array (NaN rows give NaN)."""
-    with np.errstate(all="ignore"):
-        return np.sqrt(np.einsum("ij,ij->i", a, a))
-
-
-def world_normals(nrm, file_length, normal_matrix):
-    """Mesh-space normals to world space, keeping the length the file gave them.
-
-    Parameters
-    ----------
-    nrm : (N, 3) float64
-        Normals in mesh space (dequantized, morph targets applied).
-    file_length : (N,) float64
-        Length of each normal as stored in the file (mesh space, dequantized, before
-        morphing): the length :func:`meshtool.normals.compute_normals` checks, so that a
-        node's scale (``inv(M3).T`` scales normals by 1/s) is not taken for a bad normal.
-    normal_matrix : (3, 3) float64 or None
-        ``inv(M3).T`` of the node's world matrix; None when M3 is singular (normals NaN).
-
-    Returns
-    -------
-    (N, 3) float64
-        Direction ``normal_matrix @ n``, length ``file_length``; zero normals stay zero and
-        NaN ones NaN (both are repaired, with a count, by ``compute_normals``).
-    """
-    if normal_matrix is None:
-        return np.full_like(nrm, np.nan)
-    top = float(np.max(np.abs(normal_matrix)))
-    with np.errstate(all="ignore"):
-        w = nrm @ (normal_matrix / top).T if np.isfinite(top) and top > 0 else \
-            np.full_like(nrm, np.nan)
-        length = _row_lengths(w)
-        ok = np.isfinite(length) & (length > 0)
-        scale = np.divide(file_length, length, out=np.ones_like(length), where=ok)
-        return w * scale[:, None]
-
-
-def read_gltf(path) -> RawMesh:
-    """Flatten every triangle primitive of the default scene into one world-space RawMesh.
-
-    Each node with a mesh adds a copy of its mesh's triangle primitives (instances repeat),
-    in :func:`node_world_matrices` order, primitives in mesh order, triangles in
-    :func:`primitive_triangles` order. Positions get the node's world matrix M; normals
-    ``inv(M3).T`` with the length the file gave them (:func:`world_normals`: a scaled node
-    does not make them look non-unit; not normalized). Under a mirroring transform
-    (det M3 < 0) corners 1 and 2 of each triangle are swapped so the world-space winding
-    stays counter-clockwise for front faces (``face_local`` still names the primitive's
-    triangle). Morph targets are
-    applied with the node's (else the mesh's) default weights. Points and lines are skipped
-    (counted in ``warnings``). ``vertex_attributes`` keeps ``TEXCOORD_n`` and ``COLOR_n``
-    where every emitted primitive has them with the same width.
+    Vertex attributes keep their semantic names (``TEXCOORD_0``, ``COLOR_0``, ``TANGENT``,
+    ``JOINTS_0``, ``WEIGHTS_0``, custom ``_NAME``): float32 values as stored; UV sets
+    dequantized with each primitive's KHR_texture_transform applied (float32); other
+    integer attributes in their stored type where every block stores the same type, else
+    decoded to float32 (``Attribute.note`` says which). Blocks without an attribute that
+    others have are filled with zeros (noted).
 
     Raises
     ------
     BadFileError, UnsupportedFormatError
-        See :func:`open_gltf`, :func:`read_accessor`, :func:`primitive_triangles`; also when
-        the default scene has no triangle primitive.
+        Malformed document, accessor or primitive (see :mod:`meshtool.gltf`); no triangle
+        primitive in the default scene; a Draco-compressed primitive without fallback data.
     """
-    gltf = open_gltf(path)
-    p = gltf._meshtool_path
-    doc = gltf._meshtool_json
-    warnings = list(gltf._meshtool_warnings)
-    world = node_world_matrices(gltf)
-    cache: dict[int, np.ndarray] = {}
-
-    def acc(i):
-        if i not in cache:
-            cache[i] = read_accessor(gltf, i)
-        return cache[i]
-
-    tri_cache: dict = {}
-    verts, norms, faces = [], [], []
+    doc = read_document(path, resolver=resolver)
+    p = doc.path
+    js = doc.json
+    warnings = list(doc.warnings)
+    instances = mesh_instances(js, p)
+    meshes = doc.items("meshes")
+    materials_js = doc.items("materials")
+    first_node: dict = {}
+    for inst in instances:
+        first_node.setdefault(inst.mesh, inst.node)
+    blocks: dict = {}             # attribute key -> block index
+    block_parts: list = []        # per block: dict of decoded arrays
+    prims, faces = [], []
     f_node, f_mesh, f_prim, f_local, f_mat = [], [], [], [], []
-    attr_parts: list[dict] = []
-    similarity: dict[int, bool] = {}
-    skipped: dict[str, int] = {}
-    n_vert = 0
-    any_normals = False
-    mirrored = []
-    non_similar = []
-    for node_index, m in world.items():
-        m3 = m[:3, :3]
-        similarity[node_index] = _is_similarity(m3)
-        node = gltf.nodes[node_index]
-        if node.mesh is None:
-            continue
-        mesh = _get(gltf.meshes, node.mesh, "mesh", p)
-        det = float(np.linalg.det(m3))
-        if not similarity[node_index]:
-            non_similar.append(node_index)
-        if det < 0:
-            mirrored.append(node_index)
-        try:
-            normal_matrix = np.linalg.inv(m3).T
-        except np.linalg.LinAlgError:
-            normal_matrix = None
-        raw_node = (doc.get("nodes") or [])[node_index]
-        raw_mesh = (doc.get("meshes") or [])[node.mesh]
-        weights = raw_node.get("weights") if isinstance(raw_node, dict) else None
-        if weights is None and isinstance(raw_mesh, dict):
-            weights = raw_mesh.get("weights")
-        for prim_index, prim in enumerate(mesh.primitives or []):
-            mode = 4 if prim.mode is None else prim.mode
+    skipped: dict = {}
+    n_vert = n_face = 0
+    tri_cache: dict = {}
+    for mi in sorted(first_node):
+        for pi, prim in enumerate(meshes[mi].get("primitives") or []):
+            if not isinstance(prim, dict):
+                raise BadFileError(f"mesh {mi} primitive {pi} is not an object", p)
+            mode = prim.get("mode", 4)
             if mode not in TRIANGLE_MODES:
-                name = _MODE_NAMES.get(mode, f"mode {mode}")
+                name = MODE_NAMES.get(mode, f"mode {mode}")
                 skipped[name] = skipped.get(name, 0) + 1
                 continue
-            attrs = prim.attributes
-            if isinstance(attrs, dict):
-                from pygltflib import Attributes
-                attrs = Attributes(**attrs)
-            ext = prim.extensions or {}
-            for e in ("KHR_draco_mesh_compression",):
-                if e in ext:
-                    pos_acc = _get(gltf.accessors, getattr(attrs, "POSITION", None), "accessor", p)
-                    if pos_acc.bufferView is None and pos_acc.sparse is None:
-                        raise UnsupportedFormatError(f"mesh {node.mesh} primitive {prim_index} "
-                                                     f"is compressed with {e}, which meshtool "
-                                                     "cannot decode", p)
-            key = (prim.indices, mode, getattr(attrs, "POSITION", None))
-            if key not in tri_cache:
-                tri_cache[key] = primitive_triangles(gltf, prim)
-            tri = tri_cache[key]
-            pos = acc(attrs.POSITION)
-            if pos.shape[1] != 3:
-                raise BadFileError(f"mesh {node.mesh} primitive {prim_index} POSITION is not VEC3", p)
-            pos = pos.astype(np.float64)
-            nrm = acc(attrs.NORMAL).astype(np.float64) if attrs.NORMAL is not None else None
-            if nrm is not None and nrm.shape != pos.shape:
-                raise BadFileError(f"mesh {node.mesh} primitive {prim_index} NORMAL has "
-                                   f"{nrm.shape[0]} x {nrm.shape[1]} values for {len(pos)} "
-                                   "positions", p)
-            nrm_length = None if nrm is None else _row_lengths(nrm)   # the file's, mesh space
-            if weights and prim.targets and any(w for w in weights):
-                pos = pos.copy()
-                nrm = None if nrm is None else nrm.copy()
-                for w, target in zip(weights, prim.targets):
-                    if not w:
-                        continue
-                    tp = target.get("POSITION") if isinstance(target, dict) else \
-                        getattr(target, "POSITION", None)
-                    tn = target.get("NORMAL") if isinstance(target, dict) else \
-                        getattr(target, "NORMAL", None)
-                    if tp is not None:
-                        pos += float(w) * acc(tp)
-                    if tn is not None and nrm is not None:
-                        nrm += float(w) * acc(tn)
-            verts.append(pos @ m3.T + m[:3, 3])
-            if nrm is not None:
-                any_normals = True
-                norms.append(world_normals(nrm, nrm_length, normal_matrix))
-            else:
-                norms.append(np.full((len(pos), 3), np.nan))
-            t = tri + n_vert
-            if det < 0:
-                t = t[:, [0, 2, 1]]
-            faces.append(t)
+            attrs = prim.get("attributes") if isinstance(prim.get("attributes"), dict) else {}
+            _check_draco(doc, prim, attrs, mi, pi)
+            mat = prim.get("material")
+            if mat is not None and (not isinstance(mat, int) or not 0 <= mat < len(materials_js)):
+                raise BadFileError(f"material {mat!r} does not exist (the file has "
+                                   f"{len(materials_js)})", p)
+            tkey = (prim.get("indices"), mode, attrs.get("POSITION"))
+            if tkey not in tri_cache:
+                tri_cache[tkey] = primitive_triangles(doc, prim)
+            tri = tri_cache[tkey]
+            key = tuple(sorted((k, v) for k, v in attrs.items()))
+            if key not in blocks:
+                blocks[key] = len(block_parts)
+                block_parts.append(_read_block(doc, attrs, prim, mi, pi, n_vert))
+                n_vert += block_parts[-1]["count"]
+            part = block_parts[blocks[key]]
+            part["materials"].append(mat)
             nt = len(tri)
-            f_node.append(np.full(nt, node_index))
-            f_mesh.append(np.full(nt, node.mesh))
-            f_prim.append(np.full(nt, prim_index))
+            prims.append(GltfPrimitive(mesh=mi, primitive=pi, face_start=n_face, face_count=nt,
+                                       vertex_start=part["start"], vertex_count=part["count"],
+                                       attributes=dict(attrs),
+                                       targets=_targets(doc, prim, part["count"], mi, pi)))
+            faces.append(tri + part["start"])
+            f_node.append(np.full(nt, first_node[mi]))
+            f_mesh.append(np.full(nt, mi))
+            f_prim.append(np.full(nt, pi))
             f_local.append(np.arange(nt))
-            if prim.material is not None:
-                _get(gltf.materials or [], prim.material, "material", p)
-            f_mat.append(np.full(nt, -1 if prim.material is None else prim.material))
-            extra = {}
-            for name, value in vars(attrs).items():
-                if value is not None and (name.startswith("TEXCOORD_") or name.startswith("COLOR_")):
-                    extra[name] = acc(value)
-            attr_parts.append(extra)
-            n_vert += len(pos)
+            f_mat.append(np.full(nt, -1 if mat is None else mat))
+            n_face += nt
     if skipped:
         warnings.append("skipped non-triangle primitives: " +
                         ", ".join(f"{n} {k}" for k, n in sorted(skipped.items())))
-    if not faces or sum(len(f) for f in faces) == 0:
+    if n_face == 0:
         raise BadFileError("the default scene has no triangle primitives"
-                           + (f" (skipped: {', '.join(skipped)})" if skipped else ""), p)
+                           + (f" (skipped: {', '.join(sorted(skipped))})" if skipped else ""), p)
+    non_similar = [i.node for i in instances if not i.similarity]
     if non_similar:
         warnings.append(f"{len(non_similar)} nodes (first: {non_similar[0]}) have a world "
-                        "transform that is not a rotation times a uniform scale; normals were "
-                        "transformed by the inverse transpose")
-    if mirrored:
-        warnings.append(f"{len(mirrored)} mesh nodes (first: {mirrored[0]}) mirror (det < 0): "
-                        "their triangles' corners 1 and 2 are swapped to keep the winding")
-    used = set(doc.get("extensionsUsed") or [])
-    for ext in sorted(used & set(UNDECODABLE_EXTENSIONS)):
-        warnings.append(f"extension {ext} is used but not required: read the uncompressed / "
-                        "non-instanced fallback data")
-    if any(n.skin is not None for n in gltf.nodes if n.mesh is not None):
+                        "transform that is not a rotation times a uniform scale")
+    if any(isinstance(n, dict) and n.get("skin") is not None and n.get("mesh") is not None
+           for n in doc.items("nodes")):
         warnings.append("skinned meshes read in their bind pose (skins ignored)")
-    vertex_attributes = {}
-    names = set(attr_parts[0])
-    for part in attr_parts[1:]:
-        names &= set(part)
-    for name in sorted(names):
-        widths = {part[name].shape[1] for part in attr_parts}
-        if len(widths) == 1:
-            vertex_attributes[name] = np.concatenate([part[name] for part in attr_parts])
+    vertices = np.concatenate([b["POSITION"] for b in block_parts])
+    has_n = any(b["NORMAL"] is not None for b in block_parts)
+    normals = np.concatenate([b["NORMAL"] if b["NORMAL"] is not None else
+                              np.full((b["count"], 3), np.nan) for b in block_parts]) \
+        if has_n else None
+    attributes = _attributes(block_parts, materials_js, warnings)
+    face_material = np.concatenate(f_mat).astype(np.int32)
+    if materials_js:
+        attributes += (Attribute("material", "face", face_material, kind="material"),)
+    images = _images(doc)
+    mats = _materials(js, materials_js)
     source = FaceSource(
         face_node=np.concatenate(f_node), face_mesh=np.concatenate(f_mesh),
         face_primitive=np.concatenate(f_prim), face_local=np.concatenate(f_local),
-        face_material=np.concatenate(f_mat), node_similarity=similarity,
-        materials=_materials(gltf), mesh_names=tuple(m.name or "" for m in gltf.meshes or []))
-    fmt = "glb" if p.lower().endswith(".glb") else "gltf"
-    return RawMesh(vertices=np.concatenate(verts), faces=np.concatenate(faces),
-                   normals=np.concatenate(norms) if any_normals else None, format=fmt, path=p,
-                   vertex_attributes=vertex_attributes, face_source=source, warnings=warnings)
+        face_material=face_material,
+        node_similarity={i.node: i.similarity for i in instances},
+        materials=material_infos(js),
+        mesh_names=tuple(str(m.get("name") or "") if isinstance(m, dict) else ""
+                         for m in meshes))
+    files = tuple(str(f) for f in doc.image_files.values())
+    return Asset(vertices=vertices, faces=np.concatenate(faces), normals=normals,
+                 provenance=Provenance(path=p, format=doc.format, encoding=doc.format,
+                                       resources=files, document=doc),
+                 position_dtype=np.float32, attributes=attributes, materials=mats,
+                 images=images, instances=tuple(instances), face_source=source,
+                 primitives=tuple(prims), warnings=warnings, dropped=tuple(doc.dropped))
+
+
+def _check_draco(doc, prim, attrs, mi, pi):
+    ext = prim.get("extensions") if isinstance(prim.get("extensions"), dict) else {}
+    if "KHR_draco_mesh_compression" in ext:
+        pos = attrs.get("POSITION")
+        accs = doc.items("accessors")
+        acc = accs[pos] if isinstance(pos, int) and 0 <= pos < len(accs) else {}
+        if not isinstance(acc, dict) or (acc.get("bufferView") is None and
+                                         acc.get("sparse") is None):
+            raise UnsupportedFormatError(f"mesh {mi} primitive {pi} is compressed with "
+                                         "KHR_draco_mesh_compression, which meshtool cannot "
+                                         "decode", doc.path)
+
+
+def _read_block(doc: Document, attrs: dict, prim: dict, mi: int, pi: int, start: int) -> dict:
+    """Decoded arrays of one vertex block (POSITION float64, NORMAL float64 or None, and the
+    other attributes raw with their accessor's description)."""
+    p = doc.path
+    if attrs.get("POSITION") is None:
+        raise BadFileError(f"mesh {mi} primitive {pi} has no POSITION attribute", p)
+    pos = read_accessor(doc, attrs["POSITION"])
+    if pos.shape[1] != 3:
+        raise BadFileError(f"mesh {mi} primitive {pi} POSITION is not VEC3", p)
+    nrm = None
+    if attrs.get("NORMAL") is not None:
+        nrm = read_accessor(doc, attrs["NORMAL"])
+        if nrm.shape != pos.shape:
+            raise BadFileError(f"mesh {mi} primitive {pi} NORMAL has {nrm.shape[0]} x "
+                               f"{nrm.shape[1]} values for {len(pos)} positions", p)
+    other = {}
+    accs = doc.items("accessors")
+    for name, ai in attrs.items():
+        if name in ("POSITION", "NORMAL"):
+            continue
+        raw = read_accessor(doc, ai, raw=True)
+        if len(raw) != len(pos):
+            raise BadFileError(f"mesh {mi} primitive {pi} {name} has {len(raw)} values for "
+                               f"{len(pos)} positions", p)
+        other[name] = (raw, bool(accs[ai].get("normalized")))
+    return {"POSITION": pos, "NORMAL": nrm, "other": other, "start": start, "count": len(pos),
+            "materials": []}
+
+
+def _targets(doc, prim, count, mi, pi) -> tuple:
+    out = []
+    for t, target in enumerate(prim.get("targets") or []):
+        if not isinstance(target, dict):
+            continue
+        got = []
+        for sem in ("POSITION", "NORMAL"):
+            ai = target.get(sem)
+            if ai is None:
+                got.append(None)
+                continue
+            d = read_accessor(doc, ai)
+            if d.shape != (count, 3):
+                raise BadFileError(f"mesh {mi} primitive {pi} morph target {t} {sem} has "
+                                   f"{d.shape[0]} x {d.shape[1]} values for {count} vertices",
+                                   doc.path)
+            got.append(d)
+        out.append(tuple(got))
+    return tuple(out)
+
+
+def _decoded32(raw, normalized):
+    if raw.dtype.kind == "f":
+        return raw.astype(np.float32)
+    if normalized:
+        return decode_normalized(raw).astype(np.float32)
+    return raw.astype(np.float32)
+
+
+def _attributes(parts, materials_js, warnings) -> tuple:
+    names = []
+    for part in parts:
+        for name in part["other"]:
+            if name not in names:
+                names.append(name)
+    out = []
+    for name in sorted(names, key=lambda n: (n.startswith("_"), n)):
+        have = [part["other"].get(name) for part in parts]
+        kinds = {(v[0].dtype.newbyteorder("<"), v[1], v[0].shape[1]) for v in have
+                 if v is not None}
+        widths = {k[2] for k in kinds}
+        if len(widths) != 1:
+            warnings.append(f"vertex attribute {name} has different widths in different "
+                            "primitives; decoded to float32 per primitive, padded with zeros")
+        width = max(widths)
+        kind = _kind(name)
+        notes = []
+        if kind == "uv":
+            tc = int(name[len(UV_PREFIX):]) if name[len(UV_PREFIX):].isdigit() else 0
+            cols = []
+            for part, v in zip(parts, have):
+                if v is None:
+                    cols.append(np.zeros((part["count"], width), np.float32))
+                    continue
+                uv = _decoded32(*v).astype(np.float64)
+                if v[0].dtype.kind != "f":
+                    # KHR_mesh_quantization: the texture transform is what dequantizes the
+                    # UVs, so the values mean nothing without it. (A float set keeps its
+                    # values: a transform there is a texture's tiling, a material property.)
+                    mats = [materials_js[m] if m is not None else None
+                            for m in part["materials"]]
+                    mat = next((m for m in mats if m is not None), None)
+                    tr, differ = uv_transform_of(mat, tc)
+                    if tr is not None:
+                        uv = uv @ tr[:2, :2].T + tr[:2, 2]
+                        notes.append("KHR_texture_transform applied")
+                    if differ or (tr is not None and len({id(m) for m in mats}) > 1):
+                        warnings.append(f"{name}: the texture transforms that dequantize one "
+                                        "vertex block disagree; the first is applied")
+                cols.append(uv.astype(np.float32))
+            values = np.concatenate(cols)
+            if any(v is not None and (v[0].dtype.kind != "f" or v[1]) for v in have):
+                notes.insert(0, "dequantized")
+            normalized = False
+        elif len(kinds) == 1:
+            dt, normalized, _ = kinds.pop()
+            values = np.concatenate([v[0] if v is not None else
+                                     np.zeros((part["count"], width), dtype=dt)
+                                     for part, v in zip(parts, have)])
+        else:
+            values = np.concatenate([_pad(_decoded32(*v), width) if v is not None else
+                                     np.zeros((part["count"], width), np.float32)
+                                     for part, v in zip(parts, have)])
+            normalized = False
+            notes.append("decoded to float32 (the primitives store it in different types)")
+        missing = sum(part["count"] for part, v in zip(parts, have) if v is None)
+        if missing:
+            notes.append(f"absent on {missing} vertices (primitives without it): zeros")
+        out.append(Attribute(name, "vertex", values, kind=kind, normalized=normalized,
+                             note="; ".join(dict.fromkeys(notes))))
+    return tuple(out)
+
+
+def _pad(a, width):
+    if a.shape[1] == width:
+        return a
+    out = np.zeros((len(a), width), dtype=a.dtype)
+    out[:, :a.shape[1]] = a
+    return out
+
+
+def _images(doc: Document) -> tuple:
+    out = []
+    views = doc.items("bufferViews")
+    for i, img in enumerate(doc.items("images")):
+        img = img if isinstance(img, dict) else {}
+        uri = img.get("uri")
+        mime = img.get("mimeType")
+        data = None
+        if isinstance(uri, str) and uri.startswith("data:"):
+            head, _, payload = uri.partition(",")
+            try:
+                data = base64.b64decode(payload)
+            except (binascii.Error, ValueError):
+                data = None
+            mime = mime or head[5:].split(";")[0] or None
+            name = img.get("name") or f"image{i}"
+        elif isinstance(img.get("bufferView"), int) and 0 <= img["bufferView"] < len(views):
+            bv = views[img["bufferView"]]
+            try:
+                buf = doc.buffer(bv.get("buffer", 0))
+                off = int(bv.get("byteOffset", 0))
+                data = bytes(buf[off:off + int(bv["byteLength"])])
+            except (BadFileError, UnsupportedFormatError, KeyError, TypeError, ValueError):
+                data = None
+            name = img.get("name") or f"image{i}"
+        else:
+            name = uri if isinstance(uri, str) else img.get("name") or f"image{i}"
+        f = doc.image_files.get(i)
+        if mime is None and isinstance(name, str):
+            mime = MIME_TYPES.get("." + name.rsplit(".", 1)[-1].lower()) if "." in name else None
+        out.append(Image(name=str(name), path=f, data=data, mime=mime))
+    return tuple(out)
+
+
+def _materials(js, materials_js) -> tuple:
+    out = []
+    for m in materials_js:
+        m = m if isinstance(m, dict) else {}
+        pbr = m.get("pbrMetallicRoughness") if isinstance(m.get("pbrMetallicRoughness"),
+                                                          dict) else {}
+        textures = {}
+        for slot, keys in _SLOTS:
+            info = m
+            for k in keys:
+                info = info.get(k) if isinstance(info, dict) else None
+            ref = texture_ref(js, info) if isinstance(info, dict) else None
+            if ref is not None:
+                textures[slot] = ref
+        out.append(Material(
+            name=str(m.get("name") or ""),
+            base_color=tuple(float(c) for c in pbr.get("baseColorFactor", [1, 1, 1, 1])),
+            metallic=float(pbr.get("metallicFactor", 1.0)),
+            roughness=float(pbr.get("roughnessFactor", 1.0)),
+            emissive=tuple(float(c) for c in m.get("emissiveFactor", [0, 0, 0])),
+            textures=textures, source=m))
+    return tuple(out)
+
+
+def texture_ref(js: dict, info: dict):
+    """A glTF textureInfo as a :class:`~meshtool.asset.TextureRef` (None without an image)."""
+    texs = js.get("textures") or []
+    t = info.get("index")
+    if not isinstance(t, int) or not 0 <= t < len(texs) or not isinstance(texs[t], dict):
+        return None
+    src = texs[t].get("source")
+    if not isinstance(src, int):
+        for e in (texs[t].get("extensions") or {}).values():
+            if isinstance(e, dict) and isinstance(e.get("source"), int):
+                src = e["source"]
+                break
+    if not isinstance(src, int):
+        return None
+    tr = texture_transform(info)
+    return TextureRef(image=src, texcoord=int(info.get("texCoord", 0)),
+                      transform=None if tr is None else
+                      tuple(tuple(float(x) for x in row) for row in tr))

@@ -12,8 +12,11 @@ This reader:
   counts, and names the line of the first bad one;
 * splits a file vertex into one vertex per distinct ``(v, vt, vn)`` it is used with: the
   first kept at the file's index, the others appended after the file's vertices
-  (``RawMesh.vertex_file_index`` tells which file vertex each came from);
-* triangulates polygons in place (:func:`~meshtool.io.polygons.triangulate_polygons`).
+  (``Asset.vertex_file_index`` tells which file vertex each came from);
+* triangulates polygons in place (:func:`~meshtool.io.polygons.triangulate_polygons`);
+* keeps ``usemtl`` / ``g`` / ``o`` / ``s`` per face (face attributes ``material``, ``group``,
+  ``object``, ``smoothing``), the ``mtllib`` materials with their texture maps
+  (:mod:`meshtool.io.mtl`, resolved inside the asset root) and the ``#`` comments.
 """
 
 from __future__ import annotations
@@ -22,8 +25,11 @@ import re
 
 import numpy as np
 
+from ..asset import Asset, Attribute, Material, Provenance
 from ..errors import BadFileError
-from .base import RawMesh, decode_text, parse_numbers, read_bytes
+from ..resolve import Resolver, read_file_bytes
+from .base import decode_text, parse_numbers
+from .mtl import parse_mtl
 from .polygons import triangulate_polygons
 
 __all__ = ["read_obj"]
@@ -135,8 +141,54 @@ def _records_before(lines) -> np.ndarray:
     return np.array(out, dtype=np.int64).reshape(-1, 3)
 
 
-def read_obj(path) -> RawMesh:
-    """Read a Wavefront OBJ file into a :class:`RawMesh` in file face order.
+#: Statements that hold for the faces after them, and the face attribute each becomes.
+_STATES = {"usemtl": "material", "g": "group", "o": "object", "s": "smoothing"}
+
+
+def _face_states(lines, present) -> dict:
+    """Per state statement (``usemtl``, ``g``, ``o``, ``s``): (ids (n_faces,) int32, labels),
+    the value in force at each face line (-1 before the first statement)."""
+    ids = {k: [] for k in present}
+    labels = {k: {} for k in present}
+    cur = {k: -1 for k in present}
+    for ln in lines:
+        if ln[:2] == "f " or ln[:3] == "fo ":
+            for k in present:
+                ids[k].append(cur[k])
+            continue
+        head, _, rest = ln.partition(" ")
+        if head in cur:
+            value = " ".join(rest.split())
+            if head == "s" and value in ("off", "0", ""):
+                cur[head] = -1
+                continue
+            cur[head] = labels[head].setdefault(value, len(labels[head]))
+    return {k: (np.asarray(ids[k], dtype=np.int32), tuple(labels[k])) for k in present}
+
+
+def _materials(lines, resolver, warnings):
+    """Materials and images of the file's ``mtllib`` statements, and the files read."""
+    materials, images, files = [], [], []
+    for ln in lines:
+        if ln[:7] != "mtllib ":
+            continue
+        rest = ln[7:].strip()
+        whole = resolver.check(rest, decoded=True)[0] if " " in rest else None
+        names = [rest] if whole is not None and whole.is_file() else rest.split()
+        for name in names:
+            f = resolver.resolve(name, "mtllib", decoded=True)
+            if f is None:
+                continue                      # refused and skipped (resolver.dropped)
+            if not f.is_file():
+                warnings.append(f"mtllib {name!r} not found; its materials are names only")
+                continue
+            files.append(str(f))
+            materials.extend(parse_mtl(f.read_bytes(), name, resolver, images, warnings))
+    return materials, images, files
+
+
+def read_obj(path, resolver: Resolver | None = None) -> Asset:
+    """Read a Wavefront OBJ file into an :class:`~meshtool.asset.Asset` in file face order.
 
     ``v`` gives positions (and ``vertex_attributes["color"]`` (V, 3) when every ``v`` line
     has at least 6 values), ``vn`` the authored normals (per corner in OBJ: vertices are split
@@ -150,7 +202,8 @@ def read_obj(path) -> RawMesh:
         A bad number or face corner, an index 0 or outside the file's records (the message
         gives the line), or a face with fewer than 3 corners.
     """
-    data = read_bytes(path)
+    resolver = resolver or Resolver(path)
+    data = read_file_bytes(path)
     warnings: list[str] = []
     text = decode_text(data, path, warnings)
     if "\r" in text:
@@ -159,7 +212,10 @@ def read_obj(path) -> RawMesh:
         text = text.replace("\\\n", " ")
     if "\t" in text:
         text = text.replace("\t", " ")
+    comments = ()
     if "#" in text:
+        comments = tuple(("comment", c.strip()) for c in re.findall(r"#([^\n]*)", text)
+                         if c.strip())
         text = re.sub(r"#[^\n]*", "", text)
     lines = text.split("\n")
     if text[:1] == " " or "\n " in text:
@@ -269,8 +325,41 @@ def read_obj(path) -> RawMesh:
     corner_pos = vertices[corner_vertex]
     tri, face_polygon = triangulate_polygons(corner_pos, counts, np.arange(len(corner_vertex)))
     faces = corner_vertex[tri]
+    dropped = []
     if any(n_other.values()):
         warnings.append(f"{n_other['l']} line (l) and {n_other['p']} point (p) elements ignored")
-    return RawMesh(vertices=vertices, faces=faces, normals=normals, format="obj", path=str(path),
-                   vertex_attributes=attrs, warnings=warnings, face_polygon=face_polygon,
-                   vertex_file_index=vertex_file_index)
+        dropped.append(f"{n_other['l']} line (l) and {n_other['p']} point (p) elements "
+                       "(meshtool reads faces)")
+    attributes = [Attribute(name, "vertex", a, kind="uv" if name == "texcoord" else "color",
+                            note="NaN where a corner names no vt" if name == "texcoord"
+                            and bool(np.isnan(a).any()) else "")
+                  for name, a in attrs.items()]
+    materials, images, files = _materials(lines, resolver, warnings)
+    present = [k for k in _STATES if re.search(rf"(?:^|\n){k} ", text)]
+    if present:
+        states = _face_states(lines, present)
+        for k in present:
+            ids, labels = states[k]
+            if k == "usemtl":
+                known = {m.name: i for i, m in enumerate(materials)}
+                missing = [n for n in labels if n not in known]
+                for n in missing:
+                    known[n] = len(materials)
+                    materials.append(Material(name=n))
+                if missing:
+                    warnings.append(f"{len(missing)} usemtl names are not in any mtllib (first: "
+                                    f"{missing[0]!r}); kept as names")
+                table = np.array([known[n] for n in labels] + [-1], dtype=np.int32)
+                attributes.append(Attribute("material", "face", table[ids], kind="material"))
+            else:
+                attributes.append(Attribute(_STATES[k], "face", ids, kind="label",
+                                            labels=labels))
+    all_tri = bool(np.all(counts == 3))
+    return Asset(vertices=vertices, faces=faces, normals=normals,
+                 provenance=Provenance(path=str(path), format="obj", encoding="ascii",
+                                       resources=tuple(files)),
+                 position_dtype=np.float64, attributes=tuple(attributes),
+                 materials=tuple(materials), images=tuple(images), comments=comments,
+                 face_records=len(counts), vertex_file_index=vertex_file_index,
+                 warnings=warnings, dropped=tuple(dropped) + tuple(resolver.dropped),
+                 _face_polygon=None if all_tri else face_polygon)

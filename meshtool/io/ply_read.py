@@ -1,431 +1,90 @@
-"""PLY reader (ascii, binary_little_endian, binary_big_endian) with numpy.
+"""PLY reader: every element, property and comment of the file into an :class:`~meshtool.asset.Asset`.
 
-Why not trimesh's reader: it puts the triangles of a mixed triangle/quad file before the
-quads (``trimesh.geometry.triangulate_quads``), which breaks face order, and its binary reader
-rejects lists of varying length (mixed polygons). plyfile rejects headers with stray text lines
-(ply/assimp/Wuson.ply). This reader:
+The elements are read by :mod:`meshtool.io.ply_elements` (numpy; ascii and binary, lists of
+any type). Here they become the asset:
 
-* parses the header leniently (stray lines are skipped with a warning; ``float32``/``uint8``
-  style type names are accepted; trailing spaces ignored);
-* reads binary elements with one ``np.frombuffer`` of a structured dtype when every list of
-  an element has the same length as in its first row (the usual all-triangle case), else
-  walks the rows (mixed polygons);
-* reads ascii bodies as one token stream (the same fixed-length fast path);
-* checks the header's counts against the data (truncated data is an error, extra data a
-  warning).
+* ``vertex``: ``x y z`` the positions (their stored type kept), ``nx ny nz`` (or
+  ``normal_x ...``) the authored normals; every other property an attribute of the vertex
+  domain under its own name and type (``red``, ``s``, ``quality`` ...), list properties too;
+* ``face``: ``vertex_indices`` (or ``vertex_index``, or the element's only list) the polygons,
+  triangulated in place; every other property a face attribute per polygon record, except
+  per-wedge lists (``texcoord`` with two floats per corner, as MeshLab writes them), which
+  become corner attributes (F, 3, 2) of the triangles;
+* other elements are kept bit-exact (:class:`~meshtool.asset.Element`);
+* ``comment`` and ``obj_info`` lines are kept in order; ``comment TextureFile NAME`` (MeshLab)
+  also becomes an image and a material, resolved inside the asset's folder
+  (:mod:`meshtool.resolve`).
 """
 
 from __future__ import annotations
 
-import re
-import struct
-from dataclasses import dataclass, field
-
 import numpy as np
 
+from ..asset import Asset, Attribute, Element, Image, Material, Provenance, TextureRef
 from ..errors import BadFileError
-from .base import RawMesh, parse_numbers, read_bytes
-from .polygons import triangulate_polygons
+from ..resolve import Resolver, read_file_bytes
+from .ply_elements import _binary_one_list, _binary_walk, _Element, _Prop  # noqa: F401
+from .ply_elements import parse_header, read_elements
+from .polygons import validated_triangles
 
-__all__ = ["read_ply"]
+__all__ = ["read_ply", "WEDGE_UV_NAMES"]
 
-_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
-    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
-    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-}
 _NORMAL_NAMES = (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))
+#: Face list properties read as per-corner UVs when they hold 2 values per corner.
+WEDGE_UV_NAMES = ("texcoord", "texcoords", "wedge_texcoord", "wedge_tex_coord")
+_COLOR = {"red", "green", "blue", "alpha", "r", "g", "b", "a", "diffuse_red", "diffuse_green",
+          "diffuse_blue", "diffuse_alpha"}
+_UV = {"s", "t", "u", "v", "texture_u", "texture_v", "texture_s", "texture_t"}
 
 
-@dataclass
-class _Prop:
-    name: str
-    dtype: str                     # numpy type code without byte order, e.g. "f4"
-    count_dtype: str | None = None  # list length type for list properties
+def _kind(name: str) -> str:
+    n = name.lower()
+    if n in _COLOR:
+        return "color"
+    if n in _UV:
+        return "uv"
+    if n in ("material_index", "texnumber"):
+        return "material" if n == "texnumber" else "scalar"
+    return "scalar"
 
 
-@dataclass
-class _Element:
-    name: str
-    count: int
-    props: list = field(default_factory=list)
-
-    @property
-    def has_list(self) -> bool:
-        return any(p.count_dtype for p in self.props)
-
-
-def _parse_header(data: bytes, path, warnings):
-    m = re.search(rb"(?:^|\n)end_header[ \t]*(\r?\n|$)", data[:1 << 20])
-    if m is None:
-        raise BadFileError("PLY header has no end_header line (truncated or not a PLY file)", path)
-    header = data[:m.start() + 1].decode("latin-1").splitlines()
-    body_start = m.end()
-    if not header or header[0].strip() != "ply":
-        raise BadFileError("not a PLY file (first line is not 'ply')", path)
-    fmt = None
-    elements: list[_Element] = []
-    for lineno, raw in enumerate(header[1:], start=2):
-        tok = raw.split()
-        if not tok or tok[0] in ("comment", "obj_info"):
-            continue
-        if tok[0] == "format":
-            if len(tok) < 2 or tok[1] not in ("ascii", "binary_little_endian", "binary_big_endian"):
-                raise BadFileError(f"PLY header line {lineno}: unknown format {raw.strip()!r}", path)
-            fmt = tok[1]
-        elif tok[0] == "element":
-            if len(tok) != 3 or not tok[2].isdigit():
-                raise BadFileError(f"PLY header line {lineno}: bad element line {raw.strip()!r}",
-                                   path)
-            elements.append(_Element(tok[1], int(tok[2])))
-        elif tok[0] == "property":
-            if not elements:
-                raise BadFileError(f"PLY header line {lineno}: property before any element", path)
-            try:
-                if tok[1] == "list":
-                    _, _, ct, it, name = tok
-                    prop = _Prop(name, _TYPES[it], _TYPES[ct])
-                    if prop.count_dtype[0] == "f":
-                        raise KeyError(ct)
-                else:
-                    _, t, name = tok
-                    prop = _Prop(name, _TYPES[t])
-            except (ValueError, KeyError, IndexError):
-                raise BadFileError(f"PLY header line {lineno}: bad property {raw.strip()!r}",
-                                   path) from None
-            if any(p.name == prop.name for p in elements[-1].props):
-                raise BadFileError(f"PLY header line {lineno}: duplicate property "
-                                   f"{prop.name!r} in element {elements[-1].name!r}", path)
-            elements[-1].props.append(prop)
-        else:
-            warnings.append(f"PLY header line {lineno} ignored (not a PLY keyword): "
-                            f"{raw.strip()[:60]!r}")
-    if fmt is None:
-        raise BadFileError("PLY header has no format line", path)
-    return fmt, elements, body_start
+def _list_values(counts, values, count):
+    """(counts int64 or None, values): (count, k) when every list has k entries, else flat."""
+    counts = np.asarray(counts)
+    if count == 0:
+        return None, np.asarray(values).reshape(0, 0)
+    k = int(counts[0])
+    if bool(np.all(counts == k)):
+        return None, np.asarray(values).reshape(count, k)
+    return np.ascontiguousarray(counts, dtype=np.int64), np.asarray(values).reshape(-1)
 
 
-# ----------------------------------------------------------------------------- binary
-def _read_binary(data: bytes, offset: int, elements, endian: str, path, warnings):
-    out = {}
-    for el in elements:
-        if not el.has_list:
-            dt = np.dtype([(p.name, endian + p.dtype) for p in el.props])
-            need = el.count * dt.itemsize
-            if offset + need > len(data):
-                raise _truncated(el, path, (len(data) - offset) // max(dt.itemsize, 1))
-            arr = np.frombuffer(data, dt, el.count, offset)
-            out[el.name] = {p.name: arr[p.name] for p in el.props}
-            offset += need
-            continue
-        got = _binary_fixed_lists(data, offset, el, endian)
-        if got is None:
-            got = _binary_one_list(data, offset, el, endian, path)
-        if got is None:
-            got = _binary_walk(data, offset, el, endian, path)
-        out[el.name], offset = got
-    if offset < len(data):
-        warnings.append(f"{len(data) - offset} bytes after the last PLY element ignored")
-    return out
-
-
-def _binary_fixed_lists(data, offset, el, endian):
-    """Whole element with one frombuffer when each list has its first row's length, else None."""
-    if el.count == 0:
-        return {p.name: (np.zeros(0, np.int64), np.zeros(0, p.dtype)) if p.count_dtype
-                else np.zeros(0, p.dtype) for p in el.props}, offset
-    fields = []
-    pos = offset
-    for p in el.props:
-        if p.count_dtype:
-            cdt = np.dtype(endian + p.count_dtype)
-            if pos + cdt.itemsize > len(data):
-                return None
-            k = int(np.frombuffer(data, cdt, 1, pos)[0])
-            fields.append(("\0n" + p.name, cdt))
-            if k:
-                fields.append((p.name, np.dtype(endian + p.dtype), (k,)))
-            pos += cdt.itemsize + k * np.dtype(p.dtype).itemsize
-        else:
-            fields.append((p.name, np.dtype(endian + p.dtype)))
-            pos += np.dtype(p.dtype).itemsize
-    dt = np.dtype(fields)
-    if offset + el.count * dt.itemsize > len(data):
-        return None
-    arr = np.frombuffer(data, dt, el.count, offset)
-    res = {}
-    for p in el.props:
-        if p.count_dtype:
-            n = arr["\0n" + p.name]
-            k = int(n[0])
-            if not bool(np.all(n == k)):
-                return None
-            # (count, k) view into the file's bytes (no copy: the reader converts it once);
-            # every row has k entries, the counts are a broadcast view
-            vals = arr[p.name] if k else np.zeros(0, p.dtype)
-            res[p.name] = (np.broadcast_to(np.int64(k), (el.count,)), vals)
-        else:
-            res[p.name] = arr[p.name]
-    return res, offset + el.count * dt.itemsize
-
-
-def _binary_one_list(data, offset, el, endian, path):
-    """Rows with one list of varying length (mixed polygons): a light loop finds each row's
-    start from its list length, then every field is gathered with numpy. None when the
-    element has more than one list."""
-    lists = [i for i, p in enumerate(el.props) if p.count_dtype]
-    if len(lists) != 1:
-        return None
-    li = lists[0]
-    lp = el.props[li]
-    pre = sum(np.dtype(p.dtype).itemsize for p in el.props[:li])
-    post = sum(np.dtype(p.dtype).itemsize for p in el.props[li + 1:])
-    csize = np.dtype(lp.count_dtype).itemsize
-    isize = np.dtype(lp.dtype).itemsize
-    signed = lp.count_dtype[0] == "i"
-    order = "little" if endian == "<" else "big"
-    n_data = len(data)
-    counts = np.empty(el.count, dtype=np.int64)
-    starts = np.empty(el.count, dtype=np.int64)
-    off = offset
-    fixed = pre + csize + post
-    view = memoryview(data)
-    for row in range(el.count):
-        at = off + pre
-        if at + csize > n_data:
-            raise _truncated(el, path, row)
-        k = view[at] if csize == 1 and not signed else \
-            int.from_bytes(view[at:at + csize], order, signed=signed)
-        if k < 0:
-            raise BadFileError(f"PLY element {el.name!r} row {row}: negative list length {k}", path)
-        counts[row] = k
-        starts[row] = off
-        off += fixed + k * isize
-    if off > n_data:
-        raise _truncated(el, path, el.count - 1)
-    raw = np.frombuffer(data, np.uint8)
-    res = {}
-    col = 0
-    for i, p in enumerate(el.props):
-        if i == li:
-            first = starts + pre + csize
-            n_val = int(counts.sum())
-            row_of = np.repeat(np.arange(el.count), counts)
-            within = np.arange(n_val) - np.repeat(np.cumsum(counts) - counts, counts)
-            pos = first[row_of] + within * isize
-            vals = raw[pos[:, None] + np.arange(isize)].reshape(-1).view(endian + p.dtype)
-            res[p.name] = (counts, vals.astype(p.dtype))
-            continue
-        size = np.dtype(p.dtype).itemsize
-        rel = col if i < li else None
-        if rel is None:                       # after the list: from the row's end
-            base = starts + pre + csize + counts * isize + (col - pre)
-        else:
-            base = starts + rel
-        vals = raw[base[:, None] + np.arange(size)].reshape(-1).view(endian + p.dtype)
-        res[p.name] = vals.astype(p.dtype)
-        col += size
-    return res, off
-
-
-def _binary_walk(data, offset, el, endian, path):
-    """Row by row (lists of varying length, e.g. mixed triangles and quads)."""
-    scal = {p.name: [] for p in el.props if not p.count_dtype}
-    lists = {p.name: ([], []) for p in el.props if p.count_dtype}
-    n_data = len(data)
-    for row in range(el.count):
-        for p in el.props:
-            if p.count_dtype:
-                cfmt = endian + _struct_code(p.count_dtype)
-                cs = struct.calcsize(cfmt)
-                if offset + cs > n_data:
-                    raise _truncated(el, path, row)
-                (k,) = struct.unpack_from(cfmt, data, offset)
-                offset += cs
-                vfmt = f"{endian}{k}{_struct_code(p.dtype)}"
-                vs = struct.calcsize(vfmt)
-                if k < 0 or offset + vs > n_data:
-                    raise _truncated(el, path, row)
-                lists[p.name][0].append(k)
-                lists[p.name][1].extend(struct.unpack_from(vfmt, data, offset))
-                offset += vs
-            else:
-                fmt = endian + _struct_code(p.dtype)
-                s = struct.calcsize(fmt)
-                if offset + s > n_data:
-                    raise _truncated(el, path, row)
-                scal[p.name].append(struct.unpack_from(fmt, data, offset)[0])
-                offset += s
-    res = {}
-    for p in el.props:
-        if p.count_dtype:
-            c, v = lists[p.name]
-            res[p.name] = (np.asarray(c, dtype=np.int64), np.asarray(v, dtype=p.dtype))
-        else:
-            res[p.name] = np.asarray(scal[p.name], dtype=p.dtype)
-    return res, offset
-
-
-def _struct_code(t: str) -> str:
-    return {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I",
-            "f4": "f", "f8": "d"}[t]
-
-
-def _truncated(el, path, got_rows):
-    return BadFileError(f"PLY data truncated: header declares {el.count} {el.name!r} rows, "
-                        f"the data ends after row {max(int(got_rows), 0)}", path)
-
-
-# ----------------------------------------------------------------------------- ascii
-def _read_ascii(data: bytes, offset: int, elements, path, warnings):
-    body = data[offset:]
-    try:
-        vals = parse_numbers(body)
-    except ValueError:
-        bad = next((t for t in body.split() if not _is_number(t)), b"?")
-        raise BadFileError(f"PLY ascii data: not a number: {bad[:40]!r}", path) from None
-    pos = 0
-    out = {}
-    for el in elements:
-        if not el.has_list or el.count == 0:
-            nprop = len(el.props)
-            need = el.count * nprop
-            if pos + need > len(vals):
-                raise _truncated(el, path, (len(vals) - pos) // max(nprop, 1))
-            table = vals[pos:pos + need].reshape(el.count, nprop)
-            res = {}
-            for j, p in enumerate(el.props):
-                if p.count_dtype:
-                    res[p.name] = (np.zeros(0, np.int64), np.zeros(0, p.dtype))
-                else:
-                    res[p.name] = _cast(table[:, j], p, el, path)
-            out[el.name] = res
-            pos += need
-            continue
-        got = _ascii_fixed_lists(vals, pos, el, path)
-        if got is None:
-            got = _ascii_walk(vals, pos, el, path)
-        out[el.name], pos = got
-    if pos < len(vals):
-        warnings.append(f"{len(vals) - pos} values after the last PLY element ignored")
-    return out
-
-
-def _is_number(t: bytes) -> bool:
-    try:
-        float(t)
-        return True
-    except ValueError:
-        return False
-
-
-def _cast(values: np.ndarray, p: _Prop, el, path) -> np.ndarray:
-    """float64 text values to the property's type (integers must be whole numbers)."""
-    if p.dtype[0] == "f":
-        return values.astype(p.dtype)
-    if not bool(np.all(values % 1 == 0)):
-        raise BadFileError(f"PLY element {el.name!r} property {p.name!r} is an integer type but "
-                           "holds a non-integer value", path)
-    return values.astype(np.int64).astype(p.dtype)
-
-
-def _list_len(x: float, el, path) -> int:
-    if not (x >= 0 and x % 1 == 0):
-        raise BadFileError(f"PLY element {el.name!r}: bad list length {x!r}", path)
-    return int(x)
-
-
-def _ascii_fixed_lists(vals, pos, el, path):
-    layout = []   # (prop, column, k)
-    col = 0
-    for p in el.props:
-        if p.count_dtype:
-            if pos + col >= len(vals):
-                return None
-            k = _list_len(vals[pos + col], el, path)
-            layout.append((p, col, k))
-            col += 1 + k
-        else:
-            layout.append((p, col, None))
-            col += 1
-    need = el.count * col
-    if pos + need > len(vals):
-        return None
-    table = vals[pos:pos + need].reshape(el.count, col)
-    res = {}
-    for p, c, k in layout:
-        if k is None:
-            res[p.name] = _cast(table[:, c], p, el, path)
-        else:
-            if not bool(np.all(table[:, c] == k)):
-                return None
-            res[p.name] = (np.full(el.count, k, dtype=np.int64),
-                           _cast(table[:, c + 1:c + 1 + k].reshape(-1), p, el, path))
-    return res, pos + need
-
-
-def _ascii_walk(vals, pos, el, path):
-    """Row by row (lists of varying length)."""
-    n_val = len(vals)
-    scal = {p.name: [] for p in el.props if not p.count_dtype}
-    lists = {p.name: ([], []) for p in el.props if p.count_dtype}
-    for row in range(el.count):
-        for p in el.props:
-            if pos >= n_val:
-                raise _truncated(el, path, row)
-            if p.count_dtype:
-                k = _list_len(vals[pos], el, path)
-                if pos + 1 + k > n_val:
-                    raise _truncated(el, path, row)
-                lists[p.name][0].append(k)
-                lists[p.name][1].append(vals[pos + 1:pos + 1 + k])
-                pos += 1 + k
-            else:
-                scal[p.name].append(vals[pos])
-                pos += 1
-    res = {}
-    for p in el.props:
-        if p.count_dtype:
-            c, v = lists[p.name]
-            flat = np.concatenate(v) if v else np.zeros(0)
-            res[p.name] = (np.asarray(c, dtype=np.int64), _cast(flat, p, el, path))
-        else:
-            res[p.name] = _cast(np.asarray(scal[p.name], dtype=np.float64), p, el, path)
-    return res, pos
-
-
-# ----------------------------------------------------------------------------- mesh
-def read_ply(path) -> RawMesh:
-    """Read a PLY file (any encoding) into a :class:`RawMesh` in file face order.
-
-    Vertex ``x y z`` are the positions, ``nx ny nz`` (or ``normal_x ...``) the authored normals;
-    every other scalar vertex property is kept in ``vertex_attributes`` under its own name and
-    type (``red``, ``green``, ``blue``, ``alpha``, ``s``, ``t``, ``quality`` ...). The face list
-    property ``vertex_indices`` (or ``vertex_index``, or the face element's only list) gives
-    the polygons, triangulated in place (:func:`~meshtool.io.polygons.triangulate_polygons`).
+def read_ply(path, resolver: Resolver | None = None) -> Asset:
+    """Read a PLY file (any encoding) into an :class:`~meshtool.asset.Asset` in file face order.
 
     Raises
     ------
     BadFileError
         Not PLY, bad header, data shorter than the header's counts, no vertex/face element,
-        a face with fewer than 3 corners or an index outside ``[0, V)``.
+        a face with fewer than 3 corners, an index outside ``[0, V)``, a ``TextureFile``
+        outside the asset folder (unless the resolver skips such references).
     """
-    data = read_bytes(path)
+    p = str(path)
+    resolver = resolver or Resolver(p)
+    data = read_file_bytes(p)
     warnings: list[str] = []
-    fmt, elements, body_start = _parse_header(data, path, warnings)
-    if fmt == "ascii":
-        els = _read_ascii(data, body_start, elements, path, warnings)
-    else:
-        els = _read_binary(data, body_start, elements, "<" if "little" in fmt else ">",
-                           path, warnings)
+    header = parse_header(data, p, warnings)
+    els = read_elements(data, header, p, warnings)
+    by_name = {el.name: el for el in header.elements}
     vert = els.get("vertex")
     if vert is None:
-        raise BadFileError("PLY file has no 'vertex' element", path)
+        raise BadFileError("PLY file has no 'vertex' element", p)
     for c in "xyz":
         if c not in vert or isinstance(vert[c], tuple):
-            raise BadFileError(f"PLY vertex element has no scalar property {c!r}", path)
+            raise BadFileError(f"PLY vertex element has no scalar property {c!r}", p)
     vertices = np.column_stack([vert[c].astype(np.float64) for c in "xyz"])
+    pdt = {np.dtype(vert[c].dtype).newbyteorder("=") for c in "xyz"}
+    position_dtype = pdt.pop() if len(pdt) == 1 else np.dtype(np.float64)
     normals = None
     used = {"x", "y", "z"}
     for names in _NORMAL_NAMES:
@@ -433,37 +92,96 @@ def read_ply(path) -> RawMesh:
             normals = np.column_stack([vert[n].astype(np.float64) for n in names])
             used.update(names)
             break
-    attrs = {k: np.array(v) for k, v in vert.items() if k not in used and not isinstance(v, tuple)}
+    attributes = []
+    for prop in by_name["vertex"].props:
+        if prop.name in used:
+            continue
+        v = vert[prop.name]
+        if isinstance(v, tuple):
+            counts, values = _list_values(v[0], v[1], len(vertices))
+            attributes.append(Attribute(prop.name, "vertex", values, kind="list", counts=counts,
+                                        count_dtype=prop.count_dtype))
+        else:
+            attributes.append(Attribute(prop.name, "vertex", v, kind=_kind(prop.name)))
 
     face = els.get("face")
     if face is None:
-        raise BadFileError(f"PLY file has no 'face' element ({len(vertices)} vertices only)", path)
-    lists = [k for k, v in face.items() if isinstance(v, tuple)]
+        raise BadFileError(f"PLY file has no 'face' element ({len(vertices)} vertices only)", p)
+    face_el = by_name["face"]
+    lists = [q.name for q in face_el.props if q.count_dtype]
     key = next((k for k in ("vertex_indices", "vertex_index") if k in lists),
                lists[0] if len(lists) == 1 else None)
     if key is None:
-        raise BadFileError("PLY face element has no 'vertex_indices' list property", path)
+        raise BadFileError("PLY face element has no 'vertex_indices' list property", p)
     counts, flat = face[key]
-    flat = flat.astype(np.int64).reshape(-1)   # one copy, from a view of the file's bytes
-    faces, face_polygon = _polygons_to_triangles(vertices, counts, flat, path, "PLY face")
-    for el in elements:
+    flat = np.asarray(flat).astype(np.int64).reshape(-1)   # one copy, from a view of the file
+    n_rec = face_el.count
+    wedge = [q for q in face_el.props if q.count_dtype and q.name != key
+             and q.name.lower() in WEDGE_UV_NAMES
+             and len(np.asarray(face[q.name][1]).reshape(-1)) == 2 * len(flat)
+             and bool(np.all(np.asarray(face[q.name][0]) == 2 * np.asarray(counts)))]
+    all_tri = bool(np.all(np.asarray(counts) == 3))
+    corner_ids = None
+    if wedge and not all_tri:
+        faces, face_polygon, corner_ids = validated_triangles(vertices, counts, flat, p,
+                                                              "PLY face", corners=True)
+    else:
+        faces, face_polygon = validated_triangles(vertices, counts, flat, p, "PLY face")
+    index_dtype = face_el.props[[q.name for q in face_el.props].index(key)]
+    for prop in face_el.props:
+        if prop.name == key:
+            continue
+        v = face[prop.name]
+        if not isinstance(v, tuple):
+            attributes.append(Attribute(prop.name, "face", v, kind=_kind(prop.name)))
+            continue
+        if prop in wedge:
+            uv = np.asarray(v[1]).reshape(-1, 2)
+            per_corner = uv[corner_ids] if corner_ids is not None else uv.reshape(-1, 3, 2)
+            attributes.append(Attribute(prop.name, "corner", per_corner, kind="uv",
+                                        count_dtype=prop.count_dtype))
+            continue
+        counts_p, values = _list_values(v[0], v[1], n_rec)
+        attributes.append(Attribute(prop.name, "face", values, kind="list", counts=counts_p,
+                                    count_dtype=prop.count_dtype))
+
+    elements = []
+    prev = ""
+    for el in header.elements:
         if el.name not in ("vertex", "face"):
-            warnings.append(f"PLY element {el.name!r} ({el.count} rows) ignored")
-    return RawMesh(vertices=vertices, faces=faces, normals=normals, format="ply", path=str(path),
-                   vertex_attributes=attrs, warnings=warnings, face_polygon=face_polygon)
+            elements.append(Element(el.name, el.count, tuple((q.name, q.dtype, q.count_dtype)
+                                                             for q in el.props),
+                                    els[el.name], after=prev))
+        prev = el.name
+    images, materials, comments = _texture_files(header.comments, resolver)
+    return Asset(vertices=vertices, faces=faces, normals=normals,
+                 provenance=Provenance(path=p, format="ply", encoding=header.format,
+                                       info={"face_list": (index_dtype.count_dtype,
+                                                           index_dtype.dtype),
+                                             "face_list_name": key,
+                                             "element_order": [el.name for el in
+                                                               header.elements]}),
+                 position_dtype=position_dtype, attributes=tuple(attributes),
+                 materials=materials, images=images, comments=comments,
+                 elements=tuple(elements), face_records=n_rec, warnings=warnings,
+                 dropped=tuple(resolver.dropped),
+                 _face_polygon=None if all_tri else face_polygon)
 
 
-def _polygons_to_triangles(vertices, counts, flat, path, what):
-    """Validate polygon corners and triangulate them in place (shared by PLY and OFF); ``flat``
-    is the reader's own int64 array, handed over (the faces may be a view of it)."""
-    counts = np.asarray(counts, dtype=np.int64)
-    small = np.flatnonzero(counts < 3)
-    if len(small):
-        raise BadFileError(f"{len(small)} {what}s with fewer than 3 corners (first: {what} "
-                           f"{small[0]} has {counts[small[0]]})", path)
-    if len(flat) and (int(flat.min()) < 0 or int(flat.max()) >= len(vertices)):
-        bad = np.flatnonzero((flat < 0) | (flat >= len(vertices)))
-        poly = int(np.searchsorted(np.cumsum(counts), bad[0], side="right"))
-        raise BadFileError(f"{len(bad)} {what} vertex indices outside [0, {len(vertices)}) "
-                           f"(first: {what} {poly} uses {flat[bad[0]]})", path)
-    return triangulate_polygons(vertices, counts, flat, reuse_flat=True)
+def _texture_files(comments, resolver):
+    """Images and materials of ``comment TextureFile NAME`` lines (MeshLab's convention: the
+    face property ``texnumber`` picks one); refused references are left out of the comments."""
+    images, materials, kept = [], [], []
+    for kw, text in comments:
+        if kw == "comment" and text.split(" ", 1)[0] == "TextureFile":
+            name = text.split(" ", 1)[1].strip() if " " in text else ""
+            f = resolver.resolve(name, "TextureFile", decoded=True) if name else None
+            if f is None and name:
+                continue                          # skipped: listed in resolver.dropped
+            images.append(Image(name=name, path=f))
+            stem = name.rsplit("/", 1)[-1].rsplit(".", 1)[0]
+            materials.append(Material(name=stem or f"texture{len(images) - 1}",
+                                      base_color=(1.0, 1.0, 1.0, 1.0),
+                                      textures={"base_color": TextureRef(len(images) - 1)}))
+        kept.append((kw, text))
+    return tuple(images), tuple(materials), tuple(kept)

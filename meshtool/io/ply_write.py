@@ -1,22 +1,31 @@
-"""Binary PLY writer for baked meshes (schema "meshtool/1", docs/schema.md).
+"""Binary PLY writer (schema "meshtool/1", docs/schema.md): any elements, scalar and list
+properties of any type, comments, and the bake record.
 
-The bytes follow trimesh's ``export_ply`` exactly (one numpy structured array per element,
-``tobytes``, the same header lines; a test checks byte equality), which is the fast path
-SCHEMA.md measured (0.23 s for 1.3M faces, against 6.3 s for plyfile's writer). It is written
-here rather than called so that the vertex properties keep their names and types (colours as
-``uchar red green blue alpha``, texture coordinates as ``float s t``) and no trimesh object,
-hash or cache is built for a write.
+For the common case the bytes follow trimesh's ``export_ply`` exactly (one numpy structured
+array per element, the same header lines; a test checks byte equality), which is the fast
+path SCHEMA.md measured (0.23 s for 1.3M faces, against 6.3 s for plyfile's writer). It is
+written here rather than called so that every property keeps its name and type, list
+properties (a face's wedge ``texcoord``) and other elements are written back bit-exact, and no
+trimesh object, hash or cache is built for a write. Elements are packed
+:data:`WRITE_ROWS` records at a time, gathering their rows from the source arrays block by
+block (a polygon's properties reach each of its triangles without an (F,) copy).
+
+:func:`write_asset_ply` (:mod:`meshtool.io.asset_ply` builds its elements from an Asset) is
+what the bake uses; :func:`ply_bytes` / :func:`write_ply` are the simple form (positions,
+triangles, float32 normals, float face properties).
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import BadMeshError
 
-__all__ = ["ply_bytes", "write_ply", "read_ply_record", "RECORD_PREFIX", "FACE_PROPERTIES"]
+__all__ = ["PlyProperty", "PlyElement", "encode_ply", "write_elements", "ply_bytes",
+           "write_ply", "read_ply_record", "RECORD_PREFIX", "FACE_PROPERTIES", "PLY_TYPE_NAMES"]
 
 #: Header comment carrying the bake record (parameters, input stamp, statistics) as JSON.
 RECORD_PREFIX = "comment meshtool "
@@ -27,87 +36,273 @@ RECORD_LINE = 200
 #: Face properties written after ``vertex_indices``, all float32 (libigl aborts on mixed types).
 FACE_PROPERTIES = ("eta", "bound", "normalize", "quality")
 
-_PLY_TYPES = {
+#: numpy dtype -> PLY type name.
+PLY_TYPE_NAMES = {
     np.dtype("int8"): "char", np.dtype("uint8"): "uchar", np.dtype("int16"): "short",
     np.dtype("uint16"): "ushort", np.dtype("int32"): "int", np.dtype("uint32"): "uint",
     np.dtype("float32"): "float", np.dtype("float64"): "double",
 }
 
+#: Records per block when writing a file (bounds the packed copies: ~29 MiB of faces).
+WRITE_ROWS = 1 << 20
+
 
 def _ply_type(dtype) -> str:
     dt = np.dtype(dtype).newbyteorder("=")
-    if dt not in _PLY_TYPES:
+    if dt not in PLY_TYPE_NAMES:
         raise BadMeshError(f"cannot write a PLY property of dtype {dtype}")
-    return _PLY_TYPES[dt]
+    return PLY_TYPE_NAMES[dt]
 
 
-def _header(vertices, faces, face_properties, vertex_properties, record):
-    """The header bytes, the packed record dtypes and the checked vertex and face properties."""
-    n_v, n_f = len(vertices), len(faces)
-    vprops = {k: np.asarray(a) for k, a in (vertex_properties or {}).items()}
-    header = ["ply\n", "format binary_little_endian 1.0\n"]
+@dataclass(frozen=True, eq=False)
+class PlyProperty:
+    """Properties of one element with one source array.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Scalar properties: one name per column of ``values`` (``("x", "y", "z")``). A list
+        property: its one name.
+    values : ndarray
+        Scalars: (N,) or (N, len(names)). A fixed-length list: (N, k). A ragged list: flat,
+        with ``counts``.
+    dtype : numpy dtype
+        The type written (values are cast as ``astype`` casts them).
+    count_dtype : numpy dtype or None
+        A list property's length type (None for scalars).
+    counts : (N,) int or None
+        A ragged list's lengths.
+    """
+
+    names: tuple
+    values: np.ndarray
+    dtype: np.dtype
+    count_dtype: np.dtype | None = None
+    counts: np.ndarray | None = None
+
+    @property
+    def is_list(self) -> bool:
+        return self.count_dtype is not None
+
+    def header_lines(self) -> list:
+        if self.is_list:
+            return [f"property list {_ply_type(self.count_dtype)} {_ply_type(self.dtype)} "
+                    f"{self.names[0]}\n"]
+        t = _ply_type(self.dtype)
+        return [f"property {t} {n}\n" for n in self.names]
+
+
+@dataclass(frozen=True, eq=False)
+class PlyElement:
+    """One element to write.
+
+    Attributes
+    ----------
+    name : str
+    count : int
+    properties : tuple of PlyProperty
+    rows : (count,) int64 or None
+        Row ``i`` of the element is row ``rows[i]`` of every property's ``values`` (None: the
+        values are in element order). Applied a block at a time.
+    """
+
+    name: str
+    count: int
+    properties: tuple
+    rows: np.ndarray | None = None
+
+    def check(self) -> None:
+        """Raise BadMeshError when a property's rows do not match the element."""
+        for p in self.properties:
+            v = np.asarray(p.values)
+            if v.ndim == 0:
+                continue
+            n = len(p.counts) if p.counts is not None else len(v)
+            if self.rows is None and n != self.count:
+                raise BadMeshError(f"{self.name} property {p.names[0]!r} must have {self.count} "
+                                   f"rows, got {n}")
+            if p.counts is not None and self.rows is not None:
+                raise BadMeshError(f"{self.name} property {p.names[0]!r}: a ragged list with "
+                                   "row selection is not supported")
+
+
+def _header(elements, comments, record) -> bytes:
+    lines = ["ply\n", "format binary_little_endian 1.0\n"]
+    for kw, text in comments or ():
+        text = str(text).replace("\r", " ").replace("\n", " ")
+        lines.append(f"{kw} {text}\n" if text else f"{kw}\n")
     if record is not None:
         text = json.dumps(record, separators=(",", ":"), sort_keys=True, allow_nan=False)
-        if "\n" in text or "\r" in text:  # pragma: no cover - json.dumps escapes them
-            raise ValueError("record must serialise to one line")
         # one JSON document cut into comment lines: MeshLab's header parser rejects long lines
-        header += [RECORD_PREFIX + text[i:i + RECORD_LINE] + "\n"
-                   for i in range(0, len(text), RECORD_LINE)]
-    header += [f"element vertex {n_v}\n", "property float x\n", "property float y\n",
-               "property float z\n", "property float nx\n", "property float ny\n",
-               "property float nz\n"]
-    vdtype = [("vertex", "<f4", (3,)), ("normals", "<f4", (3,))]
-    for name, arr in vprops.items():
-        if arr.shape != (n_v,):
-            raise BadMeshError(f"vertex property {name!r} must have shape ({n_v},), got {arr.shape}")
-        header.append(f"property {_ply_type(arr.dtype)} {name}\n")
-        vdtype.append((name, arr.dtype.newbyteorder("<")))
-    header += [f"element face {n_f}\n", "property list uchar int vertex_indices\n"]
-    fdtype = [("count", "<u1"), ("index", "<i4", (3,))]
-    for name in face_properties:
-        header.append(f"property float {name}\n")
-        fdtype.append((name, "<f4"))
-    header.append("end_header\n")
+        lines += [RECORD_PREFIX + text[i:i + RECORD_LINE] + "\n"
+                  for i in range(0, len(text), RECORD_LINE)]
+    for el in elements:
+        lines.append(f"element {el.name} {el.count}\n")
+        for p in el.properties:
+            lines += p.header_lines()
+    lines.append("end_header\n")
+    return "".join(lines).encode("latin-1", "replace")
 
+
+def _fields(el: PlyElement):
+    """The structured dtype of an element without ragged lists (None when it has one)."""
+    fields = []
+    for i, p in enumerate(el.properties):
+        dt = np.dtype(p.dtype).newbyteorder("<")
+        if p.counts is not None:
+            return None
+        if p.is_list:
+            k = 1 if np.asarray(p.values).ndim == 1 else int(np.shape(p.values)[1])
+            fields.append((f"\0n{i}", np.dtype(p.count_dtype).newbyteorder("<")))
+            fields.append((f"\0v{i}", dt, (k,)))
+        elif len(p.names) == 1:
+            fields.append((f"\0s{i}", dt))
+        else:
+            fields.append((f"\0s{i}", dt, (len(p.names),)))
+    return np.dtype(fields)
+
+
+def _pick(values, rows, s, e):
+    return values[s:e] if rows is None else values[rows[s:e]]
+
+
+def _blocks(el: PlyElement, rows_per_block: int | None):
+    """The element's bytes, ``rows_per_block`` records at a time (one reused buffer), or in
+    one block when None."""
+    n = el.count
+    dt = _fields(el)
+    if dt is None:
+        yield _ragged_bytes(el)
+        return
+    step = max(1, rows_per_block or max(n, 1))
+    buf = np.empty(min(n, step) if rows_per_block else 0, dtype=dt)
+    for s in range(0, n, step):
+        e = min(n, s + step)
+        pack = buf[: e - s] if rows_per_block else np.empty(e - s, dtype=dt)
+        with np.errstate(over="ignore", invalid="ignore"):   # beyond float32: inf, as astype
+            for i, p in enumerate(el.properties):
+                v = np.asarray(p.values)
+                if p.is_list:
+                    k = dt.fields[f"\0v{i}"][0].shape[0] if dt.fields[f"\0v{i}"][0].shape \
+                        else 1
+                    pack[f"\0n{i}"] = k
+                    pack[f"\0v{i}"] = _pick(v, el.rows, s, e).reshape(e - s, k)
+                elif v.ndim == 0:
+                    pack[f"\0s{i}"] = v
+                else:
+                    pack[f"\0s{i}"] = _pick(v, el.rows, s, e)
+        yield memoryview(pack).cast("B")
+
+
+def _ragged_bytes(el: PlyElement) -> bytes:
+    """An element with a ragged list, packed by scattering each field into a byte buffer."""
+    n = el.count
+    sizes = np.zeros(n, dtype=np.int64)
+    layout = []
+    for p in el.properties:
+        dt = np.dtype(p.dtype).newbyteorder("<")
+        v = np.asarray(p.values)
+        if p.is_list:
+            cdt = np.dtype(p.count_dtype).newbyteorder("<")
+            if p.counts is not None:
+                counts = np.asarray(p.counts, dtype=np.int64)
+                flat = v.reshape(-1)
+            else:
+                k = 1 if v.ndim == 1 else v.shape[1]
+                counts = np.full(n, k, dtype=np.int64)
+                flat = (v if el.rows is None else v[el.rows]).reshape(-1)
+            layout.append(("list", cdt, dt, counts, flat, sizes.copy()))
+            sizes += cdt.itemsize + counts * dt.itemsize
+        else:
+            vals = v if el.rows is None else v[el.rows]
+            vals = vals.reshape(n, -1)
+            layout.append(("scalar", None, dt, None, vals, sizes.copy()))
+            sizes += dt.itemsize * vals.shape[1]
+    starts = np.zeros(n, dtype=np.int64)
+    np.cumsum(sizes[:-1], out=starts[1:])
+    out = np.zeros(int(sizes.sum()), dtype=np.uint8)
+
+    def put(pos, arr):
+        b = np.ascontiguousarray(arr).view(np.uint8).reshape(len(pos), -1)
+        out[pos[:, None] + np.arange(b.shape[1])] = b
+
+    for kind, cdt, dt, counts, vals, off in layout:
+        base = starts + off
+        if kind == "scalar":
+            for j in range(vals.shape[1]):
+                put(base + j * dt.itemsize, vals[:, j].astype(dt))
+            continue
+        put(base, counts.astype(cdt))
+        if len(vals):
+            first = base + cdt.itemsize
+            row_of = np.repeat(np.arange(n), counts)
+            within = np.arange(len(vals)) - np.repeat(np.cumsum(counts) - counts, counts)
+            put(first[row_of] + within * dt.itemsize, vals.astype(dt))
+    return out.tobytes()
+
+
+def encode_ply(elements, *, comments=(), record=None) -> list:
+    """A binary little-endian PLY as a list of byte blocks (header first).
+
+    Parameters
+    ----------
+    elements : sequence of PlyElement
+        In file order.
+    comments : sequence of (keyword, text)
+        ``comment`` / ``obj_info`` header lines, written in order before the record.
+    record : dict, optional
+        JSON bake record, written as ``comment meshtool ...`` lines (:data:`RECORD_LINE`
+        characters each, concatenated on reading).
+    """
+    for el in elements:
+        el.check()
+    return [_header(elements, comments, record),
+            *(bytes(b) for el in elements for b in _blocks(el, None))]
+
+
+def write_elements(path, elements, *, comments=(), record=None) -> int:
+    """Write :func:`encode_ply`'s file to ``path`` atomically (temporary file, fsync,
+    rename), packing :data:`WRITE_ROWS` records at a time. Returns the size in bytes."""
+    from .atomic import atomic_path
+    for el in elements:
+        el.check()
+    size = 0
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            head = _header(elements, comments, record)
+            fh.write(head)
+            size += len(head)
+            for el in elements:
+                for block in _blocks(el, WRITE_ROWS):
+                    fh.write(block)
+                    size += len(block)
+    return size
+
+
+def _simple_elements(vertices, faces, vertex_normals, face_properties, vertex_properties):
+    vertices, faces = np.asarray(vertices), np.asarray(faces)
+    n_v, n_f = len(vertices), len(faces)
+    vprops = [PlyProperty(("x", "y", "z"), vertices, np.dtype("<f4")),
+              PlyProperty(("nx", "ny", "nz"), vertex_normals, np.dtype("<f4"))]
+    for name, arr in (vertex_properties or {}).items():
+        a = np.asarray(arr)
+        if a.shape != (n_v,):
+            raise BadMeshError(f"vertex property {name!r} must have shape ({n_v},), got {a.shape}")
+        vprops.append(PlyProperty((name,), a, a.dtype))
     if n_f and faces.max(initial=0) > np.iinfo(np.int32).max:  # pragma: no cover
         raise BadMeshError("vertex index does not fit PLY int")
-    fprops = {k: np.asarray(a) for k, a in face_properties.items()}
-    for name, arr in fprops.items():
-        if arr.shape != (n_f,):
-            raise BadMeshError(f"face property {name!r} must have shape ({n_f},), got {arr.shape}")
-    return "".join(header).encode("ascii"), np.dtype(vdtype), np.dtype(fdtype), vprops, fprops
-
-
-def _blocks(vertices, faces, vertex_normals, face_properties, vprops, vdtype, fdtype,
-            rows: int | None):
-    """The element blocks, ``rows`` records at a time (one reused buffer per element), or
-    each element in one block when ``rows`` is None."""
-    n_v, n_f = len(vertices), len(faces)
-    step = max(1, rows or max(n_v, n_f, 1))
-    vpack = np.empty(min(n_v, step) if rows else 0, dtype=vdtype)
-    for s in range(0, n_v, step):
-        e = min(n_v, s + step)
-        pack = vpack[: e - s] if rows else np.empty(e - s, dtype=vdtype)
-        pack["vertex"] = vertices[s:e]
-        pack["normals"] = vertex_normals[s:e]
-        for name, arr in vprops.items():
-            pack[name] = arr[s:e]
-        yield memoryview(pack).cast("B")
-    fpack = np.empty(min(n_f, step) if rows else 0, dtype=fdtype)
-    for s in range(0, n_f, step):
-        e = min(n_f, s + step)
-        pack = fpack[: e - s] if rows else np.empty(e - s, dtype=fdtype)
-        pack["count"] = 3
-        pack["index"] = faces[s:e]
-        with np.errstate(over="ignore"):   # beyond float32: inf, as astype gives
-            for name, arr in face_properties.items():
-                pack[name] = arr[s:e]          # cast to float32 as astype does
-        yield memoryview(pack).cast("B")
+    fprops = [PlyProperty(("vertex_indices",), faces, np.dtype("<i4"), np.dtype("u1"))]
+    for name, arr in face_properties.items():
+        a = np.asarray(arr)
+        if a.shape != (n_f,):
+            raise BadMeshError(f"face property {name!r} must have shape ({n_f},), got {a.shape}")
+        fprops.append(PlyProperty((name,), a, np.dtype("<f4")))
+    return [PlyElement("vertex", n_v, tuple(vprops)), PlyElement("face", n_f, tuple(fprops))]
 
 
 def ply_bytes(vertices, faces, vertex_normals, *, face_properties: dict,
               vertex_properties: dict | None = None, record: dict | None = None) -> list:
-    """Encode a baked mesh as binary little-endian PLY.
+    """Encode a baked triangle mesh as binary little-endian PLY (the simple form).
 
     Parameters
     ----------
@@ -122,52 +317,42 @@ def ply_bytes(vertices, faces, vertex_normals, *, face_properties: dict,
     vertex_properties : dict[str, (V,) array], optional
         Extra scalar vertex properties in order, written in their own dtype.
     record : dict, optional
-        JSON-serialisable bake record, written as ``comment meshtool ...`` header lines (the JSON
-        text cut into pieces of :data:`RECORD_LINE` characters, concatenated on reading).
+        JSON-serialisable bake record (``comment meshtool ...`` header lines).
 
     Returns
     -------
     list of bytes
         Header and element blocks (write them in order; ``b"".join`` for one buffer).
     """
-    vertices, faces = np.asarray(vertices), np.asarray(faces)
-    head, vdtype, fdtype, vprops, fprops = _header(vertices, faces, face_properties,
-                                                   vertex_properties, record)
-    return [head, *_blocks(vertices, faces, vertex_normals, fprops, vprops, vdtype, fdtype,
-                           None)]
-
-
-#: Records per block when writing a file (bounds the packed copies: ~29 MiB of faces).
-WRITE_ROWS = 1 << 20
+    return encode_ply(_simple_elements(vertices, faces, vertex_normals, face_properties,
+                                       vertex_properties), record=record)
 
 
 def write_ply(path, vertices, faces, vertex_normals, *, face_properties: dict,
-              vertex_properties: dict | None = None, record: dict | None = None) -> None:
+              vertex_properties: dict | None = None, record: dict | None = None) -> int:
     """Write :func:`ply_bytes` to ``path`` atomically (temporary file, fsync, rename), packing
-    :data:`WRITE_ROWS` records at a time."""
-    from .atomic import atomic_path
-    vertices, faces = np.asarray(vertices), np.asarray(faces)
-    head, vdtype, fdtype, vprops, fprops = _header(vertices, faces, face_properties,
-                                                   vertex_properties, record)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(head)
-            for block in _blocks(vertices, faces, vertex_normals, fprops, vprops, vdtype,
-                                 fdtype, WRITE_ROWS):
-                fh.write(block)
+    :data:`WRITE_ROWS` records at a time. Returns the size in bytes."""
+    return write_elements(path, _simple_elements(vertices, faces, vertex_normals,
+                                                 face_properties, vertex_properties),
+                          record=record)
 
 
 def read_ply_record(path) -> dict | None:
     """The bake record in a PLY header written by meshtool, or None (not ours / unreadable)."""
     try:
         with open(path, "rb") as fh:
-            head = fh.read(65536)
+            head = fh.read(1 << 20)
     except OSError:
         return None
     end = head.find(b"end_header")
     if not head.startswith(b"ply") or end < 0:
         return None
-    parts = [line[len(RECORD_PREFIX):] for line in head[:end].decode("ascii", "replace").split("\n")
+    return record_of_comments(head[:end].decode("latin-1").split("\n"))
+
+
+def record_of_comments(lines) -> dict | None:
+    """The meshtool record in PLY header lines (``comment meshtool ...``), or None."""
+    parts = [line[len(RECORD_PREFIX):].rstrip("\r") for line in lines
              if line.startswith(RECORD_PREFIX)]
     if not parts:
         return None
@@ -176,3 +361,4 @@ def read_ply_record(path) -> dict | None:
     except ValueError:
         return None
     return rec if isinstance(rec, dict) else None
+

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["triangulate_polygons", "MAX_EAR_CLIP"]
+from ..errors import BadFileError
+
+__all__ = ["triangulate_polygons", "validated_triangles", "MAX_EAR_CLIP"]
 
 #: Polygons with more corners than this are triangulated as a fan from their first corner.
 MAX_EAR_CLIP = 256
@@ -162,3 +164,45 @@ def _ear_clip(vertices: np.ndarray, poly: np.ndarray) -> np.ndarray:
         idx = idx[:3]
     out.append(tuple(idx))
     return poly[np.asarray(out, dtype=np.int64)]
+
+
+def validated_triangles(vertices, counts, flat, path, what: str, *, corners: bool = False):
+    """Check polygon corners and triangulate them in place (PLY and OFF readers).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64
+    counts : (P,) int
+    flat : (sum(counts),) int64
+        Corner vertex indices; handed over (the faces may be a view of it).
+    path, what : for messages (``what`` = ``"PLY face"``, ``"OFF face"``).
+    corners : bool
+        Also return the corner index (into ``flat``) of every triangle corner.
+
+    Returns
+    -------
+    faces : (T, 3) int64
+    face_polygon : (T,) int64
+    face_corners : (T, 3) int64, only with ``corners``
+
+    Raises
+    ------
+    BadFileError
+        A polygon with fewer than 3 corners, or an index outside ``[0, V)`` (the message
+        names the first such polygon).
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    small = np.flatnonzero(counts < 3)
+    if len(small):
+        raise BadFileError(f"{len(small)} {what}s with fewer than 3 corners (first: {what} "
+                           f"{small[0]} has {counts[small[0]]})", path)
+    if len(flat) and (int(flat.min()) < 0 or int(flat.max()) >= len(vertices)):
+        bad = np.flatnonzero((flat < 0) | (flat >= len(vertices)))
+        poly = int(np.searchsorted(np.cumsum(counts), bad[0], side="right"))
+        raise BadFileError(f"{len(bad)} {what} vertex indices outside [0, {len(vertices)}) "
+                           f"(first: {what} {poly} uses {int(flat[bad[0]])})", path)
+    if not corners:
+        return triangulate_polygons(vertices, counts, flat, reuse_flat=True)
+    corner_ids, face_polygon = triangulate_polygons(vertices[flat], counts,
+                                                    np.arange(len(flat), dtype=np.int64))
+    return flat[corner_ids], face_polygon, corner_ids

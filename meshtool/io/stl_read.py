@@ -16,42 +16,66 @@ import logging
 
 import numpy as np
 
+from ..asset import Asset, Attribute, Provenance
 from ..errors import BadFileError
-from .base import RawMesh, read_bytes
+from ..resolve import read_file_bytes
 
 __all__ = ["read_stl"]
 
 _FACET = np.dtype([("normal", "<f4", (3,)), ("vertices", "<f4", (3, 3)), ("attr", "<u2")])
 
 
-def read_stl(path) -> RawMesh:
-    """Read a binary or ascii STL file into a :class:`RawMesh` (welded by exact position).
+def read_stl(path, resolver=None) -> Asset:
+    """Read a binary or ascii STL file into an :class:`~meshtool.asset.Asset` (welded by
+    exact position).
+
+    Facet normals become the face attribute ``facet_normal`` (F, 3) float32 (they are not
+    vertex normals); a binary file's 2-byte attribute field the face attribute
+    ``attribute`` (uint16, when any is non-zero: VisCAM / SolidView colours); the 80-byte
+    header (binary) or the ``solid`` names (ascii), as text, the asset's comments.
 
     Raises
     ------
     BadFileError
         Neither a binary STL whose size matches its facet count nor a parsable ascii STL.
     """
-    data = read_bytes(path)
+    data = read_file_bytes(path)
     warnings: list[str] = []
     corners = None
+    attributes = []
+    comments = ()
+    encoding = "binary"
     if len(data) >= 84:
         n = int(np.frombuffer(data, "<u4", 1, 80)[0])
         if len(data) == 84 + 50 * n:
-            corners = np.frombuffer(data, _FACET, n, 84)["vertices"].reshape(-1, 3)
-            corners = corners.astype(np.float64)
+            facets = np.frombuffer(data, _FACET, n, 84)
+            corners = facets["vertices"].reshape(-1, 3).astype(np.float64)
+            attributes.append(Attribute("facet_normal", "face", facets["normal"],
+                                        kind="normal"))
+            if bool(np.any(facets["attr"])):
+                attributes.append(Attribute("attribute", "face", facets["attr"]))
+            head = data[:80].rstrip(b"\0 ").decode("latin-1")
+            if head and head.isprintable():
+                comments = (("comment", head),)
     if corners is None:
+        encoding = "ascii"
         if not data.lstrip()[:5].lower() == b"solid":
             size = "shorter than the 84-byte header" if len(data) < 84 else (
                 f"{len(data)} bytes, but its header's {n} facets need {84 + 50 * n}")
             raise BadFileError(f"not a valid STL file: as binary STL it is {size} (truncated or "
                                "corrupt), and it does not start with 'solid' (ascii STL)", path)
-        corners = _ascii_corners(data, path, warnings)
+        corners, facet_normals, names = _ascii_corners(data, path, warnings)
+        if facet_normals is not None:
+            attributes.append(Attribute("facet_normal", "face", facet_normals, kind="normal"))
+        comments = tuple(("comment", f"solid {n}") for n in names if n)
     if len(corners) == 0:
         raise BadFileError("STL file has no facets", path)
     vertices, faces, first = _weld_exact(corners)
-    return RawMesh(vertices=vertices, faces=faces, normals=None, format="stl", path=str(path),
-                   warnings=warnings, vertex_file_index=first)
+    return Asset(vertices=vertices, faces=faces, normals=None,
+                 provenance=Provenance(path=str(path), format="stl", encoding=encoding),
+                 position_dtype=np.float32 if encoding == "binary" else np.float64,
+                 attributes=tuple(attributes), comments=comments, warnings=warnings,
+                 vertex_file_index=first)
 
 
 def _weld_exact(corners: np.ndarray):
@@ -101,4 +125,10 @@ def _ascii_corners(data: bytes, path, warnings) -> np.ndarray:
     if 3 * n_facet != len(corners):
         raise BadFileError(f"ascii STL has {n_facet} facets but {len(corners)} vertex lines "
                            "(need 3 per facet)", path)
-    return corners
+    normals = [np.asarray(s.get("face_normals"), dtype=np.float64).reshape(-1, 3)
+               if s.get("face_normals") is not None else None for s in solids]
+    fn = np.concatenate(normals) if normals and all(n is not None for n in normals) else None
+    if fn is not None and len(fn) != n_facet:
+        fn = None
+    names = [str((s.get("metadata") or {}).get("name", "") or "") for s in solids]
+    return corners, fn, names

@@ -1,4 +1,5 @@
-"""Reading a mesh for rendering and the baked ``normalize`` flags of a PLY file."""
+"""Reading a mesh for rendering (glTF in world space) and the baked ``normalize`` flags of a
+PLY or glTF file (through the one glTF layer, :mod:`meshtool.gltf`)."""
 
 from __future__ import annotations
 
@@ -7,21 +8,24 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
+from ..gltf import read_accessor, read_document, read_json
 
 __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh", "read_ply",
            "flag_values"]
 
 
 def load_mesh(path, *, normals: str = "auto"):
-    """:func:`meshtool.load` (imported here, so that this module stays cheap to import).
+    """:func:`meshtool.load`, a glTF scene expanded to world space
+    (:func:`meshtool.loading.world_mesh`): what a renderer draws. Imported here, so that this
+    module stays cheap to import.
 
     Raises
     ------
     MeshtoolError
         The file cannot be read.
     """
-    from ..loading import load
-    return load(path, normals=normals)
+    from ..loading import load, world_mesh
+    return world_mesh(load(path, normals=normals), normals=normals)
 
 
 def read_baked_flags(path) -> np.ndarray | None:
@@ -76,26 +80,6 @@ def flag_values(values) -> np.ndarray:
     return ~(np.asarray(values, dtype=np.float64) == 0.0)
 
 
-def _gltf_json(path: Path) -> dict:
-    import json
-    import struct
-
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise BadFileError(f"cannot read file: {exc.strerror or exc}", path) from exc
-    try:
-        if data[:4] == b"glTF":
-            (n,) = struct.unpack("<I", data[12:16])
-            if data[16:20] != b"JSON":
-                raise ValueError("first GLB chunk is not JSON")
-            data = data[20:20 + n]
-        doc = json.loads(data.decode("utf-8"))
-    except (ValueError, struct.error, UnicodeDecodeError) as exc:
-        raise BadFileError(f"invalid glTF: {exc}", path) from exc
-    return doc if isinstance(doc, dict) else {}
-
-
 def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
     """{(mesh index, primitive index): flag} of a baked glTF ({} when none).
 
@@ -107,7 +91,7 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
     p = Path(path)
     if p.suffix.lower() not in (".gltf", ".glb"):
         return {}
-    doc = _gltf_json(p)
+    doc = read_json(p)
     table = {}
     src = None
     for mi, m in enumerate(doc.get("meshes") or []):
@@ -125,9 +109,8 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
                 if not values:
                     table[(mi, pi)] = True
                     continue
-                from ..io.gltf_write import accessor_values, load_gltf
-                src = load_gltf(p) if src is None else src
-                v = np.asarray(accessor_values(src, acc), dtype=np.float64).reshape(-1)
+                src = read_document(p) if src is None else src
+                v = np.asarray(read_accessor(src, acc), dtype=np.float64).reshape(-1)
                 table[(mi, pi)] = flag_values(v[0::3])
     return table
 

@@ -324,13 +324,12 @@ def _face_orders(mesh_json) -> dict:
 
 
 def _read_split_asset(path: Path, scene) -> GLAsset | None:
-    from ..io.gltf_read import (_materials, node_world_matrices, open_gltf,
-                                primitive_triangles, read_accessor)
+    from ..gltf import mesh_instances, primitive_triangles, read_accessor, read_document
+    from ..gltf.materials import material_infos
     from ..scene import gltf_material
 
-    gltf = open_gltf(path)
-    doc = gltf._meshtool_json
-    raw_meshes = doc.get("meshes") or []
+    doc = read_document(path)
+    raw_meshes = doc.items("meshes")
     if not any(isinstance((p.get("extras") or {}).get("meshtool"), dict)
                and isinstance(p["extras"]["meshtool"].get("normalize"), bool)
                for m in raw_meshes if isinstance(m, dict)
@@ -338,47 +337,44 @@ def _read_split_asset(path: Path, scene) -> GLAsset | None:
                and isinstance(p.get("extras"), dict)):
         return None
     scene_m = _scene_for_materials(scene)
-    mat_info = _materials(gltf)
+    mat_info = material_infos(doc.json)
     buffers, buffer_of, tri_cache = [], {}, {}
     draws, world = [], []
     world_seen = set()
     n_loaded = 0                              # faces before this primitive in meshtool.load
-    for node_index, m in node_world_matrices(gltf).items():
-        node = gltf.nodes[node_index]
-        if node.mesh is None:
-            continue
-        mesh = gltf.meshes[node.mesh]
-        raw = raw_meshes[node.mesh] if node.mesh < len(raw_meshes) else {}
+    for inst in mesh_instances(doc.json, doc.path):
+        node_index, m = inst.node, inst.matrix
+        raw = raw_meshes[inst.mesh]
         orders = _face_orders(raw)
         offsets: dict = {}                    # source primitive -> faces drawn so far
-        for pi, prim in enumerate(mesh.primitives or []):
-            if (4 if prim.mode is None else prim.mode) not in (4, 5, 6):
+        for pi, prim in enumerate(raw.get("primitives") or []):
+            if prim.get("mode", 4) not in (4, 5, 6):
                 continue
-            ex = (raw.get("primitives") or [{}])[pi].get("extras") if raw else None
+            ex = prim.get("extras")
             mt = ex.get("meshtool") if isinstance(ex, dict) else None
             flag = mt.get("normalize") if isinstance(mt, dict) else None
             if not isinstance(flag, bool):
-                raise BadFileError(f"mesh {node.mesh} primitive {pi} has no meshtool "
+                raise BadFileError(f"mesh {inst.mesh} primitive {pi} has no meshtool "
                                    "normalize flag (not a split bake?)", path)
-            if prim.targets and any(raw.get("weights") or []):
-                raise BadFileError(f"mesh {node.mesh} has morph targets with non-zero "
+            if prim.get("targets") and any(inst.weights or []):
+                raise BadFileError(f"mesh {inst.mesh} has morph targets with non-zero "
                                    "weights, which the GL backend does not apply", path)
-            attrs = prim.attributes
-            key = (attrs.POSITION, attrs.NORMAL)
-            if attrs.NORMAL is None:
-                raise BadFileError(f"mesh {node.mesh} primitive {pi} has no NORMAL", path)
+            attrs = prim.get("attributes") or {}
+            key = (attrs.get("POSITION"), attrs.get("NORMAL"))
+            if attrs.get("NORMAL") is None:
+                raise BadFileError(f"mesh {inst.mesh} primitive {pi} has no NORMAL", path)
             if key not in buffer_of:
-                pos = read_accessor(gltf, attrs.POSITION).astype(np.float32)
-                nrm = read_accessor(gltf, attrs.NORMAL).astype(np.float32)
+                pos = read_accessor(doc, attrs["POSITION"]).astype(np.float32)
+                nrm = read_accessor(doc, attrs["NORMAL"]).astype(np.float32)
                 buffer_of[key] = len(buffers)
                 buffers.append((pos, nrm))
             b = buffer_of[key]
             if (b, node_index) not in world_seen:
                 world_seen.add((b, node_index))
                 world.append(_world(buffers[b][0], m))
-            tkey = (prim.indices, prim.mode, attrs.POSITION)
+            tkey = (prim.get("indices"), prim.get("mode", 4), attrs.get("POSITION"))
             if tkey not in tri_cache:
-                tri_cache[tkey] = primitive_triangles(gltf, prim).astype(np.uint32)
+                tri_cache[tkey] = primitive_triangles(doc, prim).astype(np.uint32)
             tri = tri_cache[tkey]
             src = int(mt.get("source_primitive", pi))
             start = offsets.get(src, 0)
@@ -386,12 +382,12 @@ def _read_split_asset(path: Path, scene) -> GLAsset | None:
             order = orders.get(src)
             sf = order[start:start + len(tri)] if order is not None and \
                 len(order) >= start + len(tri) else None
-            info = mat_info[prim.material] if prim.material is not None and \
-                0 <= prim.material < len(mat_info) else None
-            mat, _ = gltf_material(info, mesh.name or "", scene_m)
+            mi_ = prim.get("material")
+            info = mat_info[mi_] if isinstance(mi_, int) and 0 <= mi_ < len(mat_info) else None
+            mat, _ = gltf_material(info, str(raw.get("name") or ""), scene_m)
             draws.append(GLDraw(buffer=b, triangles=tri, normalize=flag, model=m,
                                 kd=float(mat.kd), ks=float(mat.ks), shininess=float(mat.shininess),
-                                group=(node_index, node.mesh, src), source_faces=sf,
+                                group=(node_index, inst.mesh, src), source_faces=sf,
                                 faces=np.arange(n_loaded, n_loaded + len(tri))))
             n_loaded += len(tri)
     if not draws:

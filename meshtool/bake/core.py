@@ -1,0 +1,158 @@
+"""The bake of one mesh: normals -> criteria -> guard -> flags (:func:`bake`).
+
+The flags are computed from the normals exactly as they are written (float32), so a reader
+that recomputes the criteria from the file's normals gets the same flags (docs/schema.md).
+For a glTF asset (canonical mesh-space faces, :mod:`meshtool.asset`) the per-instance
+decisions are made here too (:mod:`meshtool.bake.instances`).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+
+from ..guard import decide_normalize
+from ..io.base import RawMesh
+from ..loading import load
+from ..mesh import Mesh
+from ..normals import compute_normals
+from .instances import decide_instances
+from .records import BakeParameters, BakeResult, BakeStats
+from .stored import criteria_from_stored, stored_normals
+
+__all__ = ["bake", "Criterion", "NormalsMode"]
+
+Criterion = Literal["eta", "eta-quadratic", "eta-linear", "bound"]
+NormalsMode = Literal["auto", "file", "area", "angle", "uniform"]
+
+def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):
+    """Recompute the mesh's normals when ``normals``/``crease_angle_deg`` ask for it."""
+    if normals is None and crease_angle_deg is None:
+        return mesh
+    if mesh.asset is not None:      # the file as read: its normals as stored, its warnings
+        return compute_normals(mesh.asset, normals=normals or "auto",
+                               crease_angle_deg=crease_angle_deg)
+    raw = RawMesh(vertices=mesh.vertices, faces=mesh.faces, normals=mesh.authored_normals,
+                  format=mesh.format or "ply", path=mesh.path or "",
+                  vertex_attributes=dict(mesh.vertex_attributes), face_source=mesh.face_source,
+                  warnings=list(mesh.warnings))
+    return compute_normals(raw, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
+
+
+def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
+         normals: NormalsMode | None = None, crease_angle_deg: float | None = None,
+         scene=None) -> BakeResult:
+    """Compute the per-face flags of a mesh.
+
+    Parameters
+    ----------
+    mesh : Mesh or path
+        A :class:`~meshtool.mesh.Mesh` (from :func:`meshtool.load`) or a file path (loaded
+        with ``normals`` and ``crease_angle_deg``).
+    criterion : {"eta", "eta-quadratic", "eta-linear", "bound"}
+        Which value is compared with ``threshold`` (``eta`` = paper eq. 1).
+    threshold : float, optional
+        A face may skip normalization where its value is at most this (and the guard agrees).
+        Default: the scene's diffuse budget with a scene, else 0.005.
+    normals : {"auto", "file", "area", "angle", "uniform"}, optional
+        When given with a Mesh, its normals are recomputed that way (None keeps them).
+    crease_angle_deg : float, optional
+        Split corner normals at sharper edges (computed normals only).
+    scene : meshtool.scene.Scene, optional
+        Enables the specular guard (lights, cameras, materials).
+
+    Returns
+    -------
+    BakeResult
+
+    Raises
+    ------
+    MeshtoolError
+        Bad parameters (``BadParameterError``) or a mesh that cannot be processed.
+
+    Examples
+    --------
+    >>> import numpy as np, meshtool
+    >>> from meshtool.mesh import Mesh
+    >>> n = np.tile([0.0, 0.0, 1.0], (1, 3, 1))
+    >>> m = Mesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]],
+    ...          corner_normals=n, vertex_normals=n[0])
+    >>> r = meshtool.bake(m)
+    >>> bool(r.normalize[0]), float(r.eta[0]), r.stats.skip_rate
+    (False, 0.0, 1.0)
+    """
+    threshold = _threshold_for(threshold, scene)
+    params = BakeParameters(criterion=criterion, threshold=threshold,
+                            normals=normals or "auto", crease_angle_deg=crease_angle_deg,
+                            scene=None if scene is None else _scene_tag(scene))
+    t0 = time.perf_counter()
+    if not isinstance(mesh, Mesh):
+        mesh = load(mesh, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
+    else:
+        mesh = _renormal(mesh, normals, crease_angle_deg)
+    t1 = time.perf_counter()
+    vn32, cn32 = stored_normals(mesh)
+    crit = criteria_from_stored(mesh.faces, vn32, cn32, criterion=criterion)
+    t2 = time.perf_counter()
+    kw = {}
+    if scene is not None:   # the highlight test reads the normals: give it the stored ones
+        kw["corner_normals"] = (vn32.astype(np.float64)[mesh.faces] if vn32 is not None
+                                else cn32.astype(np.float64))
+    decision = decide_normalize(crit, criterion=criterion, threshold=params.threshold,
+                                face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh,
+                                **kw)
+    normalize = np.asarray(decision.normalize, dtype=bool)
+    highlight = None if decision.highlight is None else np.asarray(decision.highlight, dtype=bool)
+    effects = dict(decision.effects)
+    warnings = list(mesh.warnings)
+    bad_meshes = ()
+    if mesh.asset is not None and mesh.asset.instances:
+        got = decide_instances(mesh, vn32, cn32, normalize, highlight, params, scene)
+        normalize, highlight, effects, bad_meshes, more = got
+        warnings.extend(more)
+    t3 = time.perf_counter()
+    value = crit.get(criterion)
+    stats = _stats(mesh, crit.eta, value, normalize, highlight, effects,
+                   {"normals": t1 - t0, "criteria": t2 - t1, "decide": t3 - t2})
+    return BakeResult(eta=crit.eta, bound=crit.bound, value=value, normalize=normalize,
+                      highlight=highlight, vertex_normals=vn32, corner_normals=cn32, mesh=mesh,
+                      params=params, stats=stats, warnings=tuple(warnings),
+                      meshes_transform_warning=bad_meshes)
+
+
+def _threshold_for(threshold, scene) -> float:
+    """The explicit threshold, else the scene's diffuse budget, else 0.005."""
+    if threshold is not None:
+        return threshold
+    if scene is not None and getattr(scene, "diffuse_budget", None) is not None:
+        return float(scene.diffuse_budget)
+    return 0.005
+
+
+def _scene_tag(scene) -> str:
+    tag = getattr(scene, "source_hash", None) or getattr(scene, "path", None)
+    return str(tag) if tag else "scene"
+
+
+def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStats:
+    n = mesh.n_faces
+    n_norm = int(np.count_nonzero(normalize))
+    skip = ~normalize
+    areas = mesh.face_areas()        # compiled, scale-robust (no overflow at 1e100)
+    total = float(areas.sum())
+    skip_area = float(np.add.reduce(areas, where=skip)) if n else 0.0  # no BLAS (np.dot)
+    del areas
+    finite = np.isfinite(eta)
+    eta_f = eta[finite]
+    return BakeStats(
+        faces=n, vertices=mesh.n_vertices, faces_normalize=n_norm, faces_skip=n - n_norm,
+        skip_rate=(n - n_norm) / n if n else 0.0,
+        skip_rate_area=skip_area / total if total > 0 else 0.0,
+        faces_undefined=int(np.count_nonzero(~np.isfinite(value))),
+        faces_degenerate=int(np.count_nonzero(mesh.face_degenerate)),
+        faces_highlight=None if highlight is None else int(np.count_nonzero(highlight)),
+        eta_max=float(eta_f.max()) if eta_f.size else None,
+        eta_mean=float(eta_f.mean()) if eta_f.size else None,
+        normals_source=mesh.normals_source, effects=effects, seconds=seconds)

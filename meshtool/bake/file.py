@@ -1,0 +1,80 @@
+"""One file in, one output out: :func:`bake_file`, what a batch runs per file."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+from pathlib import Path
+
+from ..io import read_asset
+from ..normals import compute_normals
+from ..resolve import ResourcePolicy
+from ..resources import check_file_memory
+from .core import bake
+from .records import BakeParameters, FileBake, json_safe
+from .save import save
+
+__all__ = ["bake_file"]
+
+
+def _stamp(path) -> dict:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return {}
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
+              layout: str = "split", scene=None, record_extra: dict | None = None,
+              asset_root=None, skip_outside_resources: bool = False) -> FileBake:
+    """Read ``src``, bake it with ``params`` (and ``scene``), write ``dst``.
+
+    Parameters
+    ----------
+    src, dst : path
+    params : BakeParameters
+    fmt : {"ply", "glb", "gltf"}, optional
+        Default: from ``dst``'s extension (it must agree with the extension).
+    layout : {"split", "portable"}
+        glTF outputs.
+    scene : meshtool.scene.Scene, optional
+        The parsed scene (its hash is ``params.scene``).
+    record_extra : dict, optional
+        Merged into the output's record; default: the input's name, size and mtime.
+    asset_root : path, optional
+        The folder the input's resources must lie in (default: the input's folder).
+    skip_outside_resources : bool
+        A resource outside it is listed in ``dropped`` instead of failing the file.
+
+    Returns
+    -------
+    FileBake
+        ``stats``, ``warnings``, ``dropped`` and ``files`` (every file written, with sizes).
+
+    Raises
+    ------
+    MeshtoolError
+        The input cannot be read or baked, or the output cannot be written (the message
+        names the file).
+    """
+    src = Path(src)
+    check_file_memory(src)
+    resolver = ResourcePolicy(asset_root, skip_outside_resources).resolver(src)
+    asset = read_asset(src, resolver=resolver)
+    mesh = compute_normals(asset, normals=params.normals,
+                           crease_angle_deg=params.crease_angle_deg)
+    result = replace(bake(mesh, criterion=params.criterion, threshold=params.threshold,
+                          scene=scene), params=params)
+    extra = record_extra if record_extra is not None else \
+        {"input": {"name": src.name, **_stamp(src)}}
+    report = save(result, dst, format=fmt, gltf_layout=layout, source=src,
+                  record_extra=extra)
+    warnings = tuple(result.warnings) + tuple(w for w in report.warnings
+                                              if w not in result.warnings)
+    stats = {**result.stats.to_json(), **{k: v for k, v in (report.stats or {}).items()
+                                          if k.startswith("world_")}}
+    if asset.instances:
+        stats["meshes_transform_warning"] = len(result.meshes_transform_warning)
+    return FileBake(stats=json_safe(stats), warnings=warnings, dropped=report.dropped,
+                    files=report.files)

@@ -1,0 +1,254 @@
+"""The bake's records: parameters, per-mesh statistics, the per-face result, per-file results.
+
+Small frozen dataclasses between stages (STYLE.md); every JSON they make is strict (non-finite
+floats become ``null``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..errors import BadParameterError
+from ..mesh import Mesh
+
+__all__ = ["SCHEMA_VERSION", "BakeParameters", "BakeStats", "BakeResult", "FileResult",
+           "FileBake", "json_safe", "record_stats"]
+
+#: Version tag written into every output (PLY header record, glTF extras).
+SCHEMA_VERSION = "meshtool/1"
+
+
+@dataclass(frozen=True)
+class BakeParameters:
+    """Everything that decides the flags; recorded in every output and compared on reruns."""
+
+    criterion: str = "eta"
+    threshold: float = 0.005
+    normals: str = "auto"
+    crease_angle_deg: float | None = None
+    scene: str | None = None          # content hash of the scene file, None without a scene
+
+    def __post_init__(self):
+        from ..criteria import CRITERIA
+        if self.criterion not in CRITERIA:
+            raise BadParameterError(
+                f"unknown criterion {self.criterion!r}; choose from {', '.join(CRITERIA)}")
+        thr = float(self.threshold)
+        if not math.isfinite(thr):
+            raise BadParameterError(f"threshold must be a finite number, got {self.threshold!r}")
+        object.__setattr__(self, "threshold", thr)
+        if self.normals not in ("auto", "file", "area", "angle", "uniform"):
+            raise BadParameterError(
+                f"unknown normals mode {self.normals!r}; choose from auto, file, area, angle, uniform")
+        if self.crease_angle_deg is not None:
+            c = float(self.crease_angle_deg)
+            if not (0 <= c <= 180):
+                raise BadParameterError(f"crease angle must be in [0, 180] degrees, got {c}")
+            object.__setattr__(self, "crease_angle_deg", c)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class BakeStats:
+    """Per-mesh statistics of a bake (what summary.json and the report show).
+
+    Attributes
+    ----------
+    faces, vertices : int
+        Counts of the mesh baked (vertices before any crease split).
+    faces_normalize : int
+        Faces with normalize = 1 (the renderer must renormalize).
+    faces_skip : int
+        Faces that may skip normalization.
+    skip_rate : float
+        ``faces_skip / faces`` (0 for an empty mesh).
+    skip_rate_area : float
+        Fraction of the surface area that may skip (0 when the total area is 0).
+    faces_undefined : int
+        Faces whose criterion is undefined (+inf: zero or non-finite normal).
+    faces_degenerate : int
+        Zero-area faces or faces with a repeated vertex (always normalize = 1).
+    faces_highlight : int or None
+        Faces where a highlight is possible (None when nothing specular was evaluated).
+    eta_max, eta_mean : float or None
+        Over faces with a finite eta (None when there is none).
+    normals_source : str
+        Where the normals came from (``Mesh.normals_source``).
+    effects : dict
+        What the guard evaluated and the seconds each took.
+    seconds : dict
+        Seconds per stage of :func:`bake` (``normals``, ``criteria``, ``decide``).
+    """
+
+    faces: int
+    vertices: int
+    faces_normalize: int
+    faces_skip: int
+    skip_rate: float
+    skip_rate_area: float
+    faces_undefined: int
+    faces_degenerate: int
+    faces_highlight: int | None
+    eta_max: float | None
+    eta_mean: float | None
+    normals_source: str
+    effects: dict = field(default_factory=dict)
+    seconds: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return json_safe(asdict(self))
+
+
+@dataclass(frozen=True, eq=False)
+class BakeResult:
+    """The per-face outcome of :func:`bake`, keyed by the mesh's face index.
+
+    Attributes
+    ----------
+    eta : (F,) float64
+        Paper eq. (1) from the stored (float32) normals; +inf where undefined.
+    bound : (F,) float64
+        Exact worst relative diffuse error; +inf where undefined.
+    value : (F,) float64
+        The chosen criterion's values (``eta`` itself for ``criterion="eta"``).
+    normalize : (F,) bool
+        True = the renderer must renormalize on this face.
+    highlight : (F,) bool or None
+        True = a highlight is possible (None when no specular material was evaluated).
+    vertex_normals : (V, 3) float32 or None
+        The normals written with the flags (None when corners were split at creases).
+    corner_normals : (F, 3, 3) float32 or None
+        The written corner normals when ``vertex_normals`` is None.
+    mesh : Mesh
+        The mesh that was baked (its normals may have been recomputed for ``normals=``).
+    params : BakeParameters
+    stats : BakeStats
+    warnings : tuple of str
+    meshes_transform_warning : tuple of int
+        glTF: the meshes instanced under a transform that is not a rotation times a uniform
+        scale, whose faces all normalize (docs/schema.md, Transforms).
+    """
+
+    eta: np.ndarray
+    bound: np.ndarray
+    value: np.ndarray
+    normalize: np.ndarray
+    highlight: np.ndarray | None
+    vertex_normals: np.ndarray | None
+    corner_normals: np.ndarray | None
+    mesh: Mesh
+    params: BakeParameters
+    stats: BakeStats
+    warnings: tuple = ()
+    meshes_transform_warning: tuple = ()
+
+
+@dataclass(frozen=True)
+class FileResult:
+    """One file of a batch: what summary.json lists (a failed file is data, not a crash).
+
+    Attributes
+    ----------
+    input, output : str
+        Paths (output None when no output path could be made).
+    status : str
+        ``"baked"``, ``"skipped"`` (output up to date) or ``"failed"``.
+    faces, faces_normalize : int or None
+    skip_rate, skip_rate_area : float or None
+    faces_highlight : int or None
+    seconds : float
+        Wall time spent on the file in this run.
+    error : str or None
+        ``"PATH: reason"`` when the file failed.
+    warnings : tuple of str
+    effects : dict
+        What the guard evaluated (and seconds), when reported.
+    dropped : tuple of str
+        What the output format could not hold, one line each (also in summary.json).
+    """
+
+    input: str
+    output: str | None
+    status: str
+    faces: int | None = None
+    faces_normalize: int | None = None
+    skip_rate: float | None = None
+    skip_rate_area: float | None = None
+    faces_highlight: int | None = None
+    seconds: float = 0.0
+    error: str | None = None
+    warnings: tuple = ()
+    effects: dict = field(default_factory=dict)
+    dropped: tuple = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.status != "failed"
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["warnings"] = list(self.warnings)
+        d["dropped"] = list(self.dropped)
+        return json_safe(d)
+
+
+def json_safe(obj):
+    """Replace non-finite floats by None and numpy scalars by Python ones (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    return obj
+
+
+@dataclass(frozen=True)
+class FileBake:
+    """What :func:`meshtool.bake.bake_file` did with one file.
+
+    Attributes
+    ----------
+    stats : dict
+        The bake statistics (:meth:`BakeStats.to_json`; glTF -> PLY adds ``world_faces``).
+    warnings : tuple of str
+        Problems of the input and how they were handled.
+    dropped : tuple of str
+        What the output format could not hold, and references left out
+        (``--skip-outside-resources``), one line each.
+    files : tuple of (path, size in bytes)
+        Every file written: the output first, then its companions (a .gltf's buffer, copied
+        textures).
+    """
+
+    stats: dict
+    warnings: tuple = ()
+    dropped: tuple = ()
+    files: tuple = ()
+
+
+def record_stats(stats: dict) -> dict:
+    """The bake statistics as written into an output file's record: without timings.
+
+    Seconds (``seconds``, and the float entries of ``effects``, which are the seconds each
+    effect took) differ from run to run and machine to machine; an output must not, so that
+    the same input and parameters give the same bytes wherever and however often it is baked
+    (a batch on a cluster and one in this process give identical files). The timings stay in
+    ``summary.json``.
+    """
+    out = {k: v for k, v in stats.items() if k != "seconds"}
+    if isinstance(out.get("effects"), dict):
+        out["effects"] = {k: v for k, v in out["effects"].items() if not isinstance(v, float)}
+    return out
