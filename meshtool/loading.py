@@ -10,14 +10,14 @@ from .asset import FaceSource, world_view
 from .io import read_asset
 from .io.base import RawMesh
 from .mesh import Mesh
-from .normals import compute_normals
+from .normals import CreaseAngle, check_crease_angle, compute_normals
 from .resolve import ResourcePolicy
 
 __all__ = ["load", "world_mesh"]
 
 
 def load(path, *, normals: Literal["auto", "file", "area", "angle", "uniform"] = "auto",
-         crease_angle_deg: float | None = None, asset_root=None,
+         crease_angle_deg: CreaseAngle = "auto", asset_root=None,
          skip_outside_resources: bool = False) -> Mesh:
     """Load a mesh file (PLY, OBJ, STL, OFF, glTF, GLB) with per-corner normals.
 
@@ -25,11 +25,14 @@ def load(path, *, normals: Literal["auto", "file", "area", "angle", "uniform"] =
     ----------
     path : str or PathLike
     normals : {"auto", "file", "area", "angle", "uniform"}
-        ``auto``: authored normals where the file has them (made unit; zero/NaN ones computed
-        with angle weighting, with a warning), else angle-weighted. ``file``: authored normals
-        required (error if absent). Others: computed with that weighting (libigl).
-    crease_angle_deg : float, optional
-        Split corner normals at edges whose dihedral angle exceeds this (computed normals only).
+        ``auto``: authored normals where the file has usable ones (made unit; zero/NaN ones
+        computed with angle weighting, with a warning), else computed (see below). ``file``:
+        authored normals required (error if absent). Others: computed with that weighting
+        (libigl).
+    crease_angle_deg : "auto", None or float, optional
+        Split computed corner normals at edges whose dihedral angle exceeds this. ``"auto"``
+        (default): 30 degrees where normals are computed for lack of file normals (not glTF),
+        else none; None: never (:func:`meshtool.normals.effective_crease_angle`).
     asset_root : path, optional
         The folder the file's resources (glTF buffers and images, OBJ ``mtllib`` and maps,
         PLY ``TextureFile``) must lie in; default: the file's own folder.
@@ -50,13 +53,14 @@ def load(path, *, normals: Literal["auto", "file", "area", "angle", "uniform"] =
     MeshtoolError
         With a message naming the file and the problem.
     """
+    check_crease_angle(crease_angle_deg)      # the options before the file is read
     resolver = ResourcePolicy(asset_root, skip_outside_resources).resolver(path)
     asset = read_asset(path, resolver=resolver)
     return compute_normals(asset, normals=normals, crease_angle_deg=crease_angle_deg)
 
 
 def world_mesh(mesh: Mesh, *, normals: Literal["auto", "file", "area", "angle", "uniform"] = "auto",
-               crease_angle_deg: float | None = None) -> Mesh:
+               crease_angle_deg: CreaseAngle = "auto") -> Mesh:
     """The world-space view of a mesh loaded from glTF, for renderers (the mesh itself for
     every other format).
 

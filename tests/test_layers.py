@@ -22,7 +22,12 @@ _KERNELS = _BASE + ("meshtool.kernels",)
 _RECORDS = _KERNELS + ("meshtool.asset", "meshtool.mesh", "meshtool.resolve")
 _ABOVE_BAKE = ("meshtool.pipeline", "meshtool.batch", "meshtool.cli", "meshtool.lod",
                "meshtool.report", "meshtool.render", "meshtool.verify", "meshtool.bench",
-               "meshtool.executors", "meshtool._dask_plugin")
+               "meshtool.executors", "meshtool._dask_plugin", "meshtool.info")
+
+#: The commands built on the batch engine, and what only the command line may import.
+_COMMANDS = ("meshtool.cli", "meshtool.lod", "meshtool.report", "meshtool.render",
+             "meshtool.verify", "meshtool.info", "meshtool.bench")
+_TOP = ("meshtool.cli", "meshtool.bench")
 
 #: (module prefix, "allow" or "deny", meshtool module prefixes, why). A module's own package
 #: is always allowed.
@@ -37,6 +42,21 @@ RULES = [
     ("meshtool.io", "allow", _RECORDS + ("meshtool.gltf",),
      "io fills and writes Assets; it decides no flags (no bake, guard, scene, batch)"),
     ("meshtool.bake", "deny", _ABOVE_BAKE, "the bake is below the batch and its users"),
+    ("meshtool.batch", "deny", _COMMANDS,
+     "the batch engine is below every command that runs on it"),
+    ("meshtool.executors", "deny", _COMMANDS + ("meshtool.batch",),
+     "executors run tasks; they know nothing of what the tasks do"),
+    ("meshtool.normals", "deny", _COMMANDS + ("meshtool.batch", "meshtool.pipeline"),
+     "the normals policy is below the bake and every command"),
+    ("meshtool.lod", "deny", _TOP + ("meshtool.report", "meshtool.render", "meshtool.verify"),
+     "lod uses the bake and the batch; report and render use lod, not the other way"),
+    ("meshtool.info", "deny", _TOP + ("meshtool.report", "meshtool.render"),
+     "info uses the bake and the batch"),
+    ("meshtool.report", "deny", _TOP + ("meshtool.verify",),
+     "report never imports bench (nor the command line)"),
+    ("meshtool.render", "deny", _TOP + ("meshtool.batch", "meshtool.lod", "meshtool.report",
+                                        "meshtool.info", "meshtool.executors"),
+     "render never imports the batch: it draws one mesh"),
 ]
 
 
@@ -117,6 +137,16 @@ def test_every_rule_covers_an_existing_module():
     ("meshtool.kernels.x", "from ..io.base import RawMesh\n", "meshtool.io.base"),
     ("meshtool.bake.x", "def f():\n    from ..pipeline import bake_files\n", "meshtool.pipeline"),
     ("meshtool.bake.x", "import meshtool.cli.bake\n", "meshtool.cli.bake"),
+    ("meshtool.batch.engine", "def f():\n    from ..lod import lod_chain\n", "meshtool.lod"),
+    ("meshtool.batch.x", "import meshtool.cli.bake\n", "meshtool.cli.bake"),
+    ("meshtool.report.x", "def f():\n    from ..bench.shading import measure\n",
+     "meshtool.bench.shading"),
+    ("meshtool.report.x", "from ..bench import report\n", "meshtool.bench"),
+    ("meshtool.render.core", "def f():\n    from ..batch import run_files\n", "meshtool.batch"),
+    ("meshtool.render.x", "import meshtool.batch.engine\n", "meshtool.batch.engine"),
+    ("meshtool.executors", "from .batch import bake_files\n", "meshtool.batch"),
+    ("meshtool.normals", "def f():\n    from .pipeline import bake\n", "meshtool.pipeline"),
+    ("meshtool.lod", "def f():\n    from .report import write_report\n", "meshtool.report"),
 ])
 def test_the_check_finds_a_forbidden_import(module, source, expect):
     """The checker itself: imports that break a rule, at the head and inside functions."""
@@ -125,5 +155,10 @@ def test_the_check_finds_a_forbidden_import(module, source, expect):
 
 
 def test_the_check_allows_the_layers_below():
+    ok = ("from ..batch import run_files\nfrom ..pipeline import bake\n"
+          "from ..normals import NormalsPolicy\nfrom .data import lod_document\n")
+    assert violations("meshtool.report.x", imports_of(ok, "meshtool.report.x", False)) == []
+    assert violations("meshtool.lod", imports_of("from .batch import run_files\n",
+                                                 "meshtool.lod", False)) == []
     ok = "from ..asset import Asset\nfrom ..gltf import read_document\nfrom .base import x\n"
     assert violations("meshtool.io.x", imports_of(ok, "meshtool.io.x", False)) == []

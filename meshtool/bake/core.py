@@ -8,11 +8,13 @@ decisions are made here too (:mod:`meshtool.bake.instances`).
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Literal
 
 import numpy as np
 
+from ..errors import BadParameterError, describe_value
 from ..guard import decide_normalize
 from ..io.base import RawMesh
 from ..loading import load
@@ -83,13 +85,19 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
     >>> bool(r.normalize[0]), float(r.eta[0]), r.stats.skip_rate
     (False, 0.0, 1.0)
     """
+    from ..scene import as_scene
+    scene = as_scene(scene)
+    if not isinstance(mesh, (Mesh, str, os.PathLike)):
+        raise BadParameterError(f"mesh must be a Mesh or a file path, got "
+                                f"{describe_value(mesh, typed=True)}")
     threshold = _threshold_for(threshold, scene)
     params = BakeParameters(criterion=criterion, threshold=threshold,
                             normals=normals or "auto", crease_angle_deg=crease_angle_deg,
                             scene=None if scene is None else _scene_tag(scene))
     t0 = time.perf_counter()
     if not isinstance(mesh, Mesh):
-        mesh = load(mesh, normals=normals or "auto", crease_angle_deg=crease_angle_deg)
+        mesh = load(mesh, normals=normals or "auto",   # a path: the default normals policy
+                    crease_angle_deg="auto" if crease_angle_deg is None else crease_angle_deg)
     else:
         mesh = _renormal(mesh, normals, crease_angle_deg)
     t1 = time.perf_counter()

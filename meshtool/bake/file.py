@@ -50,7 +50,8 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     Returns
     -------
     FileBake
-        ``stats``, ``warnings``, ``dropped`` and ``files`` (every file written, with sizes).
+        ``stats``, ``warnings``, ``dropped``, ``files`` (every file written) and
+        ``flags_sha256`` (PLY outputs).
 
     Raises
     ------
@@ -77,4 +78,5 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     if asset.instances:
         stats["meshes_transform_warning"] = len(result.meshes_transform_warning)
     return FileBake(stats=json_safe(stats), warnings=warnings, dropped=report.dropped,
-                    files=report.files)
+                    files=tuple(str(f) for f, _ in report.files),
+                    flags_sha256=report.flags_sha256)

@@ -36,18 +36,13 @@ class BakeParameters:
         if self.criterion not in CRITERIA:
             raise BadParameterError(
                 f"unknown criterion {self.criterion!r}; choose from {', '.join(CRITERIA)}")
-        thr = float(self.threshold)
-        if not math.isfinite(thr):
-            raise BadParameterError(f"threshold must be a finite number, got {self.threshold!r}")
-        object.__setattr__(self, "threshold", thr)
+        from ..guard import check_threshold
+        from ..normals import check_crease_angle
+        object.__setattr__(self, "threshold", check_threshold(self.threshold))
         if self.normals not in ("auto", "file", "area", "angle", "uniform"):
             raise BadParameterError(
                 f"unknown normals mode {self.normals!r}; choose from auto, file, area, angle, uniform")
-        if self.crease_angle_deg is not None:
-            c = float(self.crease_angle_deg)
-            if not (0 <= c <= 180):
-                raise BadParameterError(f"crease angle must be in [0, 180] degrees, got {c}")
-            object.__setattr__(self, "crease_angle_deg", c)
+        object.__setattr__(self, "crease_angle_deg", check_crease_angle(self.crease_angle_deg))
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -228,15 +223,18 @@ class FileBake:
     dropped : tuple of str
         What the output format could not hold, and references left out
         (``--skip-outside-resources``), one line each.
-    files : tuple of (path, size in bytes)
+    files : tuple of str
         Every file written: the output first, then its companions (a .gltf's buffer, copied
-        textures).
+        textures); the batch's resume records their sizes and checksums.
+    flags_sha256 : str or None
+        :func:`meshtool.guard.flags_digest` of the flags written (PLY outputs).
     """
 
     stats: dict
     warnings: tuple = ()
     dropped: tuple = ()
     files: tuple = ()
+    flags_sha256: str | None = None
 
 
 def record_stats(stats: dict) -> dict:

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..asset import Asset, Attribute, Provenance, world_view
 from ..errors import BadParameterError, MeshtoolError
-from ..guard import skip_allowed
+from ..guard import flags_digest, skip_allowed
 from ..io import gltf_build, gltf_edit
 from ..io.asset_ply import WriteReport, write_asset_ply
 from ..io.vertex_split import split_corners, unit_placeholder
@@ -57,6 +57,9 @@ class SaveReport:
     stats : dict
         The bake statistics as recorded (glTF -> PLY adds ``world_faces`` and
         ``world_faces_normalize``).
+    flags_sha256 : str or None
+        :func:`meshtool.guard.flags_digest` of the per-face flags as written (PLY outputs:
+        the world faces of a glTF input).
     """
 
     path: Path
@@ -64,6 +67,7 @@ class SaveReport:
     dropped: tuple = ()
     warnings: tuple = ()
     stats: dict | None = None
+    flags_sha256: str | None = None
 
     def __fspath__(self) -> str:
         return os.fspath(self.path)
@@ -219,7 +223,7 @@ def _save_ply(result: BakeResult, asset: Asset, path, record) -> tuple:
     cols = _face_columns(result.eta, result.bound, result.normalize, result.highlight)
     report = write_asset_ply(path, asset, vertices=vertices, vertex_normals32=vn, faces=faces,
                              face_columns=cols, vertex_rows=rows, record=record)
-    return report, dict(record.get("stats") or {})
+    return report, dict(record.get("stats") or {}), result.normalize
 
 
 def _save_ply_world(result: BakeResult, asset: Asset, path, record) -> tuple:
@@ -268,7 +272,7 @@ def _save_ply_world(result: BakeResult, asset: Asset, path, record) -> tuple:
                              corner_order=corner_order, record=record)
     dropped = list(report.dropped) + gltf_edit.ply_dropped(asset)
     return WriteReport(files=report.files, dropped=tuple(dropped),
-                       warnings=report.warnings), stats
+                       warnings=report.warnings), stats, normalize
 
 
 def save(*args, format: OutFormat | None = None,
@@ -340,8 +344,10 @@ def save(*args, format: OutFormat | None = None,
     record = {**bake_record(result, source), **json_safe(record_extra or {})}
     try:
         if fmt == "ply":
-            report, stats = _save_ply(result, asset, path, record)
+            report, stats, written = _save_ply(result, asset, path, record)
+            digest = flags_digest(written)
         else:
+            digest = None
             record["layout"] = gltf_layout
             arrays = dict(normalize=result.normalize, eta=result.eta, highlight=result.highlight,
                           vertex_normals32=result.vertex_normals,
@@ -362,7 +368,7 @@ def save(*args, format: OutFormat | None = None,
         raise MeshtoolError(f"cannot write: {exc.strerror or exc}", path) from exc
     return SaveReport(path=path, files=report.files,
                       dropped=tuple(asset.dropped) + tuple(report.dropped),
-                      warnings=tuple(report.warnings), stats=stats)
+                      warnings=tuple(report.warnings), stats=stats, flags_sha256=digest)
 
 
 def _same_file(a, b) -> bool:

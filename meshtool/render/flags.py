@@ -14,10 +14,10 @@ __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh"
            "flag_values"]
 
 
-def load_mesh(path, *, normals: str = "auto"):
-    """:func:`meshtool.load`, a glTF scene expanded to world space
-    (:func:`meshtool.loading.world_mesh`): what a renderer draws. Imported here, so that this
-    module stays cheap to import.
+def load_mesh(path, *, normals: str = "auto", crease_angle_deg="auto"):
+    """:func:`meshtool.load` with the normals policy of every command, a glTF scene expanded to
+    world space (:func:`meshtool.loading.world_mesh`): what a renderer draws. Imported here, so
+    that this module stays cheap to import.
 
     Raises
     ------
@@ -25,7 +25,8 @@ def load_mesh(path, *, normals: str = "auto"):
         The file cannot be read.
     """
     from ..loading import load, world_mesh
-    return world_mesh(load(path, normals=normals), normals=normals)
+    return world_mesh(load(path, normals=normals, crease_angle_deg=crease_angle_deg),
+                      normals=normals, crease_angle_deg=crease_angle_deg)
 
 
 def read_baked_flags(path) -> np.ndarray | None:
@@ -144,7 +145,7 @@ def read_gltf_flags(path, mesh) -> np.ndarray | None:
     return flags
 
 
-def load_for_render(path, *, normals: str = "auto"):
+def load_for_render(path, *, normals: str = "auto", crease_angle_deg="auto"):
     """Load a mesh with :func:`meshtool.load`, and the flags baked into it, if any.
 
     With baked flags (a PLY with a ``normalize`` face property, or a glTF in the "split"
@@ -161,4 +162,4 @@ def load_for_render(path, *, normals: str = "auto"):
     if _gltf_primitive_flags(path):
         mesh = load_mesh(path, normals="file")
         return mesh, read_gltf_flags(path, mesh)
-    return load_mesh(path, normals=normals), None
+    return load_mesh(path, normals=normals, crease_angle_deg=crease_angle_deg), None
