@@ -14,18 +14,17 @@ What it builds (docs/schema.md, "OpenUSD"):
   were computed from (``vertex``; crease-split corner normals ``faceVarying``, no vertex
   split needed), colours, texture coordinates and other vertex arrays as primvars.
 * **glTF / GLB**: the default scene's node hierarchy with each node's own transform; a node
-  with a mesh gets a child Mesh with the faces that node instance contributed to the flattened
-  Mesh (``face_source``), brought back to the node's space: points by the inverse world
-  matrix, normals by ``M3^T`` (the inverse of the normal matrix), corners swapped back under a
-  mirroring node. Materials (base colour, metallic, roughness, base-colour texture) become
-  UsdPreviewSurface materials bound per materialBind GeomSubset.
+  with a mesh gets a child Mesh with the canonical faces of its glTF mesh
+  (:mod:`meshtool.asset`: mesh space, which is the node's own space), their points, the
+  bake's normals and the bake's flags, in the file's winding. Materials (base colour,
+  metallic, roughness, base-colour texture) become UsdPreviewSurface materials bound per
+  materialBind GeomSubset.
 
-The normals stored are the normals the flags hold for: where they differ from the bake's (a
-rotated or mirrored node; a placeholder for an undefined normal) eta and bound are recomputed
-from the stored float32 normals, and a face that skipped in the bake keeps skipping only where
-the stored normals pass the same test (criterion within the threshold; where a highlight is
-possible, a bound no larger than the bake's). A mesh under a transform that is not a rotation
-times a uniform scale normalizes everywhere (docs/schema.md, "Transforms"), as in glTF.
+The normals stored are the normals the flags were computed from (mesh space, float32), so
+nothing is decided here: the bake decided each canonical face over every instance, and a mesh
+under a transform that is not a rotation times a uniform scale normalizes everywhere
+(docs/schema.md, "Transforms"), as in glTF. Only a placeholder for an undefined normal
+differs; eta and bound are recomputed from the stored normals there.
 """
 
 from __future__ import annotations
@@ -39,9 +38,9 @@ from urllib.parse import unquote
 import numpy as np
 
 from .errors import BadParameterError
-from .guard import decide_normalize
 from .io.usd_stage import StageInput, UsdMaterial, UsdMesh, UsdPrimvar, UsdTexture, UsdXform
-from .mesh import FaceSource, Mesh
+from .gltf.nodes import local_matrix, world_matrices
+from .mesh import Mesh
 from .bake import BakeResult, criteria_from_stored
 from .bake import bake_record as _record
 
@@ -67,15 +66,15 @@ def stage_input_from_bake(mesh: Mesh, result: BakeResult, *, source=None,
     Parameters
     ----------
     mesh : Mesh
-        As loaded (``meshtool.load``); a glTF file's node hierarchy is read again from
-        ``mesh.path`` when it still exists.
+        As loaded (``meshtool.load``); a glTF file's node hierarchy comes from its asset
+        (``mesh.asset``: the document as read).
     result : BakeResult
         ``meshtool.bake(mesh, ...)``.
     source : path, optional
         The input file recorded (name, size, mtime); default ``mesh.path``.
     scene : Scene, optional
-        The scene of the bake, when it had one: needed where the stored normals differ from
-        the bake's (a rotated glTF node), to decide the flags again for them.
+        Accepted for compatibility and not needed: the flags are the bake's (its normals are
+        stored as they are, in mesh space).
 
     Returns
     -------
@@ -84,10 +83,11 @@ def stage_input_from_bake(mesh: Mesh, result: BakeResult, *, source=None,
     src = mesh.path if source is None else source
     record = _record(result, src)
     name = Path(str(mesh.path)).stem if mesh.path else "mesh"
-    if (mesh.face_source is not None and mesh.format in ("gltf", "glb") and mesh.path
-            and os.path.isfile(mesh.path)):
-        return _from_gltf(result.mesh, result, name, record, scene)
-    return _from_mesh(result.mesh, result, name, record, scene)
+    asset = result.mesh.asset
+    if (asset is not None and asset.instances and asset.provenance.document is not None
+            and asset.n_faces == result.mesh.n_faces):
+        return _from_gltf(result.mesh, result, name, record)
+    return _from_mesh(result.mesh, result, name, record)
 
 
 # ----------------------------------------------------------------------------- flags
@@ -100,35 +100,25 @@ def _stored_normals(result: BakeResult, faces_sel=None, vertices_sel=None):
     return np.array(cn, dtype=np.float32).reshape(-1, 3), True
 
 
-def _flags(result: BakeResult, sel, faces, stored32, per_corner, changed: bool, guard_mesh,
-           scene):
-    """eta, bound, normalize, highlight of the faces ``sel`` for the normals as stored.
+def _flags(result: BakeResult, sel, faces, stored32, per_corner):
+    """eta, bound, normalize, highlight of the faces ``sel`` for the normals as stored, and
+    how many normals were replaced by a placeholder.
 
-    ``changed``: the stored normals (``stored32``, per vertex of ``faces`` or per corner, in
-    the corner order of ``guard_mesh.faces``) differ from the bake's, so the criteria are
-    recomputed from them and the guard decides again with them: the same rule, the same
-    materials, and with a scene the highlight test in world space on ``guard_mesh`` (the
-    bake's positions and normals).
+    The stored normals are the bake's, except non-finite ones (a vertex without a defined
+    normal), which USD gets as (0, 0, 1) (:func:`_placeholders`, in place): eta and bound are
+    then recomputed from the stored normals so that a reader recomputing them agrees; the
+    flags stay the bake's (the faces touching such a vertex normalize already).
     """
-    if not changed:
-        highlight = None if result.highlight is None else result.highlight[sel]
-        return result.eta[sel], result.bound[sel], result.normalize[sel].copy(), highlight
-    params = result.params
-    if params.scene is not None and scene is None:
-        raise BadParameterError("the bake used a scene: pass scene= to stage_input_from_bake "
-                                "(the flags are decided again for the stored normals)",
-                                result.mesh.path)
+    n_fixed = _placeholders(stored32)
+    highlight = None if result.highlight is None else result.highlight[sel]
+    if not n_fixed:
+        return result.eta[sel], result.bound[sel], result.normalize[sel].copy(), highlight, 0
+    criterion = result.params.criterion
     if per_corner:
-        crit = criteria_from_stored(faces, None, stored32.reshape(-1, 3, 3),
-                                    criterion=params.criterion)
+        crit = criteria_from_stored(faces, None, stored32.reshape(-1, 3, 3), criterion=criterion)
     else:
-        crit = criteria_from_stored(faces, stored32, None, criterion=params.criterion)
-    decision = decide_normalize(crit, criterion=params.criterion, threshold=params.threshold,
-                                face_degenerate=guard_mesh.face_degenerate, scene=scene,
-                                mesh=guard_mesh, corner_normals=guard_mesh.corner_normals)
-    normalize = np.asarray(decision.normalize, dtype=bool)
-    highlight = None if decision.highlight is None else np.asarray(decision.highlight, bool)
-    return crit.eta, crit.bound, normalize, highlight
+        crit = criteria_from_stored(faces, stored32, None, criterion=criterion)
+    return crit.eta, crit.bound, result.normalize[sel].copy(), highlight, n_fixed
 
 
 def _placeholders(normals32: np.ndarray) -> int:
@@ -238,16 +228,11 @@ def vertex_primvars(vertex_attributes: dict, n_vertices: int, *, gltf: bool = Fa
 
 
 # ----------------------------------------------------------------------------- meshes
-def _from_mesh(mesh: Mesh, result: BakeResult, name: str, record: dict, scene) -> StageInput:
+def _from_mesh(mesh: Mesh, result: BakeResult, name: str, record: dict) -> StageInput:
     normals, per_corner = _stored_normals(result)
-    n_fixed = _placeholders(normals)
     faces = mesh.faces
-    guard_mesh = mesh
-    if n_fixed:
-        cn = normals.reshape(-1, 3, 3) if per_corner else normals[faces]
-        guard_mesh = mesh.replace(corner_normals=cn.astype(np.float64), vertex_normals=None)
-    eta, bound, normalize, highlight = _flags(result, slice(None), faces, normals, per_corner,
-                                              n_fixed > 0, guard_mesh, scene)
+    eta, bound, normalize, highlight, n_fixed = _flags(result, slice(None), faces, normals,
+                                                       per_corner)
     primvars, notes = vertex_primvars(mesh.vertex_attributes, mesh.n_vertices)
     usd_mesh = UsdMesh(
         name="mesh", points=mesh.vertices, face_vertex_counts=np.full(len(faces), 3),
@@ -258,68 +243,54 @@ def _from_mesh(mesh: Mesh, result: BakeResult, name: str, record: dict, scene) -
         record={"source": {"file": record.get("input", {}).get("name", name)},
                 **({"normal_placeholders": n_fixed} if n_fixed else {})})
     return StageInput(name=name, children=(usd_mesh,),
-                      record=_stage_record(record, mesh, result, normalize),
+                      record=_stage_record(record),
                       dropped=tuple(notes))
 
 
-def _stage_record(record: dict, mesh: Mesh, result: BakeResult, written: np.ndarray) -> dict:
-    """The bake record with the statistics of the flags as written (``written``: (F,) bool in
-    the Mesh's face order), where they differ from the bake's."""
-    rec = dict(record)
-    stats = dict(rec.get("stats") or {})
-    if not np.array_equal(written, result.normalize):
-        n = len(written)
-        n_norm = int(np.count_nonzero(written))
-        areas = mesh.face_areas()
-        total = float(areas.sum())
-        stats.update(faces=n, faces_normalize=n_norm, faces_skip=n - n_norm,
-                     skip_rate=(n - n_norm) / n if n else 0.0,
-                     skip_rate_area=float(areas[~written].sum()) / total if total > 0 else 0.0)
-    rec["stats"] = stats
-    rec["layout"] = "usd"
-    return rec
+def _stage_record(record: dict) -> dict:
+    """The bake record of the stage: the flags written are the bake's, so are its statistics."""
+    return {**record, "layout": "usd"}
 
 
 # ----------------------------------------------------------------------------- glTF
-def _from_gltf(mesh: Mesh, result: BakeResult, name: str, record: dict, scene) -> StageInput:
-    from .io.gltf_read import _local_matrix, node_world_matrices, open_gltf
-    gltf = open_gltf(mesh.path)      # the glTF layer decodes the nodes (no second decoder)
-    doc = gltf._meshtool_json
-    world = node_world_matrices(gltf)
+def _from_gltf(mesh: Mesh, result: BakeResult, name: str, record: dict) -> StageInput:
+    """The default scene's nodes as Xforms; each mesh instance a UsdMesh of its canonical
+    (mesh-space) faces, which are in the node's own space already."""
+    asset = mesh.asset
+    js = asset.provenance.document.json
+    nodes = js.get("nodes") or []
+    world = world_matrices(js, mesh.path)
     fs = mesh.face_source
-    dropped = _gltf_dropped(doc, world, mesh)
+    dropped = _gltf_dropped(js, world, mesh)
     mat_map: dict = {}
     materials: list = []
-    # the faces of each node instance (read_gltf emits them node by node)
-    order = np.argsort(fs.face_node, kind="stable")
-    starts = np.searchsorted(fs.face_node[order], np.arange(len(gltf.nodes) + 1))
+    order = np.argsort(fs.face_mesh, kind="stable")
+    starts = np.searchsorted(fs.face_mesh[order], np.arange(len(js.get("meshes") or []) + 1))
+    instance_of = {inst.node: inst for inst in asset.instances}
     built: dict = {}
-    written = result.normalize.copy()
-    for n, w in world.items():
-        node = gltf.nodes[n]
-        sel = order[starts[n]:starts[n + 1]]
+    for n in world:
         children = []
-        if node.mesh is not None and len(sel):
-            usd_mesh = _node_mesh(mesh, result, gltf, doc, n, w, sel, mat_map, materials,
-                                  dropped, scene)
-            written[sel] = usd_mesh.face_normalize
-            children.append(usd_mesh)
-        built[n] = (node, children)
+        inst = instance_of.get(n)
+        sel = order[starts[inst.mesh]:starts[inst.mesh + 1]] if inst is not None else ()
+        if len(sel):
+            children.append(_node_mesh(mesh, result, js, inst, sel, mat_map, materials,
+                                       dropped))
+        built[n] = children
     n_unused = int(np.count_nonzero(np.bincount(mesh.faces.reshape(-1),
                                                 minlength=mesh.n_vertices) == 0))
     if n_unused:
         dropped.append(f"{n_unused} vertices used by no triangle")
 
     def xform(n):
-        node, children = built[n]
-        kids = children + [xform(c) for c in (node.children or []) if c in built]
-        return UsdXform(name=node.name or f"node{n}", matrix=_local_matrix(node, n, mesh.path),
-                        children=tuple(kids))
+        node = nodes[n]
+        kids = built[n] + [xform(c) for c in (node.get("children") or []) if c in built]
+        return UsdXform(name=node.get("name") or f"node{n}",
+                        matrix=local_matrix(node, n, mesh.path), children=tuple(kids))
 
-    children_of = {c for n in built for c in (gltf.nodes[n].children or [])}
+    children_of = {c for n in built for c in (nodes[n].get("children") or [])}
     roots = [xform(n) for n in built if n not in children_of]
     return StageInput(name=name, children=tuple(roots), materials=tuple(materials),
-                      record=_stage_record(record, mesh, result, written),
+                      record=_stage_record(record),
                       dropped=tuple(dropped))
 
 
@@ -333,83 +304,47 @@ def _compact(faces: np.ndarray):
     return lo + np.flatnonzero(mask), remap[flat - lo].reshape(faces.shape)
 
 
-def _node_source(fs: FaceSource, sel) -> FaceSource:
-    return FaceSource(face_node=fs.face_node[sel], face_mesh=fs.face_mesh[sel],
-                      face_primitive=fs.face_primitive[sel], face_local=fs.face_local[sel],
-                      face_material=fs.face_material[sel], node_similarity=fs.node_similarity,
-                      materials=fs.materials, mesh_names=fs.mesh_names)
-
-
-def _node_mesh(mesh, result, gltf, doc, n, world, sel, mat_map, materials, dropped, scene):
-    """The UsdMesh of glTF node ``n``: its faces ``sel`` of the flattened mesh, in node space."""
+def _node_mesh(mesh, result, js, inst, sel, mat_map, materials, dropped):
+    """The UsdMesh of one mesh instance: the canonical faces ``sel`` of its glTF mesh, in mesh
+    (= node) space, with the bake's normals and flags (decided per canonical face over every
+    instance, all normalizing under a non-similarity transform)."""
     fs = mesh.face_source
-    similar = bool(fs.node_similarity.get(n, False))
-    used, faces = _compact(mesh.faces[sel])          # world winding (mirrors swapped)
-    m3 = world[:3, :3]
-    det = float(np.linalg.det(m3))
-    if not (np.isfinite(det) and det != 0):
-        dropped.append(f"node {gltf.nodes[n].name or n}: a singular transform; its points are "
-                       "a least-squares inverse of the flattened ones")
-    points = (mesh.vertices[used] - world[:3, 3]) @ np.linalg.pinv(m3).T
-    normals_world, per_corner = _stored_normals(result, sel, used)
-    normals = normals_world
-    changed = not (np.count_nonzero(m3 - np.diag(np.diag(m3))) == 0 and
-                   np.all(np.diag(m3) == m3[0, 0]) and m3[0, 0] > 0)   # not a pure scale
-    if changed:                            # n_local ~ M3^T n_world, unit, float32
-        with np.errstate(invalid="ignore", divide="ignore"):
-            nl = normals_world.astype(np.float64) @ m3
-            nl /= np.linalg.norm(nl, axis=1, keepdims=True)
-        normals = nl.astype(np.float32)
-    else:
-        normals = normals_world.copy()
-    n_fixed = _placeholders(normals)
-    guard_mesh = None
-    if changed or n_fixed:
-        wn = (normals_world.reshape(-1, 3, 3) if per_corner else normals_world[faces])
-        guard_mesh = Mesh(vertices=mesh.vertices[used], faces=faces,
-                          corner_normals=wn.astype(np.float64),
-                          face_degenerate=mesh.face_degenerate[sel],
-                          face_source=_node_source(fs, sel), path=mesh.path, format=mesh.format)
-    eta, bound, normalize, highlight = _flags(result, sel, faces, normals, per_corner,
-                                              guard_mesh is not None, guard_mesh, scene)
-    if not similar:                        # docs/schema.md "Transforms": all faces normalize
-        normalize[:] = True
-    if det < 0:                            # the reader swapped corners 1 and 2: swap back
-        faces = faces[:, [0, 2, 1]]
-        if per_corner:
-            normals = normals.reshape(-1, 3, 3)[:, [0, 2, 1]].reshape(-1, 3)
-    mi = int(fs.face_mesh[sel[0]])
-    gmesh = gltf.meshes[mi]
+    used, faces = _compact(mesh.faces[sel])
+    normals, per_corner = _stored_normals(result, sel, used)
+    eta, bound, normalize, highlight, n_fixed = _flags(result, sel, faces, normals, per_corner)
+    mi = int(inst.mesh)
+    gmesh = (js.get("meshes") or [])[mi]
     primvars, notes = vertex_primvars(mesh.vertex_attributes, mesh.n_vertices, gltf=True,
                                       vertices=used)
     dropped.extend(x for x in notes if x not in dropped)
     gltf_mats, which = np.unique(fs.face_material[sel], return_inverse=True)
-    usd_mats = np.array([_material(k, gltf, doc, mat_map, materials, mesh, dropped)
+    usd_mats = np.array([_material(k, js, mat_map, materials, mesh, dropped)
                          for k in gltf_mats])
-    double = [bool((doc.get("materials") or [])[k].get("doubleSided", False))
+    double = [bool((js.get("materials") or [])[k].get("doubleSided", False))
               for k in gltf_mats if k >= 0]
-    rec = {"source": {"node": int(n), "node_name": gltf.nodes[n].name or "", "mesh": mi,
-                      "mesh_name": gmesh.name or ""},
-           "transform_warning": not similar}
+    node = (js.get("nodes") or [])[inst.node]
+    rec = {"source": {"node": int(inst.node), "node_name": node.get("name") or "", "mesh": mi,
+                      "mesh_name": gmesh.get("name") or ""},
+           "transform_warning": not inst.similarity}
     if n_fixed:
         rec["normal_placeholders"] = n_fixed
     return UsdMesh(
-        name=gmesh.name or "mesh", points=points, face_vertex_counts=np.full(len(faces), 3),
-        face_vertex_indices=faces.reshape(-1), normals=normals,
-        normals_interpolation="faceVarying" if per_corner else "vertex",
+        name=gmesh.get("name") or "mesh", points=mesh.vertices[used],
+        face_vertex_counts=np.full(len(faces), 3), face_vertex_indices=faces.reshape(-1),
+        normals=normals, normals_interpolation="faceVarying" if per_corner else "vertex",
         face_eta=eta, face_bound=bound, face_normalize=normalize, face_highlight=highlight,
         primvars=tuple(primvars), face_material=usd_mats[which.reshape(-1)],
         double_sided=any(double), record=rec)
 
 
-def _material(k: int, gltf, doc, mat_map, materials, mesh, dropped) -> int:
+def _material(k: int, js, mat_map, materials, mesh, dropped) -> int:
     """USD material index of glTF material ``k`` (-1 stays -1), made on first use."""
     k = int(k)
     if k < 0:
         return -1
     if k not in mat_map:
         info = mesh.face_source.materials[k]
-        raw = (doc.get("materials") or [])[k]
+        raw = (js.get("materials") or [])[k]
         base = info["base_color"]
         alpha_mode = raw.get("alphaMode", "OPAQUE")
         if alpha_mode == "MASK":
@@ -418,13 +353,17 @@ def _material(k: int, gltf, doc, mat_map, materials, mesh, dropped) -> int:
             name=info["name"] or f"material{k}", diffuse_color=tuple(base[:3]),
             opacity=float(base[3]) if alpha_mode == "BLEND" else 1.0,
             roughness=info["roughness"], metallic=info["metallic"],
-            diffuse_texture=_base_texture(raw, base, gltf, doc, mesh, dropped)))
+            diffuse_texture=_base_texture(raw, base, js, mesh, dropped)))
         mat_map[k] = len(materials) - 1
     return mat_map[k]
 
 
-def _base_texture(raw_material, base, gltf, doc, mesh, dropped):
-    """The material's baseColorTexture as a UsdTexture (None, with a note, where it cannot be)."""
+def _base_texture(raw_material, base, js, mesh, dropped):
+    """The material's baseColorTexture as a UsdTexture (None, with a note, where it cannot be).
+
+    The image is the asset's (:attr:`meshtool.asset.Asset.images`): embedded bytes, or the
+    file the reader resolved inside the asset root (a reference outside it never got here).
+    """
     ref = (raw_material.get("pbrMetallicRoughness") or {}).get("baseColorTexture")
     if not isinstance(ref, dict):
         return None
@@ -433,49 +372,30 @@ def _base_texture(raw_material, base, gltf, doc, mesh, dropped):
     if f"TEXCOORD_{coord}" not in mesh.vertex_attributes:
         dropped.append(f"material {label}: base colour texture (TEXCOORD_{coord} was not kept)")
         return None
-    if "KHR_texture_transform" in (ref.get("extensions") or {}):
-        dropped.append(f"material {label}: KHR_texture_transform of the base colour texture")
     try:
-        tex = doc["textures"][ref["index"]]
-        image_index = tex["source"]
-        image = doc["images"][image_index]
-    except (KeyError, IndexError, TypeError):
+        tex = js["textures"][ref["index"]]
+        image_index = int(tex["source"])
+        image = mesh.asset.images[image_index]
+    except (KeyError, IndexError, TypeError, ValueError):
         dropped.append(f"material {label}: base colour texture without an image")
         return None
-    sampler = (doc.get("samplers") or [])[tex["sampler"]] if "sampler" in tex else {}
+    sampler = (js.get("samplers") or [])[tex["sampler"]] if "sampler" in tex else {}
     kw = {"st": "st" if coord == 0 else f"st{coord}",
           "wrap_s": _WRAP.get(sampler.get("wrapS", 10497), "repeat"),
           "wrap_t": _WRAP.get(sampler.get("wrapT", 10497), "repeat"),
           "scale": (base[0], base[1], base[2], 1.0)}
-    stem = Path(mesh.path).stem
-    uri = image.get("uri")
-    if uri is None:                                         # embedded in a bufferView
-        from .io.gltf_read import buffer_bytes
-        try:
-            view = doc["bufferViews"][image["bufferView"]]
-            data = buffer_bytes(gltf, view["buffer"])
-            off = view.get("byteOffset", 0)
-            blob = data[off:off + view["byteLength"]]
-        except (KeyError, IndexError, TypeError):
-            dropped.append(f"material {label}: base colour image {image_index} unreadable")
-            return None
-        ext = _IMAGE_EXT.get(image.get("mimeType"), ".png")
-        return UsdTexture(file_name=f"{stem}_image{image_index}{ext}", data=bytes(blob), **kw)
-    if uri.startswith("data:"):
-        head, _, payload = uri.partition(",")
-        ext = _IMAGE_EXT.get(head[5:].split(";")[0], ".png")
-        return UsdTexture(file_name=f"{stem}_image{image_index}{ext}",
-                          data=base64.b64decode(payload), **kw)
-    rel = unquote(uri)
-    folder = os.path.realpath(os.path.dirname(mesh.path))
-    full = os.path.realpath(os.path.join(folder, rel))
-    if os.path.commonpath([folder, full]) != folder or ".." in rel.replace("\\", "/").split("/"):
-        dropped.append(f"material {label}: base colour image {uri} outside the input's folder")
+    ext = _IMAGE_EXT.get(image.mime, ".png")
+    generated = f"{Path(mesh.path).stem}_image{image_index}{ext}"
+    if image.data is not None:                              # a bufferView or a data URI
+        return UsdTexture(file_name=generated, data=bytes(image.data), **kw)
+    if image.path is None or not Path(image.path).is_file():
+        dropped.append(f"material {label}: base colour image {image.name} is missing")
         return None
-    if not os.path.isfile(full):
-        dropped.append(f"material {label}: base colour image {uri} is missing")
-        return None
-    return UsdTexture(file_name=rel, source=full, **kw)
+    rel = unquote(image.name)
+    if ".." in rel.replace("\\", "/").split("/") or os.path.isabs(rel):
+        # inside --asset-root but not below the input's folder: written under a plain name
+        return UsdTexture(file_name=generated, source=str(image.path), **kw)
+    return UsdTexture(file_name=rel, source=str(image.path), **kw)
 
 
 def _gltf_dropped(doc: dict, world: dict, mesh: Mesh) -> list:

@@ -81,8 +81,7 @@ def test_meshlab_ply_to_ply_keeps_every_property_bit_exact(tmp_path, binary):
     assert comments[:2] == ["VCGLIB generated", "TextureFile tex.png"]
     assert out.obj_info == ["made by hand"]
     assert (tmp_path / "out" / "tex.png").read_bytes() == (src.parent / "tex.png").read_bytes()
-    assert [f for f, _ in fb.files] == [str(tmp_path / "out" / "ml.ply"),
-                                        str(tmp_path / "out" / "tex.png")]
+    assert list(fb.files) == [str(tmp_path / "out" / "ml.ply"), str(tmp_path / "out" / "tex.png")]
 
 
 def test_ply_lists_of_every_kind_and_other_elements_round_trip(tmp_path):

@@ -25,7 +25,7 @@ def test_bench_input_and_bare_io_write_the_same_layout(tmp_path):
     bare = tmp_path / "bare.ply"
     subprocess.run([sys.executable, "-c", _BARE_IO, str(src), str(bare)], check=True,
                    timeout=120)
-    (r,) = bake_files([src], tmp_path / "out", jobs=1, summary=False)
+    (r,) = bake_files([src], tmp_path / "out", jobs=1, summary=False, crease_angle_deg=None)
     ours = [l for l in _header(tmp_path / "out" / "in.ply") if not l.startswith("comment")]
     theirs = [l for l in _header(bare) if not l.startswith("comment")]
     assert ours == theirs                           # same elements, properties and types

@@ -523,13 +523,13 @@ def test_a_mesh_without_glTF_materials_gets_a_lit_stand_in(tmp_path, layout):
     from meshtool.scene import face_materials
     src = Path(__file__).resolve().parent.parent / "data" / "default.ply"
     meshtool.bake_files([src], tmp_path, jobs=1, format="glb", gltf_layout=layout)
-    doc = read_document(tmp_path / "default.glb").json
+    doc = read_document(tmp_path / "default.ply.glb").json
     prims = doc["meshes"][0]["primitives"]
     assert all("material" in p for p in prims)
-    fm = face_materials(meshtool.load(tmp_path / "default.glb"))
+    fm = face_materials(meshtool.load(tmp_path / "default.ply.glb"))
     assert np.all(fm.kd == pytest.approx(0.8)) and np.all(fm.ks == pytest.approx(0.04))
     from meshtool.render.core import render_views
-    rr = render_views(meshtool.load(tmp_path / "default.glb"), size=(64, 48),
+    rr = render_views(meshtool.load(tmp_path / "default.ply.glb"), size=(64, 48),
                       methods=("exact",), check=False)
     shade = rr.intensity["exact"][rr.covered]
     assert shade.size > 500
@@ -552,10 +552,10 @@ def test_the_normalize_group_carries_the_material_clone(tmp_path):
                                                      roughnessFactor=0.5))
     src = tmp_path / "painted.glb"
     mesh.export(str(src))
-    n_src = len(load_gltf(src).doc["materials"])
+    n_src = len(read_document(src).json["materials"])
     diffuse = {"materials": {"paint": {"kd": 0.5, "ks": 0.0}}}   # faces in both groups
     (r,) = meshtool.bake_files([src], tmp_path / "out", jobs=1, scene=diffuse)
-    doc = load_gltf(r.output).doc
+    doc = read_document(r.output).json
     prims = doc["meshes"][0]["primitives"]
     by_flag = {p["extras"]["meshtool"]["normalize"]: p for p in prims}
     assert set(by_flag) == {True, False}, "the test needs faces in both groups"

@@ -112,8 +112,8 @@ def test_skip_outside_resources_lists_them_and_no_output_holds_the_secret(layout
         out = layout / "out" / src.parent.name
         for fb in _bake_all(src, out, skip_outside_resources=True):
             assert any("skipped" in d for d in fb.dropped), (name, fb.dropped)
-            for f, size in fb.files:
-                assert Path(f).stat().st_size == size
+            assert fb.files and all(Path(f).is_file() for f in fb.files), (name, fb.files)
+            assert all(Path(f).resolve().is_relative_to(out.resolve()) for f in fb.files)
         _no_secret(out)
 
 
@@ -149,7 +149,7 @@ def test_asset_root_widens_the_folder(layout):
     assert not fb.dropped
     assert SECRET in (layout / "o2" / "m.glb").read_bytes()       # inside the root: embedded
     fb = bake_file(src, layout / "o3" / "m.gltf", params=BakeParameters(), asset_root=layout)
-    copied = [Path(f) for f, _ in fb.files if f.endswith(".png")]
+    copied = [Path(f) for f in fb.files if f.endswith(".png")]
     assert copied == [layout / "o3" / "private" / "secret.png"]   # stays in the output folder
     with pytest.raises(BadFileError, match="outside the asset root"):
         bake_file(src, layout / "o4" / "m.glb", params=BakeParameters(),

@@ -205,74 +205,87 @@ def test_undefined_normals_get_a_placeholder_and_stay_consistent(tmp_path, pxr):
 
 # ---------------------------------------------------------------------------- glTF scenes
 
+def _instance(mesh, node):
+    (inst,) = [i for i in mesh.asset.instances if i.node == node]
+    return inst
+
+
 def _source_faces(mesh, node):
-    return np.flatnonzero(mesh.face_source.face_node == node)
+    """The canonical (mesh-space) faces of the glTF mesh that ``node`` instances."""
+    return np.flatnonzero(mesh.face_source.face_mesh == _instance(mesh, node).mesh)
+
+
+def _document(path):
+    from meshtool.gltf import read_json
+    return read_json(path)
 
 
 @pytest.mark.parametrize("path", GLTF_INPUTS, ids=[p.name for p in GLTF_INPUTS])
 def test_gltf_scene_keeps_nodes_faces_normals_and_flags(tmp_path, pxr, path):
     """Every glTF asset of the shared set: one USD mesh per node instance, under the node's
-    transform; world positions and normal directions are the flattened Mesh's, face for face
-    in file order; flags are the bake's (all normalize under a non-similarity transform);
-    subsets partition the faces; usd-core's validators report no error."""
-    from meshtool.io.gltf_read import node_world_matrices, open_gltf
+    transform, holding the canonical mesh-space faces of its glTF mesh in file order, with the
+    bake's points, normals (bit for bit) and flags (all normalize under a non-similarity
+    transform); placed in the world, its faces are the world view's; subsets partition the
+    faces; usd-core's validators report no error."""
+    from meshtool.asset import world_view
+    from meshtool.gltf.nodes import world_matrices
     mesh, result, si, report = export(path, tmp_path)
-    world = node_world_matrices(open_gltf(path))
+    world = world_matrices(_document(path), path)
+    wv = world_view(mesh.asset, morph=False)
     s, meshes = usd_meshes(report.path, pxr)
     seen = 0
-    skip = {}
-    written = np.zeros(mesh.n_faces, dtype=bool)
     for m, d in meshes:
         node = d["record"]["source"]["node"]
+        k = [i.node for i in mesh.asset.instances].index(node)
+        inst = mesh.asset.instances[k]
         sel = _source_faces(mesh, node)
         np.testing.assert_allclose(d["world"], world[node], rtol=0, atol=1e-12)
         faces = d["indices"].reshape(-1, 3)
+        corners = mesh.vertices[mesh.faces[sel]]
+        np.testing.assert_array_equal(d["points"][faces], corners.astype(np.float32))
         m3 = d["world"][:3, :3]
-        if np.linalg.det(m3) < 0:       # stored in the file's winding; the reader flipped it
-            faces = faces[:, [0, 2, 1]]
         pts_world = d["points"].astype(np.float64) @ m3.T + d["world"][:3, 3]
-        scale = max(1.0, float(np.abs(mesh.vertices[mesh.faces[sel]]).max()))
-        np.testing.assert_allclose(pts_world[faces], mesh.vertices[mesh.faces[sel]],
-                                   rtol=0, atol=2e-6 * scale)
+        want = wv.faces[wv.face_instance == k]
+        if inst.mirrored:                # the world view swaps corners to keep the winding
+            want = want[:, [0, 2, 1]]
+        scale = max(1.0, float(np.abs(wv.vertices[want]).max()))
+        np.testing.assert_allclose(pts_world[faces], wv.vertices[want], rtol=0,
+                                   atol=2e-6 * scale)
         if result.vertex_normals is not None:
-            nw = d["normals"].astype(np.float64) @ np.linalg.pinv(m3)
-            with np.errstate(invalid="ignore"):
-                nw /= np.linalg.norm(nw, axis=1, keepdims=True)
-            want = result.vertex_normals[mesh.faces[sel]].astype(np.float64)
-            ok = np.isfinite(want).all(axis=2)
-            np.testing.assert_allclose(nw[faces][ok], want[ok], rtol=0, atol=1e-6)
-        if mesh.face_source.node_similarity[node]:
-            np.testing.assert_array_equal(d["normalize"], result.normalize[sel].astype(int))
-            assert d["record"]["transform_warning"] is False
+            stored = result.vertex_normals[mesh.faces[sel]]
         else:
-            assert d["normalize"].all() and d["record"]["transform_warning"] is True
+            stored = result.corner_normals[sel]
+        got = d["normals"][faces] if d["interp"] == "vertex" else d["normals"].reshape(-1, 3, 3)
+        ok = np.isfinite(stored).all(axis=2)
+        np.testing.assert_array_equal(got[ok], stored[ok])
+        np.testing.assert_array_equal(d["normalize"], result.normalize[sel].astype(int))
+        assert d["record"]["transform_warning"] is (not inst.similarity)
+        if not inst.similarity:
+            assert d["normalize"].all()
         check_subsets(d)
         check_flags_hold_for_stored_normals(d, result.params)
-        skip[m.GetPath().pathString] = np.flatnonzero(d["normalize"] == 0).tolist()
-        written[sel] = d["normalize"] == 1
         seen += len(sel)
-    assert seen == mesh.n_faces == sum(len(d["counts"]) for _, d in meshes)
+    assert seen == wv.n_faces == sum(len(d["counts"]) for _, d in meshes)
     from usd_flags import skip_faces_of_file       # the docs' usd-core snippet
-    assert skip_faces_of_file(report.path) == skip
+    assert skip_faces_of_file(report.path) == {
+        m.GetPath().pathString: np.flatnonzero(d["normalize"] == 0).tolist() for m, d in meshes}
     rec = dict(s.GetRootLayer().customLayerData["meshtool"])
-    assert dict(rec["stats"])["faces"] == mesh.n_faces
     stats = dict(rec["stats"])
-    assert stats["faces_normalize"] == int(written.sum())
-    areas = mesh.face_areas()
-    assert stats["skip_rate_area"] == pytest.approx(areas[~written].sum() / areas.sum(),
-                                                    rel=1e-12, abs=1e-15)
+    assert stats["faces"] == mesh.n_faces
+    assert stats["faces_normalize"] == int(result.normalize.sum())
     assert_usd_clean(report.path)
 
 
 def test_gltf_node_hierarchy(tmp_path, pxr, shared_meshes):
     """simple_pole.glb (23 nodes, 11 meshes): every node of the default scene is an Xform at
     its place in the hierarchy, with its own local matrix; a node's mesh is its child."""
-    from meshtool.io.gltf_read import _local_matrix, node_world_matrices, open_gltf
+    from meshtool.gltf.nodes import local_matrix, world_matrices
     Usd, UsdGeom = pxr[:2]
     path = shared_meshes / "gltf" / "trimesh" / "simple_pole.glb"
     mesh, result, si, report = export(path, tmp_path)
-    gltf = open_gltf(path)
-    world = node_world_matrices(gltf)
+    js = _document(path)
+    nodes = js["nodes"]
+    world = world_matrices(js, path)
     s = Usd.Stage.Open(str(report.path))
     xforms = [p for p in s.Traverse() if p.IsA(UsdGeom.Xform)]
     assert len(xforms) == len(world) + 1                     # + the default prim
@@ -280,15 +293,15 @@ def test_gltf_node_hierarchy(tmp_path, pxr, shared_meshes):
     for _, d in usd_meshes(report.path, pxr)[1]:
         by_node[d["record"]["source"]["node"]] = d
     assert len(by_node) == 11
+    parents = {c: p for p, nd in enumerate(nodes) for c in (nd.get("children") or [])}
     for prim in s.Traverse():
         if not prim.IsA(UsdGeom.Mesh):
             continue
         n = dict(prim.GetCustomDataByKey("meshtool"))["source"]["node"]
         parent = UsdGeom.Xformable(prim.GetParent())
         local = np.array(parent.GetLocalTransformation()).T
-        np.testing.assert_allclose(local, _local_matrix(gltf.nodes[n], n, path), atol=1e-12)
+        np.testing.assert_allclose(local, local_matrix(nodes[n], n, path), atol=1e-12)
         # the Xform above a node's Xform is its glTF parent's
-        parents = {c: p for p, nd in enumerate(gltf.nodes) for c in (nd.children or [])}
         if n in parents:
             grand = prim.GetParent().GetParent()
             assert grand.GetDisplayName() or grand.GetName()
@@ -317,37 +330,38 @@ def _two_node_asset(tmp_path):
 
 
 def test_rotated_and_mirrored_nodes(tmp_path, pxr):
-    """Normals are stored in the node's space (M3^T n, unit): eta and bound are recomputed
-    from them; the mirrored instance's faces are stored in the file's winding; both are
-    flagged like the flattened bake (rotation and mirror are similarities)."""
+    """One glTF mesh under a rotated and a mirrored node: both USD meshes hold its four
+    canonical faces in the file's winding, with the file's (mesh-space) normals as the bake
+    stored them and the bake's flags, decided once for both instances (rotation and mirror are
+    similarities)."""
     path = _two_node_asset(tmp_path)
     mesh, result, si, report = export(path, tmp_path, threshold=0.02)
     s, meshes = usd_meshes(report.path, pxr)
     assert [m.GetPath().pathString for m, _ in meshes] == ["/two/turned/patch",
                                                            "/two/mirror/patch"]
+    assert mesh.n_faces == 4
     file_faces = [[0, 1, 2], [1, 3, 2], [1, 4, 3], [0, 4, 1]]
     for m, d in meshes:
         assert d["indices"].reshape(-1, 3).tolist() == file_faces
         check_flags_hold_for_stored_normals(d, result.params)
-        sel = _source_faces(mesh, d["record"]["source"]["node"])
-        np.testing.assert_array_equal(d["normalize"], result.normalize[sel].astype(int))
-    turned = meshes[0][1]
-    assert not np.array_equal(turned["normals"], result.vertex_normals[:5])   # rotated back
-    np.testing.assert_allclose(turned["eta"], result.eta[:4], rtol=1e-5)
+        np.testing.assert_array_equal(d["normalize"], result.normalize.astype(int))
+        np.testing.assert_array_equal(d["normals"], result.vertex_normals)
+        np.testing.assert_array_equal(d["eta"], result.eta.astype(np.float32))
     assert 0 < int(result.normalize.sum()) < mesh.n_faces                    # both kinds
     assert_usd_clean(report.path)
 
 
-def test_a_scene_bake_needs_the_scene_where_normals_are_rotated(tmp_path):
+def test_a_scene_bake_exports_the_bakes_flags_without_the_scene(tmp_path):
+    """The stored normals are the bake's (mesh space): nothing is decided again, so the
+    export needs no scene, and every instance carries the bake's flags."""
     from meshtool.scene import Scene
     path = _two_node_asset(tmp_path)
     mesh = meshtool.load(path)
     result = meshtool.bake(mesh, scene=Scene())
-    with pytest.raises(BadParameterError, match="the bake used a scene: pass scene="):
-        stage_input_from_bake(mesh, result)
-    si = stage_input_from_bake(mesh, result, scene=Scene())
-    got = np.concatenate([m.face_normalize for m in si.meshes()])
-    np.testing.assert_array_equal(got, result.normalize)
+    for kw in ({}, {"scene": Scene()}):
+        si = stage_input_from_bake(mesh, result, **kw)
+        got = np.concatenate([m.face_normalize for m in si.meshes()])
+        np.testing.assert_array_equal(got, np.tile(result.normalize, 2))
 
 
 def test_textures_are_copied_and_resolve(tmp_path, pxr, shared_meshes):
@@ -373,11 +387,11 @@ def test_textures_are_copied_and_resolve(tmp_path, pxr, shared_meshes):
     glb = shared_meshes / "gltf" / "MultiUVTest-glTF-Binary" / "MultiUVTest.glb"
     _, _, si, report = export(glb, tmp_path / "uv")
     (tex,) = [m.diffuse_texture for m in si.materials if m.diffuse_texture]
-    from meshtool.io.gltf_write import load_gltf
-    doc = load_gltf(glb)
-    image = doc.doc["images"][doc.doc["textures"][0]["source"]]
-    view = doc.doc["bufferViews"][image["bufferView"]]
-    blob = doc.buffers[0][view.get("byteOffset", 0):view.get("byteOffset", 0) + view["byteLength"]]
+    from pygltflib import GLTF2
+    g = GLTF2().load(str(glb))
+    image = g.images[g.textures[0].source]
+    view = g.bufferViews[image.bufferView]
+    blob = g.binary_blob()[view.byteOffset or 0:(view.byteOffset or 0) + view.byteLength]
     assert (report.path.parent / tex.file_name).read_bytes() == blob
     assert_usd_clean(report.path)
 
@@ -392,9 +406,13 @@ def test_dropped_lists_what_usd_does_not_hold(tmp_path, shared_meshes):
     fox = shared_meshes / "gltf" / "Fox-glTF-Binary" / "Fox.glb"
     mesh = meshtool.load(fox)
     si = stage_input_from_bake(mesh, meshtool.bake(mesh))
-    assert {"3 animations", "1 skins", "vertex attributes JOINTS_0, WEIGHTS_0"} <= set(si.dropped)
+    assert {"3 animations", "1 skins"} <= set(si.dropped)
+    # the skin's vertex data is kept (the reader keeps every attribute): plain primvars
+    (fox_mesh,) = si.meshes()
+    assert {"JOINTS_0", "WEIGHTS_0"} <= {p.name for p in fox_mesh.primvars}
     modes = shared_meshes / "gltf" / "MeshPrimitiveModes-glTF" / "MeshPrimitiveModes.gltf"
     mesh = meshtool.load(modes)
     si = stage_input_from_bake(mesh, meshtool.bake(mesh))
     assert any(d.startswith("skipped non-triangle primitives: 1 LINES") for d in si.dropped)
-    assert "1 vertices used by no triangle" in si.dropped
+    unused = int((np.bincount(mesh.faces.ravel(), minlength=mesh.n_vertices) == 0).sum())
+    assert (f"{unused} vertices used by no triangle" in si.dropped) is (unused > 0)

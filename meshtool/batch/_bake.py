@@ -9,6 +9,7 @@ written (main output first, then its companions), so that resume can check them.
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
