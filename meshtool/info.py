@@ -42,11 +42,12 @@ def mesh_summary(mesh, *, threshold: float = 0.005, criterion: str = "eta") -> d
         count, ``skip_faces``, ``skip_rate`` by count and ``skip_rate_area`` by area, with
         the bake's rule), ``flags`` (the bake's flags at ``criterion`` and ``threshold``:
         ``criterion``, ``faces_normalize``, ``sha256``), ``warnings``; for a glTF whose meshes
-        are placed more than once, ``faces_world_instances`` (= ``faces``, every instance)
-        and ``faces_mesh_space`` (each primitive once, what ``bake`` counts).
+        are placed more than once, ``faces_mesh_space`` (= ``faces``: each primitive once, what
+        ``bake`` counts) and ``faces_world_instances`` (every instance).
     """
     from .guard import flags_digest
-    from .guard import check_threshold, decide_normalize
+    from .bake import decide_flags
+    from .guard import check_threshold
     from .kernels.criteria import undefined_faces
     from .lod import stored_criteria
     from .pipeline import bake
@@ -68,18 +69,17 @@ def mesh_summary(mesh, *, threshold: float = 0.005, criterion: str = "eta") -> d
                   "sha256": flags_digest(result.normalize)},
         "warnings": list(mesh.warnings),
     }
-    placed = _mesh_space_faces(mesh)
+    placed = _world_faces(mesh)
     if placed is not None and placed != mesh.n_faces:
-        out["faces_world_instances"] = mesh.n_faces
-        out["faces_mesh_space"] = placed
+        out["faces_world_instances"] = placed
+        out["faces_mesh_space"] = mesh.n_faces
     n = mesh.n_faces
     for name in SUMMARY_CRITERIA:
         v = crit.get(name)
         fin = v[np.isfinite(v)]
         q = ({k: _num(np.quantile(fin, p)) for k, p in QUANTILES} if len(fin)
              else {k: None for k, _ in QUANTILES})
-        ok = ~decide_normalize(crit, criterion=name, threshold=threshold,
-                               face_degenerate=degenerate, mesh=mesh).normalize
+        ok = ~decide_flags(mesh, crit, criterion=name, threshold=threshold).normalize
         out["criteria"][name] = {
             "quantiles": q, "infinite": int(np.isinf(v).sum()),
             "skip_faces": int(ok.sum()),
@@ -90,15 +90,15 @@ def mesh_summary(mesh, *, threshold: float = 0.005, criterion: str = "eta") -> d
     return out
 
 
-def _mesh_space_faces(mesh) -> int | None:
-    """Faces of a glTF counted in its meshes, each primitive once (what the bake counts),
-    where the loaded mesh lists them per node instance; None without a glTF face source."""
-    fs = getattr(mesh, "face_source", None)
-    if fs is None or not len(np.asarray(fs.face_mesh)):
+def _world_faces(mesh) -> int | None:
+    """Faces of a glTF counted per node instance (its world expansion), where the loaded mesh
+    lists each primitive once (mesh space, what ``bake`` counts); None for other formats."""
+    asset = getattr(mesh, "asset", None)
+    if asset is None or not asset.instances:
         return None
-    key = np.stack([np.asarray(fs.face_mesh), np.asarray(fs.face_primitive),
-                    np.asarray(fs.face_local)], axis=1).astype(np.int64)
-    return int(len(np.unique(key, axis=0)))
+    per_mesh = np.bincount(np.asarray(mesh.face_source.face_mesh),
+                           minlength=max(i.mesh for i in asset.instances) + 1)
+    return int(sum(per_mesh[i.mesh] for i in asset.instances))
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,8 @@ criterion and threshold the skip rate by count and by area and the false-skip ra
 criterion lets skip whose exact worst error ``bound`` is above the threshold, over all faces).
 Criteria are those of the normals as a baked file stores them (float32,
 :func:`meshtool.pipeline.criteria_from_stored`) and skips are decided by the bake's own rule,
-:func:`meshtool.guard.decide_normalize` without a scene (degenerate faces never skip; a glTF
-specular material's view-independent guard applies).
+:func:`meshtool.bake.decide_flags` without a scene (degenerate faces never skip; a glTF
+specular material's view-independent guard applies; so do the glTF instance rules).
 """
 
 from __future__ import annotations
@@ -683,8 +683,8 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
     The arrays: ``criteria`` (FaceCriteria of the stored normals), ``face_degenerate`` and
     ``normalize`` (``{(criterion, threshold): (F,) bool}``, the bake's flags).
     """
-    from .guard import flags_digest
-    from .guard import decide_normalize, skip_allowed
+    from .bake import decide_flags
+    from .guard import flags_digest, skip_allowed
     m = level.mesh
     t0 = time.perf_counter()
     crit = stored_criteria(m, criteria)
@@ -700,9 +700,9 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
     for t in thresholds:
         bound_ok = skip_allowed(bound, t)
         for c in criteria:
-            # the bake's rule (no scene): degenerate faces, glTF specular materials
-            normalize = decide_normalize(crit, criterion=c, threshold=t,
-                                         face_degenerate=m.face_degenerate, mesh=m).normalize
+            # the bake's rule (no scene): degenerate faces, glTF specular materials, and the
+            # glTF instance rules (one decision, meshtool.bake.decide_flags)
+            normalize = decide_flags(m, crit, criterion=c, threshold=t).normalize
             skip = ~normalize
             flags[(c, float(t))] = normalize
             n_skip = int(np.count_nonzero(skip))

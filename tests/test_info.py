@@ -137,12 +137,13 @@ def test_bundled_default_mesh_summary():
 
 def test_world_instances_and_mesh_space_faces_are_both_named(shared_meshes):
     """SimpleMeshes.gltf places one mesh (1 triangle) under two nodes: info lists 2 faces as
-    placed (world instances), and says the mesh holds 1, as bake counts it."""
+    placed (world instances), and says the mesh holds 1, as bake counts it; ``faces`` is the
+    mesh-space count, as load() and bake() list them."""
     from meshtool.info import info_files
     path = shared_meshes / "gltf" / "SimpleMeshes-glTF" / "SimpleMeshes.gltf"
     (rec,) = info_files([path], jobs=1)
     s = rec.summary
-    assert s["faces"] == s["faces_world_instances"] == 2 and s["faces_mesh_space"] == 1
+    assert s["faces"] == s["faces_mesh_space"] == 1 and s["faces_world_instances"] == 2
     from meshtool.cli.info import format_summary
     assert ("2 faces as placed by its nodes (world instances; 1 in its meshes, each primitive "
             "once, as bake counts them)") in format_summary(s)

@@ -42,9 +42,9 @@ def _gltf_flags_in_load_order(output, source):
     import base64
 
     import meshtool
-    from meshtool.io.gltf_write import load_gltf
+    from meshtool.gltf import read_json
     table = {}
-    for mi, m in enumerate(load_gltf(output).doc.get("meshes", [])):
+    for mi, m in enumerate(read_json(output).get("meshes", [])):
         for rec in ((m.get("extras") or {}).get("meshtool") or {}).get("primitives", []):
             if not rec.get("faces"):
                 continue
@@ -109,29 +109,7 @@ def test_every_command_gives_the_same_flags(shared_meshes, path, tmp_path):
         assert len(failed) == len(got), (failed, got)
         return
     digests = {k: digest for k, (digest, _) in got.items()}
-    others = {v for k, v in digests.items() if k != "bake"}
-    if len(others) == 1 and digests["bake"] not in others and _placed_in_world_space(path):
-        # on this branch: the bake decides each glTF primitive in mesh space, while
-        # meshtool.load() (info, lod, report, render) flattens the scene to world space; the
-        # mesh-space load() of issue 13 (the asset branch) makes them one
-        pytest.xfail("glTF meshes under a non-identity node transform or instanced: bake "
-                     "(mesh space) != load() (world space) until load() is mesh-space")
     assert len(set(digests.values())) == 1, digests
-
-
-def _placed_in_world_space(path) -> bool:
-    """Whether a glTF places a mesh under a non-identity node transform or more than once
-    (where world-space faces and normals differ from the mesh's own)."""
-    if path.suffix.lower() not in (".gltf", ".glb"):
-        return False
-    from meshtool.io.gltf_write import load_gltf, node_world_matrices
-    doc = load_gltf(path).doc
-    uses: dict = {}
-    world = node_world_matrices(doc)
-    for i, node in enumerate(doc.get("nodes", [])):
-        if "mesh" in node:
-            uses.setdefault(node["mesh"], []).append(world.get(i, np.eye(4)))
-    return any(len(ms) > 1 or not np.allclose(ms[0], np.eye(4)) for ms in uses.values())
 
 
 def test_the_digest_tells_flags_apart():

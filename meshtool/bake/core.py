@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -24,7 +25,7 @@ from .instances import decide_instances
 from .records import BakeParameters, BakeResult, BakeStats
 from .stored import criteria_from_stored, stored_normals
 
-__all__ = ["bake", "Criterion", "NormalsMode"]
+__all__ = ["bake", "decide_flags", "FlagDecision", "Criterion", "NormalsMode"]
 
 Criterion = Literal["eta", "eta-quadratic", "eta-linear", "bound"]
 NormalsMode = Literal["auto", "file", "area", "angle", "uniform"]
@@ -104,22 +105,11 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
     vn32, cn32 = stored_normals(mesh)
     crit = criteria_from_stored(mesh.faces, vn32, cn32, criterion=criterion)
     t2 = time.perf_counter()
-    kw = {}
-    if scene is not None:   # the highlight test reads the normals: give it the stored ones
-        kw["corner_normals"] = (vn32.astype(np.float64)[mesh.faces] if vn32 is not None
-                                else cn32.astype(np.float64))
-    decision = decide_normalize(crit, criterion=criterion, threshold=params.threshold,
-                                face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh,
-                                **kw)
-    normalize = np.asarray(decision.normalize, dtype=bool)
-    highlight = None if decision.highlight is None else np.asarray(decision.highlight, dtype=bool)
-    effects = dict(decision.effects)
-    warnings = list(mesh.warnings)
-    bad_meshes = ()
-    if mesh.asset is not None and mesh.asset.instances:
-        got = decide_instances(mesh, vn32, cn32, normalize, highlight, params, scene)
-        normalize, highlight, effects, bad_meshes, more = got
-        warnings.extend(more)
+    decision = decide_flags(mesh, crit, criterion=criterion, threshold=params.threshold,
+                            scene=scene, vn32=vn32, cn32=cn32, params=params)
+    normalize, highlight, effects, bad_meshes = (decision.normalize, decision.highlight,
+                                                 decision.effects, decision.meshes_transform_warning)
+    warnings = list(mesh.warnings) + list(decision.warnings)
     t3 = time.perf_counter()
     value = crit.get(criterion)
     stats = _stats(mesh, crit.eta, value, normalize, highlight, effects,
@@ -128,6 +118,71 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
                       highlight=highlight, vertex_normals=vn32, corner_normals=cn32, mesh=mesh,
                       params=params, stats=stats, warnings=tuple(warnings),
                       meshes_transform_warning=bad_meshes)
+
+
+@dataclass(frozen=True)
+class FlagDecision:
+    """The bake's decision for a mesh's faces (:func:`decide_flags`).
+
+    Attributes
+    ----------
+    normalize : (F,) bool
+    highlight : (F,) bool or None
+    effects : dict
+        What the guard evaluated.
+    meshes_transform_warning : tuple of int
+        glTF meshes under a transform that is not a similarity (all their faces normalize).
+    warnings : tuple of str
+    """
+
+    normalize: np.ndarray
+    highlight: np.ndarray | None
+    effects: dict
+    meshes_transform_warning: tuple = ()
+    warnings: tuple = ()
+
+
+def decide_flags(mesh: Mesh, crit, *, criterion: str, threshold: float, scene=None,
+                 vn32=None, cn32=None, params: BakeParameters | None = None) -> FlagDecision:
+    """The flags of a mesh's faces from their criteria: the guard
+    (:func:`meshtool.guard.decide_normalize`), then for a glTF asset the instance rules
+    (:func:`meshtool.bake.instances.decide_instances`). Every command that reports flags
+    (bake, info, lod, report, render) decides through this.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    crit : FaceCriteria
+        Of the stored (float32) normals (:func:`criteria_from_stored`).
+    criterion, threshold, scene
+        As in :func:`bake`.
+    vn32, cn32 : arrays, optional
+        The stored normals (:func:`stored_normals`; computed when both are None).
+    params : BakeParameters, optional
+        Default: from ``criterion`` and ``threshold``.
+    """
+    if vn32 is None and cn32 is None:
+        vn32, cn32 = stored_normals(mesh)
+    if params is None:
+        params = BakeParameters(criterion=criterion, threshold=threshold)
+    kw = {}
+    if scene is not None:   # the highlight test reads the normals: give it the stored ones
+        kw["corner_normals"] = (vn32.astype(np.float64)[mesh.faces] if vn32 is not None
+                                else cn32.astype(np.float64))
+    decision = decide_normalize(crit, criterion=criterion, threshold=threshold,
+                                face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh,
+                                **kw)
+    normalize = np.asarray(decision.normalize, dtype=bool)
+    highlight = None if decision.highlight is None else np.asarray(decision.highlight, dtype=bool)
+    effects = dict(decision.effects)
+    bad_meshes, warnings = (), ()
+    if mesh.asset is not None and mesh.asset.instances and \
+            mesh.asset.n_faces == mesh.n_faces:
+        normalize, highlight, effects, bad_meshes, more = decide_instances(
+            mesh, vn32, cn32, normalize, highlight, params, scene)
+        warnings = tuple(more)
+    return FlagDecision(normalize=normalize, highlight=highlight, effects=effects,
+                        meshes_transform_warning=tuple(bad_meshes), warnings=warnings)
 
 
 def _threshold_for(threshold, scene) -> float:

@@ -115,9 +115,16 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
         from ..render import render_views
         from ..render.images import write_compare, write_png
 
-        m, flags = _load(mesh, flags_mode, policy)
+        m, flags = _load(mesh, flags_mode, policy) if flags_mode != "compute" else (None, None)
+        digest = None
+        if flags is None:       # the bake's flags, decided per canonical face (one truth)
+            from ..render.flags import bake_for_render
+            m, world_flags, canonical = bake_for_render(
+                mesh, **policy, criterion=criterion, threshold=threshold, scene=scene)
+            digest = flags_digest(canonical)
         methods = ("exact", method)
-        rr = render_views(m, normalize=flags, scene=scene, size=wh, methods=methods, camera=cam,
+        rr = render_views(m, normalize=flags if flags is not None else world_flags,
+                          scene=scene, size=wh, methods=methods, camera=cam,
                           criterion=criterion, threshold=threshold,
                           dtype=np.float64 if use_f64 else np.float32)
         out = Path(output)
@@ -130,7 +137,7 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
                 "mesh": str(mesh), "method": method, "size": list(wh),
                 "flags": "file" if flags is not None else _computed_note(criterion, threshold,
                                                                          scene),
-                "flags_sha256": flags_digest(rr.normalize),
+                "flags_sha256": digest or flags_digest(rr.normalize),
                 "faces_normalize": int(np.count_nonzero(rr.normalize)),
                 "terms": rr.terms, "metrics": rr.metrics[method],
                 "reference": "exact", "bound_check": rr.bound_check.summary(),

@@ -11,7 +11,7 @@ from ..errors import BadFileError, MeshtoolError
 from ..gltf import read_accessor, read_document, read_json
 
 __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh", "read_ply",
-           "flag_values"]
+           "flag_values", "bake_for_render"]
 
 
 def load_mesh(path, *, normals: str = "auto", crease_angle_deg="auto"):
@@ -27,6 +27,32 @@ def load_mesh(path, *, normals: str = "auto", crease_angle_deg="auto"):
     from ..loading import load, world_mesh
     return world_mesh(load(path, normals=normals, crease_angle_deg=crease_angle_deg),
                       normals=normals, crease_angle_deg=crease_angle_deg)
+
+
+def bake_for_render(path, *, normals: str = "auto", crease_angle_deg="auto",
+                    criterion: str = "eta", threshold: float = 0.005, scene=None):
+    """The flags ``meshtool bake`` writes for a file, on the mesh a renderer draws.
+
+    The flags are decided once, by :func:`meshtool.bake.bake`, per canonical face (a glTF's
+    mesh-space faces, over every instance); each world face of :func:`load_mesh` takes its
+    canonical face's flag.
+
+    Returns
+    -------
+    (Mesh, (Fw,) bool, (F,) bool)
+        The world mesh, the flags of its faces, and the bake's flags (canonical faces: what
+        :func:`meshtool.guard.flags_digest` of the bake is taken of).
+    """
+    from ..asset import world_view
+    from ..bake import bake
+    from ..loading import load, world_mesh
+    mesh = load(path, normals=normals, crease_angle_deg=crease_angle_deg)
+    result = bake(mesh, criterion=criterion, threshold=threshold, scene=scene)
+    canonical = np.asarray(result.normalize, dtype=bool)
+    world = world_mesh(mesh, normals=normals, crease_angle_deg=crease_angle_deg)
+    if world is mesh:
+        return mesh, canonical, canonical
+    return world, canonical[world_view(mesh.asset, morph=False).face_canonical], canonical
 
 
 def read_baked_flags(path) -> np.ndarray | None:

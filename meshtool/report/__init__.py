@@ -269,9 +269,8 @@ class _Pictures:
             # the flags `meshtool bake --threshold ref_t` (no scene) writes for the file
             normalize = arrays.get("normalize", {}).get(("eta", float(ref_t)))
             if normalize is None:
-                from ..guard import decide_normalize
-                normalize = decide_normalize(c, criterion="eta", threshold=ref_t,
-                                             face_degenerate=m.face_degenerate, mesh=m).normalize
+                from ..bake import decide_flags
+                normalize = decide_flags(m, c, criterion="eta", threshold=ref_t).normalize
             rimgs, info = render_pictures(m, normalize, size=self.picture_size)
             imgs.update({f"render_{k}": v for k, v in rimgs.items()})
             meta["render"] = {"available": info["available"], "note": info["note"],
