@@ -148,5 +148,5 @@ def test_ply_with_degenerate_only_vertices_bakes_to_a_valid_glb(tmp_path):
     v, f = _degenerate_only_vertices()
     src = hc.write(tmp_path / "in", "deg.ply", hc.ply_ascii(v, f))
     out = _bake(src, tmp_path / "out", "--format", "glb")
-    rep = _validate([out / "deg.glb"])["deg.glb"]
+    rep = _validate([out / "deg.ply.glb"])["deg.ply.glb"]       # the output naming rule
     assert rep["fatal"] is None and _errors(rep) == [], _errors(rep)[:3]
