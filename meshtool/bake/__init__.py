@@ -25,12 +25,12 @@ from ..io.vertex_split import split_corners
 from .core import Criterion, FlagDecision, NormalsMode, bake, decide_flags
 from .file import bake_file
 from .records import (SCHEMA_VERSION, BakeParameters, BakeResult, BakeStats, FileBake,
-                      FileResult, json_safe, record_stats)
+                      json_safe, record_stats)
 from .save import SaveReport, bake_record, output_format, ply_vertex_properties, save
 from .stored import CHUNK_FACES, criteria_from_stored, stored_normals
 
 __all__ = ["bake", "save", "bake_file", "decide_flags", "FlagDecision", "BakeParameters", "BakeResult", "BakeStats",
-           "FileBake", "FileResult", "SaveReport", "SCHEMA_VERSION", "stored_normals",
+           "FileBake", "SaveReport", "SCHEMA_VERSION", "stored_normals",
            "criteria_from_stored", "split_corners", "ply_vertex_properties", "bake_record",
            "output_format", "json_safe", "record_stats", "CHUNK_FACES", "Criterion",
            "NormalsMode"]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,17 +11,9 @@ from ..resolve import ResourcePolicy
 from ..resources import check_file_memory
 from .core import bake
 from .records import BakeParameters, FileBake, json_safe
-from .save import save
+from .save import _input_stamp, save
 
 __all__ = ["bake_file"]
-
-
-def _stamp(path) -> dict:
-    try:
-        st = os.stat(path)
-    except OSError:
-        return {}
-    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
 def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
@@ -68,7 +59,7 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     result = replace(bake(mesh, criterion=params.criterion, threshold=params.threshold,
                           scene=scene), params=params)
     extra = record_extra if record_extra is not None else \
-        {"input": {"name": src.name, **_stamp(src)}}
+        {"input": {"name": src.name, **(_input_stamp(src) or {})}}
     report = save(result, dst, format=fmt, gltf_layout=layout, source=src,
                   record_extra=extra)
     warnings = tuple(result.warnings) + tuple(w for w in report.warnings

@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import BadParameterError
 from ..mesh import Mesh
 
-__all__ = ["SCHEMA_VERSION", "BakeParameters", "BakeStats", "BakeResult", "FileResult",
+__all__ = ["SCHEMA_VERSION", "BakeParameters", "BakeStats", "BakeResult",
            "FileBake", "json_safe", "record_stats"]
 
 #: Version tag written into every output (PLY header record, glTF extras).
@@ -141,55 +141,6 @@ class BakeResult:
     stats: BakeStats
     warnings: tuple = ()
     meshes_transform_warning: tuple = ()
-
-
-@dataclass(frozen=True)
-class FileResult:
-    """One file of a batch: what summary.json lists (a failed file is data, not a crash).
-
-    Attributes
-    ----------
-    input, output : str
-        Paths (output None when no output path could be made).
-    status : str
-        ``"baked"``, ``"skipped"`` (output up to date) or ``"failed"``.
-    faces, faces_normalize : int or None
-    skip_rate, skip_rate_area : float or None
-    faces_highlight : int or None
-    seconds : float
-        Wall time spent on the file in this run.
-    error : str or None
-        ``"PATH: reason"`` when the file failed.
-    warnings : tuple of str
-    effects : dict
-        What the guard evaluated (and seconds), when reported.
-    dropped : tuple of str
-        What the output format could not hold, one line each (also in summary.json).
-    """
-
-    input: str
-    output: str | None
-    status: str
-    faces: int | None = None
-    faces_normalize: int | None = None
-    skip_rate: float | None = None
-    skip_rate_area: float | None = None
-    faces_highlight: int | None = None
-    seconds: float = 0.0
-    error: str | None = None
-    warnings: tuple = ()
-    effects: dict = field(default_factory=dict)
-    dropped: tuple = ()
-
-    @property
-    def ok(self) -> bool:
-        return self.status != "failed"
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["warnings"] = list(self.warnings)
-        d["dropped"] = list(self.dropped)
-        return json_safe(d)
 
 
 def json_safe(obj):
