@@ -17,6 +17,13 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "meshtool"
 
+_BASE = ("meshtool.errors",)
+_KERNELS = _BASE + ("meshtool.kernels",)
+_RECORDS = _KERNELS + ("meshtool.asset", "meshtool.mesh", "meshtool.resolve")
+_ABOVE_BAKE = ("meshtool.pipeline", "meshtool.batch", "meshtool.cli", "meshtool.lod",
+               "meshtool.report", "meshtool.render", "meshtool.verify", "meshtool.bench",
+               "meshtool.executors", "meshtool._dask_plugin", "meshtool.info")
+
 #: The commands built on the batch engine, and what only the command line may import.
 _COMMANDS = ("meshtool.cli", "meshtool.lod", "meshtool.report", "meshtool.render",
              "meshtool.verify", "meshtool.info", "meshtool.bench")
@@ -25,6 +32,16 @@ _TOP = ("meshtool.cli", "meshtool.bench")
 #: (module prefix, "allow" or "deny", meshtool module prefixes, why). A module's own package
 #: is always allowed.
 RULES = [
+    ("meshtool.errors", "allow", (), "the bottom: imports nothing of meshtool"),
+    ("meshtool.kernels", "allow", _KERNELS, "kernels: arrays in, arrays out"),
+    ("meshtool.resolve", "allow", _BASE, "the resource resolver sits beside the asset record"),
+    ("meshtool.asset", "allow", _KERNELS, "the asset record: below every reader and writer"),
+    ("meshtool.mesh", "allow", _KERNELS + ("meshtool.asset",),
+     "a Mesh is the geometric view of an Asset"),
+    ("meshtool.gltf", "allow", _RECORDS, "the one glTF layer: beside io, below the bake"),
+    ("meshtool.io", "allow", _RECORDS + ("meshtool.gltf",),
+     "io fills and writes Assets; it decides no flags (no bake, guard, scene, batch)"),
+    ("meshtool.bake", "deny", _ABOVE_BAKE, "the bake is below the batch and its users"),
     ("meshtool.batch", "deny", _COMMANDS,
      "the batch engine is below every command that runs on it"),
     ("meshtool.executors", "deny", _COMMANDS + ("meshtool.batch",),
@@ -112,6 +129,14 @@ def test_every_rule_covers_an_existing_module():
 
 
 @pytest.mark.parametrize("module,source,expect", [
+    ("meshtool.io.x", "def f():\n    from ..bake import bake\n", "meshtool.bake"),
+    ("meshtool.io.x", "import meshtool.pipeline\n", "meshtool.pipeline"),
+    ("meshtool.io.x", "from ..guard import decide_normalize\n", "meshtool.guard"),
+    ("meshtool.gltf.x", "from ..io import read_asset\n", "meshtool.io"),
+    ("meshtool.asset", "from .mesh import Mesh\n", "meshtool.mesh"),
+    ("meshtool.kernels.x", "from ..io.base import RawMesh\n", "meshtool.io.base"),
+    ("meshtool.bake.x", "def f():\n    from ..pipeline import bake_files\n", "meshtool.pipeline"),
+    ("meshtool.bake.x", "import meshtool.cli.bake\n", "meshtool.cli.bake"),
     ("meshtool.batch.engine", "def f():\n    from ..lod import lod_chain\n", "meshtool.lod"),
     ("meshtool.batch.x", "import meshtool.cli.bake\n", "meshtool.cli.bake"),
     ("meshtool.report.x", "def f():\n    from ..bench.shading import measure\n",
@@ -135,3 +160,5 @@ def test_the_check_allows_the_layers_below():
     assert violations("meshtool.report.x", imports_of(ok, "meshtool.report.x", False)) == []
     assert violations("meshtool.lod", imports_of("from .batch import run_files\n",
                                                  "meshtool.lod", False)) == []
+    ok = "from ..asset import Asset\nfrom ..gltf import read_document\nfrom .base import x\n"
+    assert violations("meshtool.io.x", imports_of(ok, "meshtool.io.x", False)) == []

@@ -368,8 +368,8 @@ def test_crease_normals_follow_the_fan_rule_on_fandisk(shared_meshes, crease):
     from meshtool.io import read_mesh
     from meshtool.kernels.fans import fan_corner_normals_reference
     from meshtool.kernels.normals import prepare
-    r = read_mesh(shared_meshes / "obj/trimesh/fandisk.obj")
-    r.normals = None                                # compute, do not use the file's
+    # compute, do not use the file's normals (an Asset is frozen: a copy without them)
+    r = read_mesh(shared_meshes / "obj/trimesh/fandisk.obj").replace(normals=None)
     v, f = r.vertices, r.faces
     mesh = compute_normals(r, crease_angle_deg=crease)
     assert mesh.normals_source == "angle+crease" and not mesh.face_degenerate.any()

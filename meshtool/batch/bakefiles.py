@@ -44,6 +44,8 @@ class Job:
     outdir: str = ""            # the output folder (manifest names are relative to it)
     entry: dict | None = None   # the manifest's entry for dst (None: none)
     remote: bool = False        # the batch runs on an executor (errors name the worker)
+    asset_root: str | None = None   # resources may lie anywhere inside it (default: src's folder)
+    skip_outside_resources: bool = False    # list them under dropped instead of failing
 
 
 def _missing_input(job: Job) -> str | None:
@@ -85,7 +87,9 @@ def bake_one(job: Job) -> FileResult:
             check_file_memory(src)
         except ImportError:  # pragma: no cover
             pass
-        fb = bake_file(src, dst, job.params, fmt=job.fmt, layout=job.layout, scene=job.scene)
+        fb = bake_file(src, dst, job.params, fmt=job.fmt, layout=job.layout, scene=job.scene,
+                       asset_root=job.asset_root,
+                       skip_outside_resources=job.skip_outside_resources)
         return file_result(src, dst, BAKED, t0, fb.stats, warnings=fb.warnings, reason=reason,
                            files=tuple(file_entries(fb.files, job.outdir or dst.parent)),
                            dropped=tuple(fb.dropped), flags_sha256=fb.flags_sha256)
@@ -176,7 +180,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                normals: NormalsMode = "auto", crease_angle_deg: float | str | None = "auto",
                format: OutFormat = "same", gltf_layout: Literal["split", "portable"] = "split",
                jobs: int | None = None, overwrite: bool = False, scene=None,
-               summary: bool = True, progress=None, executor=None) -> list[FileResult]:
+               summary: bool = True, progress=None, executor=None, asset_root=None,
+               skip_outside_resources: bool = False) -> list[FileResult]:
     """Bake files and folders into ``outdir`` (mirroring relative paths); a bad file is data.
 
     Parameters
@@ -209,6 +214,11 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         files grouped. Local paths are made absolute first; the workers must see them at
         those paths, or inputs and outputs are fsspec URLs (docs/distributed.md). The scene
         goes to the workers parsed.
+    asset_root : path, optional
+        Inputs may read resources (glTF buffers and images, OBJ ``mtllib`` and maps, PLY
+        ``TextureFile``) from anywhere inside this folder; default: each input's own folder.
+    skip_outside_resources : bool
+        A resource outside that folder is listed under ``dropped`` instead of failing the file.
 
     Returns
     -------
@@ -260,7 +270,9 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         todo.append(i)
         jobs_list.append(Job(str(src), str(dst), params, fmt, gltf_layout, overwrite, scene_obj,
                              outdir=str(outdir), entry=manifest.get(name) if name else None,
-                             remote=executor is not None))
+                             remote=executor is not None,
+                             asset_root=None if asset_root is None else os.path.abspath(asset_root),
+                             skip_outside_resources=bool(skip_outside_resources)))
     unrecorded: dict = {}
 
     def on_result(r: FileResult) -> None:

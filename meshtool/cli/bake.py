@@ -32,10 +32,17 @@ from ._options import batch_options, echo_error, echo_warnings, normals_options,
               help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE.")
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file (lights, cameras, materials) for the specular guard.")
+@click.option("--asset-root", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="Inputs may read resources (glTF buffers and images, OBJ mtllib and maps, PLY "
+                   "TextureFile) from anywhere inside DIR [default: each input's own folder].")
+@click.option("--skip-outside-resources", is_flag=True,
+              help="A resource outside the input's folder (or --asset-root) is listed under "
+                   "'dropped' instead of failing the file.")
 @batch_options
 @click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
 def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
-            scene, jobs, executor, scheduler, quiet, verbose, overwrite):
+            scene, asset_root, skip_outside_resources, jobs,
+            executor, scheduler, quiet, verbose, overwrite):
     """Compute per-face normalize flags and write them into PLY / glTF files.
 
     INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json; reruns
@@ -63,6 +70,12 @@ def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt
                         click.echo(w.rstrip(), err=True)
         else:
             echo_warnings(r.input, r.warnings, verbose=verbose, quiet=quiet, console=console)
+        if not quiet and r.status != FAILED and getattr(r, "dropped", ()):
+            line = f"warning: {r.input}: dropped (the output cannot hold it): " + "; ".join(r.dropped)
+            if console is not None:
+                console.print(line, markup=False, highlight=False)
+            else:
+                click.echo(line, err=True)
         if bar:
             bar.advance(r)
 
@@ -73,7 +86,9 @@ def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt
             results = bake_files(inputs, output, criterion=criterion, threshold=threshold,
                                  normals=normals, crease_angle_deg=crease_angle_deg, format=fmt,
                                  gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
-                                 scene=scene, progress=on_result, executor=pool)
+                                 scene=scene, progress=on_result, executor=pool,
+                                 asset_root=asset_root,
+                                 skip_outside_resources=skip_outside_resources)
     except BadParameterError as exc:
         raise click.UsageError(str(exc)) from None
     except MeshtoolError as exc:
