@@ -156,7 +156,7 @@ def test_render_reports_pixels_breaking_the_bound(tmp_path, capsys, monkeypatch)
 
     real = crit.face_criteria
 
-    def halved(cn, **kw):
+    def halved(cn=None, **kw):
         c = real(cn, **kw)
         return dataclasses.replace(c, bound=c.bound * 0.5)
 

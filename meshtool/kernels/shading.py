@@ -17,7 +17,10 @@ slerp      iterated spherical interpolation of the     0 (unit by construction)
            unit corner normals (see :func:`slerp3`)
 =========  ==========================================  =============================
 
-(d = x - 1.) The paper prints the Newton step with "/3"; that is a misprint (PAPER.md).
+(d = x - 1.) Two more names select a method per face, for the renderer: ``adaptive`` (exact
+where the face's normalize flag is 1, none elsewhere) and ``tiered`` (each face's class,
+one of the scale methods, issue 16: :mod:`meshtool.kernels.tiers` picks it).
+The paper prints the Newton step with "/3"; that is a misprint (PAPER.md).
 """
 
 from __future__ import annotations
@@ -29,8 +32,8 @@ __all__ = ["METHODS", "SCALE_METHODS", "normalize", "method_scale", "analytic_le
 
 #: Every per-fragment method the renderer and the benchmark know, in a fixed order
 #: (the index is the method code of the compiled kernels). ``adaptive`` is exact on faces with
-#: normalize = 1 and none elsewhere.
-METHODS = ("exact", "rsqrt", "taylor", "newton", "slerp", "none", "adaptive")
+#: normalize = 1 and none elsewhere; ``tiered`` shades each face with its class's method.
+METHODS = ("exact", "rsqrt", "taylor", "newton", "slerp", "none", "adaptive", "tiered")
 
 #: Methods that scale the interpolated normal by a scalar s(N.N) (direction unchanged).
 SCALE_METHODS = ("exact", "rsqrt", "taylor", "newton", "none")

@@ -9,8 +9,10 @@ import numpy as np
 
 from ..errors import BadParameterError
 from ..kernels.shading import METHODS
+from ..kernels.tiers import DEFAULT_METHODS
 from ..scene import DEFAULT_SCENE, Camera, DirectionalLight, PointLight, Scene
 from .metrics import BoundCheck, check_bound, image_metrics, relative_error, to_uint8
+from .tiers import FaceTiers, as_face_tiers, face_tiers, proven_error
 
 __all__ = ["render_views", "RenderResult", "ShadingParams", "shading_params", "rasterize_mesh",
            "face_flags"]
@@ -162,6 +164,13 @@ class RenderResult:
     camera : Camera; terms : dict of the evaluated shading terms
     timings : dict, seconds of ``raster`` and of each method
     error_method : str or None, the method shown in ``images["error"]``
+    tiers : FaceTiers or None
+        The classes ``tiered`` used (None when it was not rendered); with it
+        ``images["tiers"]``: faces coloured by class (:data:`TIER_COLOURS`), lit.
+    tier_check : BoundCheck or None
+        The per-class bound check of ``tiered``: each lit pixel's measured relative diffuse
+        error against its face's proven error under its class's method
+        (:func:`meshtool.render.tiers.proven_error`; ``face_bound`` holds those errors).
     """
 
     images: dict
@@ -176,16 +185,31 @@ class RenderResult:
     terms: dict
     timings: dict = field(default_factory=dict)
     error_method: str | None = None
+    tiers: FaceTiers | None = None
+    tier_check: BoundCheck | None = None
 
 
 FLAG_COLOURS = np.array([[0.30, 0.55, 1.00],    # normalize = 0 (skips)
                          [1.00, 0.55, 0.20]])   # normalize = 1
+#: Colour of each class's method in ``images["tiers"]`` (none blue, newton green, taylor
+#: yellow, rsqrt purple, exact orange).
+TIER_COLOURS = {"none": (0.30, 0.55, 1.00), "newton": (0.35, 0.80, 0.35),
+                "taylor": (0.95, 0.85, 0.25), "rsqrt": (0.70, 0.45, 0.90),
+                "exact": (1.00, 0.55, 0.20)}
+
+
+def _lit_colours(face_colour, ref, face_id, covered):
+    """(H, W, 3) uint8: each covered pixel in its face's colour times the exact intensity."""
+    lit = np.clip(np.nan_to_num(np.asarray(ref, np.float64)), 0, 1)
+    col = face_colour[np.where(covered, face_id, 0)] * lit[..., None]
+    col[~covered] = 0
+    return np.rint(col * 255).astype(np.uint8)
 
 
 def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512, 512),
                  methods=("exact", "adaptive"), camera: Camera | int | None = None,
                  criterion: str = "eta", threshold: float | None = None, dtype=np.float32,
-                 check: bool = True) -> RenderResult:
+                 check: bool = True, tiers=None, tier_methods=None) -> RenderResult:
     """Render one view of ``mesh`` with each shading method over one shared coverage.
 
     Parameters
@@ -207,7 +231,15 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     dtype : float32 (default, as a GPU) or float64
         Working precision of the shading.
     check : bool
-        Run the bound check (diffuse error of skipping vs ``face_criteria(...).bound``).
+        Run the bound check (diffuse error of skipping vs ``face_criteria(...).bound``), and
+        for ``tiered`` the per-class check (``tier_check``).
+    tiers : FaceTiers or (F,) int array, optional
+        Classes for ``tiered`` (e.g. :func:`meshtool.render.tiers.read_baked_tiers`), an array
+        indexing ``tier_methods``; when None, those :func:`meshtool.render.tiers.face_tiers`
+        computes (the bake's bound and guard, budget ``threshold``).
+    tier_methods : sequence of str, optional
+        The methods of the classes, cheapest first, ending with ``exact``; default
+        :data:`meshtool.kernels.tiers.DEFAULT_METHODS`.
 
     Returns
     -------
@@ -216,10 +248,10 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     Raises
     ------
     BadParameterError
-        Unknown method, bad size, flags of the wrong length, no faces.
+        Unknown method, bad size, flags or classes of the wrong length, no faces.
     """
     from .images import gray_rgb, heat_map
-    from .shade import diffuse_pair, shade
+    from .shade import diffuse_pair, shade, tier_codes
 
     scene = DEFAULT_SCENE if scene is None else scene
     dt = np.dtype(dtype)
@@ -241,6 +273,15 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
         if given.shape != (mesh.n_faces,):
             raise BadParameterError(
                 f"normalize flags must have shape ({mesh.n_faces},), got {given.shape}", mesh.path)
+    if "tiered" in order:
+        if tiers is None:
+            tiers = face_tiers(mesh, scene=None if scene is DEFAULT_SCENE else scene,
+                               threshold=threshold, methods=tier_methods or DEFAULT_METHODS)
+        else:
+            tiers = as_face_tiers(tiers, mesh.n_faces, tier_methods, path=mesh.path)
+        codes = tier_codes(tiers.tier, tiers.methods)
+    else:
+        tiers = codes = None
 
     t0 = time.perf_counter()
     face_id, bary, _depth, proj, camera = rasterize_mesh(mesh, camera=camera, size=size, dtype=dt)
@@ -254,7 +295,7 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     crit = None
     if check:
         from ..criteria import face_criteria
-        crit = face_criteria(mesh.corner_normals)
+        crit = face_criteria(mesh.corner_normals, criteria=["bound", "excess"])
     if normalize is None:
         flags = face_flags(mesh, scene=None if scene is DEFAULT_SCENE else scene,
                            criterion=criterion, threshold=threshold)
@@ -265,7 +306,7 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     intensity = {}
     for m in order:
         t1 = time.perf_counter()
-        intensity[m] = shade((face_id, bary), cn, verts, faces, m, flags, params)
+        intensity[m] = shade((face_id, bary), cn, verts, faces, m, flags, params, codes=codes)
         timings[m] = time.perf_counter() - t1
     ref = intensity["exact"]
 
@@ -277,6 +318,12 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
         bcheck = check_bound(face_id, d_exact, d_none, d_abs, bound, eps=float(np.finfo(dt).eps))
         vf = bcheck.violations[:, 2].astype(np.int64)
         n_adaptive_viol = int(np.count_nonzero(~flags[vf]))   # on the faces that skip
+    tcheck = None
+    if check and tiers is not None:
+        d_exact, d_tier, d_abs = diffuse_pair((face_id, bary), cn, verts, faces, params,
+                                              "tiered", codes=codes)
+        proven = proven_error(tiers, crit.bound, crit.excess)
+        tcheck = check_bound(face_id, d_exact, d_tier, d_abs, proven, eps=float(np.finfo(dt).eps))
 
     images = {}
     metrics = {}
@@ -288,27 +335,36 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
             met["bound_violations"] = int(len(bcheck.violations))
         elif check and m == "adaptive":
             met["bound_violations"] = n_adaptive_viol
+        elif check and m == "tiered":
+            met["bound_violations"] = int(len(tcheck.violations))
         else:
             met["bound_violations"] = None
         if m == "adaptive":
             met["skip_rate"] = float(np.mean(~flags)) if len(flags) else 0.0
             lit_faces = np.unique(face_id[covered])
             met["skip_rate_visible"] = float(np.mean(~flags[lit_faces])) if len(lit_faces) else 0.0
+        if m == "tiered":
+            met["tier_methods"] = list(tiers.methods)
+            met["tier_shares"] = tiers.shares()
+            met["tier_shares_visible"] = tiers.shares(np.unique(face_id[covered]))
+            met["tier_shares_fragments"] = tiers.shares(face_id[covered])
         metrics[m] = met
 
     others = [m for m in order if m != "exact"]
-    error_method = "adaptive" if "adaptive" in others else (others[-1] if others else None)
+    error_method = next((m for m in ("adaptive", "tiered") if m in others),
+                        others[-1] if others else None)
     if error_method is not None:
         err, _ = relative_error(intensity[error_method], ref, covered)
         images["error"], _ = heat_map(err, covered)
     else:
         images["error"] = np.zeros(ref.shape + (3,), np.uint8)
-    lit = np.clip(np.nan_to_num(np.asarray(ref, np.float64)), 0, 1)
-    col = FLAG_COLOURS[flags[np.where(covered, face_id, 0)].astype(int)] * lit[..., None]
-    col[~covered] = 0
-    images["flags"] = np.rint(col * 255).astype(np.uint8)
+    images["flags"] = _lit_colours(FLAG_COLOURS[flags.astype(int)], ref, face_id, covered)
+    if tiers is not None:
+        palette = np.array([TIER_COLOURS[m] for m in tiers.methods])
+        images["tiers"] = _lit_colours(palette[tiers.tier.astype(np.int64)], ref, face_id,
+                                       covered)
 
     return RenderResult(images=images, intensity=intensity, metrics=metrics, face_id=face_id,
                         bary=bary, covered=covered, normalize=flags, bound_check=bcheck,
                         camera=camera, terms=params.terms, timings=timings,
-                        error_method=error_method)
+                        error_method=error_method, tiers=tiers, tier_check=tcheck)

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import BadFileError, MeshtoolError
 
 __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh", "read_ply",
-           "flag_values"]
+           "flag_values", "gltf_primitive_extras", "ply_header_mentions"]
 
 
 def load_mesh(path, *, normals: str = "auto", crease_angle_deg="auto"):
@@ -37,20 +37,30 @@ def read_baked_flags(path) -> np.ndarray | None:
         The PLY cannot be parsed.
     """
     p = Path(path)
-    if p.suffix.lower() != ".ply":
-        return None
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(65536)
-    except OSError as exc:
-        raise BadFileError(f"cannot read file: {exc.strerror or exc}", p) from exc
-    end = head.find(b"end_header")
-    if end < 0 or b"normalize" not in head[:end]:
+    if p.suffix.lower() != ".ply" or not ply_header_mentions(p, "normalize"):
         return None
     ply = read_ply(p)
     if "face" not in ply or "normalize" not in ply["face"].data.dtype.names:
         return None
     return flag_values(ply["face"]["normalize"])
+
+
+def ply_header_mentions(path, word: str) -> bool:
+    """Whether a PLY's header (its first 64 KiB, up to ``end_header``) contains ``word``: a
+    cheap test before parsing the file for a property.
+
+    Raises
+    ------
+    BadFileError
+        The file cannot be read.
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(65536)
+    except OSError as exc:
+        raise BadFileError(f"cannot read file: {exc.strerror or exc}", path) from exc
+    end = head.find(b"end_header")
+    return end >= 0 and word.encode("ascii") in head[:end]
 
 
 def read_ply(path):
@@ -106,31 +116,40 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
     True as a placeholder.
     """
     p = Path(path)
+    table = {}
+    src = None
+    for (mi, pi), (mt, prim) in gltf_primitive_extras(p).items():
+        flag = mt.get("normalize")
+        acc = (prim.get("attributes") or {}).get("_NORMALIZE")
+        if isinstance(flag, bool):
+            table[(mi, pi)] = flag
+        elif mt.get("layout") == "portable" and isinstance(acc, int):
+            if not values:
+                table[(mi, pi)] = True
+                continue
+            from ..io.gltf_write import accessor_values, load_gltf
+            src = load_gltf(p) if src is None else src
+            v = np.asarray(accessor_values(src, acc), dtype=np.float64).reshape(-1)
+            table[(mi, pi)] = flag_values(v[0::3])
+    return table
+
+
+def gltf_primitive_extras(path) -> dict:
+    """{(mesh index, primitive index): (extras.meshtool dict, primitive JSON)} of the
+    primitives of a glTF / GLB that carry ``extras.meshtool`` ({} for other files)."""
+    p = Path(path)
     if p.suffix.lower() not in (".gltf", ".glb"):
         return {}
     doc = _gltf_json(p)
-    table = {}
-    src = None
+    out = {}
     for mi, m in enumerate(doc.get("meshes") or []):
         prims = m.get("primitives") if isinstance(m, dict) else None
         for pi, prim in enumerate(prims or []):
             ex = prim.get("extras") if isinstance(prim, dict) else None
             mt = ex.get("meshtool") if isinstance(ex, dict) else None
-            if not isinstance(mt, dict):
-                continue
-            flag = mt.get("normalize")
-            acc = (prim.get("attributes") or {}).get("_NORMALIZE")
-            if isinstance(flag, bool):
-                table[(mi, pi)] = flag
-            elif mt.get("layout") == "portable" and isinstance(acc, int):
-                if not values:
-                    table[(mi, pi)] = True
-                    continue
-                from ..io.gltf_write import accessor_values, load_gltf
-                src = load_gltf(p) if src is None else src
-                v = np.asarray(accessor_values(src, acc), dtype=np.float64).reshape(-1)
-                table[(mi, pi)] = flag_values(v[0::3])
-    return table
+            if isinstance(mt, dict):
+                out[(mi, pi)] = (mt, prim)
+    return out
 
 
 def read_gltf_flags(path, mesh) -> np.ndarray | None:

@@ -9,6 +9,10 @@ terms the scene has are evaluated: without a specular material no half vector an
 is computed; without point lights (and without specular under a perspective camera) the
 fragment's world position is never interpolated and the light vectors are the constant
 ``L = -direction``. Method codes follow :data:`meshtool.kernels.shading.METHODS`.
+
+``tiered`` reads each face's method from a per-face code array (:func:`tier_codes`: a scale
+method's code per face) and shades the face with exactly the arithmetic of that method, so
+a tiered image equals, face by face, the image of each class's method.
 """
 
 from __future__ import annotations
@@ -19,11 +23,14 @@ from numba import njit, prange
 
 from .raster import readonly as _ro
 
-__all__ = ["shade", "diffuse_pair", "METHOD_CODE"]
+__all__ = ["shade", "diffuse_pair", "METHOD_CODE", "tier_codes", "TIER_CODE_METHODS"]
 
-EXACT, RSQRT, TAYLOR, NEWTON, SLERP, NONE, ADAPTIVE = range(7)
+EXACT, RSQRT, TAYLOR, NEWTON, SLERP, NONE, ADAPTIVE, TIERED = range(8)
 METHOD_CODE = {"exact": EXACT, "rsqrt": RSQRT, "taylor": TAYLOR, "newton": NEWTON,
-               "slerp": SLERP, "none": NONE, "adaptive": ADAPTIVE}
+               "slerp": SLERP, "none": NONE, "adaptive": ADAPTIVE, "tiered": TIERED}
+#: Methods a face of ``tiered`` may be shaded with (those that scale N; their code per face).
+TIER_CODE_METHODS = ("exact", "rsqrt", "taylor", "newton", "none")
+_NO_CODES = np.zeros(1, np.int8)
 
 
 @njit(cache=True, inline="always")
@@ -109,7 +116,7 @@ def _light(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz):
 
 
 @njit(cache=True, parallel=True)
-def _shade(face_id, bary, cn, vertices, faces, method, flags, kd, ks, shin, ambient,
+def _shade(face_id, bary, cn, vertices, faces, method, flags, codes, kd, ks, shin, ambient,
            dir_l, dir_i, pt_pos, pt_i, eye, view, ortho, has_spec, k, out):
     h, w = face_id.shape
     n_dir = dir_l.shape[0]
@@ -124,7 +131,8 @@ def _shade(face_id, bary, cn, vertices, faces, method, flags, kd, ks, shin, ambi
             l0 = bary[r, c, 0]
             l1 = bary[r, c, 1]
             l2 = bary[r, c, 2]
-            nx, ny, nz = normal_at(method, cn, f, l0, l1, l2, flags[f], k)
+            m = codes[f] if method == TIERED else method
+            nx, ny, nz = normal_at(m, cn, f, l0, l1, l2, flags[f], k)
             kdf = kd[f]
             ksf = ks[f]
             acc = ambient * kdf
@@ -162,8 +170,8 @@ def _shade(face_id, bary, cn, vertices, faces, method, flags, kd, ks, shin, ambi
 
 
 @njit(cache=True, parallel=True)
-def _diffuse_pair(face_id, bary, cn, vertices, faces, kd, dir_l, dir_i, pt_pos, pt_i, k,
-                  d_exact, d_none, d_abs):
+def _diffuse_pair(face_id, bary, cn, vertices, faces, method, codes, kd, dir_l, dir_i, pt_pos,
+                  pt_i, k, d_exact, d_none, d_abs):
     h, w = face_id.shape
     n_dir = dir_l.shape[0]
     n_pt = pt_pos.shape[0]
@@ -176,7 +184,8 @@ def _diffuse_pair(face_id, bary, cn, vertices, faces, kd, dir_l, dir_i, pt_pos, 
             l0 = bary[r, c, 0]
             l1 = bary[r, c, 1]
             l2 = bary[r, c, 2]
-            mx, my, mz = normal_at(NONE, cn, f, l0, l1, l2, False, k)
+            m = codes[f] if method == TIERED else method
+            mx, my, mz = normal_at(m, cn, f, l0, l1, l2, False, k)
             ex, ey, ez = normal_at(EXACT, cn, f, l0, l1, l2, True, k)
             px = zero
             py = zero
@@ -205,36 +214,76 @@ def constants(dtype):
     return np.array([0.5, 0.375, 1.0, 3.0, 1e-6, 2.0, 0.0], dtype=dtype)
 
 
-def shade(coverage, cn, vertices, faces, method: str, flags, params, out=None):
+def tier_codes(face_tier, methods) -> np.ndarray:
+    """Per-face method codes of ``tiered``: ``METHOD_CODE[methods[face_tier[f]]]``, (F,) int8.
+
+    Parameters
+    ----------
+    face_tier : (F,) int, index into ``methods``
+    methods : sequence of str, each one of :data:`TIER_CODE_METHODS`
+
+    Raises
+    ------
+    ValueError
+        A method that does not scale N, or a class outside ``methods``.
+    """
+    names = tuple(methods)
+    bad = [m for m in names if m not in TIER_CODE_METHODS]
+    if bad or not names:
+        raise ValueError(f"tier methods must be among {', '.join(TIER_CODE_METHODS)}, got "
+                         f"{list(names)}")
+    t = np.asarray(face_tier)
+    if t.size and (t.min() < 0 or t.max() >= len(names)):
+        raise ValueError(f"a face class is outside 0..{len(names) - 1}")
+    table = np.array([METHOD_CODE[m] for m in names], dtype=np.int8)
+    return table[t.astype(np.int64)]
+
+
+def _codes(method, codes):
+    if method != "tiered":
+        return _NO_CODES
+    if codes is None:
+        raise ValueError("the tiered method needs per-face codes (tier_codes)")
+    return np.ascontiguousarray(codes, dtype=np.int8)
+
+
+def shade(coverage, cn, vertices, faces, method: str, flags, params, out=None, *, codes=None):
     """Shade a coverage with one method; returns (H, W) intensities in the working dtype.
 
     ``params`` is a :class:`meshtool.render.core.ShadingParams`; ``cn`` (F, 3, 3) in the
-    working dtype; ``flags`` (F,) bool (read by ``adaptive`` only).
+    working dtype; ``flags`` (F,) bool (read by ``adaptive`` only); ``codes`` (F,) int8
+    method code per face (read by ``tiered`` only, :func:`tier_codes`).
     """
     face_id, bary = coverage
     dt = cn.dtype
     if out is None:
         out = np.zeros(face_id.shape, dtype=dt)
     p = params
-    _shade(*_ro(face_id, bary, cn, vertices, faces), METHOD_CODE[method], *_ro(flags, p.kd, p.ks,
-           p.shininess), dt.type(p.ambient), *_ro(p.dir_l, p.dir_i, p.pt_pos, p.pt_i, p.eye,
-           p.view), p.orthographic, p.has_specular, *_ro(constants(dt)), out)
+    _shade(*_ro(face_id, bary, cn, vertices, faces), METHOD_CODE[method],
+           *_ro(flags, _codes(method, codes), p.kd, p.ks, p.shininess), dt.type(p.ambient),
+           *_ro(p.dir_l, p.dir_i, p.pt_pos, p.pt_i, p.eye, p.view), p.orthographic,
+           p.has_specular, *_ro(constants(dt)), out)
     return out
 
 
-def diffuse_pair(coverage, cn, vertices, faces, params):
-    """Diffuse term only, exact and unnormalized, plus the magnitude sum_k |n_k L_k| kd I.
+def diffuse_pair(coverage, cn, vertices, faces, params, method: str = "none", *, codes=None):
+    """Diffuse term only, exact and with ``method``, plus the magnitude sum_k |n_k L_k| kd I.
 
-    Returns three (H, W) arrays in the working dtype; the third bounds the rounding of the
-    dot products (relative error of the diffuse term at most ~4 eps * d_abs / d_exact).
+    ``method`` (default ``none``: unnormalized) is a scale method, or ``tiered`` with
+    ``codes`` (:func:`tier_codes`). Returns three (H, W) arrays in the working dtype; the
+    third bounds the rounding of the dot products (relative error of the diffuse term at
+    most ~4 eps * d_abs / d_exact).
     """
+    if method not in TIER_CODE_METHODS + ("tiered",):
+        raise ValueError(f"diffuse_pair takes a scale method or tiered, not {method!r}")
     face_id, bary = coverage
     dt = cn.dtype
     shape = face_id.shape
     d_exact = np.zeros(shape, dt)
-    d_none = np.zeros(shape, dt)
+    d_method = np.zeros(shape, dt)
     d_abs = np.zeros(shape, dt)
     p = params
-    _diffuse_pair(*_ro(face_id, bary, cn, vertices, faces, p.kd, p.dir_l, p.dir_i, p.pt_pos,
-                      p.pt_i, constants(dt)), d_exact, d_none, d_abs)
-    return d_exact, d_none, d_abs
+    _diffuse_pair(*_ro(face_id, bary, cn, vertices, faces), METHOD_CODE[method],
+                  *_ro(_codes(method, codes), p.kd, p.dir_l, p.dir_i, p.pt_pos, p.pt_i,
+                       constants(dt)), d_exact, d_method, d_abs)
+    return d_exact, d_method, d_abs
