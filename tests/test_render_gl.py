@@ -56,7 +56,9 @@ def baked(tmp_path_factory):
     ply = meshtool.bake_files([str(REPO / "data" / "default.ply")], out / "ply")
     glb = meshtool.bake_files([str(REPO / "data" / "default.ply")], out / "glb", format="glb")
     assert [r.status for r in ply + glb] == ["baked", "baked"]
-    return {"ply": out / "ply" / "default.ply", "glb": out / "glb" / "default.glb"}
+    # output names keep the input's extension unless it is the output's (default.ply.glb)
+    (glb_path,) = (out / "glb").glob("*.glb")
+    return {"ply": out / "ply" / "default.ply", "glb": glb_path}
 
 
 def _cpu(path, scene, camera=None, methods=("exact", "adaptive", "none")):

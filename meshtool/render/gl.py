@@ -16,6 +16,12 @@ The per-face variant (:data:`PER_FACE`) draws each vertex buffer's faces in one 
 the flag per triangle from a bit buffer indexed by ``gl_PrimitiveID`` (in the source order
 where the file gives it: a split primitive holds its faces in another order).
 
+Tier classes (issue 16; :mod:`meshtool.render.tiers`): a PLY's ``tier`` face property, a split
+glTF's primitives with ``extras.meshtool.tier``, or ``asset_from_mesh(..., tiers=)``. Each class
+is drawn with its own program (:data:`TIER`, the class's method compiled in); the per-face
+variant (:data:`PER_FACE_TIER`) reads the class's method code per triangle from a byte buffer
+indexed by ``gl_PrimitiveID``.
+
 The shaders are ``meshtool/render/glsl/mesh.vert`` and ``phong.frag`` (one source, the mode
 chosen by a ``#define``), commented for a renderer author to copy. Shading is the software
 renderer's Blinn-Phong (:mod:`meshtool.render.shade`): ambient, directional and point
@@ -34,12 +40,16 @@ import numpy as np
 
 from ..errors import BadFileError, BadParameterError, MeshtoolError, ResourceError
 
-__all__ = ["GLAsset", "GLDraw", "GLImage", "GLDrawing", "SKIP", "NORMALIZE", "PER_FACE", "VARIANTS",
-           "gl_available", "create_context", "shader_source", "view_projection",
-           "read_gl_asset", "asset_from_mesh", "render_gl", "agreement"]
+__all__ = ["GLAsset", "GLDraw", "GLImage", "GLDrawing", "SKIP", "NORMALIZE", "PER_FACE", "TIER",
+           "PER_FACE_TIER", "GL_METHOD_CODE", "VARIANTS", "gl_available", "create_context",
+           "shader_source", "view_projection", "read_gl_asset", "asset_from_mesh", "render_gl",
+           "agreement"]
 
-#: ``MESHTOOL_MODE`` of ``phong.frag``: skip group, normalize group, per-face flag buffer.
-SKIP, NORMALIZE, PER_FACE = 0, 1, 2
+#: ``MESHTOOL_MODE`` of ``phong.frag``: skip group, normalize group, per-face flag buffer,
+#: one tier class (``MESHTOOL_TIER``: its method code), per-face class buffer.
+SKIP, NORMALIZE, PER_FACE, TIER, PER_FACE_TIER = 0, 1, 2, 3, 4
+#: ``METHOD_*`` codes of ``phong.frag``.
+GL_METHOD_CODE = {"none": 0, "newton": 1, "taylor": 2, "exact": 3, "rsqrt": 4}
 #: Draw variants of :func:`render_gl`: "split" (two programs, one draw per group),
 #: "per-face" (one program, one draw per vertex buffer, flags by gl_PrimitiveID).
 VARIANTS = ("split", "per-face")
@@ -75,6 +85,9 @@ class GLDraw:
     faces : (n,) int64 or None
         Index of each triangle in the face order of ``meshtool.load(path)`` (the software
         renderer's face ids), for :func:`render_gl`'s ``face_ids``.
+    tier : str or None
+        The class's method (a key of :data:`GL_METHOD_CODE`) when the asset has tier classes:
+        the draw's program applies it; None: ``normalize`` decides.
     """
 
     buffer: int
@@ -87,6 +100,12 @@ class GLDraw:
     group: object
     source_faces: np.ndarray | None = None
     faces: np.ndarray | None = None
+    tier: str | None = None
+
+    @property
+    def method(self) -> str:
+        """The method the split variant draws these faces with."""
+        return self.tier if self.tier is not None else ("exact" if self.normalize else "none")
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +122,8 @@ class GLAsset:
     source : str
         "ply", "gltf-split" or "mesh".
     path : str or None
+    tier_methods : tuple of str or None
+        The methods of the classes when the draws carry tier classes, else None.
     """
 
     buffers: list
@@ -110,6 +131,14 @@ class GLAsset:
     world_vertices: np.ndarray
     source: str
     path: str | None = None
+    tier_methods: tuple | None = None
+
+    def faces_by_method(self) -> dict:
+        """{method: number of faces drawn with it by the split variant}."""
+        out: dict = {}
+        for d in self.draws:
+            out[d.method] = out.get(d.method, 0) + len(d.triangles)
+        return out
 
     @property
     def n_faces(self) -> int:
@@ -187,14 +216,16 @@ def gl_available() -> str | None:
         ctx.release()
 
 
-def shader_source(name: str, mode: int | None = None) -> str:
+def shader_source(name: str, mode: int | None = None, tier: str | None = None) -> str:
     """GLSL source of ``glsl/NAME`` shipped with meshtool; with ``mode``, a
-    ``#define MESHTOOL_MODE mode`` inserted after the ``#version`` line."""
+    ``#define MESHTOOL_MODE mode`` inserted after the ``#version`` line, and with ``tier`` (a
+    method name, for :data:`TIER`) ``#define MESHTOOL_TIER code``."""
     text = resources.files("meshtool.render").joinpath("glsl", name).read_text(encoding="utf-8")
     if mode is None:
         return text
     first, rest = text.split("\n", 1)
-    return f"{first}\n#define MESHTOOL_MODE {int(mode)}\n{rest}"
+    extra = "" if tier is None else f"#define MESHTOOL_TIER {GL_METHOD_CODE[tier]}\n"
+    return f"{first}\n#define MESHTOOL_MODE {int(mode)}\n{extra}{rest}"
 
 
 def view_projection(cam, size, sphere) -> np.ndarray:
@@ -261,30 +292,38 @@ def _world(positions, model):
     return np.asarray(positions, np.float64) @ m[:3, :3].T + m[:3, 3]
 
 
-def _split_by_flag(buffer, triangles, flags, material, group, source_faces):
-    """The two draws (normalize group first, then skip) of one set of faces."""
+def _split_by_flag(buffer, triangles, flags, material, group, source_faces, tiers=None):
+    """The draws of one set of faces: normalize group first, then skip; with ``tiers``
+    (FaceTiers of these faces) one draw per class in use, the costliest first."""
     kd, ks, sh = (float(x) for x in material)
+    if tiers is None:
+        groups = [(flags == want, want, None) for want in (True, False)]
+    else:
+        groups = [(tiers.tier == k, name != "none", name)
+                  for k, name in reversed(list(enumerate(tiers.methods)))]
     out = []
-    for want in (True, False):
-        sel = np.flatnonzero(flags == want)
+    for mask, normalize, tier in groups:
+        sel = np.flatnonzero(mask)
         if len(sel):
             out.append(GLDraw(buffer=buffer, triangles=triangles[sel].astype(np.uint32),
-                              normalize=want, model=np.eye(4), kd=kd, ks=ks, shininess=sh,
+                              normalize=normalize, model=np.eye(4), kd=kd, ks=ks, shininess=sh,
                               group=group, source_faces=source_faces[sel],
-                              faces=source_faces[sel]))
+                              faces=source_faces[sel], tier=tier))
     return out
 
 
 def _read_ply_asset(path: Path, scene) -> GLAsset | None:
     from ..scene import Material
     from .flags import flag_values, read_ply
+    from .tiers import read_ply_tiers
 
     ply = read_ply(path)
     if "face" not in ply or "vertex" not in ply:
         return None
     fnames = ply["face"].data.dtype.names
     vnames = ply["vertex"].data.dtype.names
-    if "normalize" not in fnames or not {"nx", "ny", "nz"} <= set(vnames):
+    tiers = read_ply_tiers(path, ply)
+    if ("normalize" not in fnames and tiers is None) or not {"nx", "ny", "nz"} <= set(vnames):
         return None
     v = ply["vertex"].data
     pos = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float32)
@@ -298,13 +337,16 @@ def _read_ply_asset(path: Path, scene) -> GLAsset | None:
         raise BadFileError("the GL backend draws triangle PLYs only", path)
     if len(tri) and (tri.min() < 0 or tri.max() >= len(pos)):
         raise BadFileError("a face index is outside the vertex list", path)
-    flags = flag_values(ply["face"]["normalize"])
+    flags = flag_values(ply["face"]["normalize"]) if "normalize" in fnames else None
+    if tiers is not None and len(tiers.tier) != len(tri):  # pragma: no cover - plyfile checks
+        raise BadFileError("the tier property does not have one value per face", path)
     named = {} if scene is None else scene.materials
     mat = named.get(path.stem) or (Material() if scene is None else scene.default_material)
     draws = _split_by_flag(0, tri, flags, (mat.kd, mat.ks, mat.shininess), 0,
-                           np.arange(len(tri), dtype=np.int64))
+                           np.arange(len(tri), dtype=np.int64), tiers)
     return GLAsset(buffers=[(pos, nrm)], draws=draws, world_vertices=pos.astype(np.float64),
-                   source="ply", path=str(path))
+                   source="ply", path=str(path),
+                   tier_methods=None if tiers is None else tiers.methods)
 
 
 def _face_orders(mesh_json) -> dict:
@@ -332,11 +374,15 @@ def _read_split_asset(path: Path, scene) -> GLAsset | None:
     doc = gltf._meshtool_json
     raw_meshes = doc.get("meshes") or []
     if not any(isinstance((p.get("extras") or {}).get("meshtool"), dict)
-               and isinstance(p["extras"]["meshtool"].get("normalize"), bool)
+               and (isinstance(p["extras"]["meshtool"].get("normalize"), bool)
+                    or "tier" in p["extras"]["meshtool"])
                for m in raw_meshes if isinstance(m, dict)
                for p in (m.get("primitives") or []) if isinstance(p, dict)
                and isinstance(p.get("extras"), dict)):
         return None
+    from .tiers import _gltf_tier_names, gltf_tier_methods
+    tier_names = _gltf_tier_names(path)
+    tier_methods = gltf_tier_methods(tier_names.values()) if tier_names else None
     scene_m = _scene_for_materials(scene)
     mat_info = _materials(gltf)
     buffers, buffer_of, tri_cache = [], {}, {}
@@ -357,6 +403,11 @@ def _read_split_asset(path: Path, scene) -> GLAsset | None:
             ex = (raw.get("primitives") or [{}])[pi].get("extras") if raw else None
             mt = ex.get("meshtool") if isinstance(ex, dict) else None
             flag = mt.get("normalize") if isinstance(mt, dict) else None
+            tier = tier_names.get((node.mesh, pi)) if tier_methods else None
+            if tier_methods and tier is None:
+                tier = "exact"                # a primitive without a class: the safe side
+            if not isinstance(flag, bool) and tier is not None:
+                flag = tier != "none"
             if not isinstance(flag, bool):
                 raise BadFileError(f"mesh {node.mesh} primitive {pi} has no meshtool "
                                    "normalize flag (not a split bake?)", path)
@@ -392,12 +443,12 @@ def _read_split_asset(path: Path, scene) -> GLAsset | None:
             draws.append(GLDraw(buffer=b, triangles=tri, normalize=flag, model=m,
                                 kd=float(mat.kd), ks=float(mat.ks), shininess=float(mat.shininess),
                                 group=(node_index, node.mesh, src), source_faces=sf,
-                                faces=np.arange(n_loaded, n_loaded + len(tri))))
+                                faces=np.arange(n_loaded, n_loaded + len(tri)), tier=tier))
             n_loaded += len(tri)
     if not draws:
         raise BadFileError("the default scene has no triangle primitives", path)
     return GLAsset(buffers=buffers, draws=draws, world_vertices=np.concatenate(world),
-                   source="gltf-split", path=str(path))
+                   source="gltf-split", path=str(path), tier_methods=tier_methods)
 
 
 def read_gl_asset(path, *, scene=None) -> GLAsset | None:
@@ -405,7 +456,8 @@ def read_gl_asset(path, *, scene=None) -> GLAsset | None:
 
     Parameters
     ----------
-    path : PLY with a ``normalize`` face property, or glTF / GLB in the split layout
+    path : PLY with a ``normalize`` (or ``tier``) face property, or glTF / GLB in the split
+        layout (primitives with ``extras.meshtool.normalize`` or ``.tier``)
     scene : Scene, optional
         For the materials (by file stem for a PLY; glTF: by mesh name, material name, or
         derived from metallic-roughness, as :func:`meshtool.scene.face_materials`).
@@ -429,20 +481,27 @@ def read_gl_asset(path, *, scene=None) -> GLAsset | None:
     return None
 
 
-def asset_from_mesh(mesh, normalize, *, scene=None) -> GLAsset:
+def asset_from_mesh(mesh, normalize, *, scene=None, tiers=None) -> GLAsset:
     """Draws of an in-memory mesh: three vertices per face (its corner normals), one draw per
     (material, flag) group, in world space.
 
     Parameters
     ----------
     mesh : meshtool.mesh.Mesh
-    normalize : (F,) bool
+    normalize : (F,) bool (may be None with ``tiers``: anything but ``none`` normalizes)
     scene : Scene, optional (materials, :func:`meshtool.scene.face_materials`)
+    tiers : FaceTiers, optional
+        Tier classes (:mod:`meshtool.render.tiers`): one draw per (material, class) instead.
     """
     from ..scene import face_materials
+    from .tiers import as_face_tiers
 
-    flags = np.asarray(normalize, dtype=bool)
     n = mesh.n_faces
+    if tiers is not None:
+        tiers = as_face_tiers(tiers, n, path=mesh.path)
+        if normalize is None:
+            normalize = tiers.face_method != "none"
+    flags = np.asarray(normalize, dtype=bool)
     if flags.shape != (n,):
         raise BadParameterError(f"normalize flags must have shape ({n},), got {flags.shape}",
                                 mesh.path)
@@ -456,23 +515,27 @@ def asset_from_mesh(mesh, normalize, *, scene=None) -> GLAsset:
     draws = []
     for g, mat in enumerate(mats):                       # a loop over materials, not faces
         sel = np.flatnonzero(which == g)
-        draws += _split_by_flag(0, tri[sel], flags[sel], mat, g, sel)
+        part = None if tiers is None else type(tiers)(tier=tiers.tier[sel], methods=tiers.methods)
+        draws += _split_by_flag(0, tri[sel], flags[sel], mat, g, sel, part)
     return GLAsset(buffers=[(pos, nrm)], draws=draws,
                    world_vertices=np.asarray(mesh.vertices, np.float64), source="mesh",
-                   path=None if mesh.path is None else str(mesh.path))
+                   path=None if mesh.path is None else str(mesh.path),
+                   tier_methods=None if tiers is None else tiers.methods)
 
 
 # ------------------------------------------------------------------------------ drawing
 def _per_face_draws(asset: GLAsset):
-    """Merge each group's draws into one; returns [(draw, flags (n,) bool)], flags in the
-    order of the merged index buffer (the source order where every part knows it)."""
+    """Merge each group's draws into one; returns [(draw, codes (n,) uint8)]: the
+    :data:`GL_METHOD_CODE` of each face's method, in the order of the merged index buffer
+    (the source order where every part knows it)."""
     groups: dict = {}
     for d in asset.draws:
         groups.setdefault(d.group, []).append(d)
     out = []
     for parts in groups.values():
         tri = np.concatenate([d.triangles for d in parts])
-        flags = np.concatenate([np.full(len(d.triangles), d.normalize) for d in parts])
+        flags = np.concatenate([np.full(len(d.triangles), GL_METHOD_CODE[d.method], np.uint8)
+                                for d in parts])
         faces = None
         if all(d.faces is not None for d in parts):
             faces = np.concatenate([d.faces for d in parts])
@@ -481,7 +544,8 @@ def _per_face_draws(asset: GLAsset):
             tri, flags = tri[order], flags[order]
             faces = None if faces is None else faces[order]
         d0 = parts[0]
-        out.append((GLDraw(buffer=d0.buffer, triangles=tri, normalize=bool(flags.all()),
+        out.append((GLDraw(buffer=d0.buffer, triangles=tri,
+                           normalize=bool(np.all(flags != GL_METHOD_CODE["none"])),
                            model=d0.model, kd=d0.kd, ks=d0.ks, shininess=d0.shininess,
                            group=d0.group, faces=faces), flags))
     return out
@@ -605,31 +669,39 @@ class GLDrawing:
         self._ibos = [keep(ctx.buffer(np.ascontiguousarray(d.triangles, np.uint32).tobytes()))
                       for d, _ in self.draws]
         self._ssbo = None
+        tiered = self.asset.tier_methods is not None
         if self.per_face:
-            flags = np.concatenate([fl for _, fl in self.draws])
-            bits = np.packbits(flags, bitorder="little")
-            bits = np.concatenate([bits, np.zeros(-len(bits) % 4 + 4, np.uint8)])
-            self._ssbo = keep(ctx.buffer(bits.view("<u4").tobytes()))
+            codes = np.concatenate([c for _, c in self.draws])
+            if tiered:                         # one byte per face: the method code
+                data = codes.astype(np.uint8)
+            else:                              # one bit per face: normalize
+                data = np.packbits(codes == GL_METHOD_CODE["exact"], bitorder="little")
+            data = np.concatenate([data, np.zeros(-len(data) % 4 + 4, np.uint8)])
+            self._ssbo = keep(ctx.buffer(data.view("<u4").tobytes()))
         self._calls = []                       # (program, vao, per-call uniforms)
         base = 0
         for k, (d, _) in enumerate(self.draws):
             if self.per_face:
-                prog = self._program(PER_FACE)
+                prog = self._program(PER_FACE_TIER if tiered else PER_FACE)
+            elif self.force is None and d.tier is not None:
+                prog = self._program((TIER, d.tier))
             else:
                 on = d.normalize if self.force is None else self.force
                 prog = self._program(NORMALIZE if on else SKIP)
             self._calls.append((prog, self._vao(prog, k), d, base))
             base += len(d.triangles)
 
-    def _program(self, mode, frag=None):
-        if mode not in self._progs:
+    def _program(self, key, frag=None):
+        """The program of a mode (or of ``(TIER, method)``), made once."""
+        if key not in self._progs:
+            mode, tier = key if isinstance(key, tuple) else (key, None)
             prog = self._keep(self.ctx.program(
                 vertex_shader=self._vert,
-                fragment_shader=frag or shader_source("phong.frag", mode)))
+                fragment_shader=frag or shader_source("phong.frag", mode, tier)))
             if frag is None:
                 _set_lights(prog, self.scene, self._eye_view)
-            self._progs[mode] = prog
-        return self._progs[mode]
+            self._progs[key] = prog
+        return self._progs[key]
 
     def _vao(self, prog, k):
         return self._keep(self.ctx.vertex_array(
@@ -739,8 +811,10 @@ def render_gl(asset: GLAsset, *, scene=None, camera=None, size=(512, 512),
         Default: the scene's first camera, else the software renderer's camera fitted to
         ``asset.world_vertices`` (:func:`meshtool.render.camera.fit_camera`).
     size : (W, H)
-    variant : "split" (two programs, one draw per group) or "per-face" (one program, one draw
-        per group of draws, the flag per triangle from a bit buffer by gl_PrimitiveID)
+    variant : "split" (two programs, one draw per group; with tier classes one program and
+        one draw per class) or "per-face" (one program, one draw per group of draws, the flag
+        per triangle from a bit buffer by gl_PrimitiveID; with tier classes the class's method
+        code from a byte buffer)
     force : bool, optional
         True: every face with the normalizing program (the reference, "exact"); False: every
         face with the skipping one ("none"); one draw per group (as ``per-face``) instead of

@@ -16,8 +16,8 @@
 // normalize = 1 on every face where a highlight can show. Without such a scene the flags
 // are a diffuse-only guarantee.
 //
-// One source, three programs (the host inserts one `#define MESHTOOL_MODE n` after the
-// #version line):
+// One source, five programs (the host inserts one `#define MESHTOOL_MODE n` after the
+// #version line, and for mode 3 one `#define MESHTOOL_TIER m`):
 //   MESHTOOL_MODE 1  normalize group: always renormalize        (glTF split: the primitive
 //                                                                with extras.meshtool
 //                                                                .normalize == true)
@@ -25,10 +25,36 @@
 //                                                                saving: no rsqrt, no mul)
 //   MESHTOOL_MODE 2  per-face: one draw, the flag read per triangle from a bit buffer
 //                    indexed by gl_PrimitiveID (+ face_base)
-// Modes 0 and 1 need no branch and no extra data: the split layout already grouped the
-// faces into two primitives that share the vertex buffer, so a renderer binds one program
-// per primitive. Mode 2 shows the same decision made per pixel, for formats that keep the
-// flag as a face property (PLY) without a split.
+//   MESHTOOL_MODE 3  one tier class (issue 16): the class's method MESHTOOL_TIER, one of
+//                    the METHOD_* codes below (glTF split: the primitive with
+//                                     extras.meshtool.tier == that method's name)
+//   MESHTOOL_MODE 4  per-face tiers: one draw, the class's method code read per triangle
+//                    from a byte buffer indexed by gl_PrimitiveID (+ face_base)
+// Modes 0, 1 and 3 need no branch and no extra data: the split layout already grouped the
+// faces into primitives that share the vertex buffer, so a renderer binds one program
+// per primitive. Modes 2 and 4 show the same decision made per pixel, for formats that keep
+// the flag or the class as a face property (PLY) without a split.
+//
+// Tier classes. Instead of skip-or-normalize, meshtool can bake per face the cheapest of
+// several normalizations whose PROVEN worst error over the face fits the budget. Over a face
+// the interpolated length |n| lies in [1 - s, 1 + x] (s: the face's shortfall bound, x: how
+// far a corner normal is longer than 1; b = max(s, x) is the baked `bound`), and each method
+// scales n by a function of x = dot(n, n), so its length error is a function of |n|:
+//   METHOD_NONE    n                                  error <= b
+//   METHOD_NEWTON  n (3 - x) / 2   one Newton step    error <= max(b^2 (3 - b) / 2,
+//                  of 1/sqrt(x) from 1                                x^2 (3 + x) / 2)
+//                                                     (about 1.5 b^2: 3.8e-5 at b = 0.005)
+//   METHOD_TAYLOR  n (1 - d/2 + 3/8 d^2), d = x - 1   error <= max(b^3 (20 - 15 b + 3 b^2) / 8,
+//                  (Lyon's Taylor form)                         x^3 (20 + 15 x + 3 x^2) / 8)
+//   METHOD_EXACT   n / |n|                            error 0
+//   METHOD_RSQRT   n * inversesqrt(x)                 error 0 up to inversesqrt's rounding
+// (docs/numerics.md proves the bounds; meshtool/kernels/tiers.py computes them). Newton and
+// Taylor need no MUFU instruction (no rsqrt, no division): on a GPU they are a few FMAs.
+#define METHOD_NONE 0
+#define METHOD_NEWTON 1
+#define METHOD_TAYLOR 2
+#define METHOD_EXACT 3
+#define METHOD_RSQRT 4
 
 #ifndef MESHTOOL_MODE
 #define MESHTOOL_MODE 1
@@ -62,7 +88,36 @@ layout(std430, binding = 0) readonly buffer NormalizeFlags {
     uint normalize_bits[];
 };
 uniform int face_base;
+#elif MESHTOOL_MODE == 4
+// One byte per face of this draw's index buffer, in index-buffer order: byte (f & 3) of
+// word (f >> 2) is the METHOD_* code of the face's class (same ordering rules as mode 2).
+layout(std430, binding = 0) readonly buffer TierCodes {
+    uint tier_codes[];
+};
+uniform int face_base;
 #endif
+
+// The normalization of a class. Called with a constant method (modes 0, 1, 3) the
+// compiler keeps only that branch.
+vec3 normalize_by(int method, vec3 n) {
+    if (method == METHOD_EXACT) {
+        // THE renormalization (the software renderer's "exact": a division by the length;
+        // `n * inversesqrt(dot(n, n))` is the usual GPU form, METHOD_RSQRT).
+        float len = sqrt(dot(n, n));
+        return len > 0.0 ? n / len : n;
+    }
+    if (method == METHOD_NEWTON) {
+        return n * ((3.0 - dot(n, n)) * 0.5);
+    }
+    if (method == METHOD_TAYLOR) {
+        float d = dot(n, n) - 1.0;
+        return n * (1.0 - d * 0.5 + 0.375 * (d * d));
+    }
+    if (method == METHOD_RSQRT) {
+        return n * inversesqrt(dot(n, n));
+    }
+    return n;                            // METHOD_NONE: |n| >= 1 - bound on this face
+}
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -73,18 +128,18 @@ void main() {
 #if MESHTOOL_MODE == 2
     int f = face_base + gl_PrimitiveID;
     bool normalize_here = ((normalize_bits[f >> 5] >> uint(f & 31)) & 1u) != 0u;
+    int method = normalize_here ? METHOD_EXACT : METHOD_NONE;
+#elif MESHTOOL_MODE == 4
+    int f = face_base + gl_PrimitiveID;
+    int method = int((tier_codes[f >> 2] >> (8u * uint(f & 3))) & 255u);
+#elif MESHTOOL_MODE == 3
+    const int method = MESHTOOL_TIER;
 #elif MESHTOOL_MODE == 1
-    const bool normalize_here = true;
+    const int method = METHOD_EXACT;     // normalize group
 #else
-    const bool normalize_here = false;
+    const int method = METHOD_NONE;      // skip group: n used as interpolated
 #endif
-    if (normalize_here) {
-        // THE renormalization the flag is about (the software renderer's "exact": a
-        // division by the length; `n * inversesqrt(dot(n, n))` is the usual GPU form).
-        float len = sqrt(dot(n, n));
-        if (len > 0.0) n = n / len;
-    }
-    // normalize == 0: n is used as interpolated, |n| >= 1 - bound on this face.
+    n = normalize_by(method, n);
 
     float acc = ambient * kd;
     bool specular = ks > 0.0 && (n_dir + n_point) > 0;
