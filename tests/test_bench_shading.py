@@ -89,3 +89,52 @@ def test_cli_dispatch(tmp_path, capsys):
     assert "unknown benchmark 'nosuch'" in capsys.readouterr().err
     assert main(["bench"]) == 0
     assert "shading" in capsys.readouterr().out
+
+
+def test_tiered_figures(quick):
+    """tiered@t: within its proven error, which is within t; at least the skips of adaptive
+    (whose eta >= bound) as class none; the batched model from the class shares."""
+    out, res = quick
+    assert res["tier_methods"] == ["none", "newton", "taylor", "exact"]
+    for s in res["sets"]:
+        m = s["methods"]
+        for t in res["thresholds"]:
+            e, a = m[f"tiered@{t:g}"], m[f"adaptive@{t:g}"]
+            assert e["threshold"] == t and e["tier_methods"] == res["tier_methods"]
+            assert e["diffuse"]["max"] <= e["proven_error_max"] + 1e-6
+            assert e["proven_error_max"] <= t
+            for key in ("tier_shares_faces", "tier_shares_fragments"):
+                assert sum(e[key].values()) == pytest.approx(1.0)
+            assert e["skip_rate_fragments"] == e["tier_shares_fragments"]["none"]
+            assert e["tier_shares_faces"]["none"] >= a["skip_rate_faces"]
+            model = sum(v * m[k]["ns_per_fragment_best"]
+                        for k, v in e["tier_shares_fragments"].items())
+            assert e["batched_model_ns"] == pytest.approx(model)
+            assert e["batched_model_overhead_ns"] == pytest.approx(
+                model - m["none"]["ns_per_fragment_best"])
+    # icosphere-2 (bounds up to 0.018): every face skips at 0.02; at 0.005 and 0.001 none
+    # does, and one Newton step (1.5 b^2 < 5e-4) fits every face; icosphere-3 (b < 0.0046)
+    # skips at 0.005 and needs Newton at 0.001 (1.5 b^2 < 3.2e-5)
+    by = {s["name"]: s["methods"] for s in res["sets"]}
+    assert by["icosphere-2"]["tiered@0.02"]["tier_shares_faces"]["none"] == 1.0
+    assert by["icosphere-2"]["tiered@0.005"]["tier_shares_faces"]["newton"] == 1.0
+    assert by["icosphere-2"]["tiered@0.001"]["tier_shares_faces"]["newton"] == 1.0
+    assert by["icosphere-3"]["tiered@0.005"]["tier_shares_faces"]["none"] == 1.0
+    assert by["icosphere-3"]["tiered@0.001"]["tier_shares_faces"]["newton"] == 1.0
+    md = (out / "shading.md").read_text()
+    assert "binary adaptive against tiered" in md and "| icosphere-2 | 0.005 |" in md
+
+
+def test_tier_options(tmp_path, capsys):
+    assert bench.main(["--quick", "--spheres", "2", "--out", str(tmp_path), "--tiers", ""]) == 0
+    res = json.loads((tmp_path / "shading.json").read_text())
+    assert res["tier_methods"] == [] and not any(k.startswith("tiered") for k in
+                                                 res["sets"][0]["methods"])
+    assert bench.main(["--quick", "--spheres", "2", "--out", str(tmp_path),
+                       "--tiers", "none,newton,exact", "--thresholds", "0.005"]) == 0
+    res = json.loads((tmp_path / "shading.json").read_text())
+    assert res["sets"][0]["methods"]["tiered@0.005"]["tier_methods"] == ["none", "newton", "exact"]
+    with pytest.raises(SystemExit) as info:
+        bench.main(["--quick", "--out", str(tmp_path), "--tiers", "none,newton"])
+    assert info.value.code == 2
+    assert "--tiers: the last method must be 'exact'" in capsys.readouterr().err

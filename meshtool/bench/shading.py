@@ -17,7 +17,14 @@ its face's corner normals and perspective-correct barycentrics. On those fragmen
   default view direction), over the fragments where the exact term is visible (at least half
   an 8-bit level, 0.5 / 255): max and mean;
 - adaptive (exact on faces with normalize = 1, none elsewhere) at each threshold, with its
-  skip rate (fraction of fragments and of faces that skip).
+  skip rate (fraction of fragments and of faces that skip);
+- tiered (issue 16: per face the cheapest of none, newton, taylor, exact whose proven error
+  over the face is within the threshold, :func:`meshtool.kernels.tiers.face_tier` of the
+  exact bound) at each threshold, with its class shares (faces and fragments), the largest
+  proven error of a shaded face, and ``batched_model_ns``: the cost if each class were drawn
+  as its own batch, as a GPU draws the split layout (the class shares of the fragments times
+  each method's best ns per fragment). The timed ``tiered`` loop branches per fragment on the
+  class, as ``adaptive`` branches on the flag.
 
 Writes ``shading.json``, ``shading.md`` (the table) and ``shading.png`` (error against time,
 log axes, Pareto front) into ``--out``.
@@ -39,9 +46,12 @@ import numpy as np
 from ..report.plots import pareto
 from ..report.plots import shading_error_time_figure as figure
 
-__all__ = ["main", "measure", "format_table", "plot", "figure", "sphere_mesh", "DEFAULT_SHARED"]
+__all__ = ["main", "measure", "format_table", "tier_table", "plot", "figure", "sphere_mesh",
+           "DEFAULT_SHARED", "DEFAULT_TIERS"]
 
 TIMED = ("exact", "rsqrt", "taylor", "newton", "slerp", "none")
+#: The classes of ``tiered`` (:data:`meshtool.kernels.tiers.DEFAULT_METHODS`).
+DEFAULT_TIERS = ("none", "newton", "taylor", "exact")
 SHININESS = (8, 32, 128)
 VISIBLE = 0.5 / 255
 DEFAULT_SHARED = ("obj/common-3d-test-models/spot.obj", "obj/odedstein/nefertiti-lowres.obj",
@@ -92,32 +102,39 @@ INNER = 4      # times each block is shaded in a row
 CHUNK = 16384  # fragments per timed call: the best time of each chunk over the rounds is kept
 
 
-def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half, repeats):
+def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half, repeats,
+                 face_tiers_by_t=None):
     from ..render.fragments import fragment_diffuse, fragment_normals
+    from ..render.shade import tier_codes
 
     n = len(cnf)
     no_flags = np.zeros(n, dtype=bool)
-    runs = [(m, m, no_flags) for m in TIMED]
+    no_codes = np.zeros(n, dtype=np.int8)
+    runs = [(m, m, no_flags, no_codes) for m in TIMED]
     for t, fflags in face_flags_by_t.items():
-        runs.append((f"adaptive@{t:g}", "adaptive", np.ascontiguousarray(fflags[faces_f])))
-    outs = {label: np.empty(n, np.float32) for label, _, _ in runs}
-    for label, meth, fl in runs:             # warm-up (and first compile)
-        fragment_diffuse(meth, cnf, bary, fl, light, outs[label], block=BLOCK, inner=1)
-    times = {label: [] for label, _, _ in runs}
-    stream = {label: [] for label, _, _ in runs}
+        runs.append((f"adaptive@{t:g}", "adaptive", np.ascontiguousarray(fflags[faces_f]),
+                     no_codes))
+    for t, (ft, _) in (face_tiers_by_t or {}).items():
+        codes = np.ascontiguousarray(tier_codes(ft.tier, ft.methods)[faces_f])
+        runs.append((f"tiered@{t:g}", "tiered", no_flags, codes))
+    outs = {label: np.empty(n, np.float32) for label, *_ in runs}
+    for label, meth, fl, cd in runs:         # warm-up (and first compile)
+        fragment_diffuse(meth, cnf, bary, fl, light, outs[label], block=BLOCK, inner=1, codes=cd)
+    times = {label: [] for label, *_ in runs}
+    stream = {label: [] for label, *_ in runs}
     chunks = [(lo, min(lo + CHUNK, n)) for lo in range(0, n, CHUNK)]
-    chunk_ns = {label: np.zeros((repeats, len(chunks))) for label, _, _ in runs}
+    chunk_ns = {label: np.zeros((repeats, len(chunks))) for label, *_ in runs}
     for r in range(repeats):
         k = r % len(runs)
-        for label, meth, fl in runs[k:] + runs[:k]:
+        for label, meth, fl, cd in runs[k:] + runs[:k]:
             o = outs[label]
             for c, (lo, hi) in enumerate(chunks):
                 t0 = time.perf_counter_ns()
                 fragment_diffuse(meth, cnf[lo:hi], bary[lo:hi], fl[lo:hi], light, o[lo:hi],
-                                 block=BLOCK, inner=INNER)
+                                 block=BLOCK, inner=INNER, codes=cd[lo:hi])
                 chunk_ns[label][r, c] = time.perf_counter_ns() - t0
             t1 = time.perf_counter_ns()
-            fragment_diffuse(meth, cnf, bary, fl, light, o)
+            fragment_diffuse(meth, cnf, bary, fl, light, o, codes=cd)
             t2 = time.perf_counter_ns()
             times[label].append(chunk_ns[label][r].sum() / max(n * INNER, 1))
             stream[label].append((t2 - t1) / max(n, 1))
@@ -129,8 +146,8 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
     ref_n = fragment_normals("exact", cnf, bary, no_flags).astype(np.float64)
     ref_s = np.maximum(ref_n @ half, 0.0)
     base = np.asarray(times["none"])
-    for label, meth, fl in runs:
-        nn = fragment_normals(meth, cnf, bary, fl).astype(np.float64)
+    for label, meth, fl, cd in runs:
+        nn = fragment_normals(meth, cnf, bary, fl, codes=cd).astype(np.float64)
         normals[label] = nn
         s = np.maximum(nn @ half, 0.0)
         entry = {
@@ -148,6 +165,18 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
             entry["threshold"] = t
             entry["skip_rate_fragments"] = float(np.mean(~fl)) if n else 0.0
             entry["skip_rate_faces"] = float(np.mean(~ff)) if len(ff) else 0.0
+        if meth == "tiered":
+            t = float(label.split("@")[1])
+            ft, proven = face_tiers_by_t[t]
+            frag = ft.shares(faces_f)
+            entry["threshold"] = t
+            entry["tier_methods"] = list(ft.methods)
+            entry["tier_shares_faces"] = ft.shares()
+            entry["tier_shares_fragments"] = frag
+            entry["skip_rate_fragments"] = frag.get("none", 0.0)
+            entry["proven_error_max"] = float(proven[faces_f].max()) if n else 0.0
+            entry["batched_model_ns"] = float(sum(share * best[m] for m, share in frag.items()))
+            entry["batched_model_overhead_ns"] = entry["batched_model_ns"] - best["none"]
         res["methods"][label] = entry
     lin = np.einsum("ik,ikx->ix", bary.astype(np.float64), cnf.astype(np.float64))
     x = np.einsum("ix,ix->i", lin, lin)
@@ -156,17 +185,33 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
     return res
 
 
+def _face_tiers(crit, mesh, t, methods):
+    """(FaceTiers, proven error per face) of the bench at threshold ``t``."""
+    from ..kernels.tiers import face_tier
+    from ..render.tiers import FaceTiers, proven_error
+
+    ft = FaceTiers(tier=face_tier(np.asarray(crit.bound, np.float64), budget=t, methods=methods,
+                                  excess=np.asarray(crit.excess, np.float64),
+                                  face_degenerate=mesh.face_degenerate), methods=methods)
+    return ft, proven_error(ft, crit.bound, crit.excess)
+
+
 def measure(meshes, *, size=(512, 512), repeats: int = 9, thresholds=(0.001, 0.005, 0.02),
-            criterion: str = "eta") -> dict:
+            criterion: str = "eta", tier_methods=DEFAULT_TIERS) -> dict:
     """Run the benchmark on ``meshes`` (list of (name, Mesh)); returns the result record.
 
     The record has one entry per mesh and one, ``"all"``, for the fragments of every mesh
-    together (in that order); see the module docstring for the fields.
+    together (in that order); see the module docstring for the fields. ``tier_methods``:
+    the classes of ``tiered`` (cheapest first, ending with ``exact``; empty: no ``tiered``).
     """
     from ..criteria import face_criteria
     from ..guard import decide_normalize
+    from ..kernels.tiers import check_methods
     from ..render.camera import DEFAULT_VIEW_DIR
+    from ..render.tiers import FaceTiers
     from ..scene import DEFAULT_SCENE
+
+    tier_methods = check_methods(tier_methods) if tier_methods else ()
 
     light = -np.asarray(DEFAULT_SCENE.lights[0].direction, dtype=np.float64)
     light = light / np.linalg.norm(light)
@@ -174,17 +219,23 @@ def measure(meshes, *, size=(512, 512), repeats: int = 9, thresholds=(0.001, 0.0
     half = half / np.linalg.norm(half)
     sets = []
     pooled = {t: [] for t in thresholds}
+    pooled_tiers = {t: [] for t in thresholds}
     parts = []
     offset = 0
     for name, mesh in meshes:
         f, cnf, b = _fragments_of(mesh, size)
-        crit = face_criteria(mesh.corner_normals)
+        crit = face_criteria(mesh.corner_normals, criteria=[criterion, "bound", "excess"])
         flags = {t: np.asarray(decide_normalize(crit, criterion=criterion, threshold=t,
                                                 face_degenerate=mesh.face_degenerate).normalize,
                                bool) for t in thresholds}
-        sets.append(_measure_set(name, f, cnf, b, flags, mesh.n_faces, light, half, repeats))
+        tiers = {t: _face_tiers(crit, mesh, t, tier_methods) for t in thresholds} \
+            if tier_methods else {}
+        sets.append(_measure_set(name, f, cnf, b, flags, mesh.n_faces, light, half, repeats,
+                                 tiers))
         for t in thresholds:
             pooled[t].append(flags[t])
+            if tiers:
+                pooled_tiers[t].append(tiers[t])
         parts.append((f + offset, cnf, b))
         offset += mesh.n_faces
     if len(parts) > 1:
@@ -192,11 +243,14 @@ def measure(meshes, *, size=(512, 512), repeats: int = 9, thresholds=(0.001, 0.0
         cnf = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
         b = np.ascontiguousarray(np.concatenate([p[2] for p in parts]))
         flags = {t: np.concatenate(pooled[t]) for t in thresholds}
-        sets.append(_measure_set("all", f, cnf, b, flags, offset, light, half, repeats))
+        tiers = {t: (FaceTiers(tier=np.concatenate([x[0].tier for x in v]), methods=tier_methods),
+                     np.concatenate([x[1] for x in v])) for t, v in pooled_tiers.items() if v}
+        sets.append(_measure_set("all", f, cnf, b, flags, offset, light, half, repeats, tiers))
     import numba
     return {
         "benchmark": "shading", "size": list(size), "repeats": int(repeats),
         "criterion": criterion, "thresholds": list(thresholds), "shininess": list(SHININESS),
+        "tier_methods": list(tier_methods),
         "timing": {"block_fragments": BLOCK, "inner_repeats": INNER, "chunk_fragments": CHUNK,
                    "threads": 1},
         "light": light.tolist(), "half_vector": half.tolist(), "visible_level": VISIBLE,
@@ -228,12 +282,44 @@ def format_table(result, set_name: str | None = None) -> str:
     for label, e in s["methods"].items():
         t = e["ns_per_fragment"]
         skip = f"{100 * e['skip_rate_fragments']:.1f} %" if "skip_rate_fragments" in e else ""
+        if "tier_shares_fragments" in e:
+            skip = _shares_text(e["tier_shares_fragments"])
         lines.append(
             f"| {label} | {e['ns_per_fragment_best']:.2f} | {e['overhead_best_ns']:+.2f} | "
             f"{t['median']:.2f} ({t['min']:.2f}) | {t['iqr']:.2f} | {e['overhead_ns']:+.2f} | "
             f"{e['ns_per_fragment_streaming']['median']:.2f} | {_fmt(e['diffuse']['max'])} | {_fmt(e['diffuse']['mean'])} | "
             f"{_fmt(e['specular']['8']['max'])} | {_fmt(e['specular']['32']['max'])} | "
             f"{_fmt(e['specular']['128']['max'])} | {skip} |")
+    return "\n".join(lines)
+
+
+def _shares_text(shares) -> str:
+    return " / ".join(f"{m} {100 * v:.1f}" for m, v in shares.items()) + " %"
+
+
+def tier_table(result) -> str:
+    """Markdown: per set and threshold, binary adaptive against tiered (issue 16).
+
+    Columns: best ns per fragment of each (the timed tiered loop branches per fragment),
+    the batched model of tiered (one batch per class: class shares x each method's best
+    ns), the largest measured diffuse error of each and the largest proven error of a face
+    shaded by tiered, and tiered's class shares of the fragments.
+    """
+    lines = ["| set | threshold | adaptive ns | tiered ns | tiered batched model ns | "
+             "adaptive diffuse max | tiered diffuse max | tiered proven max | "
+             "adaptive skip (frag) | tiered classes (frag) |", "|" + "---|" * 10]
+    for s in result["sets"]:
+        for t in result["thresholds"]:
+            a = s["methods"].get(f"adaptive@{t:g}")
+            e = s["methods"].get(f"tiered@{t:g}")
+            if a is None or e is None:
+                continue
+            lines.append(
+                f"| {s['name']} | {t:g} | {a['ns_per_fragment_best']:.2f} | "
+                f"{e['ns_per_fragment_best']:.2f} | {e['batched_model_ns']:.2f} | "
+                f"{_fmt(a['diffuse']['max'])} | {_fmt(e['diffuse']['max'])} | "
+                f"{_fmt(e['proven_error_max'])} | {100 * a['skip_rate_fragments']:.1f} % | "
+                f"{_shares_text(e['tier_shares_fragments'])} |")
     return "\n".join(lines)
 
 
@@ -248,7 +334,9 @@ def density_table(result) -> str:
         for label in labels:
             e = s["methods"][label]
             c = f"{e['ns_per_fragment_best']:.2f}"
-            if "skip_rate_fragments" in e:
+            if "tier_shares_fragments" in e:
+                c += f" ({100 * e['skip_rate_fragments']:.0f} % none)"
+            elif "skip_rate_fragments" in e:
                 c += f" ({100 * e['skip_rate_fragments']:.0f} % skip)"
             cells.append(c)
         lines.append(f"| {s['name']} | {s['n_faces']} | {s['fragments_per_face']:.2f} | "
@@ -378,6 +466,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=9, help="interleaved timing rounds")
     ap.add_argument("--thresholds", default="0.001,0.005,0.02", help="adaptive thresholds")
     ap.add_argument("--criterion", default="eta", choices=["eta", "eta-quadratic", "bound"])
+    ap.add_argument("--tiers", default=",".join(DEFAULT_TIERS),
+                    help="classes of the tiered method, cheapest first, ending with exact "
+                         "('' for no tiered rows)")
     ap.add_argument("--out", default="bench_out", help="output folder")
     ap.add_argument("--quick", action="store_true",
                     help="tiny run (64x64, 3 rounds, no shared meshes)")
@@ -392,8 +483,15 @@ def main(argv=None) -> int:
         thresholds = tuple(float(x) for x in a.thresholds.split(",") if x)
         spheres = a.spheres if a.spheres is not None else ("2,3" if a.quick else "3,5,7")
         levels = [int(x) for x in spheres.split(",") if x.strip()]
+        tier_methods = tuple(x.strip() for x in a.tiers.split(",") if x.strip())
     except ValueError as exc:
         ap.error(str(exc))
+    from ..errors import BadParameterError
+    from ..kernels.tiers import check_methods
+    try:
+        tier_methods = check_methods(tier_methods) if tier_methods else ()
+    except BadParameterError as exc:
+        ap.error(f"--tiers: {exc}")
     if a.repeats < 1 or w < 1 or h < 1:
         ap.error("--repeats and --size must be positive")
     if a.quick:
@@ -423,7 +521,7 @@ def main(argv=None) -> int:
         (out / "frame.json").write_text(json.dumps(fr, indent=1) + "\n")
         return 0
     res = measure(meshes, size=(w, h), repeats=a.repeats, thresholds=thresholds,
-                  criterion=a.criterion)
+                  criterion=a.criterion, tier_methods=tier_methods)
     if a.frame:
         res["frame"] = frame_timing()
     gl = _gl_sets(meshes, (w, h), a.repeats, thresholds, a.criterion) if a.gl else None
@@ -432,11 +530,17 @@ def main(argv=None) -> int:
     (out / "shading.json").write_text(json.dumps(res, indent=1) + "\n")
     table = format_table(res)
     dens = density_table(res)
-    (out / "shading.md").write_text(table + "\n\nns per fragment by mesh density:\n\n" + dens + "\n")
+    tiers = tier_table(res) if tier_methods else ""
+    (out / "shading.md").write_text(
+        table + "\n\nns per fragment by mesh density:\n\n" + dens + "\n"
+        + (f"\nbinary adaptive against tiered:\n\n{tiers}\n" if tiers else ""))
     plot(res, out / "shading.png")
     print(table)
     print()
     print(dens)
+    if tiers:
+        print()
+        print(tiers)
     if a.frame:
         fr = res["frame"]
         print(f"\nframe: {fr['faces']} faces at {fr['size'][0]}x{fr['size'][1]}, "

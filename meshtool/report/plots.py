@@ -254,9 +254,15 @@ def shading_error_time_figure(result, set_name: str | None = None, floor: float 
             labels.append(label)
         for (x, y), label in zip(pts, labels):
             adaptive = label.startswith("adaptive")
+            tiered = label.startswith("tiered")
             e = s["methods"][label]
-            ax.plot([x], [y], "s" if adaptive else "o", color="tab:orange" if adaptive else "tab:blue")
-            tag = label if not adaptive else f"{label} ({100 * e['skip_rate_fragments']:.0f} % skip)"
+            ax.plot([x], [y], "^" if tiered else ("s" if adaptive else "o"),
+                    color="tab:green" if tiered else ("tab:orange" if adaptive else "tab:blue"))
+            tag = label
+            if tiered:
+                tag = f"{label} ({100 * e['skip_rate_fragments']:.0f} % none)"
+            elif adaptive:
+                tag = f"{label} ({100 * e['skip_rate_fragments']:.0f} % skip)"
             ax.annotate(tag, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
         front = pareto(pts)
         ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "--", color="gray",
