@@ -78,18 +78,9 @@ def _adaptive_diffuse(cnf, bary, flags, L, k, out, lo, hi):
 def _tiered_diffuse(cnf, bary, codes, L, k, out, lo, hi):
     # a per-fragment branch on the face's class, written out as _adaptive_diffuse (a GPU
     # would rather draw one batch per class: see the benchmark's "batched" model)
+    # (normal_at with the code as a run-time value: its chain of method tests is the branch)
     for i in range(lo, hi):
-        c = codes[i]
-        if c == NONE:
-            nx, ny, nz = normal_at(NONE, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], False, k)
-        elif c == NEWTON:
-            nx, ny, nz = normal_at(NEWTON, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], True, k)
-        elif c == TAYLOR:
-            nx, ny, nz = normal_at(TAYLOR, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], True, k)
-        elif c == RSQRT:
-            nx, ny, nz = normal_at(RSQRT, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], True, k)
-        else:
-            nx, ny, nz = normal_at(EXACT, cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], True, k)
+        nx, ny, nz = normal_at(codes[i], cnf, i, bary[i, 0], bary[i, 1], bary[i, 2], True, k)
         d = nx * L[0] + ny * L[1] + nz * L[2]
         out[i] = d if d > k[6] else k[6]
 
