@@ -126,3 +126,28 @@ def test_binary_assets_are_unchanged():
         same = (a.face_id == b.face_id) & a.covered
         assert same.sum() >= 0.999 * a.covered.sum()
         assert np.array_equal(a.intensity[same], b.intensity[same]), variant
+
+
+def test_cli_backend_gl_tiered(tmp_path):
+    import json
+
+    from meshtool.cli import main
+
+    cones = cone_face_mesh((0.004, 0.05, 0.1, 0.3))
+    p = write_tier_ply(tmp_path / "c.ply", cones, np.array([0, 1, 2, 3]), METHODS)
+    for variant, calls in (("split", 4), ("per-face", 1)):
+        out = tmp_path / f"{variant}.png"
+        assert main(["render", str(p), "-o", str(out), "--backend", "gl", "--method", "tiered",
+                     "--gl-variant", variant, "--compare", "--size", "96x48"]) == 0
+        rep = json.loads(out.with_suffix(".json").read_text())
+        assert rep["draw_calls"] == calls and rep["flags"] == "file"
+    # a mesh without classes: computed with --tiers (one draw per class in use)
+    obj = tmp_path / "c.obj"
+    obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in cones.vertices)
+                   + "".join(f"vn {x} {y} {z}\n" for x, y, z in cones.vertex_normals)
+                   + "".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in cones.faces + 1))
+    out = tmp_path / "obj.png"
+    assert main(["render", str(obj), "-o", str(out), "--backend", "gl", "--method", "tiered",
+                 "--compare", "--size", "96x48", "--tiers", "none,newton,exact"]) == 0
+    rep = json.loads(out.with_suffix(".json").read_text())
+    assert rep["draw_calls"] == 3 and rep["flags"].startswith("computed (none, newton, exact")

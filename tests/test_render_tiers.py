@@ -252,3 +252,52 @@ def test_split_gltf_bad_tier_name(cones, tmp_path):
     meshtool.bake_files([str(REPO / "data" / "default.ply")], base, format="glb")
     (glb,) = base.glob("*.glb")
     assert read_gltf_tiers(glb, meshtool.load(glb, normals="file")) is None
+
+
+# ------------------------------------------------------------------------------ CLI
+def test_cli_render_tiered(cones, tmp_path, capsys):
+    import json
+
+    from meshtool.cli import main
+
+    p = write_tier_ply(tmp_path / "c.ply", cones, np.array([3, 2, 1, 0]), METHODS)
+    out = tmp_path / "t.png"
+    assert main(["render", str(p), "-o", str(out), "--method", "tiered", "--compare",
+                 "--size", "96x48"]) == 0
+    text = capsys.readouterr().out
+    assert "per-class bound check:" in text and "within its class's proven error" in text
+    rep = json.loads(out.with_suffix(".json").read_text())
+    assert rep["tiers"] == "file" and rep["tier_check"]["n_violations"] == 0
+    assert rep["metrics"]["tier_shares"] == {m: 0.25 for m in METHODS}
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # computed classes of a file without them, with --tiers
+    q = tmp_path / "plain.ply"
+    meshtool.save(cones, meshtool.bake(cones), q)
+    assert main(["render", str(q), "-o", str(tmp_path / "u.png"), "--method", "tiered",
+                 "--compare", "--size", "96x48", "--tiers", "none,newton,exact"]) == 0
+    rep = json.loads((tmp_path / "u.json").read_text())
+    assert rep["tiers"] == "computed (none, newton, exact within 0.005)"
+    assert rep["metrics"]["tier_methods"] == ["none", "newton", "exact"]
+    capsys.readouterr()
+    assert main(["render", str(q), "-o", str(tmp_path / "v.png"), "--method", "tiered",
+                 "--flags", "file"]) == 1
+    assert "no tier classes in the file" in capsys.readouterr().err
+    assert main(["render", str(q), "-o", str(tmp_path / "v.png"), "--method", "tiered",
+                 "--tiers", "none,newton"]) == 2
+    assert "the last method must be 'exact'" in capsys.readouterr().err
+
+
+def test_cli_render_tiered_reports_pixels_breaking_the_class_bound(cones, tmp_path, capsys,
+                                                                   monkeypatch):
+    """If a class's proven error were wrong (here: a third), the command names the pixels
+    and exits 1."""
+    import meshtool.render.core as core
+    from meshtool.cli import main
+
+    real = core.proven_error
+    monkeypatch.setattr(core, "proven_error", lambda *a, **k: real(*a, **k) / 3)
+    p = write_tier_ply(tmp_path / "c.ply", cones, np.array([0, 1, 2, 3]), METHODS)
+    assert main(["render", str(p), "-o", str(tmp_path / "x.png"), "--method", "tiered",
+                 "--size", "96x48"]) == 1
+    err = capsys.readouterr().err
+    assert "per-class bound check FAILED" in err and "> bound" in err

@@ -18,9 +18,12 @@ import click
 
 from ._options import normals_options, threshold_option
 
-METHOD_CHOICES = ["exact", "rsqrt", "taylor", "newton", "slerp", "none", "adaptive"]
-#: What the GL backend draws per method: every face normalizing, none, or the file's flags.
-GL_METHODS = {"exact": True, "none": False, "adaptive": None}
+METHOD_CHOICES = ["exact", "rsqrt", "taylor", "newton", "slerp", "none", "adaptive", "tiered"]
+#: What the GL backend draws per method: every face normalizing, none, or the file's flags
+#: (adaptive) or classes (tiered).
+GL_METHODS = {"exact": True, "none": False, "adaptive": None, "tiered": None}
+#: Default of ``--tiers``.
+DEFAULT_TIERS = "none,newton,taylor,exact"
 
 
 def _parse_size(text: str):
@@ -78,9 +81,14 @@ def _json_safe(obj):
 @click.option("--gl-variant", type=click.Choice(["split", "per-face"]), default="split",
               show_default=True,
               help="GL adaptive: two programs and draws per primitive (split), or one draw "
-                   "reading the flag per triangle by gl_PrimitiveID (per-face).")
+                   "reading the flag per triangle by gl_PrimitiveID (per-face); GL tiered: one "
+                   "program per class, or one draw reading the class per triangle.")
+@click.option("--tiers", "tiers_text", default=DEFAULT_TIERS, show_default=True,
+              metavar="METHODS",
+              help="--method tiered: the classes of computed classes, cheapest first, ending "
+                   "with exact (a file's own classes are used when it has them).")
 def command(mesh, output, method, scene_path, size, camera, criterion, threshold, normals,
-            crease_angle_deg, flags_mode, compare, use_f64, backend, gl_variant):
+            crease_angle_deg, flags_mode, compare, use_f64, backend, gl_variant, tiers_text):
     """Render MESH with a normalization method; with --compare, measure its error.
 
     --backend gl draws the baked file with OpenGL (moderngl + EGL; a GPU, else Mesa's
@@ -89,7 +97,9 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
 
     Every run checks the claim of the flags: on every face, the relative diffuse error of
     skipping normalization must be at most the face's bound. Pixels that break it are
-    reported (and make the exit code 1).
+    reported (and make the exit code 1). --method tiered shades each face with its class's
+    method (the file's tier classes, else computed with --tiers at --threshold) and checks
+    every pixel against its class's proven error the same way.
     """
     import numpy as np
 
@@ -97,6 +107,7 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
     from ..guard import flags_digest
 
     wh = _parse_size(size)
+    tier_methods = _parse_tiers(tiers_text)
     try:
         scene = None
         cam = None
@@ -111,15 +122,17 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
         policy = dict(normals=normals, crease_angle_deg=crease_angle_deg)
         if backend == "gl":
             return _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold,
-                              flags_mode, compare, use_f64, gl_variant, policy)
+                              flags_mode, compare, use_f64, gl_variant, policy, tier_methods)
         from ..render import render_views
         from ..render.images import write_compare, write_png
 
         m, flags = _load(mesh, flags_mode, policy)
+        tiers = _load_tiers(mesh, m, flags_mode) if method == "tiered" else None
         methods = ("exact", method)
         rr = render_views(m, normalize=flags, scene=scene, size=wh, methods=methods, camera=cam,
                           criterion=criterion, threshold=threshold,
-                          dtype=np.float64 if use_f64 else np.float32)
+                          dtype=np.float64 if use_f64 else np.float32, tiers=tiers,
+                          tier_methods=tier_methods)
         out = Path(output)
         if compare:
             from ..render.metrics import relative_error
@@ -136,6 +149,10 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
                 "reference": "exact", "bound_check": rr.bound_check.summary(),
                 "timings_s": rr.timings,
             }
+            if rr.tiers is not None:
+                report["tiers"] = "file" if tiers is not None else _computed_tiers_note(
+                    rr.tiers.methods, threshold)
+                report["tier_check"] = rr.tier_check.summary()
             jpath = out.with_suffix(".json")
             jpath.write_text(json.dumps(_json_safe(report), indent=2) + "\n")
             click.echo(f"wrote {out} and {jpath}")
@@ -151,17 +168,57 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
     except OSError as exc:
         raise click.ClickException(f"{output}: {exc.strerror or exc}") from None
 
-    bc = rr.bound_check
-    if bc is not None and not bc.ok:
-        click.echo(f"bound check FAILED: {len(bc.violations)} of {bc.n_checked} lit pixels have a "
-                   "diffuse error of skipping above their face's bound:", err=True)
+    failed = _report_check(rr.bound_check, "bound check", "a diffuse error of skipping above "
+                           "their face's bound", "every one within its face's bound")
+    if rr.tier_check is not None:
+        failed |= _report_check(rr.tier_check, "per-class bound check", "a diffuse error "
+                                "above their class's proven error", "every one within its "
+                                "class's proven error")
+    if failed:
+        raise click.exceptions.Exit(1)
+    return 0
+
+
+def _report_check(bc, name, broken, held) -> bool:
+    """Print a bound check's outcome; True when some pixel breaks it."""
+    if bc is None:
+        return False
+    if not bc.ok:
+        click.echo(f"{name} FAILED: {len(bc.violations)} of {bc.n_checked} lit pixels have "
+                   f"{broken}:", err=True)
         for w in bc.summary(limit=10)["worst"]:
             click.echo(f"  pixel (row {w['row']}, col {w['col']}) face {w['face']}: measured "
                        f"{w['measured']:.6g} > bound {w['bound']:.6g}", err=True)
-        raise click.exceptions.Exit(1)
-    if bc is not None:
-        click.echo(f"bound check: {bc.n_checked} lit pixels, every one within its face's bound")
-    return 0
+        return True
+    click.echo(f"{name}: {bc.n_checked} lit pixels, {held}")
+    return False
+
+
+def _parse_tiers(text):
+    from ..errors import BadParameterError
+    from ..kernels.tiers import check_methods
+
+    try:
+        return check_methods([x.strip() for x in text.split(",") if x.strip()])
+    except BadParameterError as exc:
+        raise click.BadParameter(str(exc), param_hint="'--tiers'") from None
+
+
+def _load_tiers(path, mesh, flags_mode):
+    """The file's tier classes (None with ``--flags compute`` or without classes; an error
+    with ``--flags file`` without classes)."""
+    from ..errors import MeshtoolError
+    from ..render.tiers import read_baked_tiers
+
+    tiers = None if flags_mode == "compute" else read_baked_tiers(path, mesh)
+    if tiers is None and flags_mode == "file":
+        raise MeshtoolError("no tier classes in the file (PLY 'tier' property or split glTF "
+                            "extras.meshtool.tier; --flags file)", path)
+    return tiers
+
+
+def _computed_tiers_note(methods, threshold):
+    return f"computed ({', '.join(methods)} within {threshold:g})"
 
 
 def _load(mesh, flags_mode, policy):
@@ -185,7 +242,7 @@ def _computed_note(criterion, threshold, scene):
 
 
 def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, flags_mode,
-               compare, use_f64, variant, policy):
+               compare, use_f64, variant, policy, tier_methods):
     """``--backend gl``: draw the file's own draws (or the loaded mesh's) with OpenGL."""
     from ..render.core import face_flags
     from ..render.gl import asset_from_mesh, read_gl_asset, render_gl
@@ -204,6 +261,17 @@ def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, fl
         cam = scene.cameras[camera]
     asset = None if flags_mode == "compute" else read_gl_asset(mesh, scene=scene)
     source = "file"
+    if method == "tiered" and asset is not None and asset.tier_methods is None:
+        asset = None                           # flags but no classes: compute the classes
+    if asset is None and method == "tiered":
+        from ..render.tiers import face_tiers
+
+        m, _ = _load(mesh, "compute" if flags_mode == "compute" else "auto", policy)
+        tiers = _load_tiers(mesh, m, flags_mode)
+        if tiers is None:
+            source = _computed_tiers_note(tier_methods, threshold)
+            tiers = face_tiers(m, scene=scene, threshold=threshold, methods=tier_methods)
+        asset = asset_from_mesh(m, None, scene=scene, tiers=tiers)
     if asset is None:
         m, flags = _load(mesh, flags_mode, policy)
         if flags is None:
