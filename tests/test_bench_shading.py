@@ -112,6 +112,10 @@ def test_tiered_figures(quick):
             assert e["batched_model_ns"] == pytest.approx(model)
             assert e["batched_model_overhead_ns"] == pytest.approx(
                 model - m["none"]["ns_per_fragment_best"])
+            skip = a["skip_rate_fragments"]
+            assert a["batched_model_ns"] == pytest.approx(
+                skip * m["none"]["ns_per_fragment_best"]
+                + (1 - skip) * m["exact"]["ns_per_fragment_best"])
     # icosphere-2 (bounds up to 0.018): every face skips at 0.02; at 0.005 and 0.001 none
     # does, and one Newton step (1.5 b^2 < 5e-4) fits every face; icosphere-3 (b < 0.0046)
     # skips at 0.005 and needs Newton at 0.001 (1.5 b^2 < 3.2e-5)

@@ -23,8 +23,9 @@ its face's corner normals and perspective-correct barycentrics. On those fragmen
   exact bound) at each threshold, with its class shares (faces and fragments), the largest
   proven error of a shaded face, and ``batched_model_ns``: the cost if each class were drawn
   as its own batch, as a GPU draws the split layout (the class shares of the fragments times
-  each method's best ns per fragment). The timed ``tiered`` loop branches per fragment on the
-  class, as ``adaptive`` branches on the flag.
+  each method's best ns per fragment; for ``adaptive`` the same model of its two classes).
+  The timed ``tiered`` loop branches per fragment on the class, as ``adaptive`` branches on
+  the flag.
 
 Writes ``shading.json``, ``shading.md`` (the table) and ``shading.png`` (error against time,
 log axes, Pareto front) into ``--out``.
@@ -165,6 +166,9 @@ def _measure_set(name, faces_f, cnf, bary, face_flags_by_t, n_faces, light, half
             entry["threshold"] = t
             entry["skip_rate_fragments"] = float(np.mean(~fl)) if n else 0.0
             entry["skip_rate_faces"] = float(np.mean(~ff)) if len(ff) else 0.0
+            skip = entry["skip_rate_fragments"]
+            entry["batched_model_ns"] = float(skip * best["none"] + (1 - skip) * best["exact"])
+            entry["batched_model_overhead_ns"] = entry["batched_model_ns"] - best["none"]
         if meth == "tiered":
             t = float(label.split("@")[1])
             ft, proven = face_tiers_by_t[t]
@@ -300,14 +304,15 @@ def _shares_text(shares) -> str:
 def tier_table(result) -> str:
     """Markdown: per set and threshold, binary adaptive against tiered (issue 16).
 
-    Columns: best ns per fragment of each (the timed tiered loop branches per fragment),
-    the batched model of tiered (one batch per class: class shares x each method's best
-    ns), the largest measured diffuse error of each and the largest proven error of a face
-    shaded by tiered, and tiered's class shares of the fragments.
+    Columns: best ns per fragment of each (the timed loops branch per fragment), the batched
+    model of each (one batch per class: class shares x each method's best ns), the largest
+    measured diffuse error of each and the largest proven error of a face shaded by tiered,
+    adaptive's skip rate and tiered's class shares of the fragments.
     """
-    lines = ["| set | threshold | adaptive ns | tiered ns | tiered batched model ns | "
-             "adaptive diffuse max | tiered diffuse max | tiered proven max | "
-             "adaptive skip (frag) | tiered classes (frag) |", "|" + "---|" * 10]
+    lines = ["| set | threshold | adaptive ns | tiered ns | adaptive batched model ns | "
+             "tiered batched model ns | adaptive diffuse max | tiered diffuse max | "
+             "tiered proven max | adaptive skip (frag) | tiered classes (frag) |",
+             "|" + "---|" * 11]
     for s in result["sets"]:
         for t in result["thresholds"]:
             a = s["methods"].get(f"adaptive@{t:g}")
@@ -316,7 +321,8 @@ def tier_table(result) -> str:
                 continue
             lines.append(
                 f"| {s['name']} | {t:g} | {a['ns_per_fragment_best']:.2f} | "
-                f"{e['ns_per_fragment_best']:.2f} | {e['batched_model_ns']:.2f} | "
+                f"{e['ns_per_fragment_best']:.2f} | {a['batched_model_ns']:.2f} | "
+                f"{e['batched_model_ns']:.2f} | "
                 f"{_fmt(a['diffuse']['max'])} | {_fmt(e['diffuse']['max'])} | "
                 f"{_fmt(e['proven_error_max'])} | {100 * a['skip_rate_fragments']:.1f} % | "
                 f"{_shares_text(e['tier_shares_fragments'])} |")
