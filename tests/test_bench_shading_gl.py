@@ -22,7 +22,10 @@ def sphere_runs():
     m = sphere_mesh(3)
     half = np.zeros(m.n_faces, bool)
     half[::2] = True
-    r = gl_measure(m, flags=half, size=(48, 48), draws=1, rounds=1)
+    from meshtool.render.tiers import FaceTiers
+    tiers = FaceTiers(tier=(np.arange(m.n_faces) % 3).astype(np.int8),
+                      methods=("none", "newton", "exact"))
+    r = gl_measure(m, flags=half, size=(48, 48), draws=1, rounds=1, tiers=tiers)
     return m, half, r
 
 
@@ -70,5 +73,25 @@ def test_gl_draws_of_the_reference_renderer(sphere_runs):
                                                         rel=1e-3)
     assert 0 < d["split"]["diffuse"]["max"] <= d["none"]["diffuse"]["max"]
     assert d["split"]["diffuse"] == d["per-face"]["diffuse"]
+    # tier classes none / newton / exact on every third face: three draws or one
+    assert [d[v]["draw_calls"] for v in ("tiered", "tiered-per-face")] == [3, 1]
+    assert d["tiered"]["diffuse"] == d["tiered-per-face"]["diffuse"]
+    assert 0 < d["tiered"]["diffuse"]["max"] <= d["none"]["diffuse"]["max"]
     for v in d.values():
         assert v["ns_per_pixel"]["min"] > 0
+
+
+def test_gl_bench_tiered_draws(tmp_path):
+    """bench shading --gl times the tiered draws too (accuracy only)."""
+    import json
+
+    from meshtool.bench import shading as bench
+
+    assert bench.main(["--quick", "--spheres", "2", "--gl", "--out", str(tmp_path),
+                       "--thresholds", "0.005"]) == 0
+    gl = json.loads((tmp_path / "shading_gl.json").read_text())
+    d = gl["sets"][0]["draws"]
+    # icosphere-2 at 0.005: every face newton (bound ~0.018: none does not fit)
+    assert d["tiered"]["draw_calls"] == 1 and d["tiered-per-face"]["draw_calls"] == 1
+    assert 0 < d["tiered"]["diffuse"]["max"] <= 0.005
+    assert d["tiered"]["diffuse"] == d["tiered-per-face"]["diffuse"]

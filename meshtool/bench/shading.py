@@ -400,8 +400,9 @@ def frame_timing(level: int = 8, size=(1024, 1024), repeats: int = 5) -> dict:
             "frame_s": _stats(total), "frame_cpu_s": _stats(cpu)}
 
 
-def _gl_sets(meshes, size, repeats, thresholds, criterion):
-    """The GL measurement of every mesh (adaptive with the flags at the middle threshold)."""
+def _gl_sets(meshes, size, repeats, thresholds, criterion, tier_methods=()):
+    """The GL measurement of every mesh (adaptive with the flags at the middle threshold,
+    tiered with the classes at that threshold)."""
     from ..criteria import face_criteria
     from ..guard import decide_normalize
     from .shading_gl import gl_available, gl_measure
@@ -412,9 +413,11 @@ def _gl_sets(meshes, size, repeats, thresholds, criterion):
     t = sorted(thresholds)[len(thresholds) // 2] if thresholds else 0.005
     sets = []
     for name, mesh in meshes:
-        flags = decide_normalize(face_criteria(mesh.corner_normals), criterion=criterion,
-                                 threshold=t, face_degenerate=mesh.face_degenerate).normalize
-        r = gl_measure(mesh, flags=flags, size=size, rounds=max(3, repeats))
+        crit = face_criteria(mesh.corner_normals, criteria=[criterion, "bound", "excess"])
+        flags = decide_normalize(crit, criterion=criterion, threshold=t,
+                                 face_degenerate=mesh.face_degenerate).normalize
+        tiers = _face_tiers(crit, mesh, t, tier_methods)[0] if tier_methods else None
+        r = gl_measure(mesh, flags=flags, size=size, rounds=max(3, repeats), tiers=tiers)
         for e in r["methods"].values():
             e.pop("image")
         r["name"] = name
@@ -441,7 +444,9 @@ def gl_table(gl) -> str:
     draw_labels = list(gl["sets"][0].get("draws") or [])
     if draw_labels:
         lines += ["", "The reference renderer's programs (meshtool.render.gl; split = two draws, "
-                  "two programs; per-face = one draw, a flag bit per gl_PrimitiveID):", "",
+                  "two programs; per-face = one draw, a flag bit per gl_PrimitiveID; tiered = "
+                  "one draw and program per class; tiered-per-face = one draw, a class byte "
+                  "per gl_PrimitiveID):", "",
                   "| set | " + " | ".join(draw_labels) + " |", "|" + "---|" * (1 + len(draw_labels))]
         for s in gl["sets"]:
             d = s["draws"]
@@ -530,7 +535,8 @@ def main(argv=None) -> int:
                   criterion=a.criterion, tier_methods=tier_methods)
     if a.frame:
         res["frame"] = frame_timing()
-    gl = _gl_sets(meshes, (w, h), a.repeats, thresholds, a.criterion) if a.gl else None
+    gl = _gl_sets(meshes, (w, h), a.repeats, thresholds, a.criterion, tier_methods) \
+        if a.gl else None
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "shading.json").write_text(json.dumps(res, indent=1) + "\n")

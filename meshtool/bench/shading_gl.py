@@ -17,8 +17,10 @@ depth-only pass so that each covered pixel is shaded once per draw (``depth_func
 (:class:`meshtool.render.gl.GLDrawing`, ``glsl/phong.frag`` with one directional light, no
 ambient, kd = 1): every face with the normalizing program (``exact``), with the skipping one
 (``none``), the flags as two draws with two programs (``split``, what a renderer does with the
-split glTF layout) and as one draw reading a bit per triangle (``per-face``). On a GPU machine
-this is the GPU measurement of the adaptive method.
+split glTF layout) and as one draw reading a bit per triangle (``per-face``); with ``tiers``
+also the tier classes as one draw per class with its own program (``tiered``) and as one draw
+reading the class per triangle (``tiered-per-face``). On a GPU machine this is the GPU
+measurement of the adaptive and tiered methods.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ def fragment_source(method: str) -> str:
 
 
 def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METHODS),
-               draws: int = 10, rounds: int = 5, light=None) -> dict:
+               draws: int = 10, rounds: int = 5, light=None, tiers=None) -> dict:
     """Time and read back each method's shader on ``mesh``; returns a record (see module doc).
 
     Returns
@@ -89,7 +91,9 @@ def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METH
     dict with ``renderer``, ``covered_pixels``, and per method ``ns_per_pixel`` (median, min
     over rounds), ``overhead_ns`` (minus ``none``), ``diffuse`` error against ``exact`` (max,
     mean relative over pixels whose exact value is at least 0.5 / 255), and ``image`` (the
-    (H, W) float32 result, not JSON).
+    (H, W) float32 result, not JSON); ``draws``: the reference renderer's programs (module
+    doc), ``tiered`` and ``tiered-per-face`` with ``tiers`` (a
+    :class:`meshtool.render.tiers.FaceTiers`).
     """
     import moderngl
 
@@ -161,7 +165,7 @@ def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METH
             vao.release()
         fbo.release()
         draw_times, draw_calls, draw_images = _time_draws(ctx, mesh, fl, cam, size, light,
-                                                          draws, rounds, covered)
+                                                          draws, rounds, covered, tiers)
     finally:
         ctx.release()
     ref = images["exact"].astype(np.float64) if "exact" in images else None
@@ -193,7 +197,7 @@ def gl_measure(mesh, *, flags=None, size=(512, 512), methods=tuple(FRAGMENT_METH
     return out
 
 
-def _time_draws(ctx, mesh, flags, cam, size, light, draws, rounds, covered):
+def _time_draws(ctx, mesh, flags, cam, size, light, draws, rounds, covered, tiers=None):
     """ns per covered pixel of the reference renderer's programs (module doc, ``draws``)."""
     from ..render.gl import GLDrawing, asset_from_mesh
     from ..scene import DirectionalLight, Material, Scene
@@ -201,10 +205,14 @@ def _time_draws(ctx, mesh, flags, cam, size, light, draws, rounds, covered):
     scene = Scene(lights=(DirectionalLight(direction=-np.asarray(light)),), ambient=0.0,
                   default_material=Material(kd=1.0))
     asset = asset_from_mesh(mesh, np.asarray(flags) > 0.5, scene=scene)
-    kinds = {"none": {"force": False}, "exact": {"force": True}, "split": {},
-             "per-face": {"variant": "per-face"}}
-    views = {v: GLDrawing(asset, scene=scene, camera=cam, size=size, ctx=ctx, **kw)
-             for v, kw in kinds.items()}
+    kinds = {"none": (asset, {"force": False}), "exact": (asset, {"force": True}),
+             "split": (asset, {}), "per-face": (asset, {"variant": "per-face"})}
+    if tiers is not None:
+        tiered = asset_from_mesh(mesh, None, scene=scene, tiers=tiers)
+        kinds["tiered"] = (tiered, {})
+        kinds["tiered-per-face"] = (tiered, {"variant": "per-face"})
+    views = {v: GLDrawing(a, scene=scene, camera=cam, size=size, ctx=ctx, **kw)
+             for v, (a, kw) in kinds.items()}
     try:
         calls, images = {}, {}
         for v, g in views.items():          # depth pre-pass, then each pixel shaded once
