@@ -205,7 +205,7 @@ def test_bench_and_renderer_tables(sphere_report):
         assert all(got[name][k] is None for k in set(got[name]) - set(e))
     assert got["exact"]["skip_rate_fragments"] is None
     rows = parsed.tables["bench-shading"]
-    assert len(rows) == len(s["methods"]) == 7              # 6 methods + adaptive@0.005
+    assert len(rows) == len(s["methods"]) == 8      # 6 methods + adaptive@0.005 + tiered@0.005
     assert rows[0][0]["attrs"]["data-path"] == "/bench/shading/sets/0/methods/exact/ns_per_fragment_best"
     assert "shading error against time" in [i["alt"] for i in parsed.images]
     if doc["renderer"]["available"]:
