@@ -9,6 +9,7 @@ from meshtool.batch import FileResult
 
 mesh: meshtool.Mesh = meshtool.load("data/default.ply", normals="auto", crease_angle_deg="auto")
 crit = meshtool.face_criteria(mesh.corner_normals, shininess=32)
+assert crit.eta is not None      # fields not asked for (criteria=...) are None
 eta: np.ndarray = crit.eta
 result: meshtool.BakeResult = meshtool.bake(mesh, criterion="eta", threshold=0.005)
 flags: np.ndarray = result.normalize
