@@ -18,6 +18,7 @@ from meshtool.criteria import face_criteria
 from meshtool.guard import skip_allowed
 from meshtool.bake import BakeParameters, bake_file
 from meshtool.gltf import primitive_triangles, read_accessor, read_document, read_record
+from meshtool.gltf.features import face_flags
 from meshtool.gltf.materials import material_infos
 from meshtool.kernels.geometry import face_degenerate
 
@@ -25,9 +26,9 @@ pytest.importorskip("meshtool.normals", reason="normals (compute_normals) not av
 
 JS = Path(__file__).resolve().parent / "js"
 ASSETS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", ".glb")]
-LAYOUTS = ("split", "portable")
+LAYOUTS = ("split", "portable", "features")
 THRESHOLD = 0.005
-#: Every asset in both layouts, MetalRoughSpheres (1M faces) included: its unwelded output (3M
+#: Every asset in every layout, MetalRoughSpheres (1M faces) included: its unwelded output (3M
 #: vertices, 107 MB) costs ~1.6 s to bake and ~2 s in the validator, and is the one case of the
 #: portable layout at scale (vertex counts beyond 16-bit indices, 102 meshes).
 CASES = [(p, lay) for p in ASSETS for lay in LAYOUTS]
@@ -388,6 +389,51 @@ def test_portable_flags_equal_recomputation_from_stored_normals(src, baked):
     assert n_faces == stats["faces"] and n_norm == stats["faces_normalize"]
 
 
+@pytest.mark.parametrize("src", ASSETS, ids=lambda p: p.name)
+def test_features_flags_equal_recomputation_from_stored_normals(src, baked):
+    """Features layout: one primitive per source primitive, the feature ID constant over each
+    face and equal to the guard's decision recomputed from the stored normals; vertices are
+    shared only by faces of one flag; _ETA / _BOUND per vertex are at least eq. (1) and the
+    exact bound of every face using the vertex."""
+    out, doc_in, stats = _outputs(baked, src, "features")
+    n_faces = n_norm = 0
+    for mi, mesh, info in _baked_meshes(out):
+        assert info["layout"] == "features"
+        for prim in mesh["primitives"]:
+            mt = (prim.get("extras") or {}).get("meshtool")
+            if mt is None:
+                continue
+            n_faces += mt["faces"]
+            n_norm += mt["faces_normalize"]
+            if mi >= 12:      # MetalRoughSpheres: 102 meshes; recompute the first 12, count all
+                continue
+            sets = prim["extensions"]["EXT_mesh_features"]["featureIds"]
+            assert sets == [{"featureCount": 2, "attribute": 0, "label": "meshtool_normalize"}]
+            t = primitive_triangles(out, prim)
+            ids = read_accessor(out, prim["attributes"]["_FEATURE_ID_0"], raw=True).ravel()
+            assert ids.dtype == np.uint8 and len(t) == mt["faces"]
+            assert np.all(ids[t] == ids[t][:, :1])                 # constant over each face
+            normals = read_accessor(out, prim["attributes"]["NORMAL"], raw=True)
+            pos = read_accessor(out, prim["attributes"]["POSITION"])
+            expect = recompute(doc_in, mi, mt, t, normals, pos)
+            if info["transform_warning"]:
+                expect[:] = True
+            np.testing.assert_array_equal(ids[t[:, 0]] == 1, expect)
+            np.testing.assert_array_equal(face_flags(out, prim), expect)
+            crit = face_criteria(normals.astype(np.float64)[t])
+            for key, face_value in (("_ETA", crit.eta), ("_BOUND", crit.bound)):
+                v = read_accessor(out, prim["attributes"][key], raw=True).ravel()
+                assert v.dtype == np.float32
+                lo = np.minimum(face_value, np.finfo(np.float32).max).astype(np.float32)
+                assert np.all(v[t].min(axis=1) >= lo)              # a bound of the face's own
+    assert n_faces == stats["faces"] and n_norm == stats["faces_normalize"]
+    meta = out.json["extensions"]["EXT_structural_metadata"]
+    assert meta["schema"]["id"] == "meshtool" and "meshtool_face" in meta["schema"]["classes"]
+    assert {"EXT_mesh_features", "EXT_structural_metadata"} <= set(out.json["extensionsUsed"])
+    assert not {"EXT_mesh_features", "EXT_structural_metadata"} & \
+        set(out.json.get("extensionsRequired") or [])
+
+
 def test_record_and_glb_conversion(tmp_path):
     src = _asset("SheenChair.gltf")
     dst = tmp_path / "chair.glb"
@@ -445,10 +491,11 @@ def test_save_of_a_loaded_gltf_rewrites_the_file(tmp_path):
 
 
 @pytest.mark.parametrize("layout", LAYOUTS)
-def test_crease_split_normals_in_both_layouts(tmp_path, layout):
+def test_crease_split_normals_in_every_layout(tmp_path, layout):
     """Crease-split normals (one normal per corner): the split layout splits each primitive's
-    vertices where its corner normals differ (new accessors for that primitive), the portable
-    layout unwelds; both hold the flags recomputed from what they store."""
+    vertices where its corner normals differ (new accessors for that primitive), the features
+    layout where corner normals or flags differ, the portable layout unwelds; each holds the
+    flags recomputed from what it stores."""
     src = _asset("pins.glb")      # welded CAD, no NORMAL
     params = BakeParameters(normals="angle", crease_angle_deg=30.0)
     dst = tmp_path / f"{layout}.glb"
@@ -470,6 +517,9 @@ def test_crease_split_normals_in_both_layouts(tmp_path, layout):
                 n = len(normals) // 3
                 t = np.arange(3 * n).reshape(n, 3)
                 got = flag[::3] == 1.0
+            elif layout == "features":
+                t = primitive_triangles(out, prim)
+                got = face_flags(out, prim)
             else:
                 t = primitive_triangles(out, prim)
                 got = np.full(len(t), mt["normalize"])

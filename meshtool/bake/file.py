@@ -36,7 +36,7 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     params : BakeParameters
     fmt : {"ply", "glb", "gltf"}, optional
         Default: from ``dst``'s extension (it must agree with the extension).
-    layout : {"split", "portable"}
+    layout : {"split", "portable", "features"}
         glTF outputs.
     scene : meshtool.scene.Scene, optional
         The parsed scene (its hash is ``params.scene``).

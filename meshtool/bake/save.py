@@ -35,9 +35,12 @@ from .records import SCHEMA_VERSION, BakeResult, json_safe, record_stats
 from .stored import criteria_from_stored
 
 __all__ = ["save", "SaveReport", "output_format", "split_corners", "bake_record",
-           "ply_vertex_properties", "asset_of"]
+           "ply_vertex_properties", "asset_of", "GLTF_LAYOUTS", "check_gltf_layout"]
 
 OutFormat = Literal["ply", "glb", "gltf", "same"]
+GltfLayout = Literal["split", "portable", "features"]
+#: The glTF layouts (docs/schema.md).
+GLTF_LAYOUTS = ("split", "portable", "features")
 _OUT_EXT = (".ply", ".gltf", ".glb")
 
 
@@ -94,6 +97,13 @@ def output_format(path, fmt=None) -> str:
         raise BadParameterError(f"format {fmt!r} contradicts the extension {ext!r} of the "
                                 "output path", path)
     return fmt
+
+
+def check_gltf_layout(layout) -> None:
+    """Raise :class:`BadParameterError` unless ``layout`` is one of :data:`GLTF_LAYOUTS`."""
+    if layout not in GLTF_LAYOUTS:
+        raise BadParameterError(f"unknown glTF layout {layout!r}; choose split, portable or "
+                                "features")
 
 
 def _input_stamp(path) -> dict | None:
@@ -276,7 +286,7 @@ def _save_ply_world(result: BakeResult, asset: Asset, path, record) -> tuple:
 
 
 def save(*args, format: OutFormat | None = None,
-         gltf_layout: Literal["split", "portable"] = "split", source=None,
+         gltf_layout: GltfLayout = "split", source=None,
          record_extra: dict | None = None) -> SaveReport:
     """Write a bake's result with its flags: ``save(result, path)``.
 
@@ -290,9 +300,11 @@ def save(*args, format: OutFormat | None = None,
         Output file; its extension gives the format unless ``format`` is given.
     format : {"ply", "glb", "gltf"}, optional
         Must agree with the extension when the extension is one meshtool writes.
-    gltf_layout : {"split", "portable"}
-        glTF only: two primitives per primitive (default) or unwelded with ``_ETA`` and
-        ``_NORMALIZE`` vertex attributes.
+    gltf_layout : {"split", "portable", "features"}
+        glTF only: two primitives per primitive (default); unwelded with ``_ETA`` and
+        ``_NORMALIZE`` vertex attributes; or the flag as an EXT_mesh_features feature ID
+        (``_FEATURE_ID_0``, vertices split only where the flags differ) with ``_ETA`` and
+        ``_BOUND`` as EXT_structural_metadata property attributes (docs/schema.md).
     source : path, optional
         The input file, recorded (name, size, mtime) so that reruns can skip up-to-date
         outputs; default: the mesh's path.
@@ -333,8 +345,7 @@ def save(*args, format: OutFormat | None = None,
                                 f"{type(result).__name__}")
     path = Path(path)
     fmt = output_format(path, format)
-    if gltf_layout not in ("split", "portable"):
-        raise BadParameterError(f"unknown glTF layout {gltf_layout!r}; choose split or portable")
+    check_gltf_layout(gltf_layout)
     mesh = result.mesh
     if source is None:
         source = given.path if given is not None and given.path else mesh.path
@@ -349,7 +360,8 @@ def save(*args, format: OutFormat | None = None,
         else:
             digest = None
             record["layout"] = gltf_layout
-            arrays = dict(normalize=result.normalize, eta=result.eta, highlight=result.highlight,
+            arrays = dict(normalize=result.normalize, eta=result.eta, bound=result.bound,
+                          highlight=result.highlight,
                           vertex_normals32=result.vertex_normals,
                           corner_normals32=result.corner_normals)
             if asset.provenance.document is not None:

@@ -9,6 +9,7 @@ written (main output first, then its companions), so that resume can check them.
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +17,12 @@ import numpy as np
 from ..bake import SCHEMA_VERSION, BakeParameters, FileBake, json_safe
 from ..bake import bake_file as _bake_file
 from ..bake.save import _input_stamp as input_stamp
+from ..bake.save import check_gltf_layout
 from ..guard import flags_digest
 
 __all__ = ["FileBake", "bake_file", "flags_digest", "SCHEMA_VERSION", "BakeParameters",
-           "json_safe", "input_stamp", "GLTF_FORMATS", "read_output_record"]
+           "json_safe", "input_stamp", "GLTF_FORMATS", "read_output_record",
+           "check_gltf_layout"]
 
 GLTF_FORMATS = ("gltf", "glb")
 

@@ -15,7 +15,7 @@ from typing import Literal
 
 from ..errors import BadParameterError, MeshtoolError
 from ..io.remote import is_url
-from ._bake import BakeParameters, bake_file, file_entries
+from ._bake import BakeParameters, bake_file, check_gltf_layout, file_entries
 from .engine import run_files
 from .inputs import input_bytes
 from .plan import OUT_FORMATS, output_format, plan_batch
@@ -178,7 +178,8 @@ def _bake_params(criterion, threshold, normals, crease_angle_deg, scene):
 
 def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float | None = None,
                normals: NormalsMode = "auto", crease_angle_deg: float | str | None = "auto",
-               format: OutFormat = "same", gltf_layout: Literal["split", "portable"] = "split",
+               format: OutFormat = "same",
+               gltf_layout: Literal["split", "portable", "features"] = "split",
                jobs: int | None = None, overwrite: bool = False, scene=None,
                summary: bool = True, progress=None, executor=None, asset_root=None,
                skip_outside_resources: bool = False) -> list[FileResult]:
@@ -197,7 +198,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         None or degrees).
     format : {"same", "ply", "glb", "gltf"}
         ``same``: glTF in, glTF out (same extension); everything else to binary PLY.
-    gltf_layout : {"split", "portable"}
+    gltf_layout : {"split", "portable", "features"}
+        docs/schema.md.
     jobs : int, optional
         Worker processes (default: the cores; 1 = in this process). Safe from a script's top
         level: the workers never run the calling script again.
@@ -234,8 +236,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
     """
     if format not in OUT_FORMATS:
         raise BadParameterError(f"unknown output format {format!r}; choose ply, glb, gltf or same")
-    if gltf_layout not in ("split", "portable"):
-        raise BadParameterError(f"unknown glTF layout {gltf_layout!r}; choose split or portable")
+    check_gltf_layout(gltf_layout)
     params, scene_obj = _bake_params(criterion, threshold, normals, crease_angle_deg, scene)
     remote_out = is_url(outdir)
     outdir = str(outdir).rstrip("/") if remote_out else Path(os.path.abspath(outdir))

@@ -27,9 +27,11 @@ from ._options import batch_options, echo_error, echo_warnings, normals_options,
 @normals_options
 @click.option("--format", "fmt", type=click.Choice(["same", "ply", "glb", "gltf"]), default="same",
               show_default=True, help="same: glTF in, glTF out; everything else to binary PLY.")
-@click.option("--gltf-layout", type=click.Choice(["split", "portable"]), default="split",
-              show_default=True,
-              help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE.")
+@click.option("--gltf-layout", type=click.Choice(["split", "portable", "features"]),
+              default="split", show_default=True,
+              help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE; "
+                   "features: the flag as an EXT_mesh_features feature ID (_FEATURE_ID_0), "
+                   "_ETA/_BOUND as EXT_structural_metadata property attributes.")
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file (lights, cameras, materials) for the specular guard.")
 @click.option("--asset-root", type=click.Path(file_okay=False), default=None, metavar="DIR",

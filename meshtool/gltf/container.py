@@ -88,24 +88,26 @@ def glb_json_length(head: bytes) -> int | None:
     return clen if ctype == CHUNK_JSON else None
 
 
-def glb_bytes(json_bytes: bytes, blob: bytes | None) -> list:
+def glb_bytes(json_bytes: bytes, blob: bytes | None, *, align: int = 4) -> list:
     """The pieces of a GLB file (header, JSON chunk, BIN chunk), to be written in order.
 
     Parameters
     ----------
     json_bytes : bytes
-        UTF-8 JSON; padded here with spaces to 4 bytes.
+        UTF-8 JSON; padded here with spaces so that the BIN chunk starts on ``align`` bytes.
     blob : bytes or None
-        The BIN chunk; padded here with zeros to 4 bytes. None or empty: no BIN chunk.
+        The BIN chunk; padded here with zeros to ``align`` bytes. None or empty: no BIN chunk.
+    align : {4, 8}
+        4 (glTF) or 8 (EXT_structural_metadata: chunks end on 8-byte boundaries of the file).
 
     Returns
     -------
     list of bytes
     """
-    js = bytes(json_bytes) + b" " * (-len(json_bytes) % 4)
+    js = bytes(json_bytes) + b" " * (-(20 + len(json_bytes)) % align)
     parts = [None, struct.pack("<II", len(js), CHUNK_JSON), js]
     if blob:
-        pad = b"\0" * (-len(blob) % 4)
+        pad = b"\0" * (-len(blob) % align)
         parts += [struct.pack("<II", len(blob) + len(pad), CHUNK_BIN), blob, pad]
     total = 12 + sum(len(p) for p in parts[1:])
     parts[0] = struct.pack("<4sII", GLB_MAGIC, 2, total)

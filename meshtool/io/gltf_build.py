@@ -13,7 +13,9 @@ it is given (schema "meshtool/1", docs/schema.md). No flag is decided here.
 * Structure: one node and mesh per OBJ group (one mesh named after the file without groups),
   one primitive per material (OBJ ``usemtl``, PLY ``texnumber``); split layout: each
   primitive as the normalize group (a clone of its material) and the skip group; portable:
-  unwelded with ``_ETA`` / ``_NORMALIZE``.
+  unwelded with ``_ETA`` / ``_NORMALIZE``; features: one primitive with the flag as an
+  EXT_mesh_features feature ID, vertices split where the flags differ
+  (:mod:`meshtool.gltf.features`).
 * Materials: the asset's PBR-ish records (OBJ ``mtl``: ``Kd`` + ``d`` -> baseColorFactor,
   ``map_Kd`` -> baseColorTexture, ``Ke`` / ``map_Ke`` -> emissive, ``Ns`` -> roughness);
   textures embedded in a GLB or copied next to a .gltf. A mesh without materials gets a rough
@@ -34,7 +36,9 @@ from ..gltf.accessors import ARRAY_BUFFER, FLT_MAX, BufferBuilder
 from ..gltf.document import MIME_TYPES
 from .asset_ply import WriteReport
 from .companions import image_name
-from .gltf_edit import Materials, b64, primitive_record, split_primitive, write_document
+from ..gltf import features
+from .gltf_edit import (Materials, b64, features_primitive, primitive_record, split_primitive,
+                        write_document)
 from .vertex_split import split_by_corners, unit_placeholder
 
 __all__ = ["write_built", "stand_in_material"]
@@ -255,7 +259,8 @@ def _materials(asset: Asset, out: BufferBuilder, stem: str, dropped, warnings):
 
 
 def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, normalize, eta,
-                highlight, vertex_normals32, corner_normals32, record=None) -> WriteReport:
+                highlight, vertex_normals32, corner_normals32, bound=None,
+                record=None) -> WriteReport:
     """Write a new glTF document for a non-glTF asset with the given flags per face.
 
     Parameters are those of :func:`meshtool.io.gltf_edit.write_baked`.
@@ -284,7 +289,9 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
             corner_arrays.append(c.values)
     if corner_normals32 is not None:
         corner_arrays.append(np.ascontiguousarray(corner_normals32, dtype=np.float32))
-    if corner_arrays and layout == "split":
+    if layout == "features":                  # vertices split where the flags differ
+        corner_arrays.append(np.repeat(np.asarray(normalize, dtype=np.uint8)[:, None], 3, 1))
+    if corner_arrays and layout in ("split", "features"):
         faces_out, src_v, first = split_by_corners(faces, *corner_arrays)
     else:
         faces_out, src_v, first = faces, None, None
@@ -311,10 +318,13 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
         got = getattr(asset, what)
         if got:
             dropped.append(f"{len(got)} {what} of the input (glTF has no place for them)")
-    if layout == "split":
+    if layout in ("split", "features"):
         acc = _vertex_accessors(out, asset, chans, src_v, first)
         acc["NORMAL"] = out.accessor(vn, "VEC3", target=ARRAY_BUFFER)
         n_vert = len(vn)
+    if layout == "features":
+        feature_acc = features.feature_accessors(out, faces_out, normalize, eta, bound, n_vert)
+        prop_attr = features.declare_metadata(js)
     mats_clone = Materials(js)
     for mesh_name, sel in _groups(asset):
         prims, info = [], []
@@ -331,6 +341,10 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
                         "material": material}
                 prims.extend(split_primitive(out, mats_clone, prim, faces_out[fsel], nz,
                                              acc["NORMAL"], n_vert, k))
+            elif layout == "features":
+                prim = {"attributes": dict(acc), "indices": out.indices(faces_out[fsel], n_vert),
+                        "mode": 4, "material": material}
+                prims.append(features_primitive(prim, feature_acc, prop_attr, k, nz))
             else:
                 prims.append(_portable(out, asset, chans, faces, fsel, nz, eta, vn,
                                        corner_normals32, material, k))

@@ -18,6 +18,11 @@ Layouts
 ``portable``
     Each canonical triangle primitive is unwelded (3 vertices per face, every attribute and
     morph target gathered) and gets float vertex attributes ``_ETA`` and ``_NORMALIZE``.
+``features``
+    Each canonical triangle primitive stays one primitive; its vertices are split only where
+    the flags (and crease-split normals) of the faces that use them differ, every attribute
+    and morph target gathered; the flag is an EXT_mesh_features feature ID, ``_ETA`` and
+    ``_BOUND`` EXT_structural_metadata property attributes (:mod:`meshtool.gltf.features`).
 """
 
 from __future__ import annotations
@@ -35,16 +40,17 @@ import numpy as np
 
 from ..asset import Asset
 from ..gltf.accessors import (ARRAY_BUFFER, FLT_MAX, BufferBuilder, read_accessor)
+from ..gltf import features
 from ..gltf.container import glb_bytes
 from ..gltf.document import MIME_TYPES, Document, image_bytes
 from ..gltf.materials import clone_material
 from .asset_ply import WriteReport
 from .atomic import atomic_path, atomic_write_bytes
 from .companions import companion_name, write_companions
-from .vertex_split import split_corners, unit_placeholder
+from .vertex_split import split_by_corners, split_corners, unit_placeholder
 
 __all__ = ["write_baked", "ply_dropped", "Materials", "split_primitive", "write_document",
-           "b64", "primitive_record"]
+           "b64", "primitive_record", "features_primitive"]
 
 
 def b64(arr) -> str:
@@ -160,8 +166,8 @@ def _normal_accessor(doc: Document, out: _Out, nrm_acc, vn32) -> int:
 
 
 def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, normalize, eta,
-                highlight, vertex_normals32, corner_normals32, meshes_transform_warning=(),
-                record: dict | None = None) -> WriteReport:
+                highlight, vertex_normals32, corner_normals32, bound=None,
+                meshes_transform_warning=(), record: dict | None = None) -> WriteReport:
     """Write a glTF asset's document with the given flags per canonical face.
 
     Parameters
@@ -170,7 +176,7 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
     asset : Asset
         From :func:`meshtool.io.gltf_read.read_gltf` (``provenance.document`` is edited).
     fmt : {"glb", "gltf"}
-    layout : {"split", "portable"}
+    layout : {"split", "portable", "features"}
     params : dict
         The bake parameters (mesh extras).
     normalize : (F,) bool
@@ -179,6 +185,8 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
     vertex_normals32 : (V, 3) float32 or None
     corner_normals32 : (F, 3, 3) float32 or None
         The normals the flags hold for (one of the two).
+    bound : (F,) float or None
+        The bound per face (the features layout's ``_BOUND``).
     meshes_transform_warning : tuple of int
         Meshes whose flags are all 1 because of a transform (recorded in their extras).
     record : dict, optional
@@ -197,6 +205,10 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
         by_mesh.setdefault(cp.mesh, {})[cp.primitive] = cp
     normal_of: dict = {}
     index_cache: dict = {}
+    prop_attr = features.declare_metadata(out.doc) if layout == "features" else None
+    if layout == "features" and prop_attr is None:
+        warnings.append("_ETA and _BOUND are not declared as EXT_structural_metadata property "
+                        "attributes: the input's metadata schema is external (schemaUri)")
     for mi, mesh in enumerate(out.doc.get("meshes") or []):
         canon = by_mesh.get(mi)
         if not canon:
@@ -232,6 +244,12 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
                 else:
                     new_prims.extend(_split_creased(doc, out, mats, prim, t, nz,
                                                     corner_normals32[s:e], pi, warnings))
+            elif layout == "features":
+                vs, vc = cp.vertex_start, cp.vertex_count
+                vn = None if vertex_normals32 is None else vertex_normals32[vs:vs + vc]
+                cn = None if corner_normals32 is None else corner_normals32[s:e]
+                new_prims.append(_features_edit(doc, out, prim, t, nz, eta[s:e], bound[s:e],
+                                                vn, cn, pi, prop_attr, warnings))
             else:
                 corners = corner_normals32[s:e] if corner_normals32 is not None else \
                     vertex_normals32[cp.vertex_start:cp.vertex_start + cp.vertex_count][t]
@@ -264,6 +282,43 @@ def _split_creased(doc, out, mats, prim, t, nz, cn32, pi, warnings):
                          for name, acc in tg.items()} for tg in prim["targets"]]
     nacc = out.accessor(vn, "VEC3", target=ARRAY_BUFFER)
     return split_primitive(out, mats, p, faces, nz, nacc, len(src_v), pi)
+
+
+def _features_edit(doc, out, prim, t, nz, eta, bound, vn32, cn32, pi, prop_attr, warnings):
+    """The features layout of one primitive: vertices split where the flags (and the corner
+    normals, when crease-split) differ; every attribute and morph target gathered."""
+    arrays = [np.repeat(nz.astype(np.uint8)[:, None], 3, axis=1)]
+    if cn32 is not None:
+        arrays.append(np.ascontiguousarray(cn32, dtype=np.float32))
+    faces, src_v, first = split_by_corners(t, *arrays)
+    if cn32 is not None:
+        vn = np.ascontiguousarray(cn32, dtype=np.float32).reshape(-1, 3)[first]
+    else:
+        vn = np.asarray(vn32, dtype=np.float32)[src_v]
+    vn, n_bad = unit_placeholder(vn)
+    if n_bad:
+        warnings.append(f"{n_bad} vertices without a defined normal are written with NORMAL "
+                        "(0, 0, 1) (glTF requires unit normals; their faces normalize)")
+    p = features.strip_features(copy.deepcopy(prim))
+    p["attributes"] = {name: _gather(doc, out, acc, src_v, name == "POSITION")
+                       for name, acc in p["attributes"].items() if name != "NORMAL"}
+    p["attributes"]["NORMAL"] = out.accessor(vn, "VEC3", target=ARRAY_BUFFER)
+    if "targets" in prim:
+        p["targets"] = [{name: _gather(doc, out, acc, src_v, name == "POSITION")
+                         for name, acc in tg.items()} for tg in prim["targets"]]
+    p["indices"] = out.indices(faces, len(src_v))
+    p["mode"] = 4
+    acc = features.feature_accessors(out, faces, nz, eta, bound, len(src_v))
+    return features_primitive(p, acc, prop_attr, pi, nz)
+
+
+def features_primitive(prim: dict, accessors: dict, prop_attr, pi: int, normalize) -> dict:
+    """A primitive of the features layout: meshtool's feature IDs and property attributes
+    (:func:`meshtool.gltf.features.mark_primitive`) and its ``extras.meshtool``."""
+    features.mark_primitive(prim, accessors, prop_attr)
+    return _with_meshtool_extras(prim, {"layout": "features", "source_primitive": pi,
+                                        "faces": int(len(normalize)),
+                                        "faces_normalize": int(np.sum(normalize))})
 
 
 def _portable_primitive(doc, out, prim, tris, normalize, eta, corner_normals32, pi, warnings):
@@ -343,6 +398,9 @@ def write_document(doc: Document | None, out: BufferBuilder, dst: Path, fmt: str
             img.pop("bufferView", None)
             companions.append((safe, data))
     blob = out.blob()
+    # EXT_structural_metadata asks for 8-byte aligned GLB chunks (its 64-bit property types)
+    align = 8 if features.STRUCTURAL_METADATA in (js.get("extensionsUsed") or []) else 4
+    blob += b"\0" * (-len(blob) % align)
     dst.parent.mkdir(parents=True, exist_ok=True)
     if fmt == "glb":
         if blob:
@@ -350,7 +408,7 @@ def write_document(doc: Document | None, out: BufferBuilder, dst: Path, fmt: str
         else:
             js.pop("buffers", None)
         text = json.dumps(js, separators=(",", ":"), allow_nan=False).encode("utf-8")
-        parts = glb_bytes(text, blob)
+        parts = glb_bytes(text, blob, align=align)
         with atomic_path(dst) as tmp:
             with open(tmp, "wb") as fh:
                 for part in parts:

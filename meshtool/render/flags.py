@@ -9,6 +9,7 @@ import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
 from ..gltf import read_accessor, read_document, read_json
+from ..gltf.features import face_flags, flag_attribute
 
 __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh", "read_ply",
            "flag_values"]
@@ -87,7 +88,9 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
     Split layout: the flag is the primitive's ``extras.meshtool.normalize`` (bool). Portable
     layout: with ``values=True``, the (n,) bool per local face read from the unwelded
     ``_NORMALIZE`` vertex attribute (one value per corner, the first corner's is used), else
-    True as a placeholder.
+    True as a placeholder. Features layout: the same from meshtool's EXT_mesh_features
+    feature IDs (:func:`meshtool.gltf.features.flag_attribute`: found with or without the
+    extension object and the extras, which optimizers drop), a face normalize unless its three corners hold ID 0.
     """
     p = Path(path)
     if p.suffix.lower() not in (".gltf", ".glb"):
@@ -98,6 +101,10 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
     for mi, m in enumerate(doc.get("meshes") or []):
         prims = m.get("primitives") if isinstance(m, dict) else None
         for pi, prim in enumerate(prims or []):
+            if isinstance(prim, dict) and flag_attribute(prim) is not None:
+                src = read_document(p) if src is None and values else src
+                table[(mi, pi)] = face_flags(src, prim) if values else True
+                continue
             ex = prim.get("extras") if isinstance(prim, dict) else None
             mt = ex.get("meshtool") if isinstance(ex, dict) else None
             if not isinstance(mt, dict):
@@ -121,7 +128,8 @@ def read_gltf_flags(path, mesh) -> np.ndarray | None:
 
     Split layout: every primitive carries ``extras.meshtool.normalize`` (SCHEMA.md) and the
     face's primitive (``mesh.face_source``) gives its flag. Portable layout: the unwelded
-    ``_NORMALIZE`` vertex attribute, per local face. None when the file is not a meshtool
+    ``_NORMALIZE`` vertex attribute, per local face; features layout: the feature IDs, per
+    local face. None when the file is not a meshtool
     bake; faces of primitives without flags count as normalize = 1.
     """
     src = getattr(mesh, "face_source", None)
@@ -148,8 +156,8 @@ def read_gltf_flags(path, mesh) -> np.ndarray | None:
 def load_for_render(path, *, normals: str = "auto", crease_angle_deg="auto"):
     """Load a mesh with :func:`meshtool.load`, and the flags baked into it, if any.
 
-    With baked flags (a PLY with a ``normalize`` face property, or a glTF in the "split"
-    layout) the file's normals are used (``normals="file"``): the flags are valid only for the
+    With baked flags (a PLY with a ``normalize`` face property, or a glTF in any layout) the
+    file's normals are used (``normals="file"``): the flags are valid only for the
     normals they were baked from. Returns ``(mesh, flags or None)``.
     """
     flags = read_baked_flags(path)
