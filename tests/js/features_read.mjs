@@ -53,7 +53,13 @@ const args = process.argv.slice(2);
 let writeDir = null;
 if (args[0] === "--write") { writeDir = args[1]; args.splice(0, 2); await mkdir(writeDir, { recursive: true }); }
 for (const file of args) {
-  const document = await io.read(file);
+  let document;
+  try {
+    document = await io.read(file);
+  } catch (err) {        // e.g. an image kept as an external reference it cannot find
+    process.stdout.write(JSON.stringify({ file, error: String(err.message) }) + "\n");
+    continue;
+  }
   const prims = [];
   document.getRoot().listMeshes().forEach((mesh, mi) => mesh.listPrimitives().forEach((prim, pi) => {
     if (prim.getMode() !== 4) return;
