@@ -14,7 +14,8 @@ python -m pip install -q --upgrade pip >/dev/null
 if [ "${1:-}" = "--test" ]; then
   python -m pip install -q -e '.[test]'
   # npm: every package of tests/js/package.json at its pinned version (validator, three.js,
-  # gltf-transform, meshoptimizer); reinstalled from package-lock.json when one is missing.
+  # gltf-transform and its CLI, meshoptimizer, gltfpack: the readers and the downstream tools of
+  # scripts/survival.py); reinstalled from package-lock.json when one is missing.
   if command -v npm >/dev/null 2>&1 && ! (cd tests/js && node -e '
       const deps = require("./package.json").dependencies;
       for (const [name, version] of Object.entries(deps)) {

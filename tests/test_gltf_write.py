@@ -411,7 +411,8 @@ def test_features_flags_equal_recomputation_from_stored_normals(src, baked):
             assert sets == [{"featureCount": 2, "attribute": 0, "label": "meshtool_normalize"}]
             t = primitive_triangles(out, prim)
             ids = read_accessor(out, prim["attributes"]["_FEATURE_ID_0"], raw=True).ravel()
-            assert ids.dtype == np.uint8 and len(t) == mt["faces"]
+            assert ids.dtype == np.float32 and set(np.unique(ids)) <= {0.0, 1.0}
+            assert len(t) == mt["faces"]
             assert np.all(ids[t] == ids[t][:, :1])                 # constant over each face
             normals = read_accessor(out, prim["attributes"]["NORMAL"], raw=True)
             pos = read_accessor(out, prim["attributes"]["POSITION"])

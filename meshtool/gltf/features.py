@@ -6,8 +6,8 @@ Both extensions are Cesium vendor extensions with the status *Draft* (CesiumGS/g
 optional (``extensionsUsed``, never ``extensionsRequired``), so a reader without them still
 draws the mesh.
 
-* ``_FEATURE_ID_n`` (UNSIGNED_BYTE SCALAR, not normalized; n is 0 unless the input already
-  has feature-ID attributes): 1 = normalize, 0 = may skip, equal on the three corners of every
+* ``_FEATURE_ID_n`` (FLOAT SCALAR, integer values; n is 0 unless the input already has
+  feature-ID attributes): 1 = normalize, 0 = may skip, equal on the three corners of every
   face. The primitive's ``EXT_mesh_features.featureIds`` entry says so: ``featureCount`` 2,
   ``label`` :data:`LABEL`, ``attribute`` n.
 * ``_ETA`` and ``_BOUND`` (FLOAT32 SCALAR): per vertex the largest value among the faces
@@ -116,8 +116,10 @@ def feature_accessors(out, faces, normalize, face_eta, face_bound, n_vertices: i
     face_eta, face_bound : (F,) float
     """
     faces = np.asarray(faces, dtype=np.int64)
-    ids = np.zeros(n_vertices, dtype=np.uint8)
-    ids[faces.reshape(-1)] = np.repeat(np.asarray(normalize, dtype=np.uint8), 3)
+    # FLOAT, which the spec allows for feature IDs: the same 4 bytes a padded UNSIGNED_BYTE
+    # takes, and Blender 5.0's importer fails on an UNSIGNED_BYTE custom attribute
+    ids = np.zeros(n_vertices, dtype=np.float32)
+    ids[faces.reshape(-1)] = np.repeat(np.asarray(normalize, dtype=np.float32), 3)
     return {"ids": out.accessor(ids.reshape(-1, 1), "SCALAR", target=ARRAY_BUFFER),
             "_ETA": out.accessor(vertex_max(faces, face_eta, n_vertices), "SCALAR",
                                  target=ARRAY_BUFFER),
