@@ -354,12 +354,15 @@ def verify_unsafe(paths, verify_path=None) -> dict:
 # the matrix
 
 def run_matrix(inputs, outdir: Path, rows=ROWS, steps=tuple(STEPS), verify_path=None,
-               log=print) -> dict:
+               log=print, json_path=None) -> dict:
     """Every input in every row through every step: ``{"cells": [...], "rows", "steps"}``,
-    one cell per (input, row, step) with the survival counts, the output and any error."""
+    one cell per (input, row, step) with the survival counts, the output and any error
+    (written to ``json_path`` after each input as well)."""
     rows = [r for r in rows if r != "usd" or usd_available()]
     cells = []
+    found_verify = False
     for src in inputs:
+        first = len(cells)
         src = Path(src)
         for row in rows:
             base = outdir / src.stem / row
@@ -384,12 +387,17 @@ def run_matrix(inputs, outdir: Path, rows=ROWS, steps=tuple(STEPS), verify_path=
                     cell.update(status="err", error=str(exc)[:300])
                 log(f"{src.name} {row} {name}: {cell.get('fraction', cell['status'])}")
                 cells.append(cell)
-    unsafe = verify_unsafe([c["output"] for c in cells if c.get("output")], verify_path)
-    for c in cells:
-        if c.get("output") in unsafe:
-            c["unsafe"] = unsafe[c["output"]]
-    return {"rows": list(rows), "steps": list(steps), "cells": cells,
-            "verify": bool(unsafe)}
+        unsafe = verify_unsafe([c["output"] for c in cells[first:] if c.get("output")],
+                               verify_path)
+        found_verify |= bool(unsafe)
+        for c in cells[first:]:
+            if c.get("output") in unsafe:
+                c["unsafe"] = unsafe[c["output"]]
+        matrix = {"rows": list(rows), "steps": list(steps), "cells": cells,
+                  "verify": found_verify}
+        if json_path:
+            Path(json_path).write_text(json.dumps(matrix, indent=1))
+    return {"rows": list(rows), "steps": list(steps), "cells": cells, "verify": found_verify}
 
 
 def table(matrix: dict) -> str:
@@ -446,9 +454,7 @@ def main(argv=None) -> int:
         ap.error(f"unknown steps {unknown}; choose from {list(STEPS)}")
     m = run_matrix([Path(p) for p in args.inputs] or default_inputs(), Path(args.output),
                    rows=[r for r in args.rows.split(",") if r], steps=steps,
-                   verify_path=args.verify_path)
-    if args.json:
-        Path(args.json).write_text(json.dumps(m, indent=1))
+                   verify_path=args.verify_path, json_path=args.json)
     print(table(m))
     return 0
 

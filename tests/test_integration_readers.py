@@ -36,7 +36,7 @@ NPM_PACKAGES = ("three", "@gltf-transform/core", "@gltf-transform/extensions",
                 "@gltf-transform/functions", "meshoptimizer")
 GLTF_INPUTS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", ".glb")]
 SCRIPTS = [JS / "three_split.mjs", JS / "gltf_transform_split.mjs", BLENDER_SCRIPT,
-           BLENDER_USD_SCRIPT, REPO / "tests" / "usd_flags.py"]
+           BLENDER_USD_SCRIPT, REPO / "tests" / "usd_flags.py", JS / "features_read.mjs"]
 
 
 # ---------------------------------------------------------------------------------------------
