@@ -29,8 +29,8 @@ sv = _survival()
 
 
 def test_matcher_counts_moved_missing_and_flipped_faces():
-    #  reference: 4 faces at x = 0, 1, 2, 3 with flags 1 0 1 0
-    ref = sv.FaceFlags(np.array([[x, 0.0, 0.0] for x in range(4)]),
+    #  reference: 4 faces at x = 0, 1, 2, 3 (y = x / 2, z = 1) with flags 1 0 1 0
+    ref = sv.FaceFlags(np.array([[x, x / 2, 1.0] for x in range(4)]),
                        np.array([1, 0, 1, 0], np.int8), extent=3.0)
     same = sv.FaceFlags(ref.centroids + 1e-5, ref.flags.copy(), 3.0)
     assert sv.survival(ref, same)["fraction"] == 1.0
