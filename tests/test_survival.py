@@ -53,16 +53,16 @@ def _tools():
 
 
 def test_small_matrix_features_survive_where_split_does_not(tmp_path, shared_meshes):
-    """Box.glb x {split, features} x {gltfpack default, gltfpack -ke, gltf-transform weld,
-    trimesh GLB}: features keeps every flag through all four; split keeps them only with -ke
-    (gltfpack's default merges the two groups away) and through weld, and trimesh drops its
-    primitive extras."""
+    """Box.glb x {split, portable, features} x {gltfpack default, gltfpack -ke, gltf-transform
+    weld, trimesh GLB, pymeshlab PLY}: features keeps every flag through the first four; split
+    keeps them only with -ke (gltfpack's default merges the two groups away) and through weld,
+    and trimesh drops its primitive extras; portable keeps them through weld only."""
     _tools()
     src = shared_meshes / "gltf" / "Box-glTF-Binary" / "Box.glb"
     if not src.is_file():
         pytest.skip("Box.glb not in the shared set")
     steps = ("gltfpack", "gltfpack -ke", "gt weld", "trimesh GLB", "pymeshlab PLY")
-    m = sv.run_matrix([src], tmp_path, rows=("split", "features"), steps=steps,
+    m = sv.run_matrix([src], tmp_path, rows=("split", "portable", "features"), steps=steps,
                       log=lambda *_: None)
     got = {(c["row"], c["step"]): c for c in m["cells"]}
     assert all(c["status"] == "ok" for c in got.values()), \
@@ -72,9 +72,11 @@ def test_small_matrix_features_survive_where_split_does_not(tmp_path, shared_mes
     assert frac[("split", "gltfpack -ke")] == 1.0 and frac[("split", "gt weld")] == 1.0
     assert frac[("split", "gltfpack")] == 0.0 and frac[("split", "trimesh GLB")] == 0.0
     assert frac[("features", "pymeshlab PLY")] == 0.0        # a PLY without a normalize
+    # the portable flags after weld: indexed now, read through its triangles
+    assert frac[("portable", "gt weld")] == 1.0 and frac[("portable", "gltfpack -ke")] == 0.0
     assert all(c["faces"] == 12 for c in got.values())
     text = sv.table(m)
-    assert "| features | 100% | 100% | 100% | 100% | 0% |" in text.splitlines()[3], text
+    assert "| features | 100% | 100% | 100% | 100% | 0% |" in text.splitlines()[4], text
 
 
 def test_steps_that_do_not_read_a_format_are_not_applicable(tmp_path):

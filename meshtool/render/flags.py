@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
-from ..gltf import read_accessor, read_document, read_json
+from ..gltf import primitive_triangles, read_accessor, read_document, read_json
 from ..gltf.features import face_flags, flag_attribute
 
 __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh", "read_ply",
@@ -112,9 +112,9 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
     """{(mesh index, primitive index): flag} of a baked glTF ({} when none).
 
     Split layout: the flag is the primitive's ``extras.meshtool.normalize`` (bool). Portable
-    layout: with ``values=True``, the (n,) bool per local face read from the unwelded
-    ``_NORMALIZE`` vertex attribute (one value per corner, the first corner's is used), else
-    True as a placeholder. Features layout: the same from meshtool's EXT_mesh_features
+    layout: with ``values=True``, the (n,) bool per local face read from the ``_NORMALIZE``
+    vertex attribute through the primitive's triangles (unwelded as written, indexed after a
+    tool welded it; normalize unless all three corners hold 0), else True as a placeholder. Features layout: the same from meshtool's EXT_mesh_features
     feature IDs (:func:`meshtool.gltf.features.flag_attribute`: found with or without the
     extension object and the extras, which optimizers drop), a face normalize unless its three corners hold ID 0.
     """
@@ -145,7 +145,9 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
                     continue
                 src = read_document(p) if src is None else src
                 v = np.asarray(read_accessor(src, acc), dtype=np.float64).reshape(-1)
-                table[(mi, pi)] = flag_values(v[0::3])
+                # by the triangles: a tool may have indexed it (gltf-transform weld, join)
+                tris = primitive_triangles(src, prim)
+                table[(mi, pi)] = flag_values(v[tris]).any(axis=1)
     return table
 
 
