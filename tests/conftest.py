@@ -34,3 +34,16 @@ def ctrl_c_live() -> None:
     may start the suite) inherits SIGINT ignored, and Python then never raises
     KeyboardInterrupt: the test would test nothing."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def survival_module():
+    """scripts/survival.py as a module (the survival matrix and its face matcher)."""
+    import importlib.util
+    import sys
+    if "survival" not in sys.modules:
+        path = Path(__file__).resolve().parent.parent / "scripts" / "survival.py"
+        spec = importlib.util.spec_from_file_location("survival", path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["survival"] = mod        # dataclasses look their module up while defined
+        spec.loader.exec_module(mod)
+    return sys.modules["survival"]

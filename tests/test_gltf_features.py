@@ -10,20 +10,18 @@ and the recomputation from the stored normals are in tests/test_gltf_write.py.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
 import struct
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import meshtool
-from conftest import shared_mesh_files
+from conftest import shared_mesh_files, survival_module
 from meshtool.cli import main
 from meshtool.errors import BadParameterError
 from meshtool.gltf import Document, read_document
@@ -38,14 +36,7 @@ GLTF_INPUTS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", "
 
 
 def _survival():
-    """scripts/survival.py as a module (its face matcher)."""
-    if "survival" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("survival",
-                                                      REPO / "scripts" / "survival.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules["survival"] = mod        # dataclasses look their module up while defined
-        spec.loader.exec_module(mod)
-    return sys.modules["survival"]
+    return survival_module()
 
 
 def _need(*packages):

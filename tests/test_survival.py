@@ -4,25 +4,19 @@ and the face matcher on hand-made cases."""
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import survival_module
+
 REPO = Path(__file__).resolve().parent.parent
 
 
 def _survival():
-    if "survival" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("survival",
-                                                      REPO / "scripts" / "survival.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules["survival"] = mod        # dataclasses look their module up while defined
-        spec.loader.exec_module(mod)
-    return sys.modules["survival"]
+    return survival_module()
 
 
 sv = _survival()
