@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
-from ..gltf import read_accessor, read_document, read_json
+from ..gltf import primitive_triangles, read_accessor, read_document, read_json
+from ..gltf.features import face_flags, flag_attribute
 
 __all__ = ["read_baked_flags", "read_gltf_flags", "load_for_render", "load_mesh", "read_ply",
            "flag_values", "bake_for_render", "gltf_primitive_extras", "ply_header_mentions"]
@@ -121,25 +122,44 @@ def _gltf_primitive_flags(path, *, values: bool = False) -> dict:
     """{(mesh index, primitive index): flag} of a baked glTF ({} when none).
 
     Split layout: the flag is the primitive's ``extras.meshtool.normalize`` (bool). Portable
-    layout: with ``values=True``, the (n,) bool per local face read from the unwelded
-    ``_NORMALIZE`` vertex attribute (one value per corner, the first corner's is used), else
-    True as a placeholder.
+    layout: with ``values=True``, the (n,) bool per local face read from the ``_NORMALIZE``
+    vertex attribute through the primitive's triangles (unwelded as written, indexed after a
+    tool welded it; normalize unless all three corners hold 0), else True as a placeholder. Features layout: the same from meshtool's EXT_mesh_features
+    feature IDs (:func:`meshtool.gltf.features.flag_attribute`: found with or without the
+    extension object and the extras, which optimizers drop), a face normalize unless its three corners hold ID 0.
     """
     p = Path(path)
+    if p.suffix.lower() not in (".gltf", ".glb"):
+        return {}
+    doc = read_json(p)
     table = {}
     src = None
-    for (mi, pi), (mt, prim) in gltf_primitive_extras(p).items():
-        flag = mt.get("normalize")
-        acc = (prim.get("attributes") or {}).get("_NORMALIZE")
-        if isinstance(flag, bool):
-            table[(mi, pi)] = flag
-        elif mt.get("layout") == "portable" and isinstance(acc, int):
-            if not values:
-                table[(mi, pi)] = True
+    for mi, m in enumerate(doc.get("meshes") or []):
+        prims = m.get("primitives") if isinstance(m, dict) else None
+        for pi, prim in enumerate(prims or []):
+            if not isinstance(prim, dict):
                 continue
-            src = read_document(p) if src is None else src
-            v = np.asarray(read_accessor(src, acc), dtype=np.float64).reshape(-1)
-            table[(mi, pi)] = flag_values(v[0::3])
+            if flag_attribute(prim) is not None:
+                src = read_document(p) if src is None and values else src
+                table[(mi, pi)] = face_flags(src, prim) if values else True
+                continue
+            ex = prim.get("extras")
+            mt = ex.get("meshtool") if isinstance(ex, dict) else None
+            if not isinstance(mt, dict):
+                continue
+            flag = mt.get("normalize")
+            acc = (prim.get("attributes") or {}).get("_NORMALIZE")
+            if isinstance(flag, bool):
+                table[(mi, pi)] = flag
+            elif mt.get("layout") == "portable" and isinstance(acc, int):
+                if not values:
+                    table[(mi, pi)] = True
+                    continue
+                src = read_document(p) if src is None else src
+                v = np.asarray(read_accessor(src, acc), dtype=np.float64).reshape(-1)
+                # by the triangles: a tool may have indexed it (gltf-transform weld, join)
+                tris = primitive_triangles(src, prim)
+                table[(mi, pi)] = flag_values(v[tris]).any(axis=1)
     return table
 
 
@@ -166,7 +186,8 @@ def read_gltf_flags(path, mesh) -> np.ndarray | None:
 
     Split layout: every primitive carries ``extras.meshtool.normalize`` (SCHEMA.md) and the
     face's primitive (``mesh.face_source``) gives its flag. Portable layout: the unwelded
-    ``_NORMALIZE`` vertex attribute, per local face. None when the file is not a meshtool
+    ``_NORMALIZE`` vertex attribute, per local face; features layout: the feature IDs, per
+    local face. None when the file is not a meshtool
     bake; faces of primitives without flags count as normalize = 1.
     """
     src = getattr(mesh, "face_source", None)
@@ -193,8 +214,8 @@ def read_gltf_flags(path, mesh) -> np.ndarray | None:
 def load_for_render(path, *, normals: str = "auto", crease_angle_deg="auto"):
     """Load a mesh with :func:`meshtool.load`, and the flags baked into it, if any.
 
-    With baked flags (a PLY with a ``normalize`` face property, or a glTF in the "split"
-    layout) the file's normals are used (``normals="file"``): the flags are valid only for the
+    With baked flags (a PLY with a ``normalize`` face property, or a glTF in any layout) the
+    file's normals are used (``normals="file"``): the flags are valid only for the
     normals they were baked from. Returns ``(mesh, flags or None)``.
     """
     flags = read_baked_flags(path)
