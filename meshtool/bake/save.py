@@ -37,11 +37,13 @@ from .stored import criteria_from_stored
 __all__ = ["save", "SaveReport", "output_format", "split_corners", "bake_record",
            "ply_vertex_properties", "asset_of", "GLTF_LAYOUTS", "check_gltf_layout"]
 
-OutFormat = Literal["ply", "glb", "gltf", "same"]
+OutFormat = Literal["ply", "glb", "gltf", "usd", "usda", "usdc", "same"]
 GltfLayout = Literal["split", "portable", "features"]
 #: The glTF layouts (docs/schema.md).
 GLTF_LAYOUTS = ("split", "portable", "features")
-_OUT_EXT = (".ply", ".gltf", ".glb")
+_OUT_EXT = (".ply", ".gltf", ".glb", ".usd", ".usda", ".usdc")
+#: OpenUSD outputs (usd-core, the optional extra meshtool[usd]).
+_USD_FORMATS = ("usd", "usda", "usdc")
 
 
 @dataclass(frozen=True)
@@ -91,8 +93,9 @@ def output_format(path, fmt=None) -> str:
         if ext in _OUT_EXT:
             return ext[1:]
         raise BadParameterError(f"cannot tell the output format from extension {ext!r}", path)
-    if fmt not in ("ply", "gltf", "glb"):
-        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf or same")
+    if fmt not in ("ply", "gltf", "glb") + _USD_FORMATS:
+        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf, usd, "
+                                "usda, usdc or same")
     if ext in _OUT_EXT and ext[1:] != fmt:
         raise BadParameterError(f"format {fmt!r} contradicts the extension {ext!r} of the "
                                 "output path", path)
@@ -357,6 +360,8 @@ def save(*args, format: OutFormat | None = None,
         if fmt == "ply":
             report, stats, written = _save_ply(result, asset, path, record)
             digest = flags_digest(written)
+        elif fmt in _USD_FORMATS:
+            return _save_usd(result, path, fmt, source, asset)
         else:
             digest = None
             record["layout"] = gltf_layout
@@ -381,6 +386,18 @@ def save(*args, format: OutFormat | None = None,
     return SaveReport(path=path, files=report.files,
                       dropped=tuple(asset.dropped) + tuple(report.dropped),
                       warnings=tuple(report.warnings), stats=stats, flags_sha256=digest)
+
+
+def _save_usd(result: BakeResult, path: Path, fmt: str, source, asset: Asset) -> SaveReport:
+    """The bake as an OpenUSD stage (:func:`meshtool.usd_export.stage_input_from_bake`, the
+    writer :func:`meshtool.io.usd_write.write_usd`; docs/schema.md, OpenUSD)."""
+    from ..io.usd_write import write_usd
+    from ..usd_export import stage_input_from_bake
+    rep = write_usd(path, stage_input_from_bake(result.mesh, result, source=source), fmt=fmt)
+    files = tuple((str(f), os.path.getsize(f)) for f in (rep.path, *rep.textures))
+    return SaveReport(path=path, files=files,
+                      dropped=tuple(asset.dropped) + tuple(rep.dropped), warnings=(),
+                      stats=record_stats(result.stats.to_json()), flags_sha256=None)
 
 
 def _same_file(a, b) -> bool:

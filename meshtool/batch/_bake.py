@@ -28,7 +28,8 @@ GLTF_FORMATS = ("gltf", "glb")
 
 
 def read_output_record(path) -> dict | None:
-    """The meshtool record of an output (PLY header, glTF ``asset.extras``), or None."""
+    """The meshtool record of an output (PLY header, glTF ``asset.extras``, USD
+    ``customLayerData``), or None."""
     ext = Path(path).suffix.lower()
     if ext == ".ply":
         from ..io.ply_write import read_ply_record
@@ -36,6 +37,9 @@ def read_output_record(path) -> dict | None:
     if ext in (".gltf", ".glb"):
         from ..gltf.document import read_record
         return read_record(path)
+    if ext in (".usd", ".usda", ".usdc"):
+        from ..io.usd_read import read_usd_record
+        return read_usd_record(path)
     return None
 
 

@@ -27,7 +27,7 @@ __all__ = ["bake_files", "Job", "bake_one"]
 
 Criterion = Literal["eta", "eta-quadratic", "eta-linear", "bound"]
 NormalsMode = Literal["auto", "file", "area", "angle", "uniform"]
-OutFormat = Literal["ply", "glb", "gltf", "same"]
+OutFormat = Literal["ply", "glb", "gltf", "usd", "usda", "usdc", "same"]
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,8 @@ def bake_one(job: Job) -> FileResult:
         reason = "overwrite"
         if not job.overwrite:
             try:
-                rec, reason = check_up_to_date(src, dst, job.params.to_json(), job.layout,
+                layout = "usd" if job.fmt in ("usd", "usda", "usdc") else job.layout
+                rec, reason = check_up_to_date(src, dst, job.params.to_json(), layout,
                                                job.entry, job.outdir)
             except NotMeshtoolOutput:
                 raise BadParameterError(f"output {dst} exists and was not written by meshtool "
@@ -280,8 +281,9 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         if r.status == BAKED and not remote_out and r.files:   # what resume checks next time
             name = os.path.relpath(r.output, outdir).replace(os.sep, "/")
             try:
+                layout = "usd" if format in ("usd", "usda", "usdc") else gltf_layout
                 append_manifest(outdir, [manifest_entry(name, r.input, params.to_json(),
-                                                        gltf_layout, r.files, r.flags_sha256,
+                                                        layout, r.files, r.flags_sha256,
                                                         _stats_of(r))])
             except OSError as exc:     # the output is complete; a rerun bakes it again
                 unrecorded[r.input] = (f"not recorded in the manifest ({exc.strerror or exc}); "

@@ -25,7 +25,7 @@ __all__ = ["output_format", "output_name", "output_path_for", "PlanItem", "plan_
            "path_key", "OUT_FORMATS"]
 
 #: ``format=`` choices of a bake.
-OUT_FORMATS = ("same", "ply", "glb", "gltf")
+OUT_FORMATS = ("same", "ply", "glb", "gltf", "usd", "usda", "usdc")
 
 
 def output_format(input_format: str, fmt: str | None) -> str:
@@ -33,7 +33,8 @@ def output_format(input_format: str, fmt: str | None) -> str:
     if fmt in (None, "same"):
         return input_format if input_format in GLTF_FORMATS else "ply"
     if fmt not in OUT_FORMATS:
-        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf or same")
+        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf, usd, "
+                                "usda, usdc or same")
     return fmt
 
 
@@ -97,7 +98,8 @@ def plan_batch(inputs, outdir, *, fmt: str = "same") -> list[PlanItem]:
     """
     from ..io import format_of
     if fmt not in OUT_FORMATS:
-        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf or same")
+        raise BadParameterError(f"unknown output format {fmt!r}; choose ply, glb, gltf, usd, "
+                                "usda, usdc or same")
     found = expand_inputs(inputs, exclude=outdir)
     found.check_not_empty()
     input_keys = {path_key(f.path) for f in found.files if f.error is None}

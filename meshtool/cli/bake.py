@@ -25,8 +25,11 @@ from ._options import batch_options, echo_error, echo_warnings, normals_options,
                        "number in [0, 1] [default: the scene's diffuse budget with --scene, "
                        "else 0.005].")
 @normals_options
-@click.option("--format", "fmt", type=click.Choice(["same", "ply", "glb", "gltf"]), default="same",
-              show_default=True, help="same: glTF in, glTF out; everything else to binary PLY.")
+@click.option("--format", "fmt",
+              type=click.Choice(["same", "ply", "glb", "gltf", "usd", "usda", "usdc"]),
+              default="same", show_default=True,
+              help="same: glTF in, glTF out; everything else to binary PLY. usd|usda|usdc: "
+                   "OpenUSD (needs usd-core: pip install 'meshtool[usd]').")
 @click.option("--gltf-layout", type=click.Choice(["split", "portable", "features"]),
               default="split", show_default=True,
               help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE; "
