@@ -27,7 +27,7 @@ import numpy as np
 from .criteria import FaceCriteria
 
 __all__ = ["Decision", "decide_normalize", "skip_allowed", "merge_effects", "check_threshold",
-           "flags_digest"]
+           "flags_digest", "check_normal_bits", "quantized_bound"]
 
 
 def flags_digest(normalize) -> str:
@@ -63,6 +63,41 @@ def check_threshold(value, name: str = "threshold") -> float:
         raise BadParameterError(f"{name} must be a finite number in [0, 1], got "
                                 f"{describe_value(value)}")
     return t
+
+
+def check_normal_bits(value, name: str = "normal_bits") -> int | None:
+    """A valid ``normal_bits``: None, or one of 8, 10, 12, 16 (as int).
+
+    Raises
+    ------
+    BadParameterError
+        Anything else; the message names ``name``.
+    """
+    from .errors import BadParameterError, describe_value
+    from .kernels.quantize import NORMAL_BITS
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
+            or int(value) not in NORMAL_BITS:
+        raise BadParameterError(f"{name} must be one of {', '.join(map(str, NORMAL_BITS))}, "
+                                f"got {describe_value(value, typed=True)}")
+    return int(value)
+
+
+def quantized_bound(normal_bits: int, faces=None, vertex_normals32=None,
+                    corner_normals32=None) -> np.ndarray:
+    """(F,) float64: the exact bound of the normals after N-bit snorm quantization.
+
+    The stored float32 normals (per vertex through ``faces``, or per corner) quantized as
+    gltfpack quantizes them (:func:`meshtool.kernels.quantize.quantized_normals`) and decoded
+    as a reader decodes them, not made unit; +inf where undefined.
+    """
+    from .kernels.bake_stats import face_eta_bound_stored
+    from .kernels.quantize import quantized_normals
+    if vertex_normals32 is not None:
+        return face_eta_bound_stored(faces, quantized_normals(vertex_normals32, normal_bits))[1]
+    q = quantized_normals(corner_normals32, normal_bits)
+    return face_eta_bound_stored(None, None, q)[1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,7 +168,8 @@ def skip_allowed(value: np.ndarray, threshold: float) -> np.ndarray:
 
 def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
                      threshold: float | None = None, face_degenerate: np.ndarray | None = None,
-                     scene=None, mesh=None, corner_normals=None, **_unused) -> Decision:
+                     scene=None, mesh=None, corner_normals=None, normal_bits: int | None = None,
+                     faces=None, vertex_normals32=None, **_unused) -> Decision:
     """The normalize flag per face: the diffuse criterion and, where needed, the specular guard.
 
     Parameters
@@ -155,6 +191,14 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
     corner_normals : (F, 3, 3) float array, optional
         The normals the flags are for, when they differ from ``mesh.corner_normals`` (e.g. the
         float32 normals that are written); default ``mesh.corner_normals``.
+    normal_bits : {8, 10, 12, 16}, optional
+        The normals will be stored as N-bit snorm values (gltfpack ``-vn N``): a face also
+        needs the exact bound of its quantized normals (:func:`quantized_bound`) within
+        ``threshold``, and the specular error is taken from the larger of the two bounds,
+        as ``(1 + b)^n - 1`` (quantized normals may be longer than 1).
+    faces, vertex_normals32 : (F, 3) int, (V, 3) float32, optional
+        The stored normals per vertex, quantized with ``normal_bits``; without them the
+        corner normals (``corner_normals``, else ``mesh.corner_normals``) are, as float32.
 
     Returns
     -------
@@ -194,6 +238,22 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
         raise BadParameterError(
             f"corner_normals must have shape ({n_faces}, 3, 3), got {np.shape(corner_normals)}")
     ok = skip_allowed(value, threshold)
+    bound_q = None
+    normal_bits = check_normal_bits(normal_bits)
+    if normal_bits is not None:
+        if vertex_normals32 is not None:
+            bound_q = quantized_bound(normal_bits, faces, vertex_normals32)
+        else:
+            cn = corner_normals if corner_normals is not None else \
+                (mesh.corner_normals if mesh is not None else None)
+            if cn is None:
+                raise BadParameterError("normal_bits needs the stored normals (a mesh, "
+                                        "corner_normals or vertex_normals32)")
+            bound_q = quantized_bound(normal_bits, corner_normals32=np.asarray(cn, np.float32))
+        if bound_q.shape != (n_faces,):
+            raise BadParameterError(f"the quantized normals give {bound_q.shape[0]} faces, the "
+                                    f"criteria {n_faces}")
+        ok &= skip_allowed(bound_q, threshold)
     if face_degenerate is None and mesh is not None:
         face_degenerate = mesh.face_degenerate
     if face_degenerate is not None:
@@ -232,7 +292,13 @@ def decide_normalize(criteria: FaceCriteria, *, criterion: str = "eta",
     # --- specular error where a highlight may be (only the specular faces) -------------
     t0 = time.perf_counter()
     bound = np.asarray(criteria.bound)[idx]
-    spec_err = face_specular(bound.astype(np.float64), shininess[idx])
+    if bound_q is None:
+        spec_err = face_specular(bound.astype(np.float64), shininess[idx])
+    else:   # quantized normals may be longer than 1: the larger error, (1 + b)^n - 1
+        bound = np.maximum(bound.astype(np.float64), bound_q[idx])
+        with np.errstate(all="ignore"):
+            spec_err = np.expm1(shininess[idx] * np.log1p(bound))
+        spec_err = np.where(np.isnan(spec_err), np.inf, spec_err)
     spec_ok = skip_allowed(spec_err, sc.specular_budget)
     effects["specular_error"] = time.perf_counter() - t0
 

@@ -25,6 +25,7 @@ from typing import Literal
 import numpy as np
 
 from .errors import BadParameterError, MeshtoolError
+from .io.checksum import face_geometry_checksum
 from .mesh import Mesh
 
 __all__ = ["bake", "save", "BakeResult", "BakeStats", "BakeParameters", "SCHEMA_VERSION"]
@@ -51,6 +52,7 @@ class BakeParameters:
     normals: str = "auto"
     crease_angle_deg: float | None = None
     scene: str | None = None          # content hash of the scene file, None without a scene
+    normal_bits: int | None = None    # decide for N-bit snorm normals (gltfpack -vn N)
 
     def __post_init__(self):
         from .criteria import CRITERIA
@@ -64,9 +66,16 @@ class BakeParameters:
             raise BadParameterError(
                 f"unknown normals mode {self.normals!r}; choose from auto, file, area, angle, uniform")
         object.__setattr__(self, "crease_angle_deg", check_crease_angle(self.crease_angle_deg))
+        from .guard import check_normal_bits
+        object.__setattr__(self, "normal_bits", check_normal_bits(self.normal_bits))
 
     def to_json(self) -> dict:
-        return asdict(self)
+        """The record's parameters; ``normal_bits`` only when set (records written before
+        the option existed stay equal, so resume keeps their outputs)."""
+        d = asdict(self)
+        if d["normal_bits"] is None:
+            del d["normal_bits"]
+        return d
 
 
 @dataclass(frozen=True)
@@ -270,7 +279,7 @@ def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):
 
 def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
          normals: NormalsMode | None = None, crease_angle_deg: float | None = None,
-         scene=None) -> BakeResult:
+         scene=None, normal_bits: int | None = None) -> BakeResult:
     """Compute the per-face flags of a mesh.
 
     Parameters
@@ -289,6 +298,11 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
         Split corner normals at sharper edges (computed normals only).
     scene : meshtool.scene.Scene, optional
         Enables the specular guard (lights, cameras, materials).
+    normal_bits : {8, 10, 12, 16}, optional
+        Decide for the normals as they will be after N-bit snorm quantization (gltfpack
+        ``-vn N``; 8 is its default) as well as for the float32 ones written: a face skips
+        only where the exact bound of its quantized normals is within the threshold too
+        (:func:`meshtool.guard.decide_normalize`, docs/numerics.md).
 
     Returns
     -------
@@ -319,7 +333,8 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
     threshold = _threshold_for(threshold, scene)
     params = BakeParameters(criterion=criterion, threshold=threshold,
                             normals=normals or "auto", crease_angle_deg=crease_angle_deg,
-                            scene=None if scene is None else _scene_tag(scene))
+                            scene=None if scene is None else _scene_tag(scene),
+                            normal_bits=normal_bits)
     t0 = time.perf_counter()
     if not isinstance(mesh, Mesh):
         from .loading import load
@@ -336,6 +351,9 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
     if scene is not None:   # the highlight test reads the normals: give it the stored ones
         kw["corner_normals"] = (vn32.astype(np.float64)[mesh.faces] if vn32 is not None
                                 else cn32.astype(np.float64))
+    if params.normal_bits is not None:   # the stored normals, quantized by the guard
+        kw.update(normal_bits=params.normal_bits, faces=mesh.faces, vertex_normals32=vn32)
+        kw.setdefault("corner_normals", cn32)
     decision = decide_normalize(crit, criterion=criterion, threshold=params.threshold,
                                 face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh,
                                 **kw)
@@ -530,8 +548,10 @@ def _save_ply(mesh: Mesh, result: BakeResult, path, source=None) -> None:
         faces, src, vn = split_corners(mesh.faces, result.corner_normals)
         vertices = mesh.vertices[src]
         vprops = {k: v[src] for k, v in vprops.items()}
+    record = _record(result, source)
+    record["checksum"] = face_geometry_checksum(faces, vertices, vn)   # for meshtool verify
     write_ply(path, vertices, faces, vn, face_properties=_ply_face_properties(result),
-              vertex_properties=vprops, record=_record(result, source))
+              vertex_properties=vprops, record=record)
 
 
 def save(mesh: Mesh, result: BakeResult, path, *, format: OutFormat | None = None,

@@ -111,7 +111,8 @@ def bake_file(src, dst, params: BakeParameters, *, fmt: str, layout: str, scene=
         return FileBake(stats=stats, warnings=tuple(warns),
                         files=(str(dst), *(c for c in companions(dst) if os.path.isfile(c))))
     mesh = load(src, normals=params.normals, crease_angle_deg=params.crease_angle_deg)
-    result = bake(mesh, criterion=params.criterion, threshold=params.threshold, scene=scene)
+    result = bake(mesh, criterion=params.criterion, threshold=params.threshold, scene=scene,
+                  normal_bits=params.normal_bits)
     result = replace(result, params=params)
     save(mesh, result, dst, format=fmt, gltf_layout=layout, source=src)
     digest = flags_digest(result.normalize) if fmt == "ply" else None

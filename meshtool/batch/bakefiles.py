@@ -156,7 +156,7 @@ def _task_failed(job: Job, reason: str) -> FileResult:
                       error=f"{job.src}: task failed on every try: {reason}")
 
 
-def _bake_params(criterion, threshold, normals, crease_angle_deg, scene):
+def _bake_params(criterion, threshold, normals, crease_angle_deg, scene, normal_bits=None):
     """(BakeParameters, Scene or None): the options checked once, before any file is read."""
     from ..pipeline import _threshold_for
     from ..scene import as_scene
@@ -168,7 +168,8 @@ def _bake_params(criterion, threshold, normals, crease_angle_deg, scene):
         raise BadParameterError(exc.message, exc.path) from None
     params = BakeParameters(criterion=criterion, threshold=_threshold_for(threshold, scene_obj),
                             normals=normals, crease_angle_deg=crease_angle_deg,
-                            scene=None if scene_obj is None else scene_obj.source_hash)
+                            scene=None if scene_obj is None else scene_obj.source_hash,
+                            normal_bits=normal_bits)
     return params, scene_obj
 
 
@@ -176,7 +177,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                normals: NormalsMode = "auto", crease_angle_deg: float | str | None = "auto",
                format: OutFormat = "same", gltf_layout: Literal["split", "portable"] = "split",
                jobs: int | None = None, overwrite: bool = False, scene=None,
-               summary: bool = True, progress=None, executor=None) -> list[FileResult]:
+               summary: bool = True, progress=None, executor=None,
+               normal_bits: int | None = None) -> list[FileResult]:
     """Bake files and folders into ``outdir`` (mirroring relative paths); a bad file is data.
 
     Parameters
@@ -209,6 +211,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         files grouped. Local paths are made absolute first; the workers must see them at
         those paths, or inputs and outputs are fsspec URLs (docs/distributed.md). The scene
         goes to the workers parsed.
+    normal_bits : {8, 10, 12, 16}, optional
+        As in :func:`meshtool.bake`: flags that hold after N-bit snorm quantization.
 
     Returns
     -------
@@ -226,7 +230,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         raise BadParameterError(f"unknown output format {format!r}; choose ply, glb, gltf or same")
     if gltf_layout not in ("split", "portable"):
         raise BadParameterError(f"unknown glTF layout {gltf_layout!r}; choose split or portable")
-    params, scene_obj = _bake_params(criterion, threshold, normals, crease_angle_deg, scene)
+    params, scene_obj = _bake_params(criterion, threshold, normals, crease_angle_deg, scene,
+                                     normal_bits)
     remote_out = is_url(outdir)
     outdir = str(outdir).rstrip("/") if remote_out else Path(os.path.abspath(outdir))
     plan = plan_batch(inputs, outdir, fmt=format)

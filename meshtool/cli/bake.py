@@ -32,10 +32,14 @@ from ._options import batch_options, echo_error, echo_warnings, normals_options,
               help="split: two primitives per primitive; portable: unwelded with _ETA/_NORMALIZE.")
 @click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
               help="Scene file (lights, cameras, materials) for the specular guard.")
+@click.option("--normal-bits", "normal_bits", type=click.Choice(["8", "10", "12", "16"]),
+              default=None, metavar="N",
+              help="Decide for the normals after N-bit snorm quantization as well (gltfpack "
+                   "-vn N; 8 is gltfpack's default): 8, 10, 12 or 16 [default: none].")
 @batch_options
 @click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
 def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
-            scene, jobs, executor, scheduler, quiet, verbose, overwrite):
+            scene, normal_bits, jobs, executor, scheduler, quiet, verbose, overwrite):
     """Compute per-face normalize flags and write them into PLY / glTF files.
 
     INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json; reruns
@@ -73,7 +77,8 @@ def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt
             results = bake_files(inputs, output, criterion=criterion, threshold=threshold,
                                  normals=normals, crease_angle_deg=crease_angle_deg, format=fmt,
                                  gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
-                                 scene=scene, progress=on_result, executor=pool)
+                                 scene=scene, progress=on_result, executor=pool,
+                                 normal_bits=None if normal_bits is None else int(normal_bits))
     except BadParameterError as exc:
         raise click.UsageError(str(exc)) from None
     except MeshtoolError as exc:

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..errors import BadFileError, BadMeshError, BadParameterError, UnsupportedFormatError
 from ..guard import merge_effects
+from .checksum import face_geometry_checksum, parts_checksum
 
 __all__ = ["load_gltf", "save_gltf", "bake_gltf_file", "read_gltf_record", "GltfSource",
            "accessor_values", "primitive_triangles_local", "node_world_matrices",
@@ -488,7 +489,8 @@ def _decide(vertices, tris, vn64, params, scene, face_source, cn64=None):
     else:
         pm = Mesh(vertices=vertices, faces=tris, corner_normals=vn64[tris], vertex_normals=vn64,
                   face_source=face_source)
-    return bake(pm, criterion=params.criterion, threshold=params.threshold, scene=scene)
+    return bake(pm, criterion=params.criterion, threshold=params.threshold, scene=scene,
+                normal_bits=params.normal_bits)
 
 
 def _decide_instances(vertices, tris, vn64, params, scene, face_source, matrices, cn64=None):
@@ -499,7 +501,8 @@ def _decide_instances(vertices, tris, vn64, params, scene, face_source, matrices
     """
     from dataclasses import replace
     base = _decide(vertices, tris, vn64, params, None, face_source, cn64)
-    normalize = np.zeros(len(tris), dtype=bool)
+    # with normal_bits, the mesh-space normals are quantized too (gltfpack keeps mesh space)
+    normalize = base.normalize.copy() if params.normal_bits else np.zeros(len(tris), dtype=bool)
     highlight = None
     effects: dict = {}
     for m in matrices:
@@ -549,8 +552,9 @@ def bake_gltf_file(src_path, dst_path, params, *, fmt="glb", layout="split", sce
     src = load_gltf(src_path)
     out, stats, warnings = bake_gltf(src, params, layout=layout, scene=scene)
     from .base import record_stats
+    checksum = stats.pop("checksum")                # the faces as written, for meshtool verify
     record = {"schema": "meshtool/1", "parameters": params.to_json(), "layout": layout,
-              "stats": record_stats(stats), **(record_extra or {})}
+              "stats": record_stats(stats), "checksum": checksum, **(record_extra or {})}
     _write(src, out, Path(dst_path), fmt, record, warnings)
     return stats, warnings
 
@@ -605,6 +609,7 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
     totals = {"faces": 0, "faces_normalize": 0, "faces_undefined": 0, "faces_degenerate": 0,
               "area": 0.0, "area_skip": 0.0, "faces_highlight": None, "effects": {}}
     per_prim: dict = {}
+    checksum_parts: list = []
     decided: dict = {}
     materials = _material_info(doc)                 # once per file, not once per primitive
     mesh_names = tuple(m.get("name", "") for m in doc.get("meshes", []))
@@ -652,6 +657,8 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
             if mi in bad_meshes:
                 normalize[:] = True
             per_prim[(mi, pi)] = (r, normalize, normal_acc, vn32)
+            checksum_parts.append((t, vertices, vn32, None if vn32 is not None
+                                   else r.corner_normals))
             if rkey not in areas_of:
                 areas_of[rkey] = r.mesh.face_areas()
             areas = areas_of[rkey]
@@ -713,7 +720,9 @@ def bake_gltf(src: GltfSource, params, *, layout="split", scene=None):
              "faces_undefined": totals["faces_undefined"],
              "faces_degenerate": totals["faces_degenerate"],
              "faces_highlight": totals["faces_highlight"], "effects": totals["effects"],
-             "meshes_transform_warning": len(bad_meshes)}
+             "meshes_transform_warning": len(bad_meshes),
+             # the faces as written (positions, NORMAL), for meshtool verify
+             "checksum": parts_checksum(checksum_parts)}
     return out, stats, warnings
 
 
@@ -965,5 +974,6 @@ def save_gltf(mesh, result, path, *, fmt="glb", layout="split", record=None):
     out.doc["meshes"][0]["extras"] = {"meshtool": {
         "schema": "meshtool/1", "layout": layout, "parameters": result.params.to_json(),
         "transform_warning": False, "primitives": [info]}}
-    _write(src, out, path, fmt, {**(record or {"schema": "meshtool/1"}), "layout": layout}, [])
+    _write(src, out, path, fmt, {**(record or {"schema": "meshtool/1"}), "layout": layout,
+                                 "checksum": face_geometry_checksum(faces, pos, vn32)}, [])
     return path
