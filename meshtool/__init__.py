@@ -8,6 +8,7 @@ Public API (imported lazily, so ``import meshtool`` stays cheap)::
     meshtool.save(mesh, result, "out.ply")
     results = meshtool.bake_files(["meshes/"], "out/")
     results = meshtool.bake_files(["s3://lib/"], "s3://baked/", executor=dask_client)
+    record = meshtool.verify("out.glb")             # do the flags still hold?
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ if TYPE_CHECKING:   # the public names for type checkers (imported lazily at run
     from .report import write_report as write_report
     from .scene import Scene as Scene
     from .scene import load_scene as load_scene
+    from .verify import VerifyRecord as VerifyRecord
+    from .verify import verify as verify
 
 __version__ = "0.1.0"
 
@@ -69,6 +72,8 @@ _LAZY = {
     "lod_statistics_files": "meshtool.lod",
     "write_report": "meshtool.report",
     "render_image": "meshtool.render",
+    "verify": "meshtool.verify",
+    "VerifyRecord": "meshtool.verify",
 }
 
 #: Subpackages that are public names themselves (``meshtool.render`` is the renderer package;

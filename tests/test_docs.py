@@ -50,7 +50,7 @@ def test_readme_api_example_runs(tmp_path, monkeypatch):
     assert (tmp_path / "baked" / "summary.json").is_file()
 
 
-@pytest.mark.parametrize("name", ["info", "bake", "lod", "report", "render"])
+@pytest.mark.parametrize("name", ["info", "bake", "lod", "report", "render", "verify"])
 def test_every_option_is_documented(name):
     """Each long option of each command (render's GL backend, the executors of bake, lod and
     report included) is named in the README or a doc page."""

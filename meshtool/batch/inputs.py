@@ -67,7 +67,7 @@ def _absolute(item) -> str:
     return str(item) if is_url(item) else os.path.abspath(os.fspath(item))
 
 
-def expand_inputs(inputs, *, exclude=None) -> InputSet:
+def expand_inputs(inputs, *, exclude=None, extensions=None) -> InputSet:
     """Expand files and folders into the files a batch processes.
 
     Parameters
@@ -78,6 +78,9 @@ def expand_inputs(inputs, *, exclude=None) -> InputSet:
         is kept whatever its extension (a wrong one fails that file, with the reason).
     exclude : path, optional
         The output folder: files under it found in an input folder are not inputs (reruns).
+    extensions : tuple of str, optional
+        What a folder is searched for (default :data:`meshtool.io.MESH_EXTENSIONS`; verify
+        adds the OpenUSD ones).
 
     Returns
     -------
@@ -87,6 +90,7 @@ def expand_inputs(inputs, *, exclude=None) -> InputSet:
         dangling symlink in a folder is kept (it is reported, not silently skipped).
     """
     from ..io import MESH_EXTENSIONS
+    exts = MESH_EXTENSIONS if extensions is None else tuple(extensions)
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     given = tuple(_absolute(i) for i in inputs)
@@ -97,7 +101,7 @@ def expand_inputs(inputs, *, exclude=None) -> InputSet:
         if is_url(item):
             from ..io.remote import list_meshes
             root = str(exclude).rstrip("/") + "/" if exclude is not None and is_url(exclude) else None
-            for q, rel in list_meshes(item, MESH_EXTENSIONS):
+            for q, rel in list_meshes(item, exts):
                 if q not in seen and not (root and q.startswith(root)):
                     seen.add(q)
                     out.append(InputFile(q, Path(rel).as_posix()))
@@ -106,7 +110,7 @@ def expand_inputs(inputs, *, exclude=None) -> InputSet:
         if p.is_dir():
             # the output folder inside an input folder: its files are not inputs (reruns)
             skip_out = ex is not None and not (os.path.realpath(p) + os.sep).startswith(ex)
-            found = sorted(q for q in p.rglob("*") if q.suffix.lower() in MESH_EXTENSIONS
+            found = sorted(q for q in p.rglob("*") if q.suffix.lower() in exts
                            and (q.is_file() or (q.is_symlink() and not q.exists()))
                            and not q.name.endswith(".meshtool-tmp")
                            and not (skip_out and (os.path.realpath(q.parent) + os.sep)

@@ -19,6 +19,7 @@ COMMANDS = {
     "bake": ("meshtool.cli.bake", "command", "Compute per-face normalize flags and write them into PLY / glTF."),
     "lod": ("meshtool.cli.lod", "command", "Statistics of skip rate over a chain of LOD levels (JSON)."),
     "report": ("meshtool.cli.report", "command", "HTML + JSON report of skip rate against mesh density."),
+    "verify": ("meshtool.cli.verify", "command", "Check that baked flags still hold for the normals a file holds now (after any tool)."),
     "render": ("meshtool.cli.render", "command", "Render a mesh with a normalization method (software, or OpenGL); compare errors."),
     "bench": ("meshtool.cli.bench", "command", "Benchmarks: kernels, bake, shading (print figures, write JSON)."),
 }

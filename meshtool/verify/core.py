@@ -1,0 +1,356 @@
+"""``meshtool verify``: are a baked file's skip flags still true for the normals it holds now?
+
+    rec = meshtool.verify("baked/chair.glb")            # VerifyRecord
+    rec.unsafe, rec.missing, rec.worst_bound, rec.geometry_changed
+    records = verify_files(["baked/"], jobs=2)          # the batch engine
+
+For every face flagged skip, the criterion (default the exact bound, PAPER.md weakness 3) is
+recomputed from the normals exactly as a renderer reads them: dequantized, not made unit
+(:func:`meshtool.kernels.bake_stats.face_eta_bound_stored`, the bake's own kernel). A skip face
+whose value exceeds the threshold (or is undefined, or lies under a transform that is not a
+rotation times a uniform scale) is unsafe; a face without a flag is missing.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BadFileError, BadParameterError, MeshtoolError
+
+__all__ = ["VerifyRecord", "verify", "verify_files", "fix_files", "VERIFY_EXTENSIONS",
+           "DEFAULT_THRESHOLD", "DEFAULT_CRITERION"]
+
+#: What verify reads: meshtool's outputs (PLY, glTF, GLB) and OpenUSD.
+VERIFY_EXTENSIONS = (".ply", ".gltf", ".glb", ".usd", ".usda", ".usdc", ".usdz")
+#: The threshold when neither the option nor the file's record gives one.
+DEFAULT_THRESHOLD = 0.005
+#: The criterion checked by default: the exact worst diffuse error of skipping.
+DEFAULT_CRITERION = "bound"
+
+
+@dataclass(frozen=True)
+class VerifyRecord:
+    """The verdict on one file (a failed file is data: ``error`` says why).
+
+    Attributes
+    ----------
+    path : str
+    format : str
+        ``ply``, ``gltf``, ``glb``, ``usd``, ...
+    layouts : tuple of str
+        Where the flags came from (``ply``, ``split``, ``portable``, ``features``,
+        ``material``, ``usd primvar``, ``usd subsets``; ``none`` for faces without flags).
+    faces : int
+        Faces of the file (glTF: every triangle primitive once, in mesh space, as the bake
+        counts them).
+    flagged, faces_skip, faces_normalize : int
+        Faces with a flag; of them flagged skip, flagged normalize.
+    unsafe : int
+        Skip faces whose criterion exceeds the threshold, is undefined, or whose mesh is
+        placed under a transform that is not a rotation times a uniform scale.
+    unsafe_transform : int
+        Of ``unsafe``, those under such a transform.
+    missing : int
+        Faces without a flag (``faces - flagged``).
+    worst_bound : float or None
+        The largest criterion value over the skip faces (None without skip faces; +inf when
+        a skip face is undefined).
+    threshold : float
+    threshold_source : str
+        ``option``, ``record`` (the bake's) or ``default`` (0.005).
+    criterion : str
+    geometry_changed : bool or None
+        The positions or normals differ from the checksum the bake recorded (None: the file
+        has no checksum).
+    has_record : bool
+        The file holds meshtool's bake record.
+    error : str or None
+        ``"PATH: reason"`` when the file could not be verified.
+    warnings : tuple of str
+    seconds : float
+    """
+
+    path: str
+    format: str = ""
+    layouts: tuple = ()
+    faces: int = 0
+    flagged: int = 0
+    faces_skip: int = 0
+    faces_normalize: int = 0
+    unsafe: int = 0
+    unsafe_transform: int = 0
+    missing: int = 0
+    worst_bound: float | None = None
+    threshold: float | None = None
+    threshold_source: str = ""
+    criterion: str = DEFAULT_CRITERION
+    geometry_changed: bool | None = None
+    has_record: bool = False
+    error: str | None = None
+    warnings: tuple = ()
+    seconds: float = 0.0
+    record: dict | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def safe(self) -> bool:
+        """No error, no unsafe face, no face without a flag."""
+        return self.error is None and self.unsafe == 0 and self.missing == 0
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d.pop("record")
+        d["layouts"] = list(self.layouts)
+        d["warnings"] = list(self.warnings)
+        d["safe"] = self.safe
+        wb = self.worst_bound
+        d["worst_bound"] = wb if wb is None or math.isfinite(wb) else None
+        d["worst_bound_undefined"] = wb is not None and not math.isfinite(wb)
+        return d
+
+
+def _read(path: str):
+    """(parts, record, geometry_changed or "compute") of a file, by its extension."""
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in VERIFY_EXTENSIONS:
+        raise BadFileError(f"not a baked file meshtool verifies (extension {ext or '(none)'!r}; "
+                           f"reads {', '.join(VERIFY_EXTENSIONS)})", path)
+    if not os.path.isfile(path):
+        raise BadFileError("no such file" if not os.path.exists(path) else "not a file", path)
+    if ext == ".ply":
+        from .ply import read_ply_parts
+        parts, rec = read_ply_parts(path)
+        return parts, rec, "compute"
+    if ext in (".gltf", ".glb"):
+        from .gltf import read_gltf_parts
+        parts, rec = read_gltf_parts(path)
+        return parts, rec, "compute"
+    from .usd import read_usd_parts
+    return read_usd_parts(path)
+
+
+def _checksum_changed(parts, record) -> bool | None:
+    want = (record or {}).get("checksum")
+    if not isinstance(want, str):
+        return None
+    from ..io.checksum import parts_checksum
+    got = parts_checksum((p.tri_vertices, p.positions, p.normals if p.tri_normals is
+                          p.tri_vertices else None,
+                          None if p.tri_normals is p.tri_vertices else p.normals[p.tri_normals])
+                         for p in parts)
+    return got != want
+
+
+def _skip_values(part, criterion: str) -> np.ndarray:
+    """(F_skip,) criterion value of each skip face of ``part`` (max over its triangles)."""
+    skip_faces = np.flatnonzero(part.flags == 0)
+    if not len(skip_faces):
+        return np.zeros(0)
+    if part.tri_face is None:
+        tri = skip_faces
+        owner = np.arange(len(skip_faces))
+    else:
+        pos = np.full(part.n_faces, -1, dtype=np.int64)
+        pos[skip_faces] = np.arange(len(skip_faces))
+        owner_all = pos[part.tri_face]
+        tri = np.flatnonzero(owner_all >= 0)
+        owner = owner_all[tri]
+    idx = part.tri_normals[tri]
+    if criterion == "bound":
+        from ..kernels.bake_stats import face_eta_bound_stored
+        v = face_eta_bound_stored(idx, part.normals)[1]
+    else:
+        from ..criteria import face_criteria
+        v = np.asarray(face_criteria(part.normals[idx].astype(np.float64)).get(criterion),
+                       dtype=np.float64)
+    out = np.full(len(skip_faces), -np.inf)
+    np.maximum.at(out, owner, v)
+    out[out == -np.inf] = np.inf             # a skip face with no triangle: undefined
+    return np.where(np.isnan(out), np.inf, out)
+
+
+def _threshold(threshold, record) -> tuple[float, str]:
+    from ..guard import check_threshold
+    if threshold is not None:
+        return check_threshold(threshold), "option"
+    t = ((record or {}).get("parameters") or {}).get("threshold")
+    try:
+        return check_threshold(t), "record"
+    except (BadParameterError, TypeError):
+        return DEFAULT_THRESHOLD, "default"
+
+
+def verify(path, *, threshold: float | None = None,
+           criterion: str = DEFAULT_CRITERION) -> VerifyRecord:
+    """Verify the skip flags of one baked file against the normals it holds.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        PLY, glTF/GLB (split, portable or feature-ID layout) or OpenUSD, as meshtool wrote it
+        or as any tool left it since.
+    threshold : float, optional
+        Default: the threshold in the file's bake record, else 0.005.
+    criterion : {"bound", "eta", "eta-quadratic", "eta-linear"}
+        What a skip face's value is (default the exact worst relative diffuse error).
+
+    Returns
+    -------
+    VerifyRecord
+        ``safe`` when no skip face is unsafe and every face has a flag.
+
+    Raises
+    ------
+    BadParameterError
+        A bad threshold or criterion.
+    BadFileError
+        Not a mesh, no normals, no flags at all (``"PATH: reason"``).
+    """
+    from ..criteria import CRITERIA
+    if criterion not in CRITERIA:
+        raise BadParameterError(f"unknown criterion {criterion!r}; choose from "
+                                f"{', '.join(CRITERIA)}")
+    if threshold is not None:
+        from ..guard import check_threshold
+        threshold = check_threshold(threshold)
+    t0 = time.perf_counter()
+    p = os.fspath(path)
+    parts, record, changed = _read(p)
+    faces = sum(part.n_faces for part in parts)
+    if faces == 0:
+        raise BadFileError("not a mesh: no triangle faces", p)
+    for part in parts:
+        if part.normals is None and (part.flags == 0).any():
+            raise BadFileError(f"{part.name} has skip flags but no normals", p)
+    flagged = sum(int(np.count_nonzero(part.flags >= 0)) for part in parts)
+    if flagged == 0:
+        raise BadFileError(f"no normalize flags in its {faces:,} faces (not baked, or a tool "
+                           "dropped them: gltfpack needs -ke, see docs/verify.md)", p)
+    t, t_source = _threshold(threshold, record)
+    if changed == "compute":
+        changed = _checksum_changed(parts, record)
+    skip = unsafe = unsafe_t = 0
+    worst = None
+    for part in parts:
+        values = _skip_values(part, criterion)
+        skip += len(values)
+        if not len(values):
+            continue
+        worst = max(worst if worst is not None else -np.inf, float(values.max()))
+        if not part.transform_ok:
+            unsafe += len(values)
+            unsafe_t += len(values)
+        else:
+            unsafe += int(np.count_nonzero(~(values <= t)))
+    ext = os.path.splitext(p)[1].lower()[1:]
+    return VerifyRecord(
+        path=p, format=ext, layouts=tuple(dict.fromkeys(part.source for part in parts)),
+        faces=faces, flagged=flagged, faces_skip=skip, faces_normalize=flagged - skip,
+        unsafe=unsafe, unsafe_transform=unsafe_t, missing=faces - flagged, worst_bound=worst,
+        threshold=t, threshold_source=t_source, criterion=criterion,
+        geometry_changed=changed, has_record=record is not None,
+        seconds=time.perf_counter() - t0, record=record)
+
+
+def _verify_one(args) -> VerifyRecord:
+    """One file on the batch engine: ``(InputFile, threshold, criterion)``."""
+    item, threshold, criterion = args
+    if item.error is not None:
+        return VerifyRecord(path=item.path, error=item.error)
+    try:
+        return verify(item.path, threshold=threshold, criterion=criterion)
+    except MeshtoolError as exc:
+        return VerifyRecord(path=item.path, error=str(exc if exc.path else exc.with_path(item.path)))
+    except MemoryError:
+        return VerifyRecord(path=item.path, error=f"{item.path}: out of memory")
+    except Exception as exc:  # noqa: BLE001 - a bug, not bad data: still one line
+        return VerifyRecord(path=item.path, error=f"{item.path}: internal error: "
+                                                  f"{type(exc).__name__}: "
+                                                  f"{' '.join(str(exc).split())}")
+
+
+def _size(args):
+    from ..batch import input_bytes
+    return input_bytes(args[0].path)
+
+
+def verify_files(inputs, *, threshold: float | None = None,
+                 criterion: str = DEFAULT_CRITERION, jobs: int | None = None, executor=None,
+                 progress=None) -> list[VerifyRecord]:
+    """:func:`verify` over files and folders (searched for :data:`VERIFY_EXTENSIONS`) on the
+    batch engine; records in input order, a bad file as a record with ``error``.
+
+    Raises
+    ------
+    BadParameterError
+        A bad threshold or criterion (before any file is read).
+    NoInputError
+        The inputs hold no file to verify.
+    """
+    from ..batch import expand_inputs, run_files
+    from ..criteria import CRITERIA
+    from ..guard import check_threshold
+    if criterion not in CRITERIA:
+        raise BadParameterError(f"unknown criterion {criterion!r}; choose from "
+                                f"{', '.join(CRITERIA)}")
+    if threshold is not None:
+        threshold = check_threshold(threshold)
+    found = expand_inputs(inputs, extensions=VERIFY_EXTENSIONS)
+    found.check_not_empty()
+    items = [(f, threshold, criterion) for f in found.files]
+
+    def failed(item, reason):
+        return VerifyRecord(path=item[0].path,
+                            error=f"{item[0].path}: task failed on every try: {reason}")
+
+    return run_files(_verify_one, items, jobs=jobs, executor=executor, progress=progress,
+                     failed=failed, size_of=_size, key_prefix="meshtool-verify",
+                     preload=["meshtool.verify", "meshtool.kernels.bake_stats"])
+
+
+def fix_files(records, outdir, *, jobs: int | None = None, executor=None, progress=None,
+              threshold: float | None = None) -> list:
+    """Re-bake the files of ``records`` that are not safe into ``outdir`` (the normal bake,
+    :func:`meshtool.bake_files`: everything in the file kept), with the parameters of each
+    file's record (criterion, threshold, normals, crease angle, normal bits; the defaults
+    where it has none; ``threshold`` overrides).
+
+    Returns
+    -------
+    list of FileResult
+        One per file re-baked (OpenUSD files cannot be baked yet: a failed result).
+    """
+    from ..batch import FAILED, FileResult, bake_files, write_summary
+    todo = [r for r in records if not r.safe]
+    groups: dict = {}
+    results: list = []
+    for r in todo:
+        if Path(r.path).suffix.lower() in (".usd", ".usda", ".usdc", ".usdz"):
+            res = FileResult(input=r.path, output=None, status=FAILED,
+                             error=f"{r.path}: OpenUSD is not a bake input yet; re-bake its "
+                                   "source file")
+            results.append(res)
+            if progress:
+                progress(res)
+            continue
+        prm = dict(((r.record or {}).get("parameters") or {}))
+        key = (prm.get("criterion", "eta"),
+               threshold if threshold is not None else prm.get("threshold"),
+               prm.get("normals", "auto"), prm.get("crease_angle_deg", "auto"),
+               prm.get("normal_bits"), (r.record or {}).get("layout", "split"))
+        groups.setdefault(key, []).append(r.path)
+    for (crit, t, normals, crease, bits, layout), paths in groups.items():
+        results.extend(bake_files(
+            paths, outdir, criterion=crit, threshold=t, normals=normals,
+            crease_angle_deg=crease,
+            gltf_layout=layout if layout in ("split", "portable") else "split",
+            jobs=jobs, executor=executor, overwrite=True, summary=False, progress=progress,
+            normal_bits=bits))
+    if results:
+        write_summary(results, outdir)
+    return results

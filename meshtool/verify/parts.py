@@ -1,0 +1,81 @@
+"""What every reader of :mod:`meshtool.verify` gives: the faces of a file with their flags and
+the normals a renderer interpolates over them, as stored."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Part", "fan_triangles", "NORMALIZE", "SKIP", "MISSING"]
+
+#: Flag values of :attr:`Part.flags`.
+NORMALIZE, SKIP, MISSING = 1, 0, -1
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """One mesh (a PLY, a glTF primitive, a USD mesh) as stored.
+
+    Attributes
+    ----------
+    name : str
+        Where it is in the file (``mesh 0 primitive 1``, a USD prim path).
+    flags : (F,) int8
+        Per face of the file: 1 normalize, 0 skip, -1 no flag.
+    tri_vertices : (T, 3) int64
+        Triangles as a renderer draws them, indices into ``positions``.
+    tri_normals : (T, 3) int64
+        The same triangles' indices into ``normals`` (per vertex: ``tri_vertices``; per
+        corner: the corner numbers).
+    positions : (V, 3) float32
+    normals : (N, 3) float32 or None
+        Dequantized, not made unit; None when the file has none.
+    tri_face : (T,) int64 or None
+        The face of each triangle (polygons drawn as fans); None = triangle t is face t.
+    transform_ok : bool
+        False where the mesh is placed under a transform that is not a rotation times a
+        uniform scale: no skip flag can hold there.
+    source : str
+        Where its flags came from (``ply``, ``split``, ``portable``, ``features``,
+        ``material``, ``usd primvar``, ``usd subsets``, ``none``).
+    """
+
+    name: str
+    flags: np.ndarray
+    tri_vertices: np.ndarray
+    tri_normals: np.ndarray
+    positions: np.ndarray
+    normals: np.ndarray | None
+    tri_face: np.ndarray | None = None
+    transform_ok: bool = True
+    source: str = "none"
+
+    @property
+    def n_faces(self) -> int:
+        return int(len(self.flags))
+
+
+def fan_triangles(counts) -> tuple[np.ndarray, np.ndarray]:
+    """Polygons of ``counts`` corners (flat corner numbering) as triangle fans.
+
+    Parameters
+    ----------
+    counts : (F,) int
+        Corners per face; corners of face f are ``offset[f] .. offset[f] + counts[f] - 1``.
+
+    Returns
+    -------
+    tri_corners : (T, 3) int64
+        Corner numbers ``(c0, c_j, c_j+1)``, j = 1 .. k-2, per face in order.
+    tri_face : (T,) int64
+        The face of each triangle (faces with fewer than 3 corners have none).
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]) if len(counts) else counts
+    n_tri = np.maximum(counts - 2, 0)
+    tri_face = np.repeat(np.arange(len(counts)), n_tri)
+    first = np.concatenate([[0], np.cumsum(n_tri)[:-1]]) if len(counts) else n_tri
+    j = np.arange(len(tri_face)) - first[tri_face] + 1
+    base = offsets[tri_face]
+    return np.stack([base, base + j, base + j + 1], axis=1), tri_face
