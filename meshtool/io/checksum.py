@@ -17,7 +17,7 @@ __all__ = ["face_geometry_checksum", "parts_checksum", "CHECKSUM_PREFIX", "CHUNK
 CHECKSUM_PREFIX = "meshtool-faces-1:"
 
 #: Faces per chunk (the checksum needs no copy of the whole mesh).
-CHUNK_FACES = 1 << 18
+CHUNK_FACES = 1 << 14
 
 _SEEDS = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xD1B54A32D192ED03))
 _CANONICAL_NAN = np.uint32(0x7FC00000)

@@ -21,3 +21,6 @@ statuses: list[str] = [r.status for r in results]
 stats = meshtool.lod_statistics_files(["assets/"], jobs=1, ratios=(0.5,), refine=())
 report = meshtool.write_report(["assets/"], "report/", jobs=2)
 image: np.ndarray = meshtool.render_image(mesh, size=(64, 64))
+check: meshtool.VerifyRecord = meshtool.verify("out/default.ply", threshold=0.005)
+unsafe: int = check.unsafe
+quantized = meshtool.bake(mesh, normal_bits=8)
