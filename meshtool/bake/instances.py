@@ -59,7 +59,9 @@ def decide_instances(mesh: Mesh, vn32, cn32, normalize, highlight, params, scene
     for inst in asset.instances:
         by_mesh.setdefault(inst.mesh, []).append(inst)
     if scene is not None:
-        normalize[:] = False
+        # with normal_bits the mesh-space decision stays (gltfpack quantizes mesh-space normals)
+        if params.normal_bits is None:
+            normalize[:] = False
         highlight = None
         for mi, insts in by_mesh.items():
             sel = _mesh_faces(fs, mi)

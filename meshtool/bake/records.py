@@ -30,6 +30,7 @@ class BakeParameters:
     normals: str = "auto"
     crease_angle_deg: float | None = None
     scene: str | None = None          # content hash of the scene file, None without a scene
+    normal_bits: int | None = None    # decide for N-bit snorm normals (gltfpack -vn N)
 
     def __post_init__(self):
         from ..criteria import CRITERIA
@@ -43,9 +44,16 @@ class BakeParameters:
             raise BadParameterError(
                 f"unknown normals mode {self.normals!r}; choose from auto, file, area, angle, uniform")
         object.__setattr__(self, "crease_angle_deg", check_crease_angle(self.crease_angle_deg))
+        from ..guard import check_normal_bits
+        object.__setattr__(self, "normal_bits", check_normal_bits(self.normal_bits))
 
     def to_json(self) -> dict:
-        return asdict(self)
+        """The record's parameters; ``normal_bits`` only when set (records written before
+        the option existed stay equal, so resume keeps their outputs)."""
+        d = asdict(self)
+        if d["normal_bits"] is None:
+            del d["normal_bits"]
+        return d
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from ..errors import BadParameterError, MeshtoolError
 from ..guard import flags_digest, skip_allowed
 from ..io import gltf_build, gltf_edit
 from ..io.asset_ply import WriteReport, write_asset_ply
+from ..io.checksum import face_geometry_checksum
 from ..io.vertex_split import split_corners, unit_placeholder
 from ..mesh import Mesh
 from .instances import world_normals32
@@ -221,6 +222,7 @@ def _save_ply(result: BakeResult, asset: Asset, path, record) -> tuple:
         faces, rows, vn = split_corners(asset.faces, result.corner_normals)
         vertices = asset.vertices[rows]
     cols = _face_columns(result.eta, result.bound, result.normalize, result.highlight)
+    record = {**record, "checksum": face_geometry_checksum(faces, vertices, vn)}   # for verify
     report = write_asset_ply(path, asset, vertices=vertices, vertex_normals32=vn, faces=faces,
                              face_columns=cols, vertex_rows=rows, record=record)
     return report, dict(record.get("stats") or {}), result.normalize
@@ -265,7 +267,8 @@ def _save_ply_world(result: BakeResult, asset: Asset, path, record) -> tuple:
     stats = dict(record.get("stats") or {})
     stats.update(world_faces=n_w, world_faces_normalize=int(np.count_nonzero(normalize)),
                  world_faces_normalize_rounding=extra)
-    record = {**record, "stats": stats}
+    record = {**record, "stats": stats,       # the faces as written, for meshtool verify
+              "checksum": face_geometry_checksum(faces, vertices, vn)}
     cols = _face_columns(crit.eta, crit.bound, normalize, highlight)
     report = write_asset_ply(path, asset, vertices=vertices, vertex_normals32=vn, faces=faces,
                              face_columns=cols, vertex_rows=rows, face_rows=fc,

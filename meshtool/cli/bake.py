@@ -38,10 +38,14 @@ from ._options import batch_options, echo_error, echo_warnings, normals_options,
 @click.option("--skip-outside-resources", is_flag=True,
               help="A resource outside the input's folder (or --asset-root) is listed under "
                    "'dropped' instead of failing the file.")
+@click.option("--normal-bits", "normal_bits", type=click.Choice(["8", "10", "12", "16"]),
+              default=None, metavar="N",
+              help="Decide for the normals after N-bit snorm quantization as well (gltfpack "
+                   "-vn N; 8 is gltfpack's default): 8, 10, 12 or 16 [default: none].")
 @batch_options
 @click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
 def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
-            scene, asset_root, skip_outside_resources, jobs,
+            scene, asset_root, skip_outside_resources, normal_bits, jobs,
             executor, scheduler, quiet, verbose, overwrite):
     """Compute per-face normalize flags and write them into PLY / glTF files.
 
@@ -88,7 +92,8 @@ def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt
                                  gltf_layout=gltf_layout, jobs=jobs, overwrite=overwrite,
                                  scene=scene, progress=on_result, executor=pool,
                                  asset_root=asset_root,
-                                 skip_outside_resources=skip_outside_resources)
+                                 skip_outside_resources=skip_outside_resources,
+                                 normal_bits=None if normal_bits is None else int(normal_bits))
     except BadParameterError as exc:
         raise click.UsageError(str(exc)) from None
     except MeshtoolError as exc:

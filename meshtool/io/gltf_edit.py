@@ -40,6 +40,7 @@ from ..gltf.document import MIME_TYPES, Document, image_bytes
 from ..gltf.materials import clone_material
 from .asset_ply import WriteReport
 from .atomic import atomic_path, atomic_write_bytes
+from .checksum import parts_checksum
 from .companions import companion_name, write_companions
 from .vertex_split import split_corners, unit_placeholder
 
@@ -182,7 +183,9 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
     meshes_transform_warning : tuple of int
         Meshes whose flags are all 1 because of a transform (recorded in their extras).
     record : dict, optional
-        The bake record (``asset.extras.meshtool``).
+        The bake record (``asset.extras.meshtool``); written with ``checksum``, the
+        :func:`~meshtool.io.checksum.parts_checksum` of every baked triangle primitive once
+        (positions as stored, NORMAL as written), for ``meshtool verify``.
 
     Returns
     -------
@@ -197,6 +200,7 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
         by_mesh.setdefault(cp.mesh, {})[cp.primitive] = cp
     normal_of: dict = {}
     index_cache: dict = {}
+    checksum_parts: list = []          # (faces, positions, vertex normals, corner normals)
     for mi, mesh in enumerate(out.doc.get("meshes") or []):
         canon = by_mesh.get(mi)
         if not canon:
@@ -215,6 +219,7 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
             nz = np.asarray(normalize[s:e], dtype=bool)
             hl = None if highlight is None else np.asarray(highlight[s:e], dtype=bool)
             rec = primitive_record(pi, nz, eta[s:e], hl, layout)
+            pos = asset.vertices[cp.vertex_start:cp.vertex_start + cp.vertex_count]
             if layout == "split":
                 if vertex_normals32 is not None:
                     vs, vc = cp.vertex_start, cp.vertex_count
@@ -224,34 +229,41 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
                             warnings.append(f"{n_bad} vertices without a defined normal are "
                                             "written with NORMAL (0, 0, 1) (glTF requires "
                                             "unit normals; their faces normalize)")
-                        normal_of[vs] = _normal_accessor(doc, out, prim["attributes"]
-                                                         .get("NORMAL"), vn)
+                        normal_of[vs] = (_normal_accessor(doc, out, prim["attributes"]
+                                                          .get("NORMAL"), vn), vn)
+                    checksum_parts.append((t, pos, normal_of[vs][1], None))
                     ikey = (vs, prim.get("indices"), prim.get("mode", 4), nz.tobytes())
-                    new_prims.extend(split_primitive(out, mats, prim, t, nz, normal_of[vs],
+                    new_prims.extend(split_primitive(out, mats, prim, t, nz, normal_of[vs][0],
                                                      cp.vertex_count, pi, index_cache, ikey))
                 else:
                     new_prims.extend(_split_creased(doc, out, mats, prim, t, nz,
-                                                    corner_normals32[s:e], pi, warnings))
+                                                    corner_normals32[s:e], pi, warnings,
+                                                    checksum_parts, pos))
             else:
                 corners = corner_normals32[s:e] if corner_normals32 is not None else \
                     vertex_normals32[cp.vertex_start:cp.vertex_start + cp.vertex_count][t]
                 new_prims.append(_portable_primitive(doc, out, prim, t, nz, eta[s:e],
                                                      corners, pi, warnings))
+                checksum_parts.append((t, pos, None, unit_placeholder(
+                    np.asarray(corners).reshape(-1, 3))[0].reshape(-1, 3, 3)))
             info.append(rec)
         mesh["primitives"] = new_prims
         ex = mesh.get("extras") if isinstance(mesh.get("extras"), dict) else {}
         mesh["extras"] = {**ex, "meshtool": {
             "schema": "meshtool/1", "layout": layout, "parameters": params,
             "transform_warning": mi in set(meshes_transform_warning), "primitives": info}}
-    files, more = write_document(doc, out, Path(path), fmt, record or {})
+    record = {**(record or {}), "checksum": parts_checksum(checksum_parts)}
+    files, more = write_document(doc, out, Path(path), fmt, record)
     return WriteReport(files=tuple(files), warnings=tuple(warnings + more))
 
 
-def _split_creased(doc, out, mats, prim, t, nz, cn32, pi, warnings):
+def _split_creased(doc, out, mats, prim, t, nz, cn32, pi, warnings, checksum_parts, pos):
     """The split layout with one normal per corner: the primitive's vertices split where its
-    corner normals differ, every attribute (and morph target) gathered into new accessors."""
+    corner normals differ, every attribute (and morph target) gathered into new accessors.
+    ``(faces, positions, NORMAL)`` as written is appended to ``checksum_parts``."""
     faces, src_v, vn = split_corners(t, cn32)
     vn, n_bad = unit_placeholder(vn)
+    checksum_parts.append((faces, pos[src_v], vn, None))
     if n_bad:
         warnings.append(f"{n_bad} corners without a defined normal are written with NORMAL "
                         "(0, 0, 1) (glTF requires unit normals; their faces normalize)")

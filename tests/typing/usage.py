@@ -9,6 +9,7 @@ from meshtool.batch import FileResult
 
 mesh: meshtool.Mesh = meshtool.load("data/default.ply", normals="auto", crease_angle_deg="auto")
 crit = meshtool.face_criteria(mesh.corner_normals, shininess=32)
+assert crit.eta is not None      # fields not asked for (criteria=...) are None
 eta: np.ndarray = crit.eta
 result: meshtool.BakeResult = meshtool.bake(mesh, criterion="eta", threshold=0.005)
 flags: np.ndarray = result.normalize
@@ -21,3 +22,6 @@ statuses: list[str] = [r.status for r in results]
 stats = meshtool.lod_statistics_files(["assets/"], jobs=1, ratios=(0.5,), refine=())
 report = meshtool.write_report(["assets/"], "report/", jobs=2)
 image: np.ndarray = meshtool.render_image(mesh, size=(64, 64))
+check: meshtool.VerifyRecord = meshtool.verify("out/default.ply", threshold=0.005)
+unsafe: int = check.unsafe
+quantized = meshtool.bake(mesh, normal_bits=8)
