@@ -55,10 +55,15 @@ def test_quantized_bound_within_the_proved_margin(seed, bits):
     base = face_bound(n32.astype(np.float64))
     step = 1.0 / (2 ** (bits - 1) - 1)
     q = quantized_normals(n32, bits).astype(np.float64)
-    assert np.all(np.abs(q - n32) <= step / 2 * (1 + 1e-6))
+    # meshopt rounds in float32 (the product v*s and the +0.5, each within u*2^(bits-1) of a
+    # step) and the decoded value is float32 (u): up to 0.501 steps at 16 bits (seed 120)
+    eps = float(np.finfo(np.float32).eps)
+    extra = 2 * eps * 2 ** (bits - 1) * step + eps
+    assert np.all(np.abs(q - n32) <= step / 2 + extra)
     rnd = n32 + rng.uniform(-step / 2, step / 2, size=n32.shape)
-    for qq in (q, rnd):
-        assert np.all(face_bound(qq) <= base + quantization_margin(bits) * (1 + 1e-6) + 1e-12)
+    for qq, slack in ((q, np.sqrt(3) * extra), (rnd, 0.0)):
+        assert np.all(face_bound(qq) <= base + quantization_margin(bits) * (1 + 1e-6) + slack
+                      + 1e-12)
 
 
 @pytest.mark.parametrize("bits", [8, 16])
@@ -200,3 +205,23 @@ def test_gltfpack_vn_12_normals_are_a_sixteenth_long(tmp_path, shared_meshes):
     r = verify(tmp_path / "p.glb")
     assert r.unsafe == r.faces_skip > 0
     assert r.worst_bound == pytest.approx(1 - 2047 / 32767, abs=2e-3)
+
+
+@pytest.mark.parametrize("which", ["ply", "gltf"])
+def test_bake_decides_for_the_quantized_stored_normals(shared_meshes, which):
+    """bake(normal_bits=8) (decide_flags, the one decision): every skip face's exact bound of
+    its 8-bit quantized stored normals is within the threshold, the flags only add normalize
+    faces to the float32 bake's, and quantization decides some faces."""
+    from meshtool.guard import quantized_bound
+    src = DEFAULT_PLY if which == "ply" else shared_meshes / "gltf" / ASSETS[2]
+    mesh = meshtool.load(src)
+    r0, r8 = meshtool.bake(mesh), meshtool.bake(mesh, normal_bits=8)
+    assert r8.params.normal_bits == 8 and r0.params.normal_bits is None
+    if r8.vertex_normals is not None:
+        bq = quantized_bound(8, mesh.faces, r8.vertex_normals)
+    else:
+        bq = quantized_bound(8, corner_normals32=r8.corner_normals)
+    skip = ~r8.normalize
+    assert skip.any() and np.all(bq[skip] <= r8.params.threshold)
+    assert np.all(r8.normalize >= r0.normalize)
+    assert np.count_nonzero(r8.normalize) > np.count_nonzero(r0.normalize)
