@@ -225,3 +225,21 @@ def test_bake_decides_for_the_quantized_stored_normals(shared_meshes, which):
     assert skip.any() and np.all(bq[skip] <= r8.params.threshold)
     assert np.all(r8.normalize >= r0.normalize)
     assert np.count_nonzero(r8.normalize) > np.count_nonzero(r0.normalize)
+
+
+def test_bake_with_a_scene_keeps_the_quantized_mesh_space_decision(shared_meshes):
+    """A glTF asset under a scene is decided per instance in world space; with normal_bits
+    the mesh-space decision of the quantized normals stays in (gltfpack quantizes the
+    mesh-space normals): no skip face's quantized bound exceeds the threshold."""
+    from meshtool.guard import quantized_bound
+    from meshtool.scene import Camera, DirectionalLight, Material, Scene
+    scene = Scene(lights=(DirectionalLight(direction=[0.0, 0.0, -1.0]),),
+                  cameras=(Camera(position=[0, 0, 5.0], target=[0, 0, 0.0]),),
+                  default_material=Material(ks=0.0, shininess=64.0), diffuse_budget=0.005)
+    mesh = meshtool.load(shared_meshes / "gltf" / ASSETS[2])
+    assert mesh.asset is not None and mesh.asset.instances
+    r8 = meshtool.bake(mesh, scene=scene, normal_bits=8)
+    bq = quantized_bound(8, mesh.faces, r8.vertex_normals) if r8.vertex_normals is not None \
+        else quantized_bound(8, corner_normals32=r8.corner_normals)
+    skip = ~r8.normalize
+    assert skip.any() and np.all(bq[skip] <= r8.params.threshold)
