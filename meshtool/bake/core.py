@@ -46,7 +46,7 @@ def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):
 
 def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
          normals: NormalsMode | None = None, crease_angle_deg: float | None = None,
-         scene=None) -> BakeResult:
+         scene=None, normal_bits: int | None = None) -> BakeResult:
     """Compute the per-face flags of a mesh.
 
     Parameters
@@ -65,6 +65,11 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
         Split corner normals at sharper edges (computed normals only).
     scene : meshtool.scene.Scene, optional
         Enables the specular guard (lights, cameras, materials).
+    normal_bits : {8, 10, 12, 16}, optional
+        Decide for the normals as they will be after N-bit snorm quantization (gltfpack
+        ``-vn N``; 8 is its default) as well as for the float32 ones written: a face skips
+        only where the exact bound of its quantized normals is within the threshold too
+        (:func:`meshtool.guard.decide_normalize`, docs/numerics.md).
 
     Returns
     -------
@@ -94,7 +99,8 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
     threshold = _threshold_for(threshold, scene)
     params = BakeParameters(criterion=criterion, threshold=threshold,
                             normals=normals or "auto", crease_angle_deg=crease_angle_deg,
-                            scene=None if scene is None else _scene_tag(scene))
+                            scene=None if scene is None else _scene_tag(scene),
+                            normal_bits=normal_bits)
     t0 = time.perf_counter()
     if not isinstance(mesh, Mesh):
         mesh = load(mesh, normals=normals or "auto",   # a path: the default normals policy
@@ -159,7 +165,8 @@ def decide_flags(mesh: Mesh, crit, *, criterion: str, threshold: float, scene=No
     vn32, cn32 : arrays, optional
         The stored normals (:func:`stored_normals`; computed when both are None).
     params : BakeParameters, optional
-        Default: from ``criterion`` and ``threshold``.
+        Default: from ``criterion`` and ``threshold``. Its ``normal_bits`` makes the guard
+        decide for the quantized stored normals as well.
     """
     if vn32 is None and cn32 is None:
         vn32, cn32 = stored_normals(mesh)
@@ -169,6 +176,9 @@ def decide_flags(mesh: Mesh, crit, *, criterion: str, threshold: float, scene=No
     if scene is not None:   # the highlight test reads the normals: give it the stored ones
         kw["corner_normals"] = (vn32.astype(np.float64)[mesh.faces] if vn32 is not None
                                 else cn32.astype(np.float64))
+    if params.normal_bits is not None:   # the stored normals, quantized by the guard
+        kw.update(normal_bits=params.normal_bits, faces=mesh.faces, vertex_normals32=vn32)
+        kw.setdefault("corner_normals", cn32)
     decision = decide_normalize(crit, criterion=criterion, threshold=threshold,
                                 face_degenerate=mesh.face_degenerate, scene=scene, mesh=mesh,
                                 **kw)

@@ -161,7 +161,7 @@ def _task_failed(job: Job, reason: str) -> FileResult:
                       error=f"{job.src}: task failed on every try: {reason}")
 
 
-def _bake_params(criterion, threshold, normals, crease_angle_deg, scene):
+def _bake_params(criterion, threshold, normals, crease_angle_deg, scene, normal_bits=None):
     """(BakeParameters, Scene or None): the options checked once, before any file is read."""
     from ..pipeline import _threshold_for
     from ..scene import as_scene
@@ -173,7 +173,8 @@ def _bake_params(criterion, threshold, normals, crease_angle_deg, scene):
         raise BadParameterError(exc.message, exc.path) from None
     params = BakeParameters(criterion=criterion, threshold=_threshold_for(threshold, scene_obj),
                             normals=normals, crease_angle_deg=crease_angle_deg,
-                            scene=None if scene_obj is None else scene_obj.source_hash)
+                            scene=None if scene_obj is None else scene_obj.source_hash,
+                            normal_bits=normal_bits)
     return params, scene_obj
 
 
@@ -183,7 +184,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                gltf_layout: Literal["split", "portable", "features"] = "split",
                jobs: int | None = None, overwrite: bool = False, scene=None,
                summary: bool = True, progress=None, executor=None, asset_root=None,
-               skip_outside_resources: bool = False) -> list[FileResult]:
+               skip_outside_resources: bool = False,
+               normal_bits: int | None = None) -> list[FileResult]:
     """Bake files and folders into ``outdir`` (mirroring relative paths); a bad file is data.
 
     Parameters
@@ -222,6 +224,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         ``TextureFile``) from anywhere inside this folder; default: each input's own folder.
     skip_outside_resources : bool
         A resource outside that folder is listed under ``dropped`` instead of failing the file.
+    normal_bits : {8, 10, 12, 16}, optional
+        As in :func:`meshtool.bake`: flags that hold after N-bit snorm quantization.
 
     Returns
     -------
@@ -238,7 +242,8 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
     if format not in OUT_FORMATS:
         raise BadParameterError(f"unknown output format {format!r}; choose ply, glb, gltf or same")
     check_gltf_layout(gltf_layout)
-    params, scene_obj = _bake_params(criterion, threshold, normals, crease_angle_deg, scene)
+    params, scene_obj = _bake_params(criterion, threshold, normals, crease_angle_deg, scene,
+                                     normal_bits)
     remote_out = is_url(outdir)
     outdir = str(outdir).rstrip("/") if remote_out else Path(os.path.abspath(outdir))
     plan = plan_batch(inputs, outdir, fmt=format)

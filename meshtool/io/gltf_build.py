@@ -35,6 +35,7 @@ from ..asset import Asset
 from ..gltf.accessors import ARRAY_BUFFER, FLT_MAX, BufferBuilder
 from ..gltf.document import MIME_TYPES
 from .asset_ply import WriteReport
+from .checksum import face_geometry_checksum
 from .companions import image_name
 from ..gltf import features
 from .gltf_edit import (Materials, b64, features_primitive, primitive_record, split_primitive,
@@ -263,7 +264,8 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
                 record=None) -> WriteReport:
     """Write a new glTF document for a non-glTF asset with the given flags per face.
 
-    Parameters are those of :func:`meshtool.io.gltf_edit.write_baked`.
+    Parameters are those of :func:`meshtool.io.gltf_edit.write_baked` (the record gets the
+    ``checksum`` of the faces as written, positions and NORMAL, for ``meshtool verify``).
 
     Returns
     -------
@@ -354,7 +356,15 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
             "transform_warning": False, "primitives": info}}})
         js["nodes"].append({"mesh": len(js["meshes"]) - 1, "name": mesh_name})
     js["scenes"][0]["nodes"] = list(range(len(js["nodes"])))
-    files, more = write_document(None, out, Path(path), fmt, record or {}, image_data)
+    if layout == "split":                     # the faces as written, for meshtool verify
+        pos = asset.vertices if src_v is None else asset.vertices[src_v]
+        checksum = face_geometry_checksum(faces_out, pos, vn)
+    elif corner_normals32 is not None:
+        checksum = face_geometry_checksum(faces, asset.vertices, None, vn.reshape(-1, 3, 3))
+    else:
+        checksum = face_geometry_checksum(faces, asset.vertices, vn)
+    record = {**(record or {}), "checksum": checksum}
+    files, more = write_document(None, out, Path(path), fmt, record, image_data)
     return WriteReport(files=tuple(files), dropped=tuple(dropped),
                        warnings=tuple(warnings + more))
 
