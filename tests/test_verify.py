@@ -184,7 +184,7 @@ def test_a_baked_ply_verifies_and_sees_a_changed_normal(tmp_path):
 
 # ----------------------------------------------------------------- glTF layouts, shared set
 
-@pytest.mark.parametrize("layout", ["split", "portable"])
+@pytest.mark.parametrize("layout", ["split", "portable", "features"])
 @pytest.mark.parametrize("asset", GLTF_ASSETS)
 def test_baked_gltf_verifies_with_its_own_decoding(tmp_path, shared_meshes, asset, layout):
     """The bake's checksum equals verify's own decoding (byteStride, sparse, quantized
@@ -196,6 +196,20 @@ def test_baked_gltf_verifies_with_its_own_decoding(tmp_path, shared_meshes, asse
     assert r.safe, r
     assert r.geometry_changed is False
     assert r.layouts == (layout,)
+    assert (r.faces, r.faces_normalize) == (res.faces, res.faces_normalize)
+
+
+@pytest.mark.parametrize("layout", ["split", "portable", "features"])
+@pytest.mark.parametrize("crease", [None, 30.0])
+def test_a_ply_baked_to_glb_verifies_in_every_layout(tmp_path, layout, crease):
+    """A non-glTF input (the glTF build path): the checksum of the faces as written, smooth
+    and crease-split, in each layout."""
+    src = Path(__file__).resolve().parent.parent / "data" / "default.ply"
+    res = meshtool.bake_files([src], tmp_path, format="glb", gltf_layout=layout, jobs=1,
+                              crease_angle_deg=crease, summary=False)[0]
+    assert res.ok, res.error
+    r = verify(res.output)
+    assert r.safe and r.geometry_changed is False, r
     assert (r.faces, r.faces_normalize) == (res.faces, res.faces_normalize)
 
 

@@ -356,7 +356,7 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
             "transform_warning": False, "primitives": info}}})
         js["nodes"].append({"mesh": len(js["meshes"]) - 1, "name": mesh_name})
     js["scenes"][0]["nodes"] = list(range(len(js["nodes"])))
-    if layout == "split":                     # the faces as written, for meshtool verify
+    if layout in ("split", "features"):       # the faces as written, for meshtool verify
         pos = asset.vertices if src_v is None else asset.vertices[src_v]
         checksum = face_geometry_checksum(faces_out, pos, vn)
     elif corner_normals32 is not None:
