@@ -147,7 +147,8 @@ class _Progress:
 
 
 def _print_table(results, outdir) -> None:
-    """Summary table on stdout (rich on a terminal, plain text otherwise)."""
+    """Summary table on stdout (rich on a terminal, plain text otherwise); inputs under the
+    working directory shown relative to it, as typed (the batch holds them absolute)."""
     from pathlib import Path
 
     from ..batch import BAKED, FAILED, UP_TO_DATE
@@ -155,7 +156,7 @@ def _print_table(results, outdir) -> None:
     for r in results:
         skip = "" if r.skip_rate is None else f"{100 * r.skip_rate:.1f}%"
         skip_a = "" if r.skip_rate_area is None else f"{100 * r.skip_rate_area:.1f}%"
-        rows.append((r.input, r.status, "" if r.faces is None else str(r.faces),
+        rows.append((_shown_path(r.input), r.status, "" if r.faces is None else str(r.faces),
                      "" if r.faces_normalize is None else str(r.faces_normalize), skip, skip_a,
                      f"{r.seconds:.2f}"))
     head = ("input", "status", "faces", "normalize", "skip", "skip(area)", "s")
@@ -178,3 +179,13 @@ def _print_table(results, outdir) -> None:
     for row in rows:
         click.echo("  ".join(c.ljust(w) for c, w in zip(row, widths)))
     click.echo(tail)
+
+
+def _shown_path(path: str) -> str:
+    """``path`` relative to the working directory where it lies under it, else as it is."""
+    import os
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:                     # another drive, or a URL-like string
+        return path
+    return path if rel.startswith(os.pardir) or "://" in path else rel
