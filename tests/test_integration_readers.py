@@ -447,7 +447,14 @@ def test_blender_material_slots_hold_the_groups(baked, blender):
             checked += 1
     assert checked >= (3 if GLTF_INPUTS else 1)
     (obj,) = blender["default.ply.glb"]["objects"]
-    assert obj["vertices"] == 10483 > 10242       # the vertices the two groups share, doubled
+    # the vertices each group uses, the ones both use counted twice (Blender imports each
+    # primitive's used vertices; with the default crease split the buffer has more than 10242)
+    from meshtool.gltf import read_accessor, read_document
+    path = files["default.ply.glb"]
+    doc = read_document(path)
+    used = sum(len(np.unique(np.asarray(read_accessor(doc, p["indices"]))))
+               for p in gltf_json(path)["meshes"][0]["primitives"])
+    assert obj["vertices"] == used > 10242
     assert [(s["meshtool"], s["polygons"]) for s in obj["slots"]] == [
         ({"normalize": True, "material": "meshtool skip"}, summary["default.ply.glb"]["faces_normalize"]),
         (None, summary["default.ply.glb"]["faces"] - summary["default.ply.glb"]["faces_normalize"])]
