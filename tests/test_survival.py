@@ -70,7 +70,9 @@ def test_small_matrix_features_survive_where_split_does_not(tmp_path, shared_mes
     assert frac[("portable", "gt weld")] == 1.0 and frac[("portable", "gltfpack -ke")] == 0.0
     assert all(c["faces"] == 12 for c in got.values())
     text = sv.table(m)
-    assert "| features | 100% | 100% | 100% | 100% | 0% |" in text.splitlines()[4], text
+    # with verify on the path, each cell also gives the unsafe count (- where no flag survives)
+    assert "| features | 100% / 0 | 100% / 0 | 100% / 0 | 100% / 0 | 0% / - |" in \
+        text.splitlines()[4], text
 
 
 def test_steps_that_do_not_read_a_format_are_not_applicable(tmp_path):
