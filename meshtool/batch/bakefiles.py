@@ -72,8 +72,8 @@ def bake_one(job: Job) -> FileResult:
         reason = "overwrite"
         if not job.overwrite:
             try:
-                layout = "usd" if job.fmt in ("usd", "usda", "usdc") else job.layout
-                rec, reason = check_up_to_date(src, dst, job.params.to_json(), layout,
+                rec, reason = check_up_to_date(src, dst, job.params.to_json(),
+                                               record_layout(job.fmt, job.layout),
                                                job.entry, job.outdir)
             except NotMeshtoolOutput:
                 raise BadParameterError(f"output {dst} exists and was not written by meshtool "
@@ -176,6 +176,11 @@ def _bake_params(criterion, threshold, normals, crease_angle_deg, scene, normal_
                             scene=None if scene_obj is None else scene_obj.source_hash,
                             normal_bits=normal_bits)
     return params, scene_obj
+
+
+def record_layout(fmt: str, gltf_layout: str) -> str:
+    """The layout an output's record holds: ``"usd"`` for OpenUSD formats, else the glTF one."""
+    return "usd" if fmt in ("usd", "usda", "usdc") else gltf_layout
 
 
 def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float | None = None,
@@ -286,7 +291,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         if r.status == BAKED and not remote_out and r.files:   # what resume checks next time
             name = os.path.relpath(r.output, outdir).replace(os.sep, "/")
             try:
-                layout = "usd" if format in ("usd", "usda", "usdc") else gltf_layout
+                layout = record_layout(format, gltf_layout)
                 append_manifest(outdir, [manifest_entry(name, r.input, params.to_json(),
                                                         layout, r.files, r.flags_sha256,
                                                         _stats_of(r))])
