@@ -256,3 +256,25 @@ def test_shared_gltf_assets(shared_meshes, tmp_path, rel, scene):
     assert asset.source == "gltf-split" and len(asset.draws) >= 2
     for variant in ("split", "per-face"):
         _check(render_gl(asset, scene=scene, size=SIZE, variant=variant, face_ids=True), rr)
+
+
+@pytest.mark.parametrize("rel", ["gltf/SimpleMeshes-glTF/SimpleMeshes.gltf",
+                                 "gltf/OrientationTest-glTF-Binary/OrientationTest.glb"])
+def test_cli_backend_gl_computes_the_bakes_flags(shared_meshes, tmp_path, rel):
+    """``--backend gl --flags compute`` draws the flags ``meshtool bake`` writes: decided once
+    per canonical (mesh-space) face over every instance, the same digest as the bake's."""
+    import json
+
+    from meshtool.cli import main
+    from meshtool.guard import flags_digest
+    from meshtool.render.flags import bake_for_render
+
+    path = shared_meshes / rel
+    out = tmp_path / "c.png"
+    assert main(["render", str(path), "-o", str(out), "--backend", "gl", "--flags", "compute",
+                 "--compare", "--method", "adaptive", "--size", "48x32"]) == 0
+    rep = json.loads(out.with_suffix(".json").read_text())
+    world, world_flags, canonical = bake_for_render(path)
+    result = meshtool.bake(meshtool.load(str(path)))
+    assert rep["flags_sha256"] == flags_digest(result.normalize) == flags_digest(canonical)
+    assert rep["flags"].startswith("computed")

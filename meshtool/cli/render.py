@@ -265,7 +265,7 @@ def _computed_note(criterion, threshold, scene):
 def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, flags_mode,
                compare, use_f64, variant, policy, tier_methods):
     """``--backend gl``: draw the file's own draws (or the loaded mesh's) with OpenGL."""
-    from ..render.core import face_flags
+    from ..guard import flags_digest
     from ..render.gl import asset_from_mesh, read_gl_asset, render_gl
     from ..render.images import gray_rgb, write_compare, write_png
     from ..render.metrics import image_metrics, relative_error, to_uint8
@@ -293,11 +293,15 @@ def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, fl
             source = _computed_tiers_note(tier_methods, threshold)
             tiers = face_tiers(m, scene=scene, threshold=threshold, methods=tier_methods)
         asset = asset_from_mesh(m, None, scene=scene, tiers=tiers)
+    digest = None
     if asset is None:
-        m, flags = _load(mesh, flags_mode, policy)
-        if flags is None:
+        m, flags = _load(mesh, flags_mode, policy) if flags_mode != "compute" else (None, None)
+        if flags is None:       # the bake's flags, decided per canonical face (one truth)
+            from ..render.flags import bake_for_render
             source = _computed_note(criterion, threshold, scene)
-            flags = face_flags(m, scene=scene, criterion=criterion, threshold=threshold)
+            m, flags, canonical = bake_for_render(mesh, **policy, criterion=criterion,
+                                                  threshold=threshold, scene=scene)
+            digest = flags_digest(canonical)
         asset = asset_from_mesh(m, flags, scene=scene)
     img = render_gl(asset, scene=scene, camera=cam, size=wh, variant=variant,
                     force=GL_METHODS[method])
@@ -312,7 +316,8 @@ def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, fl
         mt = image_metrics(img.intensity, ref.intensity, covered)
         report = {"mesh": str(mesh), "method": method, "size": list(wh), "backend": "gl",
                   "gl_renderer": img.renderer, "gl_variant": img.variant,
-                  "draw_calls": img.draw_calls, "flags": source, "metrics": mt,
+                  "draw_calls": img.draw_calls, "flags": source,
+                  "flags_sha256": digest, "metrics": mt,
                   "reference": "exact (GL, every face normalizing)", "bound_check": None,
                   "note": "the bound check runs on --backend cpu"}
         jpath = out.with_suffix(".json")
