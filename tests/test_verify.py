@@ -170,6 +170,30 @@ def test_checksum_ignores_order_and_indexing_and_sees_every_bit():
     assert face_geometry_checksum(dup, pos, nrm) != c                    # a face added
 
 
+@pytest.mark.parametrize("face_dtype", [np.int32, np.int64])
+@pytest.mark.parametrize("per_corner", [False, True])
+def test_checksum_kernel_is_the_numpy_definition(face_dtype, per_corner):
+    """The compiled pass (every mesh of COLD_FACES faces or more, or once cached) gives the
+    numpy definition's integers bit for bit, NaN payloads and signed zeros included."""
+    from meshtool.io.checksum import _compiled_sums, _numpy_sums
+
+    rng = np.random.default_rng(11)
+    pos = rng.normal(size=(200, 3)).astype(np.float32)
+    nrm = rng.normal(size=(200, 3)).astype(np.float32)
+    nrm.view(np.uint32)[3, 1] = 0x7FC01234          # NaNs with different payloads, one -NaN
+    nrm.view(np.uint32)[4, 0] = 0xFFC00001
+    pos[5, 2] = -0.0
+    pos[6, 0] = np.inf
+    faces = rng.integers(0, 200, size=(1000, 3)).astype(face_dtype)
+    vn, cn = (None, nrm[faces]) if per_corner else (nrm, None)
+    got = _compiled_sums(faces, pos, vn, cn)
+    assert got == _numpy_sums(faces, pos, vn, cn)[1:]
+    # canonical NaN: another payload at the same place gives the same sums
+    nrm.view(np.uint32)[3, 1] = 0x7FC00000
+    vn, cn = (None, nrm[faces]) if per_corner else (nrm, None)
+    assert _compiled_sums(faces, pos, vn, cn) == got
+
+
 def test_a_baked_ply_verifies_and_sees_a_changed_normal(tmp_path):
     res = meshtool.bake_files([DEFAULT_PLY], tmp_path / "out", jobs=1)[0]
     r = verify(res.output)

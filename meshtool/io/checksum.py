@@ -9,6 +9,8 @@ checksum"); :mod:`meshtool.verify` recomputes it from the file as read.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 __all__ = ["face_geometry_checksum", "parts_checksum", "CHECKSUM_PREFIX", "CHUNK_FACES"]
@@ -21,6 +23,11 @@ CHUNK_FACES = 1 << 14
 
 _SEEDS = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xD1B54A32D192ED03))
 _CANONICAL_NAN = np.uint32(0x7FC00000)
+
+#: Below this many faces the numpy definition stands in while the compiled kernel is not in
+#: numba's cache (``MESHTOOL_COLD_FACES``, as :data:`meshtool.kernels.criteria_fast.COLD_FACES`;
+#: 0 turns the stand-in off).
+COLD_FACES = int(os.environ.get("MESHTOOL_COLD_FACES", 200_000))
 
 
 def _splitmix(z: np.ndarray) -> np.ndarray:
@@ -86,6 +93,39 @@ def _sums(faces, positions, vertex_normals, corner_normals):
     n = len(faces)
     if cn is not None and len(cn) != n:
         raise ValueError(f"{n} faces but {len(cn)} faces of corner normals")
+    if faces.dtype not in (np.int32, np.int64):
+        faces = faces.astype(np.int64)
+    if n and len(pos) and (faces.min() < 0 or faces.max() >= len(pos)):
+        raise IndexError(f"face indices outside [0, {len(pos)})")
+    if n >= COLD_FACES or _compiled_ready(faces, pos, vn, cn):
+        return (n, *_compiled_sums(faces, pos, vn, cn))
+    return _numpy_sums(faces, pos, vn, cn)
+
+
+def _bits_args(faces, pos, vn, cn):
+    nrm = vn if vn is not None else cn.reshape(-1, 9)
+    return (np.ascontiguousarray(faces), np.ascontiguousarray(pos).view("<u4"),
+            np.ascontiguousarray(nrm).view("<u4"), vn is None, *_SEEDS)
+
+
+def _compiled_sums(faces, pos, vn, cn):
+    from ..kernels.checksum import face_hash_sums
+    s0, s1 = face_hash_sums(*_bits_args(faces, pos, vn, cn))
+    return np.uint64(s0), np.uint64(s1)
+
+
+def _compiled_ready(faces, pos, vn, cn) -> bool:
+    """Whether the compiled kernel runs without compiling (else the numpy definition, the
+    same integers, stands in for a small mesh: no compile on a cold machine)."""
+    from ..kernels.checksum import face_hash_sums
+    from ..kernels.jit import is_ready
+    return is_ready(face_hash_sums, *_bits_args(faces[:0], pos[:0], None if vn is None else
+                                                vn[:0], None if cn is None else cn[:0]))
+
+
+def _numpy_sums(faces, pos, vn, cn):
+    """The checksum's definition in numpy, :data:`CHUNK_FACES` faces at a time."""
+    n = len(faces)
     sums = [np.uint64(0), np.uint64(0)]
     with np.errstate(over="ignore"):
         for s in range(0, n, CHUNK_FACES):

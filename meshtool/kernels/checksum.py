@@ -1,0 +1,79 @@
+"""Compiled per-face hash sums of the geometry checksum (:mod:`meshtool.io.checksum`).
+
+One pass over the faces: per face, the 18 float32 values of its corners (3 positions, then 3
+normals, corners in stored order; NaN as one canonical NaN) as 9 little-endian 64-bit words,
+hashed with splitmix64 under two seeds and summed modulo 2^64. The same integers, bit for
+bit, as the numpy definition in :mod:`meshtool.io.checksum` (integer arithmetic only; the
+sums are associative, so the order of the faces does not matter).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from . import jit as _jit  # noqa: F401  (numba's threading layer is configured there)
+
+__all__ = ["face_hash_sums"]
+
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S32 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(32)
+_EXP = np.uint32(0x7F800000)
+_MANT = np.uint32(0x007FFFFF)
+_NAN = np.uint32(0x7FC00000)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _splitmix(z):
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _canonical(b):
+    if (b & _EXP) == _EXP and (b & _MANT) != 0:
+        return _NAN
+    return b
+
+
+@njit(cache=True, nogil=True)
+def face_hash_sums(faces, position_bits, normal_bits, per_corner, seed0, seed1):
+    """Sums over the faces of the two 64-bit face hashes.
+
+    Parameters
+    ----------
+    faces : (F, 3) int32 or int64
+    position_bits : (V, 3) uint32
+        float32 positions' bits.
+    normal_bits : (V, 3) or (F, 9) uint32
+        float32 normals' bits, per vertex, or per face corner when ``per_corner``.
+    per_corner : bool
+    seed0, seed1 : uint64
+
+    Returns
+    -------
+    (uint64, uint64)
+    """
+    bits = np.empty(18, dtype=np.uint32)
+    total0 = np.uint64(0)
+    total1 = np.uint64(0)
+    for f in range(faces.shape[0]):
+        for c in range(3):
+            v = faces[f, c]
+            for k in range(3):
+                bits[3 * c + k] = _canonical(position_bits[v, k])
+                if per_corner:
+                    bits[9 + 3 * c + k] = _canonical(normal_bits[f, 3 * c + k])
+                else:
+                    bits[9 + 3 * c + k] = _canonical(normal_bits[v, k])
+        h0 = seed0
+        h1 = seed1
+        for j in range(9):
+            word = np.uint64(bits[2 * j]) | (np.uint64(bits[2 * j + 1]) << _S32)
+            h0 = _splitmix(h0 ^ (word + np.uint64(j + 1) * seed0))
+            h1 = _splitmix(h1 ^ (word + np.uint64(j + 1) * seed1))
+        total0 += h0
+        total1 += h1
+    return total0, total1
