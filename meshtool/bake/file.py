@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -52,22 +54,52 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     """
     src = Path(src)
     check_file_memory(src)
+    clock = _StageClock()
     resolver = ResourcePolicy(asset_root, skip_outside_resources).resolver(src)
     asset = read_asset(src, resolver=resolver)
+    clock.lap("read")
     mesh = compute_normals(asset, normals=params.normals,
                            crease_angle_deg=params.crease_angle_deg)
+    clock.lap("normals")
     result = replace(bake(mesh, criterion=params.criterion, threshold=params.threshold,
                           scene=scene, normal_bits=params.normal_bits), params=params)
+    clock.lap("bake")
     extra = record_extra if record_extra is not None else \
         {"input": {"name": src.name, **(_input_stamp(src) or {})}}
     report = save(result, dst, format=fmt, gltf_layout=layout, source=src,
                   record_extra=extra)
+    clock.lap("write")
     warnings = tuple(result.warnings) + tuple(w for w in report.warnings
                                               if w not in result.warnings)
     stats = {**result.stats.to_json(), **{k: v for k, v in (report.stats or {}).items()
                                           if k.startswith("world_")}}
     if asset.instances:
         stats["meshes_transform_warning"] = len(result.meshes_transform_warning)
+    stats["stages"] = clock.stages
     return FileBake(stats=json_safe(stats), warnings=warnings, dropped=report.dropped,
                     files=tuple(str(f) for f, _ in report.files),
                     flags_sha256=report.flags_sha256)
+
+
+class _StageClock:
+    """Wall seconds per stage of :func:`bake_file` and the process's peak resident memory at
+    the end of each (``ru_maxrss``, bytes; it only grows): ``stats["stages"]`` in
+    summary.json (never in an output's record), what ``meshtool bench bake`` prints."""
+
+    def __init__(self):
+        self.stages: dict = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        t = time.perf_counter()
+        self.stages[name] = {"seconds": round(t - self._t, 4), "peak_rss_bytes": _peak_rss()}
+        self._t = t
+
+
+def _peak_rss() -> int | None:
+    try:
+        import resource
+    except ImportError:          # pragma: no cover - not POSIX
+        return None
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(kb) * (1 if sys.platform == "darwin" else 1024)

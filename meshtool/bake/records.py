@@ -199,13 +199,13 @@ class FileBake:
 def record_stats(stats: dict) -> dict:
     """The bake statistics as written into an output file's record: without timings.
 
-    Seconds (``seconds``, and the float entries of ``effects``, which are the seconds each
+    Seconds (``seconds``, ``stages``, and the float entries of ``effects``, which are the seconds each
     effect took) differ from run to run and machine to machine; an output must not, so that
     the same input and parameters give the same bytes wherever and however often it is baked
     (a batch on a cluster and one in this process give identical files). The timings stay in
     ``summary.json``.
     """
-    out = {k: v for k, v in stats.items() if k != "seconds"}
+    out = {k: v for k, v in stats.items() if k not in ("seconds", "stages")}
     if isinstance(out.get("effects"), dict):
         out["effects"] = {k: v for k, v in out["effects"].items() if not isinstance(v, float)}
     return out

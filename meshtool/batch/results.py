@@ -55,6 +55,9 @@ class FileResult:
         What the output format could not hold.
     flags_sha256 : str or None
         Digest of the per-face flags of a PLY output (:func:`meshtool.guard.flags_digest`).
+    stages : dict
+        Per stage of the bake (``read``, ``normals``, ``bake``, ``write``): wall
+        ``seconds`` and the process's ``peak_rss_bytes`` at its end (empty when not baked).
     """
 
     input: str
@@ -73,6 +76,7 @@ class FileResult:
     files: tuple = ()
     dropped: tuple = ()
     flags_sha256: str | None = None
+    stages: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -123,7 +127,8 @@ def file_result(src, dst, status, t0, stats: dict | None = None, error=None, war
         skip_rate=stats.get("skip_rate"), skip_rate_area=stats.get("skip_rate_area"),
         faces_highlight=stats.get("faces_highlight"), seconds=time.perf_counter() - t0,
         error=error, warnings=merge_warnings(warnings),
-        effects=dict(stats.get("effects") or {}), **extra)
+        effects=dict(stats.get("effects") or {}), stages=dict(stats.get("stages") or {}),
+        **extra)
 
 
 def totals(results) -> dict:

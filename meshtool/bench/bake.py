@@ -14,6 +14,10 @@ user sees them):
 3. ``memory``: peak resident memory (``ru_maxrss`` of the bake process) per face on a mesh of
    about 5M faces.
 
+For the io and memory bakes it also prints the stage times of the last run (read, normals,
+bake, write) and the peak resident memory at the end of each, from ``summary.json``'s
+``stages``.
+
 Usage: ``meshtool bench bake [--faces 1000000] [--big-faces 5000000] [--folder 20x100000]
 [--repeats 3] [--json PATH] [--skip io,jobs,memory]`` or ``python scripts/bench_bake.py ...``.
 """
@@ -136,6 +140,7 @@ def bench_io(work: Path, n_faces: int, repeats: int) -> dict:
             "bake_cpu_s": bc, "bare_io_cpu_s": ioc, "cpu_ratio": bc / ioc,
             "bake_runs_s": bake_t, "bare_io_runs_s": bare_t,
             "bake_runs_cpu_s": bake_c, "bare_io_runs_cpu_s": bare_c,
+            "stages": _stages(work / "io_out"),
             "output_bytes": (work / "io_out" / "io_input.ply").stat().st_size,
             "bare_output_bytes": (work / "io_bare.ply").stat().st_size}
 
@@ -169,8 +174,26 @@ def bench_memory(work: Path, n_faces: int) -> dict:
                            "import meshtool.pipeline, meshtool.loading, numpy, numba"],
                           capture_output=True, text=True, env=_env()).stdout.split()[0]
     return {"faces": n, "peak_rss_bytes": int(peak), "bytes_per_face": int(peak) / n,
+            "stages": _stages(work / "mem_out"),
             "baseline_rss_bytes": int(base),
             "bytes_per_face_above_baseline": (int(peak) - int(base)) / n}
+
+
+def _stages(outdir: Path) -> dict:
+    """The last bake's stage times and peaks (summary.json's ``stages``: read, normals, bake,
+    write), {} where the summary has none."""
+    try:
+        (f,) = json.loads((outdir / "summary.json").read_text())["files"]
+        return dict(f.get("stages") or {})
+    except (OSError, ValueError, KeyError):
+        return {}
+
+
+def _print_stages(stages: dict, faces: int) -> None:
+    if stages:
+        print("       stages (last run): " + ", ".join(
+            f"{k} {v['seconds']:.2f} s (peak {v['peak_rss_bytes'] / faces:.0f} B/face)"
+            for k, v in stages.items()))
 
 
 def run(*, faces=1_000_000, big_faces=5_000_000, folder=(20, 100_000), repeats=3,
@@ -208,6 +231,7 @@ def _print(res: dict) -> None:
         print(f"io     {r['faces']:,} faces: bake {r['bake_s']:.2f} s, bare trimesh I/O "
               f"{r['bare_io_s']:.2f} s -> {r['ratio']:.2f}x (target <= {r['target_ratio']}x); "
               f"CPU {r['bake_cpu_s']:.2f} s vs {r['bare_io_cpu_s']:.2f} s -> {r['cpu_ratio']:.2f}x")
+        _print_stages(r.get("stages"), r["faces"])
     if "jobs" in res:
         r = res["jobs"]
         print(f"jobs   {r['meshes']} meshes, {r['faces_total']:,} faces: --jobs 1 {r['jobs1_s']:.2f} s, "
@@ -218,6 +242,7 @@ def _print(res: dict) -> None:
         print(f"memory {r['faces']:,} faces: peak RSS {r['peak_rss_bytes'] / 2**20:.0f} MiB = "
               f"{r['bytes_per_face']:.0f} B/face ({r['bytes_per_face_above_baseline']:.0f} B/face "
               f"above the {r['baseline_rss_bytes'] / 2**20:.0f} MiB of the imports)")
+        _print_stages(r.get("stages"), r["faces"])
 
 
 def main(argv=None) -> int:
