@@ -76,3 +76,25 @@ def test_mesh_corner_normals_are_gathered_lazily_and_equal_the_vertex_normals():
     # areas come from the construction pass and equal the reference
     np.testing.assert_allclose(m.face_areas(), face_areas_reference(v, f), rtol=1e-12)
     assert not m.face_areas().flags.writeable
+
+
+def test_per_face_kernels_give_the_same_answer_on_any_number_of_threads(monkeypatch):
+    """Above jit.SERIAL_ITEMS faces the per-face kernels split the faces over the kernel
+    threads; each face's answer is its own, so any split gives the serial arrays."""
+    from meshtool.kernels import jit
+    from meshtool.kernels import normals as kn
+    from meshtool.kernels.geometry import face_areas_and_degenerate
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(3000, 3))
+    v[7] = np.inf
+    f = rng.integers(0, 3000, size=(jit.SERIAL_ITEMS + 777, 3))
+    f[5] = (4, 4, 9)                                       # a repeated vertex
+    with jit.num_threads(1):
+        area1, degen1 = face_areas_and_degenerate(v, f)
+        prep1 = kn.prepare(v, f)
+    monkeypatch.setattr(jit, "get_num_threads", lambda: 3)
+    area3, degen3 = face_areas_and_degenerate(v, f)
+    prep3 = kn.prepare(v, f)
+    assert np.array_equal(area1, area3) and np.array_equal(degen1, degen3)
+    assert np.array_equal(prep1.valid, prep3.valid)
+    assert degen1[5] and not prep1.valid[5] and degen1.any() and not degen1.all()

@@ -382,3 +382,25 @@ def test_verify_files_on_a_folder_with_usd_extensions(tmp_path):
     assert [Path(r.path).name for r in recs] == ["a.ply", "b.usda"]
     assert recs[0].safe and recs[1].error is not None
     shutil.rmtree(d)
+
+
+def test_checksum_is_the_same_for_any_thread_count_and_checks_indices(monkeypatch):
+    """Split over threads (integer partial sums), the checksum does not depend on how many;
+    an index outside the vertices is an IndexError, not a read out of bounds."""
+    from meshtool.kernels import jit
+    rng = np.random.default_rng(5)
+    n = jit.SERIAL_ITEMS + 1001
+    pos = rng.normal(size=(500, 3)).astype(np.float32)
+    nrm = rng.normal(size=(500, 3)).astype(np.float32)
+    faces = rng.integers(0, 500, size=(n, 3))
+    with jit.num_threads(1):
+        one = face_geometry_checksum(faces, pos, nrm)
+        one_corner = face_geometry_checksum(faces, pos, None, nrm[faces])
+    with jit.num_threads(jit.max_threads()):
+        assert face_geometry_checksum(faces, pos, nrm) == one
+        assert face_geometry_checksum(faces, pos, None, nrm[faces]) == one_corner == one
+    monkeypatch.setattr(jit, "get_num_threads", lambda: 3)     # 3 ranges, whatever the CPU
+    assert face_geometry_checksum(faces, pos, nrm) == one
+    faces[-1, 2] = 500
+    with pytest.raises(IndexError):
+        face_geometry_checksum(faces, pos, nrm)

@@ -95,10 +95,10 @@ def _sums(faces, positions, vertex_normals, corner_normals):
         raise ValueError(f"{n} faces but {len(cn)} faces of corner normals")
     if faces.dtype not in (np.int32, np.int64):
         faces = faces.astype(np.int64)
-    if n and len(pos) and (faces.min() < 0 or faces.max() >= len(pos)):
-        raise IndexError(f"face indices outside [0, {len(pos)})")
     if n >= COLD_FACES or _compiled_ready(faces, pos, vn, cn):
         return (n, *_compiled_sums(faces, pos, vn, cn))
+    if n and (faces.min() < 0 or faces.max() >= len(pos)):
+        raise IndexError(f"face indices outside [0, {len(pos)})")
     return _numpy_sums(faces, pos, vn, cn)
 
 
@@ -109,9 +109,23 @@ def _bits_args(faces, pos, vn, cn):
 
 
 def _compiled_sums(faces, pos, vn, cn):
+    """The sums over thread ranges of the faces (integer sums modulo 2^64: the same for any
+    thread count)."""
     from ..kernels.checksum import face_hash_sums
-    s0, s1 = face_hash_sums(*_bits_args(faces, pos, vn, cn))
-    return np.uint64(s0), np.uint64(s1)
+    from ..kernels.jit import run_ranges
+    f, p, nrm, per_corner, s0, s1 = _bits_args(faces, pos, vn, cn)
+
+    def work(lo, hi):
+        return face_hash_sums(f[lo:hi], p, nrm[lo:hi] if per_corner else nrm, per_corner,
+                              s0, s1)
+
+    sums = [np.uint64(0), np.uint64(0)]
+    with np.errstate(over="ignore"):
+        for ok, a, b in run_ranges(work, len(f)):
+            if not ok:
+                raise IndexError(f"face indices outside [0, {len(p)})")
+            sums = [np.uint64(sums[0] + np.uint64(a)), np.uint64(sums[1] + np.uint64(b))]
+    return sums[0], sums[1]
 
 
 def _compiled_ready(faces, pos, vn, cn) -> bool:

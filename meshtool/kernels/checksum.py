@@ -54,14 +54,18 @@ def face_hash_sums(faces, position_bits, normal_bits, per_corner, seed0, seed1):
 
     Returns
     -------
-    (uint64, uint64)
+    (bool, uint64, uint64)
+        False (and partial sums) when a face index is outside the vertices.
     """
     bits = np.empty(18, dtype=np.uint32)
     total0 = np.uint64(0)
     total1 = np.uint64(0)
+    n_vertices = position_bits.shape[0]
     for f in range(faces.shape[0]):
         for c in range(3):
             v = faces[f, c]
+            if v < 0 or v >= n_vertices or (not per_corner and v >= normal_bits.shape[0]):
+                return False, total0, total1
             for k in range(3):
                 bits[3 * c + k] = _canonical(position_bits[v, k])
                 if per_corner:
@@ -76,4 +80,4 @@ def face_hash_sums(faces, position_bits, normal_bits, per_corner, seed0, seed1):
             h1 = _splitmix(h1 ^ (word + np.uint64(j + 1) * seed1))
         total0 += h0
         total1 += h1
-    return total0, total1
+    return True, total0, total1

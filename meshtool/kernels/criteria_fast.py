@@ -28,8 +28,6 @@ numba is imported only here; :mod:`meshtool.criteria` imports this module lazily
 from __future__ import annotations
 
 import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from meshtool.kernels import jit as _jit
@@ -408,20 +406,7 @@ _WRITES = {True: OUTPUTS, False: ("eta", "bound")}
 
 # ----------------------------------------------------------------------------- threads
 
-_POOL = None
-_POOL_PID = None
-_POOL_LOCK = threading.Lock()
-
-
-def _pool() -> ThreadPoolExecutor:
-    """The process's kernel thread pool (made again after a fork: threads do not survive it)."""
-    global _POOL, _POOL_PID
-    with _POOL_LOCK:
-        if _POOL is None or _POOL_PID != os.getpid():
-            _POOL = ThreadPoolExecutor(max_workers=max(1, _jit.max_threads()),
-                                       thread_name_prefix="meshtool-kernel")
-            _POOL_PID = os.getpid()
-        return _POOL
+_pool = _jit.pool          # the process's kernel thread pool, shared with the other kernels
 
 
 def _ranges(n: int, parts: int):

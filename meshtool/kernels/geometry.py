@@ -90,7 +90,9 @@ def face_areas_and_degenerate(vertices, faces):
     area = np.empty(len(f))
     degen = np.empty(len(f), dtype=np.bool_)
     if len(f):
-        _compiled()(v, f, area, degen)
+        from .jit import run_ranges
+        kernel = _compiled()
+        run_ranges(lambda lo, hi: kernel(v, f[lo:hi], area[lo:hi], degen[lo:hi]), len(f))
     return area, degen
 
 

@@ -12,7 +12,9 @@ which is set to the same number.
 """
 
 import contextlib
+import os
 import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 from numba.core import sigutils
@@ -78,3 +80,52 @@ def num_threads(n: int):
         yield
     finally:
         set_num_threads(before)
+
+
+# ----------------------------------------------------------------------------- threads
+
+_POOL = None
+_POOL_PID = None
+_POOL_LOCK = threading.Lock()
+
+
+def pool() -> ThreadPoolExecutor:
+    """The process's kernel thread pool (made again after a fork: threads do not survive it)."""
+    global _POOL, _POOL_PID
+    with _POOL_LOCK:
+        if _POOL is None or _POOL_PID != os.getpid():
+            _POOL = ThreadPoolExecutor(max_workers=max(1, max_threads()),
+                                       thread_name_prefix="meshtool-kernel")
+            _POOL_PID = os.getpid()
+        return _POOL
+
+
+#: Below this many items :func:`run_ranges` runs on the calling thread: a thread pool costs
+#: more than it gains (a glTF file of 123 primitives of ~8,500 faces baked 1.4x faster on one
+#: thread).
+SERIAL_ITEMS = 1 << 16
+
+
+def ranges(n: int, parts: int):
+    """``parts`` contiguous (lo, hi) ranges covering [0, n), sizes differing by at most 1."""
+    step, extra = divmod(n, max(1, parts))
+    out, lo = [], 0
+    for k in range(max(1, parts)):
+        hi = lo + step + (k < extra)
+        if hi > lo:
+            out.append((lo, hi))
+        lo = hi
+    return out
+
+
+def run_ranges(work, n: int) -> list:
+    """``[work(lo, hi) for each range]`` over [0, n): one range per thread the kernels may use
+    (:func:`get_num_threads`) on :func:`pool`, or the whole of it on the calling thread below
+    :data:`SERIAL_ITEMS`. ``work`` calls a ``nogil`` kernel on its slice; the results come back
+    in range order, so a caller that combines them in that order gets the same answer for any
+    thread count where the combination is exact (per-item outputs; integer sums)."""
+    threads = get_num_threads() if n >= SERIAL_ITEMS else 1
+    parts = ranges(n, threads)
+    if len(parts) <= 1:
+        return [work(lo, hi) for lo, hi in parts]
+    return [fut.result() for fut in [pool().submit(work, lo, hi) for lo, hi in parts]]

@@ -194,8 +194,11 @@ def _valid_faces(v, finite, f):
                     ok = cx != 0 or cy != 0 or cz != 0
                 out[i] = ok
         _VALID_KERNEL = kernel
+    from .jit import run_ranges
     out = np.empty(len(f), dtype=np.bool_)
-    _VALID_KERNEL(v, np.ascontiguousarray(finite), f, out)
+    finite = np.ascontiguousarray(finite)
+    kernel = _VALID_KERNEL
+    run_ranges(lambda lo, hi: kernel(v, finite, f[lo:hi], out[lo:hi]), len(f))
     return out
 
 
