@@ -98,3 +98,22 @@ def test_per_face_kernels_give_the_same_answer_on_any_number_of_threads(monkeypa
     assert np.array_equal(area1, area3) and np.array_equal(degen1, degen3)
     assert np.array_equal(prep1.valid, prep3.valid)
     assert degen1[5] and not prep1.valid[5] and degen1.any() and not degen1.all()
+
+
+@pytest.mark.parametrize("weighting", ["angle", "area", "uniform"])
+def test_vertex_normals_are_the_same_on_any_number_of_threads(monkeypatch, weighting):
+    """From PARALLEL_FACES faces the vertices are split over the kernel threads, each vertex
+    still summing its faces in face order: any split gives the serial normals bit for bit,
+    also where faces span the ranges (vertex order shuffled)."""
+    from meshtool.kernels import jit
+    from meshtool.kernels import normals as kn
+    from meshtool.bench.kernels import bumpy_sphere
+    v, f = bumpy_sphere(kn.PARALLEL_FACES + 5000, seed=2)
+    perm = np.random.default_rng(0).permutation(len(v))   # faces spanning every range
+    v, f = v[perm], np.argsort(perm)[f]
+    with jit.num_threads(1):
+        one = kn.vertex_normals(v, f, weighting)
+    for n in (2, 3, 7):
+        monkeypatch.setattr(jit, "get_num_threads", lambda n=n: n)
+        assert np.array_equal(kn.vertex_normals(v, f, weighting), one, equal_nan=True)
+    assert np.isfinite(one).all(axis=1).mean() > 0.99

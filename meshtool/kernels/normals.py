@@ -286,14 +286,19 @@ def _vertex_normal_kernel():
         import numba as nb
 
         @nb.njit(cache=True, nogil=True)
-        def kernel(v, f, valid, mode, out):  # pragma: no cover - compiled
-            nv = v.shape[0]
+        def kernel(v, f, valid, mode, lo, hi, out):  # pragma: no cover - compiled
+            # the vertices [lo, hi) only: every face in file order, its corners in that range
+            # accumulated (so each vertex sums its faces in face order, whatever the range)
+            nv = hi - lo
             acc = np.zeros((nv, 3))
             used = np.zeros(nv, dtype=np.bool_)
             for i in range(f.shape[0]):
-                if not valid[i]:
-                    continue
                 ia, ib, ic = f[i, 0], f[i, 1], f[i, 2]
+                ina = lo <= ia < hi
+                inb = lo <= ib < hi
+                inc = lo <= ic < hi
+                if not (ina or inb or inc) or not valid[i]:
+                    continue
                 e1x = v[ib, 0] - v[ia, 0]
                 e1y = v[ib, 1] - v[ia, 1]
                 e1z = v[ib, 2] - v[ia, 2]
@@ -309,38 +314,43 @@ def _vertex_normal_kernel():
                 nx /= ln
                 ny /= ln
                 nz /= ln
-                if mode == 0:        # area
-                    wa = ln
-                    wb = ln
-                    wc = ln
-                elif mode == 1:      # angle: atan2(|x cross y|, x . y), accurate for slivers
-                    e3x = v[ic, 0] - v[ib, 0]
-                    e3y = v[ic, 1] - v[ib, 1]
-                    e3z = v[ic, 2] - v[ib, 2]
-                    # every corner's |cross| is the face's 2 * area (ln)
-                    wa = np.arctan2(ln, e1x * e2x + e1y * e2y + e1z * e2z)
-                    wb = np.arctan2(ln, -(e1x * e3x + e1y * e3y + e1z * e3z))
-                    wc = np.arctan2(ln, e2x * e3x + e2y * e3y + e2z * e3z)
-                else:                # uniform
-                    wa = 1.0
-                    wb = 1.0
-                    wc = 1.0
-                acc[ia, 0] += wa * nx
-                acc[ia, 1] += wa * ny
-                acc[ia, 2] += wa * nz
-                acc[ib, 0] += wb * nx
-                acc[ib, 1] += wb * ny
-                acc[ib, 2] += wb * nz
-                acc[ic, 0] += wc * nx
-                acc[ic, 1] += wc * ny
-                acc[ic, 2] += wc * nz
-                used[ia] = True
-                used[ib] = True
-                used[ic] = True
-            for k in range(nv):
-                x, y, z = acc[k, 0], acc[k, 1], acc[k, 2]
+                e3x = v[ic, 0] - v[ib, 0]
+                e3y = v[ic, 1] - v[ib, 1]
+                e3z = v[ic, 2] - v[ib, 2]
+                for k in range(3):
+                    if k == 0:
+                        if not ina:
+                            continue
+                        t = ia - lo
+                    elif k == 1:
+                        if not inb:
+                            continue
+                        t = ib - lo
+                    else:
+                        if not inc:
+                            continue
+                        t = ic - lo
+                    if mode == 0:        # area
+                        w = ln
+                    elif mode == 1:      # angle: atan2(|x cross y|, x . y), accurate for slivers
+                        # every corner's |cross| is the face's 2 * area (ln)
+                        if k == 0:
+                            w = np.arctan2(ln, e1x * e2x + e1y * e2y + e1z * e2z)
+                        elif k == 1:
+                            w = np.arctan2(ln, -(e1x * e3x + e1y * e3y + e1z * e3z))
+                        else:
+                            w = np.arctan2(ln, e2x * e3x + e2y * e3y + e2z * e3z)
+                    else:                # uniform
+                        w = 1.0
+                    acc[t, 0] += w * nx
+                    acc[t, 1] += w * ny
+                    acc[t, 2] += w * nz
+                    used[t] = True
+            for t in range(nv):
+                k = lo + t
+                x, y, z = acc[t, 0], acc[t, 1], acc[t, 2]
                 m = max(abs(x), abs(y), abs(z))
-                if used[k] and m > 0.0 and np.isfinite(m):
+                if used[t] and m > 0.0 and np.isfinite(m):
                     x /= m
                     y /= m
                     z /= m
@@ -384,9 +394,23 @@ def vertex_normals(vertices, faces, weighting: str = "angle", *,
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     v, f, valid = prep if prep is not None else prepare(vertices, faces)
+    from .jit import get_num_threads, pool, ranges
     out = np.empty(v.shape)
-    _vertex_normal_kernel()(v, f, valid, WEIGHTINGS.index(weighting), out)
+    kernel, mode = _vertex_normal_kernel(), WEIGHTINGS.index(weighting)
+    # one vertex range per kernel thread: each reads every face and sums only its vertices'
+    # corners, in face order, so any split gives the serial sums bit for bit (faces that
+    # touch two ranges are evaluated by both)
+    parts = ranges(len(v), get_num_threads() if len(f) >= PARALLEL_FACES else 1)
+    if len(parts) <= 1:
+        kernel(v, f, valid, mode, 0, len(v), out)
+    else:
+        for fut in [pool().submit(kernel, v, f, valid, mode, lo, hi, out) for lo, hi in parts]:
+            fut.result()
     return out
+
+
+#: From this many faces :func:`vertex_normals` splits the vertices over the kernel threads.
+PARALLEL_FACES = 1 << 18
 
 
 def corner_normals_from_vertices(vertex_normals, faces) -> np.ndarray:
