@@ -82,14 +82,14 @@ def read_ply(path, resolver: Resolver | None = None) -> Asset:
     for c in "xyz":
         if c not in vert or isinstance(vert[c], tuple):
             raise BadFileError(f"PLY vertex element has no scalar property {c!r}", p)
-    vertices = np.column_stack([vert[c].astype(np.float64) for c in "xyz"])
+    vertices = _columns(vert, "xyz")
     pdt = {np.dtype(vert[c].dtype).newbyteorder("=") for c in "xyz"}
     position_dtype = pdt.pop() if len(pdt) == 1 else np.dtype(np.float64)
     normals = None
     used = {"x", "y", "z"}
     for names in _NORMAL_NAMES:
         if all(n in vert and not isinstance(vert[n], tuple) for n in names):
-            normals = np.column_stack([vert[n].astype(np.float64) for n in names])
+            normals = _columns(vert, names)
             used.update(names)
             break
     attributes = []
@@ -126,7 +126,8 @@ def read_ply(path, resolver: Resolver | None = None) -> Asset:
         faces, face_polygon, corner_ids = validated_triangles(vertices, counts, flat, p,
                                                               "PLY face", corners=True)
     else:
-        faces, face_polygon = validated_triangles(vertices, counts, flat, p, "PLY face")
+        faces, face_polygon = validated_triangles(vertices, counts, flat, p, "PLY face",
+                                                  polygon_ids=not all_tri)
     index_dtype = face_el.props[[q.name for q in face_el.props].index(key)]
     for prop in face_el.props:
         if prop.name == key:
@@ -166,6 +167,15 @@ def read_ply(path, resolver: Resolver | None = None) -> Asset:
                  elements=tuple(elements), face_records=n_rec, warnings=warnings,
                  dropped=tuple(resolver.dropped),
                  _face_polygon=None if all_tri else face_polygon)
+
+
+def _columns(element: dict, names) -> np.ndarray:
+    """(n, k) float64 of scalar properties, converted straight into place (no per-column
+    float64 copies to stack)."""
+    out = np.empty((len(element[names[0]]), len(names)), dtype=np.float64)
+    for j, name in enumerate(names):
+        out[:, j] = element[name]
+    return out
 
 
 def _texture_files(comments, resolver):

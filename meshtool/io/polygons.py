@@ -20,7 +20,7 @@ MAX_EAR_CLIP = 256
 
 
 def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndarray, *,
-                         reuse_flat: bool = False):
+                         reuse_flat: bool = False, polygon_ids: bool = True):
     """Triangles of polygon faces, in file order.
 
     Parameters
@@ -34,13 +34,16 @@ def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndar
     reuse_flat : bool
         The caller hands ``flat`` over: when every polygon is a triangle, ``faces`` is a view
         of it instead of a copy (a reader's temporary; saves 24 bytes a face).
+    polygon_ids : bool
+        False: ``face_polygon`` is None when every polygon is a triangle (it would be
+        ``arange(T)``; saves 8 bytes a face).
 
     Returns
     -------
     faces : (T, 3) int64
         ``T = sum(counts - 2)``; the triangles of polygon p are rows
         ``cumsum(counts - 2)[p-1] ...`` (the polygon's place in the file).
-    face_polygon : (T,) int64
+    face_polygon : (T,) int64 or None
         Index of the polygon each triangle came from.
 
     Notes
@@ -62,7 +65,8 @@ def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndar
         raise ValueError("polygons need at least 3 corners")
     if n_poly and bool(np.all(counts == 3)):
         tri = flat.reshape(-1, 3)
-        return tri if reuse_flat else tri.copy(), np.arange(n_poly, dtype=np.int64)
+        return (tri if reuse_flat else tri.copy(),
+                np.arange(n_poly, dtype=np.int64) if polygon_ids else None)
     n_tri = counts - 2
     tri_start = np.zeros(n_poly + 1, dtype=np.int64)
     np.cumsum(n_tri, out=tri_start[1:])
@@ -166,7 +170,8 @@ def _ear_clip(vertices: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return poly[np.asarray(out, dtype=np.int64)]
 
 
-def validated_triangles(vertices, counts, flat, path, what: str, *, corners: bool = False):
+def validated_triangles(vertices, counts, flat, path, what: str, *, corners: bool = False,
+                        polygon_ids: bool = True):
     """Check polygon corners and triangulate them in place (PLY and OFF readers).
 
     Parameters
@@ -178,6 +183,8 @@ def validated_triangles(vertices, counts, flat, path, what: str, *, corners: boo
     path, what : for messages (``what`` = ``"PLY face"``, ``"OFF face"``).
     corners : bool
         Also return the corner index (into ``flat``) of every triangle corner.
+    polygon_ids : bool
+        As :func:`triangulate_polygons` (without ``corners``).
 
     Returns
     -------
@@ -202,7 +209,8 @@ def validated_triangles(vertices, counts, flat, path, what: str, *, corners: boo
         raise BadFileError(f"{len(bad)} {what} vertex indices outside [0, {len(vertices)}) "
                            f"(first: {what} {poly} uses {int(flat[bad[0]])})", path)
     if not corners:
-        return triangulate_polygons(vertices, counts, flat, reuse_flat=True)
+        return triangulate_polygons(vertices, counts, flat, reuse_flat=True,
+                                    polygon_ids=polygon_ids)
     corner_ids, face_polygon = triangulate_polygons(vertices[flat], counts,
                                                     np.arange(len(flat), dtype=np.int64))
     return flat[corner_ids], face_polygon, corner_ids
