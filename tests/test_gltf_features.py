@@ -4,7 +4,7 @@ ID, eta and the bound as EXT_structural_metadata property attributes.
 Read back by a reader that implements both extensions (gltf-transform 4.5's EXTMeshFeatures /
 EXTStructuralMetadata, tests/js/features_read.mjs) and by meshtool's own reader, on
 data/default.ply and every glTF asset of the shared set; gltfpack 1.3 with its default options
-keeps the per-face feature IDs (faces matched by position, scripts/survival.py). The validator
+keeps the per-face feature IDs (faces matched by position, meshtool.downstream). The validator
 and the recomputation from the stored normals are in tests/test_gltf_write.py.
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import meshtool
-from conftest import shared_mesh_files, survival_module
+from conftest import shared_mesh_files
 from meshtool.cli import main
 from meshtool.errors import BadParameterError
 from meshtool.gltf import Document, read_document
@@ -36,7 +36,8 @@ GLTF_INPUTS = [p for p in shared_mesh_files() if p.suffix.lower() in (".gltf", "
 
 
 def _survival():
-    return survival_module()
+    from meshtool import downstream     # the survival matrix's face matcher
+    return downstream
 
 
 def _need(*packages):

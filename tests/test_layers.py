@@ -1,7 +1,8 @@
 """Dependencies point down (../shared/docs/ARCHITECTURE.md): every import of every module, at
 the module head and inside functions, checked against a table of rules.
 
-    cli -> {batch, lod, report, render, verify} -> bake -> {normals, criteria, guard, scene}
+    cli -> {batch, lod, report, render, verify, downstream} -> bake
+        -> {normals, criteria, guard, scene}
         -> {io, gltf} -> {asset, mesh} -> kernels -> errors
 
 A row names a package (or module) and either the meshtool packages it may import (an
@@ -22,11 +23,12 @@ _KERNELS = _BASE + ("meshtool.kernels",)
 _RECORDS = _KERNELS + ("meshtool.asset", "meshtool.mesh", "meshtool.resolve")
 _ABOVE_BAKE = ("meshtool.pipeline", "meshtool.batch", "meshtool.cli", "meshtool.lod",
                "meshtool.report", "meshtool.render", "meshtool.verify", "meshtool.bench",
-               "meshtool.executors", "meshtool._dask_plugin", "meshtool.info")
+               "meshtool.downstream", "meshtool.executors", "meshtool._dask_plugin",
+               "meshtool.info")
 
 #: The commands built on the batch engine, and what only the command line may import.
 _COMMANDS = ("meshtool.cli", "meshtool.lod", "meshtool.report", "meshtool.render",
-             "meshtool.verify", "meshtool.info", "meshtool.bench")
+             "meshtool.verify", "meshtool.info", "meshtool.bench", "meshtool.downstream")
 _TOP = ("meshtool.cli", "meshtool.bench")
 
 #: (module prefix, "allow" or "deny", meshtool module prefixes, why). A module's own package
@@ -52,8 +54,12 @@ RULES = [
      "lod uses the bake and the batch; report and render use lod, not the other way"),
     ("meshtool.info", "deny", _TOP + ("meshtool.report", "meshtool.render"),
      "info uses the bake and the batch"),
-    ("meshtool.report", "deny", _TOP + ("meshtool.verify",),
-     "report never imports bench (nor the command line)"),
+    ("meshtool.report", "deny", _TOP + ("meshtool.verify", "meshtool.downstream"),
+     "report never imports bench (nor the command line); it shows the survival matrix the "
+     "command line gives it"),
+    ("meshtool.downstream", "deny", _TOP + ("meshtool.report", "meshtool.lod"),
+     "the survival matrix bakes, runs tools and verifies; the report shows it, not the other "
+     "way"),
     ("meshtool.render", "deny", _TOP + ("meshtool.batch", "meshtool.lod", "meshtool.report",
                                         "meshtool.info", "meshtool.executors"),
      "render never imports the batch: it draws one mesh"),

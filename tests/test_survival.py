@@ -1,6 +1,7 @@
-"""scripts/survival.py (the survival matrix of docs/integration.md) on a small subset: one small
-glTF asset in the features and split rows, through the steps whose outcome the table states,
-and the face matcher on hand-made cases."""
+"""The survival matrix of docs/integration.md (meshtool.downstream, and scripts/survival.py over
+it) on a small subset: one small glTF asset in the features and split rows, through the steps
+whose outcome the table states; the face matcher on hand-made cases; tools that are absent as
+"n/a (tool missing)" cells; one task per input on the batch engine."""
 
 from __future__ import annotations
 
@@ -11,15 +12,9 @@ import numpy as np
 import pytest
 
 from conftest import survival_module
+from meshtool import downstream as sv
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def _survival():
-    return survival_module()
-
-
-sv = _survival()
 
 
 def test_matcher_counts_moved_missing_and_flipped_faces():
@@ -35,15 +30,14 @@ def test_matcher_counts_moved_missing_and_flipped_faces():
     moved = sv.FaceFlags(ref.centroids[:2] + [0, 0.5, 0], ref.flags[:2], 3.0)  # simplified
     got = sv.survival(ref, moved)
     assert (got["faces"], got["matched"], got["survived"], got["fraction"]) == (2, 0, 0, 0.0)
-    zup = sv.FaceFlags(ref.centroids @ sv._Z_UP_TO_Y_UP, ref.flags, 3.0)     # Blender's axes
+    zup = sv.FaceFlags(ref.centroids @ sv.Z_UP_TO_Y_UP, ref.flags, 3.0)     # Blender's axes
     assert sv.survival(ref, zup)["fraction"] == 1.0
 
 
 def _tools():
-    missing = [str(p) for p in (sv.GLTFPACK, sv.JS / "node_modules" / ".bin" / "gltf-transform")
-               if not p.exists()]
-    if missing or shutil.which("node") is None:
-        pytest.skip(f"npm tools missing ({', '.join(missing) or 'node'}): cd tests/js && npm ci")
+    missing = [w for w in (sv.missing_tool("gltfpack"), sv.missing_tool("gltf-transform")) if w]
+    if missing:
+        pytest.skip(f"npm tools missing ({'; '.join(missing)})")
 
 
 def test_small_matrix_features_survive_where_split_does_not(tmp_path, shared_meshes):
@@ -84,5 +78,59 @@ def test_steps_that_do_not_read_a_format_are_not_applicable(tmp_path):
 
 def test_unknown_step_is_a_usage_error(capsys):
     with pytest.raises(SystemExit) as exc:
-        sv.main(["-o", "x", "--steps", "gltfpack,zip"])
+        survival_module().main(["-o", "x", "--steps", "gltfpack,zip"])
     assert exc.value.code == 2 and "unknown steps ['zip']" in capsys.readouterr().err
+
+
+def test_absent_tools_are_cells_not_errors(tmp_path, monkeypatch):
+    """No node_modules, no Blender Python: their cells are "n/a (tool missing)" with the reason;
+    the steps whose tool is here still run (trimesh)."""
+    monkeypatch.setenv("MESHTOOL_NODE_MODULES", str(tmp_path / "none"))
+    monkeypatch.setenv("MESHTOOL_BLENDER_PYTHON", str(tmp_path / "no-python"))
+    monkeypatch.setenv("PATH", str(tmp_path))           # no gltfpack nor node on the PATH
+    m = sv.run_matrix([REPO / "data" / "default.ply"], tmp_path / "w", rows="split",
+                      steps="gltfpack,blender glTF,trimesh GLB", log=None)
+    got = {c["step"]: c for c in m["cells"]}
+    assert got["gltfpack"]["status"] == "tool missing" and "node" in got["gltfpack"]["reason"]
+    assert got["blender glTF"]["status"] == "tool missing"
+    assert "no-python" in got["blender glTF"]["reason"]
+    assert got["trimesh GLB"]["status"] == "ok" and got["trimesh GLB"]["fraction"] == 0.0
+    row = sv.summary(m)["split"]
+    assert row["gltfpack"]["text"] == "n/a (tool missing)" and row["gltfpack"]["reason"]
+    assert sv.table(m).splitlines()[2] == \
+        "| split | n/a (tool missing) | n/a (tool missing) | 0% / - |"
+
+
+def test_inputs_run_as_tasks_of_the_batch_engine(tmp_path, shared_meshes):
+    """Two inputs on a pool of 2 workers give the cells of the in-process run, in input order
+    (a bake row the tool cannot read is n/a; the PLY row through trimesh keeps its flags)."""
+    box = shared_meshes / "gltf" / "Box-glTF-Binary" / "Box.glb"
+    if not box.is_file():
+        pytest.skip("Box.glb not in the shared set")
+    inputs = [box, REPO / "data" / "default.ply"]
+    kw = dict(rows="ply,features", steps="trimesh PLY,gt join", log=None)
+    one = sv.run_matrix(inputs, tmp_path / "a", jobs=1, **kw)
+    two = sv.run_matrix(inputs, tmp_path / "b", jobs=2, json_path=tmp_path / "m.json", **kw)
+    strip = [{k: v for k, v in c.items() if k not in ("output", "seconds")}
+             for c in one["cells"]]
+    assert strip == [{k: v for k, v in c.items() if k not in ("output", "seconds")}
+                     for c in two["cells"]]
+    assert [c["input"] for c in two["cells"]] == ["Box.glb"] * 4 + ["default.ply"] * 4
+    ply = {(c["input"], c["step"]): c for c in two["cells"] if c["row"] == "ply"}
+    assert ply[("default.ply", "gt join")]["status"] == "n/a"
+    assert ply[("default.ply", "trimesh PLY")]["fraction"] == 0.0   # trimesh drops face props
+    import json
+    assert json.loads((tmp_path / "m.json").read_text())["cells"] == json.loads(
+        json.dumps(two["cells"]))
+
+
+def test_bad_rows_and_steps_are_parameter_errors():
+    with pytest.raises(sv_errors().BadParameterError, match="unknown rows"):
+        sv.check_rows("split,obj")
+    with pytest.raises(sv_errors().BadParameterError, match="at least one"):
+        sv.check_steps("")
+
+
+def sv_errors():
+    import meshtool.errors
+    return meshtool.errors

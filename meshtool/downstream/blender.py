@@ -1,7 +1,8 @@
-"""Blender import -> export for scripts/survival.py: ``python survival_blender.py IN OUT_DIR``
-(a Python where ``import bpy`` works: .venv-blender/bin/python). Imports IN (glTF/GLB, PLY or
-USD) with Blender's importer, default options, and exports it with default options as
-OUT_DIR/blender.glb, blender.ply and blender.usdc; prints one JSON line of what it wrote."""
+"""Blender import -> export for the survival matrix (:mod:`meshtool.downstream.steps`):
+``python blender.py IN OUT_DIR`` in a Python where ``import bpy`` works (.venv-blender/bin/python).
+Imports IN (glTF/GLB, PLY or USD) with Blender's importer, default options, and exports it
+with default options as OUT_DIR/blender.glb, blender.ply and blender.usdc; prints one JSON
+line of what it wrote. Not imported by meshtool: a script run by Blender's Python."""
 
 import json
 import os
