@@ -134,3 +134,74 @@ def test_bad_rows_and_steps_are_parameter_errors():
 def sv_errors():
     import meshtool.errors
     return meshtool.errors
+
+
+def _report(tmp_path, src, *extra):
+    import json
+
+    from meshtool.cli import main
+    out = tmp_path / "report"
+    rc = main(["report", str(src), "-o", str(out), "--ratios", "", "--refine", "",
+               "--no-pictures", "--no-render", "-q", *extra])
+    return rc, out
+
+
+def test_report_downstream_adds_the_table_of_its_files(tmp_path, shared_meshes):
+    """`meshtool report --downstream` on Box.glb with a 2 x 2 subset: the table in report.json
+    (summed cells, per-file cells without the working folder's paths), and the page's table,
+    whose every cell is the JSON value its data-path names; features survives weld and trimesh's
+    GLB, split survives weld only (trimesh drops primitive extras)."""
+    import json
+
+    from report_page import check_cell, parse, resolve
+    _tools()
+    src = shared_meshes / "gltf" / "Box-glTF-Binary" / "Box.glb"
+    if not src.is_file():
+        pytest.skip("Box.glb not in the shared set")
+    rc, out = _report(tmp_path, src, "--downstream", "--downstream-steps", "gt weld,trimesh GLB",
+                      "--downstream-rows", "split,features", "-j", "1")
+    assert rc == 0
+    doc = json.loads((out / "report.json").read_text())
+    d = doc["downstream"]
+    assert (d["rows"], d["steps"]) == (["split", "features"], ["gt weld", "trimesh GLB"])
+    texts = {(r, s): d["table"][r][s]["text"] for r in d["rows"] for s in d["steps"]}
+    assert texts == {("split", "gt weld"): "100% / 0", ("split", "trimesh GLB"): "0% / -",
+                     ("features", "gt weld"): "100% / 0",
+                     ("features", "trimesh GLB"): "100% / 0"}, texts
+    assert len(d["cells"]) == 4 and not any("output" in c for c in d["cells"])
+    assert d["inputs"] == [str(src)] and d["table"]["split"]["gt weld"]["faces"] == 12
+    page = (out / "index.html").read_text()
+    rows = parse(page).tables["downstream-table"]
+    assert [[c["text"] for c in r] for r in rows] == [["100% / 0", "0% / -"],
+                                                      ["100% / 0", "100% / 0"]]
+    for r in rows:
+        for c in r:
+            check_cell(c, resolve(doc, c["attrs"]["data-path"]))
+
+
+def test_report_without_downstream_has_no_section_and_bad_steps_are_usage_errors(tmp_path):
+    import json
+
+    import trimesh
+    src = tmp_path / "sphere.ply"
+    src.write_bytes(trimesh.exchange.ply.export_ply(trimesh.creation.icosphere(subdivisions=2)))
+    rc, out = _report(tmp_path, src)
+    assert rc == 0 and "downstream" not in json.loads((out / "report.json").read_text())
+    assert "downstream-section" not in (out / "index.html").read_text()
+    rc, _ = _report(tmp_path / "b", src, "--downstream",
+                    "--downstream-steps", "gltfpack,zip")
+    assert rc == 2 and not (tmp_path / "b" / "report").exists()
+
+
+def test_report_default_subset_is_the_packages(tmp_path):
+    """The command line's defaults (kept there for a light `meshtool --help`) are the package's,
+    and a matrix JSON that is not one is a clear error."""
+    from meshtool.cli import report as cli_report
+    from meshtool.errors import BadParameterError
+    from meshtool.report import write_report
+    assert (cli_report.REPORT_ROWS, cli_report.REPORT_STEPS) == (sv.REPORT_ROWS,
+                                                                 sv.REPORT_STEPS)
+    bad = tmp_path / "m.json"
+    bad.write_text('{"rows": ["split"], "steps": ["gt weld"]}')
+    with pytest.raises(BadParameterError, match="not a survival matrix"):
+        write_report(REPO / "data" / "default.ply", tmp_path / "o", downstream=bad)

@@ -26,6 +26,7 @@ from .steps import GLTF_ROWS, ROWS, STEPS, Step, missing_tool, tool_paths
 #: (docs/integration.md gives their cost on the shared glTF set).
 REPORT_ROWS = ("split", "features")
 REPORT_STEPS = ("gltfpack", "gltfpack -ke", "gltfpack -vn 16", "gt weld", "trimesh GLB")
+# (meshtool.cli.report repeats the two tuples to keep `meshtool --help` light; a test checks)
 
 __all__ = ["FaceFlags", "face_flags", "survival", "MATCH_TOL", "Z_UP_TO_Y_UP", "InputCells",
            "bake_row", "input_cells", "run_matrix", "summary", "table", "check_rows",

@@ -187,8 +187,9 @@ def run_matrix(inputs, outdir, *, rows=ROWS, steps=tuple(STEPS), jobs: int | Non
     Returns
     -------
     dict
-        ``{"rows", "steps", "inputs", "cells", "verify": True, "seconds"}``, cells in input
-        order (then row, step).
+        ``{"rows", "steps", "inputs", "cells", "verify": True, "seconds", "table"}``, cells
+        in input order (then row, step), ``table`` the cells summed over the inputs
+        (:func:`summary`: what the table and ``meshtool report --downstream`` show).
     """
     from ..batch import run_files
     rows, steps = check_rows(rows), check_steps(steps)
@@ -199,10 +200,12 @@ def run_matrix(inputs, outdir, *, rows=ROWS, steps=tuple(STEPS), jobs: int | Non
     done: dict = {}
 
     def matrix_of(records):
-        return {"rows": rows, "steps": steps, "inputs": [str(p) for p in inputs],
-                "cells": [c for r in records for c in r.cells], "verify": True,
-                "seconds": {"total": round(time.perf_counter() - t0, 3),
-                            "inputs": {r.path: round(r.seconds, 3) for r in records}}}
+        m = {"rows": rows, "steps": steps, "inputs": [str(p) for p in inputs],
+             "cells": [c for r in records for c in r.cells], "verify": True,
+             "seconds": {"total": round(time.perf_counter() - t0, 3),
+                         "inputs": {r.path: round(r.seconds, 3) for r in records}}}
+        m["table"] = summary(m)
+        return m
 
     def progress(rec):
         done[rec.path] = rec

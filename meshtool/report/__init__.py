@@ -52,7 +52,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                  crease_angle_deg: float | str | None = "auto",
                  reference_threshold: float | None = None, pictures: bool = True,
                  render: bool = True, picture_size: tuple[int, int] = (360, 360),
-                 max_refined_faces: int | None = None, bench=None,
+                 max_refined_faces: int | None = None, bench=None, downstream=None,
                  progress=None, jobs: int | None = None, executor=None) -> ReportResult:
     """Write ``out_dir/index.html``, ``out_dir/report.json`` and the pictures of the page
     (``out_dir/img/*.png``, :mod:`.folder`) for meshes (files or folders).
@@ -80,6 +80,11 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
         The shading benchmark's ``shading.json`` (``meshtool bench shading --out DIR``), or its
         content: the page gets its error-against-time plot and table, ``report.json`` its
         numbers under ``"bench"``.
+    downstream : path or dict, optional
+        The survival matrix of the inputs (:func:`meshtool.downstream.run_matrix`, or the
+        JSON ``scripts/survival.py --json`` writes): the page gets its table (encodings x
+        downstream steps, "survived % / unsafe"), ``report.json`` its cells under
+        ``"downstream"`` (``meshtool report --downstream`` makes it for the report's files).
     progress : callable, optional
         ``progress(i, n, record)`` after each mesh (see :func:`meshtool.lod.lod_statistics_files`).
     jobs : int, optional
@@ -131,6 +136,7 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
             + ", ".join(f"{t:g}" for t in ts))
 
     bench_doc = _read_bench(bench)
+    downstream_doc = _read_downstream(downstream)
     timings = {"chains_and_statistics": 0.0, "pictures": 0.0, "render": 0.0}
     renderer = None
     if not render:
@@ -170,6 +176,8 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                                timings=timings)
     if bench_doc is not None:
         doc["bench"] = bench_doc
+    if downstream_doc is not None:
+        doc["downstream"] = downstream_doc
     figures = {"skip": plots.library_skip_figure(doc),
                "false_skip": plots.library_false_skip_figure(doc),
                "conservative": plots.library_conservative_figure(doc)}
@@ -289,20 +297,10 @@ class _Pictures:
 
 def _read_bench(bench):
     """``{"source": str, "shading": dict}`` from a shading.json path or its content (None: None)."""
-    import json
-
-    from ..errors import BadFileError, BadParameterError
+    from ..errors import BadParameterError
     if bench is None:
         return None
-    source = None
-    if isinstance(bench, (str, os.PathLike)):
-        source = str(bench)
-        try:
-            bench = json.loads(Path(bench).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise BadFileError(f"cannot read the benchmark: {exc.strerror or exc}", source) from exc
-        except (UnicodeDecodeError, ValueError) as exc:
-            raise BadFileError(f"benchmark is not JSON: {exc}", source) from exc
+    bench, source = _json_input(bench, "benchmark")
     ok = (isinstance(bench, dict) and bench.get("benchmark") == "shading"
           and isinstance(bench.get("sets"), list) and bench["sets"]
           and all(isinstance(s, dict) and isinstance(s.get("methods"), dict) for s in bench["sets"]))
@@ -311,6 +309,43 @@ def _read_bench(bench):
                                 "(shading.json: 'benchmark': 'shading' with its 'sets')", source)
     bench = dict(bench, sets=[dict(x, methods=_same_keys(x["methods"])) for x in bench["sets"]])
     return {"source": source, "shading": bench}
+
+
+def _json_input(value, what: str):
+    """``(content, source path or None)`` of a JSON file given by path, or of its content."""
+    import json
+
+    from ..errors import BadFileError
+    if not isinstance(value, (str, os.PathLike)):
+        return value, None
+    source = str(value)
+    try:
+        return json.loads(Path(value).read_text(encoding="utf-8")), source
+    except OSError as exc:
+        raise BadFileError(f"cannot read the {what}: {exc.strerror or exc}", source) from exc
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise BadFileError(f"{what} is not JSON: {exc}", source) from exc
+
+
+def _read_downstream(matrix):
+    """The report's ``"downstream"`` from a survival matrix or its JSON file (None: None):
+    rows, steps, the summed table, the cells (without the working folder's paths)."""
+    from ..errors import BadParameterError
+    if matrix is None:
+        return None
+    matrix, source = _json_input(matrix, "survival matrix")
+    ok = (isinstance(matrix, dict) and isinstance(matrix.get("rows"), list)
+          and isinstance(matrix.get("steps"), list) and isinstance(matrix.get("table"), dict)
+          and all(isinstance(matrix["table"].get(r), dict)
+                  and all(isinstance(matrix["table"][r].get(s), dict) for s in matrix["steps"])
+                  for r in matrix["rows"]))
+    if not ok:
+        raise BadParameterError("not a survival matrix (meshtool.downstream.run_matrix or "
+                                "scripts/survival.py --json: rows, steps and table)", source)
+    cells = [{k: v for k, v in c.items() if k != "output"} for c in matrix.get("cells", [])]
+    return {"source": source, "rows": list(matrix["rows"]), "steps": list(matrix["steps"]),
+            "inputs": [str(p) for p in matrix.get("inputs", [])], "table": matrix["table"],
+            "cells": cells, "seconds": matrix.get("seconds")}
 
 
 def _same_keys(records: dict) -> dict:

@@ -472,6 +472,39 @@ def _bench(doc, figures) -> str:
     return "".join(parts)
 
 
+def _downstream(doc) -> str:
+    """The survival matrix (``--downstream``): per encoding and downstream step, the share of
+    faces whose flag survived and the skip faces ``meshtool verify`` finds unsafe after it."""
+    d = doc.get("downstream")
+    if not d:
+        return ""
+    head = ["~encoding"] + [f"~{s}" for s in d["steps"]]
+    rows = []
+    for row in d["rows"]:
+        rows.append("<tr>" + f'<th class="t" scope="row">{esc(row)}</th>' + "".join(
+            cell(d["table"][row][step]["text"], _ptr("downstream", "table", row, step, "text"),
+                 "text") for step in d["steps"]) + "</tr>")
+    missing = sorted({c["reason"] for r in d["table"].values() for c in r.values()
+                      if c.get("status") == "tool missing" and c.get("reason")})
+    src = f' (<code>{esc(d["source"])}</code>)' if d.get("source") else ""
+    secs = (d.get("seconds") or {}).get("total")
+    parts = ['<h2 id="downstream-section">Downstream survival</h2>',
+             f"<p>Each of {len(d.get('inputs', []))} file(s){src} baked in each encoding, then "
+             "passed through each downstream step: <em>survived %</em> is the share of the "
+             "step's output faces that still carry the bake's flag at their place, "
+             "<em>unsafe</em> the skip faces <code>meshtool verify</code> finds above the "
+             "threshold in the step's output (<code>-</code>: no flag left to verify); n/a: "
+             "the tool does not read the encoding"
+             + (f"; {secs:.1f} s in all" if isinstance(secs, (int, float)) else "")
+             + ". Per file in <code>report.json</code> (<code>downstream.cells</code>).</p>",
+             f'<div class="wrap"><table id="downstream-table">{_th(head)}<tbody>'
+             + "".join(rows) + "</tbody></table></div>"]
+    if missing:
+        parts.append('<p class="note">Tools missing: ' + "; ".join(esc(m) for m in missing)
+                     + ".</p>")
+    return "".join(parts)
+
+
 def _headline(doc) -> str:
     """The claim in one table: pooled skip rate in the sparsest and the densest face bin."""
     h = doc["library"].get("headline")
@@ -560,5 +593,6 @@ def render_page(doc: dict, figures: dict, images: dict) -> str:
                          "</figcaption></figure>")
         parts.append("</section>")
     parts.append(_bench(doc, figures))
+    parts.append(_downstream(doc))
     parts += ["<h2>Time</h2>", _timings_table(doc), f"<script>{JS}</script>", "</body></html>"]
     return "\n".join(parts)
