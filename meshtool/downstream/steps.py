@@ -20,6 +20,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -93,6 +94,8 @@ def missing_tool(tool: str) -> str | None:
 def _run(cmd, **kw):
     p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
                        timeout=TOOL_TIMEOUT_S, **kw)
+    if p.returncode < 0:          # pymeshlab 2023.12 segfaults on some PLY files
+        raise RuntimeError(f"{Path(str(cmd[0])).name} crashed (signal {-p.returncode})")
     if p.returncode != 0:
         raise RuntimeError(((p.stderr or p.stdout).strip().splitlines() or ["failed"])[-1][:300])
     return p
@@ -131,25 +134,30 @@ def _blender(name):
     return step
 
 
-def _trimesh(ext):
+#: The Python libraries' steps, each run in a child Python (a library that crashes on a
+#: file loses that cell, not the matrix): ``python -c CODE SRC DST``.
+_TRIMESH = """
+import sys, trimesh
+src, dst = sys.argv[1:3]
+scene = trimesh.load(src, force="scene" if dst.endswith(".glb") else None)
+if dst.endswith(".ply") and isinstance(scene, trimesh.Scene):
+    scene = scene.to_geometry()          # one mesh in world space: what PLY holds
+scene.export(dst)
+"""
+_PYMESHLAB = """
+import sys, pymeshlab
+ms = pymeshlab.MeshSet()
+ms.load_new_mesh(sys.argv[1])
+ms.save_current_mesh(sys.argv[2])
+"""
+
+
+def _python(code: str, name: str):
     def step(src: Path, out: Path) -> Path:
-        import trimesh
-        dst = out / f"trimesh.{ext}"
-        scene = trimesh.load(str(src), force="scene" if ext == "glb" else None)
-        if ext == "ply" and isinstance(scene, trimesh.Scene):
-            scene = scene.to_geometry()          # one mesh in world space: what PLY holds
-        scene.export(str(dst))
+        dst = out / name
+        _run([sys.executable, "-c", code, src, dst])
         return dst
     return step
-
-
-def _pymeshlab(src: Path, out: Path) -> Path:
-    import pymeshlab
-    ms = pymeshlab.MeshSet()
-    ms.load_new_mesh(str(src))
-    dst = out / "pymeshlab.ply"
-    ms.save_current_mesh(str(dst))
-    return dst
 
 
 _ALL = GLTF_ROWS | {"ply", "usd"}
@@ -174,7 +182,7 @@ STEPS = {s.name: s for s in (
     Step("blender glTF", "blender", _blender("blender.glb"), _ALL),
     Step("blender PLY", "blender", _blender("blender.ply"), _ALL),
     Step("blender USD", "blender", _blender("blender.usdc"), _ALL),
-    Step("trimesh PLY", "trimesh", _trimesh("ply"), _MESH_IN),
-    Step("trimesh GLB", "trimesh", _trimesh("glb"), _MESH_IN),
-    Step("pymeshlab PLY", "pymeshlab", _pymeshlab, _MESH_IN),
+    Step("trimesh PLY", "trimesh", _python(_TRIMESH, "trimesh.ply"), _MESH_IN),
+    Step("trimesh GLB", "trimesh", _python(_TRIMESH, "trimesh.glb"), _MESH_IN),
+    Step("pymeshlab PLY", "pymeshlab", _python(_PYMESHLAB, "pymeshlab.ply"), _MESH_IN),
 )}

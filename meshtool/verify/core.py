@@ -323,17 +323,17 @@ def fix_files(records, outdir, *, jobs: int | None = None, executor=None, progre
     Returns
     -------
     list of FileResult
-        One per file re-baked (OpenUSD files cannot be baked yet: a failed result).
+        One per file re-baked. OpenUSD files are re-baked in place of their flags
+        (:func:`.usd_fix.fix_usd`: same name and encoding, everything else kept).
     """
-    from ..batch import FAILED, FileResult, bake_files, write_summary
+    from ..batch import bake_files, write_summary
     todo = [r for r in records if not r.safe]
     groups: dict = {}
     results: list = []
     for r in todo:
         if Path(r.path).suffix.lower() in (".usd", ".usda", ".usdc", ".usdz"):
-            res = FileResult(input=r.path, output=None, status=FAILED,
-                             error=f"{r.path}: OpenUSD is not a bake input yet; re-bake its "
-                                   "source file")
+            from .usd_fix import fix_usd       # usd-core: only when a USD file is fixed
+            res = fix_usd(r.path, Path(outdir) / Path(r.path).name, threshold=threshold)
             results.append(res)
             if progress:
                 progress(res)
