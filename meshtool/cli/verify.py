@@ -33,6 +33,8 @@ def format_record(r) -> str:
                False: "geometry as baked"}[r.geometry_changed]
     extra = f" ({r.unsafe_transform:,} under a non-similarity transform)" \
         if r.unsafe_transform else ""
+    if r.unsafe_specular:
+        extra += f" ({r.unsafe_specular:,} under a highlight, specular error over budget)"
     return (f"{r.path}: {verdict}: {r.faces:,} faces, {r.flagged:,} flagged "
             f"({r.faces_skip:,} skip), {r.unsafe:,} unsafe{extra}, {r.missing:,} missing; "
             f"worst {r.criterion} of skip faces {_bound(r.worst_bound)} "
@@ -63,9 +65,13 @@ def _write_json(path, records, fixed=None) -> None:
                    "verify the outputs.")
 @click.option("-o", "--output", type=click.Path(file_okay=False), default=None,
               help="With --fix: the output folder of the re-baked files.")
+@click.option("--scene", "scene", type=click.Path(dir_okay=False), default=None,
+              metavar="FILE", help="Scene file (bake --scene's): also count skip faces under a "
+                                   "possible highlight whose specular error is over the "
+                                   "scene's budget; --fix re-bakes with it.")
 @batch_options
-def command(paths, threshold, criterion, json_path, fix, output, jobs, executor, scheduler,
-            quiet, verbose):
+def command(paths, threshold, criterion, json_path, fix, output, scene, jobs, executor,
+            scheduler, quiet, verbose):
     """Check that the skip flags of baked files still hold for the normals they hold.
 
     PATH: baked files (PLY; glTF/GLB in split, portable or feature-ID layout; OpenUSD) or
@@ -92,17 +98,18 @@ def command(paths, threshold, criterion, json_path, fix, output, jobs, executor,
     try:
         with open_executor(executor, scheduler, jobs, quiet) as pool:
             records = verify_files(paths, threshold=threshold, criterion=criterion, jobs=jobs,
-                                   executor=pool, progress=on_record)
+                                   executor=pool, progress=on_record, scene=scene)
             if fix:
                 baked = fix_files(records, output, jobs=jobs, executor=pool, threshold=threshold,
-                                  progress=lambda r: r.status == FAILED and echo_error(r.error))
+                                  progress=lambda r: r.status == FAILED and echo_error(r.error),
+                                  scene=scene)
                 done = [r.output for r in baked if r.status != FAILED and r.output]
                 if not quiet:
                     click.echo(f"fixed: {len(done)} of {len(baked)} file(s) re-baked into "
                                f"{output}" if baked else "fixed: every file is safe already")
                 fixed = verify_files(done, threshold=threshold, criterion=criterion,
-                                     jobs=jobs, executor=pool,
-                                     progress=on_record) if done else []
+                                     jobs=jobs, executor=pool, progress=on_record,
+                                     scene=scene) if done else []
                 fixed += [_failed(r) for r in baked if r.status == FAILED]
     except NoInputError as exc:
         raise click.ClickException(str(exc)) from None

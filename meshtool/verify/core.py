@@ -56,6 +56,10 @@ class VerifyRecord:
         placed under a transform that is not a rotation times a uniform scale.
     unsafe_transform : int
         Of ``unsafe``, those under such a transform.
+    unsafe_specular : int
+        Of ``unsafe``, those within the diffuse threshold on which, with a scene (the
+        ``scene`` option), a highlight is possible and the specular error exceeds the scene's
+        budget (:mod:`.highlight`, the bake's guard).
     missing : int
         Faces without a flag (``faces - flagged``).
     worst_bound : float or None
@@ -70,6 +74,8 @@ class VerifyRecord:
         has no checksum).
     has_record : bool
         The file holds meshtool's bake record.
+    scene : str or None
+        The content hash of the scene the specular check used (None: no scene given).
     error : str or None
         ``"PATH: reason"`` when the file could not be verified.
     warnings : tuple of str
@@ -85,6 +91,7 @@ class VerifyRecord:
     faces_normalize: int = 0
     unsafe: int = 0
     unsafe_transform: int = 0
+    unsafe_specular: int = 0
     missing: int = 0
     worst_bound: float | None = None
     threshold: float | None = None
@@ -92,6 +99,7 @@ class VerifyRecord:
     criterion: str = DEFAULT_CRITERION
     geometry_changed: bool | None = None
     has_record: bool = False
+    scene: str | None = None
     error: str | None = None
     warnings: tuple = ()
     seconds: float = 0.0
@@ -186,7 +194,7 @@ def _threshold(threshold, record) -> tuple[float, str]:
 
 
 def verify(path, *, threshold: float | None = None,
-           criterion: str = DEFAULT_CRITERION) -> VerifyRecord:
+           criterion: str = DEFAULT_CRITERION, scene=None) -> VerifyRecord:
     """Verify the skip flags of one baked file against the normals it holds.
 
     Parameters
@@ -198,6 +206,9 @@ def verify(path, *, threshold: float | None = None,
         Default: the threshold in the file's bake record, else 0.005.
     criterion : {"bound", "eta", "eta-quadratic", "eta-linear"}
         What a skip face's value is (default the exact worst relative diffuse error).
+    scene : Scene, path or dict, optional
+        Also count the skip faces the bake's specular guard vetoes under this scene
+        (``unsafe_specular``). Without it, a file baked with a scene gets a warning.
 
     Returns
     -------
@@ -234,7 +245,9 @@ def verify(path, *, threshold: float | None = None,
     t, t_source = _threshold(threshold, record)
     if changed == "compute":
         changed = _checksum_changed(parts, record)
-    skip = unsafe = unsafe_t = 0
+    from .highlight import scene_for, specular_unsafe_faces
+    sc, warnings = scene_for(scene, record)
+    skip = unsafe = unsafe_t = unsafe_s = 0
     worst = None
     for part in parts:
         values = _skip_values(part, criterion)
@@ -247,23 +260,29 @@ def verify(path, *, threshold: float | None = None,
             unsafe_t += len(values)
         else:
             unsafe += int(np.count_nonzero(~(values <= t)))
+            if sc is not None:
+                spec = specular_unsafe_faces(part, sc, p)[part.flags == 0] & (values <= t)
+                unsafe_s += int(np.count_nonzero(spec))
+    unsafe += unsafe_s
     ext = os.path.splitext(p)[1].lower()[1:]
     return VerifyRecord(
         path=p, format=ext, layouts=tuple(dict.fromkeys(part.source for part in parts)),
         faces=faces, flagged=flagged, faces_skip=skip, faces_normalize=flagged - skip,
-        unsafe=unsafe, unsafe_transform=unsafe_t, missing=faces - flagged, worst_bound=worst,
+        unsafe=unsafe, unsafe_transform=unsafe_t, unsafe_specular=unsafe_s,
+        missing=faces - flagged, worst_bound=worst,
         threshold=t, threshold_source=t_source, criterion=criterion,
         geometry_changed=changed, has_record=record is not None,
+        scene=None if sc is None else sc.source_hash, warnings=warnings,
         seconds=time.perf_counter() - t0, record=record)
 
 
 def _verify_one(args) -> VerifyRecord:
-    """One file on the batch engine: ``(InputFile, threshold, criterion)``."""
-    item, threshold, criterion = args
+    """One file on the batch engine: ``(InputFile, threshold, criterion, scene)``."""
+    item, threshold, criterion, scene = args
     if item.error is not None:
         return VerifyRecord(path=item.path, error=item.error)
     try:
-        return verify(item.path, threshold=threshold, criterion=criterion)
+        return verify(item.path, threshold=threshold, criterion=criterion, scene=scene)
     except MeshtoolError as exc:
         return VerifyRecord(path=item.path, error=str(exc if exc.path else exc.with_path(item.path)))
     except MemoryError:
@@ -281,7 +300,7 @@ def _size(args):
 
 def verify_files(inputs, *, threshold: float | None = None,
                  criterion: str = DEFAULT_CRITERION, jobs: int | None = None, executor=None,
-                 progress=None) -> list[VerifyRecord]:
+                 progress=None, scene=None) -> list[VerifyRecord]:
     """:func:`verify` over files and folders (searched for :data:`VERIFY_EXTENSIONS`) on the
     batch engine; records in input order, a bad file as a record with ``error``.
 
@@ -302,7 +321,10 @@ def verify_files(inputs, *, threshold: float | None = None,
         threshold = check_threshold(threshold)
     found = expand_inputs(inputs, extensions=VERIFY_EXTENSIONS)
     found.check_not_empty()
-    items = [(f, threshold, criterion) for f in found.files]
+    if scene is not None:                  # read once, here: a bad scene is a usage error
+        from ..scene import as_scene
+        scene = as_scene(scene)
+    items = [(f, threshold, criterion, scene) for f in found.files]
 
     def failed(item, reason):
         return VerifyRecord(path=item[0].path,
@@ -314,11 +336,11 @@ def verify_files(inputs, *, threshold: float | None = None,
 
 
 def fix_files(records, outdir, *, jobs: int | None = None, executor=None, progress=None,
-              threshold: float | None = None) -> list:
+              threshold: float | None = None, scene=None) -> list:
     """Re-bake the files of ``records`` that are not safe into ``outdir`` (the normal bake,
     :func:`meshtool.bake_files`: everything in the file kept), with the parameters of each
     file's record (criterion, threshold, normals, crease angle, normal bits; the defaults
-    where it has none; ``threshold`` overrides).
+    where it has none; ``threshold`` overrides), and the specular guard's ``scene`` if given.
 
     Returns
     -------
@@ -333,7 +355,8 @@ def fix_files(records, outdir, *, jobs: int | None = None, executor=None, progre
     for r in todo:
         if Path(r.path).suffix.lower() in (".usd", ".usda", ".usdc", ".usdz"):
             from .usd_fix import fix_usd       # usd-core: only when a USD file is fixed
-            res = fix_usd(r.path, Path(outdir) / Path(r.path).name, threshold=threshold)
+            res = fix_usd(r.path, Path(outdir) / Path(r.path).name, threshold=threshold,
+                          scene=scene)
             results.append(res)
             if progress:
                 progress(res)
@@ -350,7 +373,7 @@ def fix_files(records, outdir, *, jobs: int | None = None, executor=None, progre
             crease_angle_deg=crease,
             gltf_layout=layout if layout in ("split", "portable") else "split",
             jobs=jobs, executor=executor, overwrite=True, summary=False, progress=progress,
-            normal_bits=bits))
+            normal_bits=bits, scene=scene))
     if results:
         write_summary(results, outdir)
     return results

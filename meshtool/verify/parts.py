@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Part", "fan_triangles", "NORMALIZE", "SKIP", "MISSING"]
+__all__ = ["Part", "fan_triangles", "part_mesh", "face_owner", "NORMALIZE", "SKIP", "MISSING"]
 
 #: Flag values of :attr:`Part.flags`.
 NORMALIZE, SKIP, MISSING = 1, 0, -1
@@ -79,3 +79,22 @@ def fan_triangles(counts) -> tuple[np.ndarray, np.ndarray]:
     j = np.arange(len(tri_face)) - first[tri_face] + 1
     base = offsets[tri_face]
     return np.stack([base, base + j, base + j + 1], axis=1), tri_face
+
+
+def part_mesh(part: Part, path: str | None = None):
+    """A part's geometry as stored, as the bake sees a mesh: ``(Mesh, vn32, cn32)`` with the
+    normals as float32 per vertex (``vn32``, when the part's normals are indexed like its
+    vertices) or per corner (``cn32``, (T, 3, 3)); faces are the part's triangles."""
+    from ..mesh import Mesh
+    per_vertex = part.tri_normals is part.tri_vertices
+    vn32 = np.asarray(part.normals, np.float32) if per_vertex else None
+    cn32 = None if per_vertex else np.asarray(part.normals, np.float32)[part.tri_normals]
+    mesh = Mesh(vertices=np.asarray(part.positions, np.float64), faces=part.tri_vertices,
+                vertex_normals=None if vn32 is None else vn32.astype(np.float64),
+                corner_normals=None if cn32 is None else cn32.astype(np.float64), path=path)
+    return mesh, vn32, cn32
+
+
+def face_owner(part: Part) -> np.ndarray:
+    """(T,) the face of each of the part's triangles."""
+    return np.arange(len(part.tri_vertices)) if part.tri_face is None else part.tri_face

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BadFileError, MeshtoolError
+from .parts import face_owner, part_mesh
 from .usd import read_usd_parts
 
 __all__ = ["fix_usd", "USD_FIX_EXTENSIONS"]
@@ -33,23 +34,17 @@ __all__ = ["fix_usd", "USD_FIX_EXTENSIONS"]
 USD_FIX_EXTENSIONS = (".usd", ".usda", ".usdc")
 
 
-def _decide(part, params):
-    """(eta, bound, normalize, highlight) per face of a :class:`~.parts.Part` (the file's
+def _decide(part, params, scene=None):
+    """(eta, bound, normalize) per face of a :class:`~.parts.Part` (the file's
     faces; a polygon takes the largest value and normalizes if any triangle does)."""
     from ..bake import decide_flags
     from ..bake.stored import criteria_from_stored
-    from ..mesh import Mesh
-    per_vertex = part.tri_normals is part.tri_vertices
-    vn32 = np.asarray(part.normals, np.float32) if per_vertex else None
-    cn32 = None if per_vertex else np.asarray(part.normals, np.float32)[part.tri_normals]
-    mesh = Mesh(vertices=np.asarray(part.positions, np.float64), faces=part.tri_vertices,
-                vertex_normals=None if vn32 is None else vn32.astype(np.float64),
-                corner_normals=None if cn32 is None else cn32.astype(np.float64))
+    mesh, vn32, cn32 = part_mesh(part)
     crit = criteria_from_stored(mesh.faces, vn32, cn32, criterion=params.criterion)
     d = decide_flags(mesh, crit, criterion=params.criterion, threshold=params.threshold,
-                     vn32=vn32, cn32=cn32, params=params)
+                     scene=scene, vn32=vn32, cn32=cn32, params=params)
     n = part.n_faces
-    owner = np.arange(len(part.tri_vertices)) if part.tri_face is None else part.tri_face
+    owner = face_owner(part)
     eta = np.full(n, -np.inf)
     bound = np.full(n, -np.inf)
     np.maximum.at(eta, owner, np.asarray(crit.eta, np.float64))
@@ -128,7 +123,7 @@ def _copy_dependencies(src: Path, dst: Path, UsdUtils) -> None:
             shutil.copy2(p, target)
 
 
-def fix_usd(src, dst, *, threshold: float | None = None):
+def fix_usd(src, dst, *, threshold: float | None = None, scene=None):
     """Re-bake the flags of a USD file into ``dst`` (same encoding), keeping the rest.
 
     Parameters
@@ -137,6 +132,8 @@ def fix_usd(src, dst, *, threshold: float | None = None):
         ``dst`` is written atomically; it may be ``src`` itself.
     threshold : float, optional
         Default: the record's threshold, else the bake's default.
+    scene : Scene, path or dict, optional
+        The specular guard's scene (as ``bake --scene``).
 
     Returns
     -------
@@ -154,19 +151,22 @@ def fix_usd(src, dst, *, threshold: float | None = None):
         if src.suffix.lower() not in USD_FIX_EXTENSIONS:
             raise BadFileError("a .usdz package is not re-baked; re-bake its source file "
                                "or unpack it", str(src))
+        from ..scene import as_scene
+        scene = as_scene(scene)
         parts, record, _ = read_usd_parts(str(src))
         prm = dict((record or {}).get("parameters") or {})
         params = BakeParameters(
             criterion=prm.get("criterion", "eta"),
             threshold=threshold if threshold is not None else prm.get("threshold", 0.005),
-            normal_bits=prm.get("normal_bits"))
+            normal_bits=prm.get("normal_bits"),
+            scene=None if scene is None else scene.source_hash)
         stage = Usd.Stage.Open(str(src))
         if stage is None:
             raise BadFileError("cannot open as a USD stage", str(src))
         px = {"UsdGeom": UsdGeom, "Sdf": Sdf, "Vt": Vt}
         faces = normalize_total = 0
         for part in parts:
-            eta, bound, normalize = _decide(part, params)
+            eta, bound, normalize = _decide(part, params, scene)
             _write_flags(stage.GetPrimAtPath(part.name), eta, bound, normalize, px)
             faces += part.n_faces
             normalize_total += int(normalize.sum())
