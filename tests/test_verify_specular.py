@@ -8,27 +8,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 from plyfile import PlyData, PlyElement
 
 import meshtool
 from meshtool.cli import main
 from meshtool.scene import Camera, DirectionalLight, Material, Scene
-
-SCENE_TOML = """
-version = "meshtool-scene/1"
-[[lights]]
-type = "directional"
-direction = [0.0, 0.0, -1.0]
-[[cameras]]
-position = [0.0, 0.0, 5.0]
-target = [0.0, 0.0, 0.0]
-[default_material]
-ks = 0.5
-shininess = 64.0
-[budgets]
-diffuse = 0.005
-"""
+# the bake tests' scene file (its diffuse budget is not verify's: the record's threshold is)
+from test_bake_scene import SCENE_TOML
 
 
 def _scene(ks=0.5):
