@@ -26,6 +26,7 @@ venv: scripts/setup.sh --test installs them all.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -34,7 +35,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from meshtool.downstream import MATCH_TOL, ROWS, STEPS, Z_UP_TO_Y_UP, FaceFlags, \
-    face_flags, run_matrix, survival, table, tool_paths  # noqa: E402
+    face_flags, run_matrix, summary, survival, table, tool_paths  # noqa: E402
 from meshtool.errors import BadParameterError  # noqa: E402
 
 __all__ = ["FaceFlags", "face_flags", "survival", "run_matrix", "table", "MATCH_TOL",
@@ -49,6 +50,15 @@ def default_inputs() -> list:
     return [REPO / "data" / "default.ply", *gltf]
 
 
+def joined(matrices) -> dict:
+    """Several runs' matrices as one (their cells together; rows and steps of the first)."""
+    m = {"rows": matrices[0]["rows"], "steps": matrices[0]["steps"],
+         "cells": [c for x in matrices for c in x["cells"]],
+         "inputs": [i for x in matrices for i in x.get("inputs", [])]}
+    m["table"] = summary(m)
+    return m
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("inputs", nargs="*", help="default: data/default.ply and the shared glTF set")
@@ -57,13 +67,21 @@ def main(argv=None) -> int:
     ap.add_argument("--rows", default=",".join(ROWS))
     ap.add_argument("--steps", default=",".join(STEPS), help="columns, comma-separated")
     ap.add_argument("-j", "--jobs", type=int, default=1, help="inputs at once (default 1)")
+    ap.add_argument("--by-step", action="store_true", help="a line per step (the docs' table)")
+    ap.add_argument("--from-json", nargs="+", default=None, metavar="T.json",
+                    help="print the table of earlier runs' --json files (cells joined), run "
+                         "nothing")
     args = ap.parse_args(argv)
+    if args.from_json:
+        print(table(joined([json.loads(Path(p).read_text()) for p in args.from_json]),
+                    by_step=args.by_step))
+        return 0
     try:
         m = run_matrix([Path(p) for p in args.inputs] or default_inputs(), Path(args.output),
                        rows=args.rows, steps=args.steps, jobs=args.jobs, json_path=args.json)
     except BadParameterError as exc:
         ap.error(str(exc))
-    print(table(m))
+    print(table(m, by_step=args.by_step))
     print(f"tools: {tool_paths()}", file=sys.stderr)
     return 0
 

@@ -287,12 +287,16 @@ def cell_text(s: dict) -> str:
     return txt + (f" / {s['unsafe']}" if s["unsafe"] is not None else " / -")
 
 
-def table(matrix: dict) -> str:
-    """The matrix as a markdown table (the cells of :func:`summary`)."""
-    summ = summary(matrix)
-    lines = ["| encoding | " + " | ".join(matrix["steps"]) + " |",
-             "|---|" + "---|" * len(matrix["steps"])]
-    for row in matrix["rows"]:
-        lines.append(f"| {row} | " + " | ".join(summ[row][s]["text"] for s in matrix["steps"])
-                     + " |")
+def table(matrix: dict, *, by_step: bool = False) -> str:
+    """The matrix as a markdown table (the cells of :func:`summary`): a line per encoding, or
+    with ``by_step`` a line per step (docs/integration.md's table)."""
+    summ = matrix.get("table") or summary(matrix)
+    rows, steps = matrix["rows"], matrix["steps"]
+    if by_step:
+        lines = ["| step | " + " | ".join(rows) + " |", "|---|" + "---|" * len(rows)]
+        lines += [f"| {s} | " + " | ".join(summ[r][s]["text"] for r in rows) + " |"
+                  for s in steps]
+        return "\n".join(lines)
+    lines = ["| encoding | " + " | ".join(steps) + " |", "|---|" + "---|" * len(steps)]
+    lines += [f"| {r} | " + " | ".join(summ[r][s]["text"] for s in steps) + " |" for r in rows]
     return "\n".join(lines)
