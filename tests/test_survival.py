@@ -5,7 +5,6 @@ whose outcome the table states; the face matcher on hand-made cases; tools that 
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -125,15 +124,11 @@ def test_inputs_run_as_tasks_of_the_batch_engine(tmp_path, shared_meshes):
 
 
 def test_bad_rows_and_steps_are_parameter_errors():
-    with pytest.raises(sv_errors().BadParameterError, match="unknown rows"):
+    from meshtool.errors import BadParameterError
+    with pytest.raises(BadParameterError, match="unknown rows"):
         sv.check_rows("split,obj")
-    with pytest.raises(sv_errors().BadParameterError, match="at least one"):
+    with pytest.raises(BadParameterError, match="at least one"):
         sv.check_steps("")
-
-
-def sv_errors():
-    import meshtool.errors
-    return meshtool.errors
 
 
 def _report(tmp_path, src, *extra):
@@ -205,3 +200,27 @@ def test_report_default_subset_is_the_packages(tmp_path):
     bad.write_text('{"rows": ["split"], "steps": ["gt weld"]}')
     with pytest.raises(BadParameterError, match="not a survival matrix"):
         write_report(REPO / "data" / "default.ply", tmp_path / "o", downstream=bad)
+
+
+def test_summed_cells_and_joined_runs(tmp_path, capsys):
+    """The table sums survived faces over the inputs (not fractions), counts a failed input
+    as "(1 err)", and scripts/survival.py --from-json joins runs' cells before summing."""
+    import json
+
+    def cell(inp, survived, faces, unsafe, status="ok"):
+        c = {"input": inp, "row": "features", "step": "gt weld", "status": status}
+        return {**c, "faces": faces, "survived": survived, "unsafe": unsafe} \
+            if status == "ok" else {**c, "error": "boom"}
+
+    a = {"rows": ["features"], "steps": ["gt weld"], "cells": [cell("a", 10, 10, 0)]}
+    b = {"rows": ["features"], "steps": ["gt weld"],
+         "cells": [cell("b", 0, 30, None), cell("c", 0, 0, 0, status="err")]}
+    s = sv.summary({**a, "cells": a["cells"] + b["cells"]})["features"]["gt weld"]
+    assert (s["faces"], s["survived"], s["fraction"], s["unsafe"], s["errors"]) == \
+        (40, 10, 0.25, 0, 1)
+    assert s["text"] == "25.0% (1 err) / 0"
+    for name, m in (("a", a), ("b", b)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(m))
+    assert survival_module().main(["-o", str(tmp_path / "x"), "--by-step", "--from-json",
+                                   str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "| gt weld | 25.0% (1 err) / 0 |"
