@@ -10,7 +10,7 @@ from .lod import chain_kwargs, chain_options, file_progress
 #: The default subset of --downstream (meshtool.downstream.REPORT_ROWS / REPORT_STEPS; not
 #: imported here: `meshtool --help` stays light).
 REPORT_ROWS = ("split", "features")
-REPORT_STEPS = ("gltfpack", "gltfpack -ke", "gltfpack -vn 16", "gt weld", "trimesh GLB")
+REPORT_STEPS = ("gltfpack", "gltfpack -ke", "gltfpack -vn 16", "gt weld")
 
 __all__ = ["command"]
 

@@ -25,7 +25,7 @@ from .steps import GLTF_ROWS, ROWS, STEPS, Step, missing_tool, tool_paths
 #: recommended encoding, on the two glTF layouts a pipeline picks between
 #: (docs/integration.md gives their cost on the shared glTF set).
 REPORT_ROWS = ("split", "features")
-REPORT_STEPS = ("gltfpack", "gltfpack -ke", "gltfpack -vn 16", "gt weld", "trimesh GLB")
+REPORT_STEPS = ("gltfpack", "gltfpack -ke", "gltfpack -vn 16", "gt weld")
 # (meshtool.cli.report repeats the two tuples to keep `meshtool --help` light; a test checks)
 
 __all__ = ["FaceFlags", "face_flags", "survival", "MATCH_TOL", "Z_UP_TO_Y_UP", "InputCells",
