@@ -20,7 +20,7 @@ DEFAULT_PLY = REPO / "data" / "default.ply"
 def _tampered(tmp_path, name):
     """default.ply baked to USD (``name``'s encoding), then edited as another tool would:
     the normals of 40 corners turned by 25 degrees (their faces' skip flags become wrong),
-    a custom primvar, a custom GeomSubset family, a transform on the mesh's parent, layer
+    a custom primvar, a custom GeomSubset family, a stale subset in the flag family, a transform on the mesh's parent, layer
     metadata. Returns (path, the mesh prim path, the turned corners)."""
     Usd, UsdGeom, _, Sdf, Vt = require_usd()
     from meshtool.io.usd_write import write_usd
@@ -45,6 +45,8 @@ def _tampered(tmp_path, name):
     UsdGeom.Subset.CreateGeomSubset(m, "left", UsdGeom.Tokens.face,
                                     Vt.IntArray([0, 1, 2]), "studio:parts",
                                     UsdGeom.Tokens.nonOverlapping)
+    UsdGeom.Subset.CreateGeomSubset(m, "stale", UsdGeom.Tokens.face, Vt.IntArray([0, 1]),
+                                    "meshtool:normalize", UsdGeom.Tokens.partition)  # a tool's
     UsdGeom.Xformable(prim.GetParent()).AddTranslateOp().Set((1.0, 2.0, 3.0))
     layer = stage.GetRootLayer()
     layer.customLayerData = dict(layer.customLayerData, studio={"shot": "010"})
@@ -95,8 +97,9 @@ def test_fix_rebakes_a_usd_file_keeping_the_rest(tmp_path, name):
     assert np.array_equal(new[~touched], old[~touched])
     assert (new[touched] >= old[touched]).all() and (new[touched] > old[touched]).sum() \
         == before.unsafe
-    (skip,) = UsdGeom.Subset.GetGeomSubsets(mb, UsdGeom.Tokens.face, "meshtool:normalize")[1:]
-    assert skip.GetPrim().GetName() == "skip"
+    family = UsdGeom.Subset.GetGeomSubsets(mb, UsdGeom.Tokens.face, "meshtool:normalize")
+    assert [x.GetPrim().GetName() for x in family] == ["normalize", "skip"]   # "stale" gone
+    skip = family[1]
     assert sorted(skip.GetIndicesAttr().Get()) == list(np.flatnonzero(new == 0))
 
 

@@ -6,7 +6,9 @@
 - :mod:`.core`: :func:`verify`, :func:`verify_files` (the batch engine), :func:`fix_files`,
   :class:`VerifyRecord`;
 - :mod:`.ply`, :mod:`.gltf`, :mod:`.usd`: the readers (plyfile; pygltflib with this package's
-  accessor decoding; usd-core), each giving :class:`.parts.Part` records.
+  accessor decoding; usd-core), each giving :class:`.parts.Part` records;
+- :mod:`.highlight`: the specular check with a scene (``verify(path, scene=...)``);
+- :mod:`.usd_fix`: ``--fix`` for OpenUSD files (the flags re-decided, the rest kept).
 
 The package is callable: ``meshtool.verify(path)`` is :func:`verify` whether the name was
 reached through ``meshtool``'s lazy API or by importing this package (docs/verify.md).
