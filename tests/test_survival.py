@@ -102,22 +102,25 @@ def test_absent_tools_are_cells_not_errors(tmp_path, monkeypatch):
 
 def test_inputs_run_as_tasks_of_the_batch_engine(tmp_path, shared_meshes):
     """Two inputs on a pool of 2 workers give the cells of the in-process run, in input order
-    (a bake row the tool cannot read is n/a; the PLY row through trimesh keeps its flags)."""
+    (the PLY row is n/a for gltf-transform; the features row keeps every flag through join)."""
+    _tools()
     box = shared_meshes / "gltf" / "Box-glTF-Binary" / "Box.glb"
     if not box.is_file():
         pytest.skip("Box.glb not in the shared set")
     inputs = [box, REPO / "data" / "default.ply"]
-    kw = dict(rows="ply,features", steps="trimesh PLY,gt join", log=None)
+    kw = dict(rows="ply,features", steps="gt join", log=None)
     one = sv.run_matrix(inputs, tmp_path / "a", jobs=1, **kw)
     two = sv.run_matrix(inputs, tmp_path / "b", jobs=2, json_path=tmp_path / "m.json", **kw)
     strip = [{k: v for k, v in c.items() if k not in ("output", "seconds")}
              for c in one["cells"]]
     assert strip == [{k: v for k, v in c.items() if k not in ("output", "seconds")}
                      for c in two["cells"]]
-    assert [c["input"] for c in two["cells"]] == ["Box.glb"] * 4 + ["default.ply"] * 4
-    ply = {(c["input"], c["step"]): c for c in two["cells"] if c["row"] == "ply"}
-    assert ply[("default.ply", "gt join")]["status"] == "n/a"
-    assert ply[("default.ply", "trimesh PLY")]["fraction"] == 0.0   # trimesh drops face props
+    got = {(c["input"], c["row"]): c for c in two["cells"]}
+    assert [k for k in got] == [("Box.glb", "ply"), ("Box.glb", "features"),
+                                ("default.ply", "ply"), ("default.ply", "features")]
+    assert got[("default.ply", "ply")]["status"] == "n/a"
+    assert got[("default.ply", "features")]["fraction"] == 1.0
+    assert got[("default.ply", "features")]["faces"] == 20480
     import json
     assert json.loads((tmp_path / "m.json").read_text())["cells"] == json.loads(
         json.dumps(two["cells"]))
