@@ -59,7 +59,8 @@ def test_hand_made_faces_get_their_class(cones):
 
 
 def test_tiered_shades_each_face_with_its_class(cones):
-    rr = render_views(cones, size=SIZE, camera=CAM,
+    # the classes the bake gives with the render's criterion: the bound, as the face values
+    rr = render_views(cones, size=SIZE, camera=CAM, criterion="bound",
                       methods=("exact", "none", "newton", "taylor", "tiered"))
     assert rr.tiers.tier.tolist() == [0, 1, 2, 3]
     seen = 0
@@ -90,7 +91,8 @@ def test_tiered_shades_each_face_with_its_class(cones):
 
 
 def test_per_class_bound_check(cones):
-    rr = render_views(cones, size=SIZE, camera=CAM, methods=("exact", "tiered"))
+    rr = render_views(cones, size=SIZE, camera=CAM, methods=("exact", "tiered"),
+                      criterion="bound")
     tc = rr.tier_check
     assert tc.ok and tc.n_checked == rr.covered.sum()
     b = np.array(BOUNDS)

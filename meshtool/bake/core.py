@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import BadParameterError, describe_value
 from ..guard import decide_normalize
 from ..io.base import RawMesh
+from ..kernels.tiers import check_methods, face_tier
 from ..loading import load
 from ..mesh import Mesh
 from ..normals import compute_normals
@@ -25,7 +26,8 @@ from .instances import decide_instances
 from .records import BakeParameters, BakeResult, BakeStats
 from .stored import criteria_from_stored, stored_normals
 
-__all__ = ["bake", "decide_flags", "FlagDecision", "Criterion", "NormalsMode"]
+__all__ = ["bake", "decide_flags", "decide_tiers", "tiers_within",
+           "FlagDecision", "Criterion", "NormalsMode"]
 
 Criterion = Literal["eta", "eta-quadratic", "eta-linear", "bound"]
 NormalsMode = Literal["auto", "file", "area", "angle", "uniform"]
@@ -46,7 +48,7 @@ def _renormal(mesh: Mesh, normals: str | None, crease_angle_deg):
 
 def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
          normals: NormalsMode | None = None, crease_angle_deg: float | None = None,
-         scene=None, normal_bits: int | None = None) -> BakeResult:
+         scene=None, normal_bits: int | None = None, tiers=None) -> BakeResult:
     """Compute the per-face flags of a mesh.
 
     Parameters
@@ -70,6 +72,10 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
         ``-vn N``; 8 is its default) as well as for the float32 ones written: a face skips
         only where the exact bound of its quantized normals is within the threshold too
         (:func:`meshtool.guard.decide_normalize`, docs/numerics.md).
+    tiers : sequence of str, optional
+        Per-face method classes (issue 16), cheapest first, ending with ``exact``, e.g.
+        ``("none", "newton", "exact")`` (:func:`meshtool.kernels.tiers.check_methods`):
+        ``result.tier`` (:func:`decide_tiers`). None (default): the binary flag only.
 
     Returns
     -------
@@ -100,7 +106,7 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
     params = BakeParameters(criterion=criterion, threshold=threshold,
                             normals=normals or "auto", crease_angle_deg=crease_angle_deg,
                             scene=None if scene is None else _scene_tag(scene),
-                            normal_bits=normal_bits)
+                            normal_bits=normal_bits, tiers=tiers)
     t0 = time.perf_counter()
     if not isinstance(mesh, Mesh):
         mesh = load(mesh, normals=normals or "auto",   # a path: the default normals policy
@@ -116,14 +122,24 @@ def bake(mesh, *, criterion: Criterion = "eta", threshold: float | None = None,
     normalize, highlight, effects, bad_meshes = (decision.normalize, decision.highlight,
                                                  decision.effects, decision.meshes_transform_warning)
     warnings = list(mesh.warnings) + list(decision.warnings)
+    tier = None
+    if params.tiers is not None:
+        tier = decide_tiers(mesh, crit, decision, methods=params.tiers,
+                            threshold=params.threshold, scene=scene, vn32=vn32, cn32=cn32,
+                            normal_bits=params.normal_bits)
+        normalize = decision.normalize if params.tiers[0] == "none" else \
+            np.ones_like(decision.normalize)
     t3 = time.perf_counter()
     value = crit.get(criterion)
     stats = _stats(mesh, crit.eta, value, normalize, highlight, effects,
                    {"normals": t1 - t0, "criteria": t2 - t1, "decide": t3 - t2})
+    if tier is not None:
+        counts = np.bincount(tier.astype(np.int64), minlength=len(params.tiers))
+        stats = replace(stats, faces_tier={m: int(c) for m, c in zip(params.tiers, counts)})
     return BakeResult(eta=crit.eta, bound=crit.bound, value=value, normalize=normalize,
                       highlight=highlight, vertex_normals=vn32, corner_normals=cn32, mesh=mesh,
                       params=params, stats=stats, warnings=tuple(warnings),
-                      meshes_transform_warning=bad_meshes)
+                      meshes_transform_warning=bad_meshes, tier=tier)
 
 
 @dataclass(frozen=True)
@@ -193,6 +209,108 @@ def decide_flags(mesh: Mesh, crit, *, criterion: str, threshold: float, scene=No
         warnings = tuple(more)
     return FlagDecision(normalize=normalize, highlight=highlight, effects=effects,
                         meshes_transform_warning=tuple(bad_meshes), warnings=warnings)
+
+
+def decide_tiers(mesh: Mesh, crit, decision: FlagDecision, *, methods, threshold: float,
+                 scene=None, vn32=None, cn32=None, normal_bits: int | None = None) -> np.ndarray:
+    """The class of each face (issue 16): an index into ``methods``, from the same bound,
+    highlight and budget (``threshold``) as the flags. Every command that reports classes
+    (bake, render ``tiered`` with computed classes, lod, report) decides through this.
+
+    * With ``none`` among the methods, a face is class ``none`` exactly where the flags say
+      skip (``decision.normalize`` False), so ``normalize == (class != none)`` and
+      ``--tiers none,exact`` gives the binary flags bit for bit.
+    * Every other face gets the cheapest of the remaining methods whose proven worst
+      relative diffuse error (:func:`meshtool.kernels.tiers.method_error` of the face's
+      bound and excess, the longest stored corner normal minus one) is within
+      ``threshold``, and, where a highlight is possible, whose specular error is within the
+      scene's specular budget (:func:`meshtool.kernels.tiers.face_tier`).
+    * ``exact``: degenerate and undefined faces, and every face of a glTF mesh instanced
+      under a transform that is not a similarity (``decision.meshes_transform_warning``).
+    * With ``normal_bits`` the bound is the larger of the stored and the quantized normals'
+      (:func:`meshtool.guard.quantized_bound`), and so is the excess.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    crit : FaceCriteria
+        Of the stored normals (``bound`` is read).
+    decision : FlagDecision
+        :func:`decide_flags` of the same mesh, criteria and threshold.
+    methods : sequence of str
+        Cheapest first, ending with ``exact`` (:func:`meshtool.kernels.tiers.check_methods`).
+    threshold : float
+        The diffuse budget.
+    scene : Scene, optional
+        Its specular budget; default that of ``Scene()`` (as the guard's).
+    vn32, cn32 : arrays, optional
+        The stored normals (:func:`stored_normals`; computed when both are None).
+    normal_bits : int, optional
+
+    Returns
+    -------
+    (F,) int8
+    """
+    from ..criteria import face_criteria
+    from ..guard import quantized_bound
+    from ..scene import Scene, face_materials
+
+    names = check_methods(methods)
+    if vn32 is None and cn32 is None:
+        vn32, cn32 = stored_normals(mesh)
+    if vn32 is not None:
+        excess = face_criteria(vertex_normals=vn32, faces=mesh.faces, criteria=["excess"],
+                               dtype=np.float64).excess
+    else:
+        excess = face_criteria(cn32, criteria=["excess"], dtype=np.float64).excess
+    bound = np.asarray(crit.bound, dtype=np.float64)
+    excess = np.asarray(excess, dtype=np.float64)
+    if normal_bits is not None:
+        bq = quantized_bound(normal_bits, mesh.faces, vn32, cn32)
+        bound = np.maximum(bound, bq)
+        excess = np.maximum(excess, bq)
+    degenerate = np.asarray(mesh.face_degenerate, dtype=bool)
+    if decision.meshes_transform_warning and mesh.face_source is not None:
+        degenerate = degenerate | np.isin(np.asarray(mesh.face_source.face_mesh),
+                                          decision.meshes_transform_warning)
+    kw = {}
+    if decision.highlight is not None:
+        kw = {"highlight": decision.highlight,
+              "shininess": np.asarray(face_materials(mesh, scene).shininess, np.float64),
+              "specular_budget": float((scene or Scene()).specular_budget)}
+    return tiers_within(bound, excess, decision.normalize, methods=names,
+                        threshold=threshold, face_degenerate=degenerate, **kw)
+
+
+def tiers_within(bound, excess, normalize, *, methods, threshold: float, face_degenerate=None,
+                 highlight=None, shininess=None, specular_budget=None) -> np.ndarray:
+    """The class rule of :func:`decide_tiers` on plain arrays: ``none`` where ``normalize``
+    is False (when ``none`` is a method), elsewhere
+    :func:`meshtool.kernels.tiers.face_tier` over the other methods.
+
+    Parameters
+    ----------
+    bound, excess : (F,) float64
+    normalize : (F,) bool
+        The flags the classes go with.
+    methods : tuple of str
+        Checked (:func:`meshtool.kernels.tiers.check_methods`).
+    threshold : float
+    face_degenerate, highlight, shininess, specular_budget
+        As :func:`meshtool.kernels.tiers.face_tier` takes them.
+
+    Returns
+    -------
+    (F,) int8
+    """
+    names = check_methods(methods)
+    has_none = names[0] == "none"
+    tier = face_tier(bound, budget=threshold, methods=names[1:] if has_none else names,
+                     excess=excess, face_degenerate=face_degenerate, highlight=highlight,
+                     shininess=shininess, specular_budget=specular_budget)
+    if has_none:
+        tier = np.where(normalize, tier + 1, 0).astype(np.int8)
+    return tier
 
 
 def _threshold_for(threshold, scene) -> float:

@@ -57,7 +57,8 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     mesh = compute_normals(asset, normals=params.normals,
                            crease_angle_deg=params.crease_angle_deg)
     result = replace(bake(mesh, criterion=params.criterion, threshold=params.threshold,
-                          scene=scene, normal_bits=params.normal_bits), params=params)
+                          scene=scene, normal_bits=params.normal_bits, tiers=params.tiers),
+                     params=params)
     extra = record_extra if record_extra is not None else \
         {"input": {"name": src.name, **(_input_stamp(src) or {})}}
     report = save(result, dst, format=fmt, gltf_layout=layout, source=src,

@@ -31,6 +31,7 @@ class BakeParameters:
     crease_angle_deg: float | None = None
     scene: str | None = None          # content hash of the scene file, None without a scene
     normal_bits: int | None = None    # decide for N-bit snorm normals (gltfpack -vn N)
+    tiers: tuple | None = None        # per-face method classes, cheapest first (issue 16)
 
     def __post_init__(self):
         from ..criteria import CRITERIA
@@ -46,13 +47,20 @@ class BakeParameters:
         object.__setattr__(self, "crease_angle_deg", check_crease_angle(self.crease_angle_deg))
         from ..guard import check_normal_bits
         object.__setattr__(self, "normal_bits", check_normal_bits(self.normal_bits))
+        if self.tiers is not None:
+            from ..kernels.tiers import check_methods
+            object.__setattr__(self, "tiers", check_methods(self.tiers))
 
     def to_json(self) -> dict:
-        """The record's parameters; ``normal_bits`` only when set (records written before
-        the option existed stay equal, so resume keeps their outputs)."""
+        """The record's parameters; ``normal_bits`` and ``tiers`` (a list of method names)
+        only when set (records written before the options existed stay equal, so resume
+        keeps their outputs)."""
         d = asdict(self)
-        if d["normal_bits"] is None:
-            del d["normal_bits"]
+        for key in ("normal_bits", "tiers"):
+            if d[key] is None:
+                del d[key]
+        if "tiers" in d:
+            d["tiers"] = list(d["tiers"])
         return d
 
 
@@ -86,6 +94,9 @@ class BakeStats:
         What the guard evaluated and the seconds each took.
     seconds : dict
         Seconds per stage of :func:`bake` (``normals``, ``criteria``, ``decide``).
+    faces_tier : dict or None
+        ``{method: faces}`` of a bake with classes (``tiers=``), in class order; None
+        without.
     """
 
     faces: int
@@ -102,9 +113,22 @@ class BakeStats:
     normals_source: str
     effects: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
+    faces_tier: dict | None = None
 
     def to_json(self) -> dict:
-        return json_safe(asdict(self))
+        """Strict JSON; ``faces_tier`` only for a bake with classes."""
+        d = json_safe(asdict(self))
+        if d["faces_tier"] is None:
+            del d["faces_tier"]
+        return d
+
+    @property
+    def tier_shares(self) -> dict | None:
+        """``{method: fraction of the faces}`` of a bake with classes, else None."""
+        if self.faces_tier is None:
+            return None
+        n = max(self.faces, 1)
+        return {m: c / n for m, c in self.faces_tier.items()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,6 +159,9 @@ class BakeResult:
     meshes_transform_warning : tuple of int
         glTF: the meshes instanced under a transform that is not a rotation times a uniform
         scale, whose faces all normalize (docs/schema.md, Transforms).
+    tier : (F,) int8 or None
+        The class of each face, an index into ``params.tiers`` (:func:`meshtool.bake.core.decide_tiers`);
+        None for a bake without classes. ``normalize == (tier != none)``.
     """
 
     eta: np.ndarray
@@ -149,6 +176,12 @@ class BakeResult:
     stats: BakeStats
     warnings: tuple = ()
     meshes_transform_warning: tuple = ()
+    tier: np.ndarray | None = None
+
+    @property
+    def tier_methods(self) -> tuple:
+        """The classes' method names (``params.tiers``; empty without classes)."""
+        return tuple(self.params.tiers or ())
 
 
 def json_safe(obj):

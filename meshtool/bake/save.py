@@ -31,6 +31,8 @@ from ..io.asset_ply import WriteReport, write_asset_ply
 from ..io.checksum import face_geometry_checksum
 from ..io.vertex_split import split_corners, unit_placeholder
 from ..mesh import Mesh
+from ..kernels.tiers import TIER_PROPERTY
+from .core import tiers_within
 from .instances import world_normals32
 from .records import SCHEMA_VERSION, BakeResult, json_safe, record_stats
 from .stored import criteria_from_stored
@@ -42,6 +44,8 @@ OutFormat = Literal["ply", "glb", "gltf", "usd", "usda", "usdc", "same"]
 GltfLayout = Literal["split", "portable", "features"]
 #: The glTF layouts (docs/schema.md).
 GLTF_LAYOUTS = ("split", "portable", "features")
+#: PLY face properties written as another type than float32: the class as uchar.
+_PLY_FACE_DTYPES = {TIER_PROPERTY: np.dtype("u1")}
 _OUT_EXT = (".ply", ".gltf", ".glb", ".usd", ".usda", ".usdc")
 #: OpenUSD outputs (usd-core, the optional extra meshtool[usd]).
 _USD_FORMATS = ("usd", "usda", "usdc")
@@ -215,7 +219,7 @@ def _dedupe(attrs):
         yield a
 
 
-def _face_columns(eta, bound, normalize, highlight) -> dict:
+def _face_columns(eta, bound, normalize, highlight, tier=None) -> dict:
     # the writer casts each block to float32 (as astype would): no (F,) float32 copies here.
     # quality = eta in float32 with +inf (undefined, or beyond float32) as the float32 maximum
     with np.errstate(over="ignore"):
@@ -223,7 +227,16 @@ def _face_columns(eta, bound, normalize, highlight) -> dict:
     cols = {"eta": eta, "bound": bound, "normalize": normalize, "quality": quality}
     if highlight is not None:
         cols["highlight"] = highlight
+    if tier is not None:                # uchar (write_asset_ply's face_dtypes)
+        cols[TIER_PROPERTY] = np.asarray(tier, dtype=np.uint8)
     return cols
+
+
+def _tier_record(record: dict, result: BakeResult) -> dict:
+    """The record with ``"tiers"``: the method names in class order (PLY ``tier``)."""
+    if result.tier is None:
+        return record
+    return {**record, "tiers": list(result.tier_methods)}
 
 
 def _save_ply(result: BakeResult, asset: Asset, path, record) -> tuple:
@@ -234,10 +247,13 @@ def _save_ply(result: BakeResult, asset: Asset, path, record) -> tuple:
     if vn is None:
         faces, rows, vn = split_corners(asset.faces, result.corner_normals)
         vertices = asset.vertices[rows]
-    cols = _face_columns(result.eta, result.bound, result.normalize, result.highlight)
-    record = {**record, "checksum": face_geometry_checksum(faces, vertices, vn)}   # for verify
+    cols = _face_columns(result.eta, result.bound, result.normalize, result.highlight,
+                         result.tier)
+    record = {**_tier_record(record, result),
+              "checksum": face_geometry_checksum(faces, vertices, vn)}   # for verify
     report = write_asset_ply(path, asset, vertices=vertices, vertex_normals32=vn, faces=faces,
-                             face_columns=cols, vertex_rows=rows, record=record)
+                             face_columns=cols, vertex_rows=rows, record=record,
+                             face_dtypes=_PLY_FACE_DTYPES)
     return report, dict(record.get("stats") or {}), result.normalize
 
 
@@ -280,15 +296,35 @@ def _save_ply_world(result: BakeResult, asset: Asset, path, record) -> tuple:
     stats = dict(record.get("stats") or {})
     stats.update(world_faces=n_w, world_faces_normalize=int(np.count_nonzero(normalize)),
                  world_faces_normalize_rounding=extra)
-    record = {**record, "stats": stats,       # the faces as written, for meshtool verify
+    tier = None
+    if result.tier is not None:      # the canonical class, or the world normals' if costlier
+        tier = _world_tiers(result, fc, crit.bound, faces, vn, normalize)
+        normalize = tier != 0 if result.tier_methods[0] == "none" else normalize
+        counts = np.bincount(tier.astype(np.int64), minlength=len(result.tier_methods))
+        stats["world_faces_tier"] = {m: int(c) for m, c in zip(result.tier_methods, counts)}
+    record = {**_tier_record(record, result), "stats": stats,   # as written, for verify
               "checksum": face_geometry_checksum(faces, vertices, vn)}
-    cols = _face_columns(crit.eta, crit.bound, normalize, highlight)
+    cols = _face_columns(crit.eta, crit.bound, normalize, highlight, tier)
     report = write_asset_ply(path, asset, vertices=vertices, vertex_normals32=vn, faces=faces,
                              face_columns=cols, vertex_rows=rows, face_rows=fc,
-                             corner_order=corner_order, record=record)
+                             corner_order=corner_order, record=record,
+                             face_dtypes=_PLY_FACE_DTYPES)
     dropped = list(report.dropped) + gltf_edit.ply_dropped(asset)
     return WriteReport(files=report.files, dropped=tuple(dropped),
                        warnings=report.warnings), stats, normalize
+
+
+def _world_tiers(result: BakeResult, fc, world_bound, faces, vn32, normalize) -> np.ndarray:
+    """World faces' classes: the larger of the canonical face's class and the class the
+    world normals as written give (diffuse; float32 rounding can make a face's bound larger
+    under an instance)."""
+    from ..criteria import face_criteria
+    excess = face_criteria(vertex_normals=vn32, faces=faces, criteria=["excess"],
+                           dtype=np.float64).excess
+    world = tiers_within(np.asarray(world_bound, np.float64), np.asarray(excess, np.float64),
+                         normalize, methods=result.tier_methods,
+                         threshold=result.params.threshold)
+    return np.maximum(result.tier[fc], world).astype(np.int8)
 
 
 def save(*args, format: OutFormat | None = None,
@@ -371,7 +407,9 @@ def save(*args, format: OutFormat | None = None,
             arrays = dict(normalize=result.normalize, eta=result.eta, bound=result.bound,
                           highlight=result.highlight,
                           vertex_normals32=result.vertex_normals,
-                          corner_normals32=result.corner_normals)
+                          corner_normals32=result.corner_normals, tier=result.tier,
+                          tier_names=result.tier_methods)
+            record = _tier_record(record, result)
             if asset.provenance.document is not None:
                 report = gltf_edit.write_baked(
                     path, asset, fmt=fmt, layout=gltf_layout, params=result.params.to_json(),

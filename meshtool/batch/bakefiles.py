@@ -161,7 +161,8 @@ def _task_failed(job: Job, reason: str) -> FileResult:
                       error=f"{job.src}: task failed on every try: {reason}")
 
 
-def _bake_params(criterion, threshold, normals, crease_angle_deg, scene, normal_bits=None):
+def _bake_params(criterion, threshold, normals, crease_angle_deg, scene, normal_bits=None,
+                 tiers=None):
     """(BakeParameters, Scene or None): the options checked once, before any file is read."""
     from ..pipeline import _threshold_for
     from ..scene import as_scene
@@ -174,7 +175,7 @@ def _bake_params(criterion, threshold, normals, crease_angle_deg, scene, normal_
     params = BakeParameters(criterion=criterion, threshold=_threshold_for(threshold, scene_obj),
                             normals=normals, crease_angle_deg=crease_angle_deg,
                             scene=None if scene_obj is None else scene_obj.source_hash,
-                            normal_bits=normal_bits)
+                            normal_bits=normal_bits, tiers=tiers)
     return params, scene_obj
 
 
@@ -190,7 +191,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
                jobs: int | None = None, overwrite: bool = False, scene=None,
                summary: bool = True, progress=None, executor=None, asset_root=None,
                skip_outside_resources: bool = False,
-               normal_bits: int | None = None) -> list[FileResult]:
+               normal_bits: int | None = None, tiers=None) -> list[FileResult]:
     """Bake files and folders into ``outdir`` (mirroring relative paths); a bad file is data.
 
     Parameters
@@ -231,6 +232,10 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         A resource outside that folder is listed under ``dropped`` instead of failing the file.
     normal_bits : {8, 10, 12, 16}, optional
         As in :func:`meshtool.bake`: flags that hold after N-bit snorm quantization.
+    tiers : sequence of str, optional
+        As in :func:`meshtool.bake`: per-face method classes (e.g. ``("none", "newton",
+        "exact")``), written beside the flags (docs/schema.md); part of the parameters a
+        rerun compares.
 
     Returns
     -------
@@ -248,7 +253,7 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
         raise BadParameterError(f"unknown output format {format!r}; choose ply, glb, gltf or same")
     check_gltf_layout(gltf_layout)
     params, scene_obj = _bake_params(criterion, threshold, normals, crease_angle_deg, scene,
-                                     normal_bits)
+                                     normal_bits, tiers)
     remote_out = is_url(outdir)
     outdir = str(outdir).rstrip("/") if remote_out else Path(os.path.abspath(outdir))
     plan = plan_batch(inputs, outdir, fmt=format)
@@ -320,4 +325,5 @@ def bake_files(inputs, outdir, *, criterion: Criterion = "eta", threshold: float
 
 def _stats_of(r: FileResult) -> dict:
     return {"faces": r.faces, "faces_normalize": r.faces_normalize, "skip_rate": r.skip_rate,
-            "skip_rate_area": r.skip_rate_area, "faces_highlight": r.faces_highlight}
+            "skip_rate_area": r.skip_rate_area, "faces_highlight": r.faces_highlight,
+            **({} if r.faces_tier is None else {"faces_tier": r.faces_tier})}

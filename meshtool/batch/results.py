@@ -55,6 +55,8 @@ class FileResult:
         What the output format could not hold.
     flags_sha256 : str or None
         Digest of the per-face flags of a PLY output (:func:`meshtool.guard.flags_digest`).
+    faces_tier : dict or None
+        ``{method: faces}`` of a bake with classes (``tiers``), in class order.
     """
 
     input: str
@@ -73,6 +75,7 @@ class FileResult:
     files: tuple = ()
     dropped: tuple = ()
     flags_sha256: str | None = None
+    faces_tier: dict | None = None
 
     @property
     def ok(self) -> bool:
@@ -83,7 +86,20 @@ class FileResult:
         d["warnings"] = list(self.warnings)
         d["files"] = [dict(f) for f in self.files]
         d["dropped"] = list(self.dropped)
+        if d["faces_tier"] is None:
+            del d["faces_tier"]
         return json_safe(d)
+
+    @property
+    def tier_shares(self) -> dict | None:
+        """``{method: fraction of the faces}`` of a bake with classes, cheapest first (a
+        manifest's JSON may hold them in another order), else None."""
+        if self.faces_tier is None:
+            return None
+        from ..kernels.tiers import METHODS
+        n = max(self.faces or 0, 1)
+        order = sorted(self.faces_tier, key=lambda m: METHODS[m].cost if m in METHODS else 99)
+        return {m: self.faces_tier[m] / n for m in order}
 
 
 def one_line(text) -> str:
@@ -123,7 +139,7 @@ def file_result(src, dst, status, t0, stats: dict | None = None, error=None, war
         skip_rate=stats.get("skip_rate"), skip_rate_area=stats.get("skip_rate_area"),
         faces_highlight=stats.get("faces_highlight"), seconds=time.perf_counter() - t0,
         error=error, warnings=merge_warnings(warnings),
-        effects=dict(stats.get("effects") or {}), **extra)
+        effects=dict(stats.get("effects") or {}), faces_tier=stats.get("faces_tier"), **extra)
 
 
 def totals(results) -> dict:

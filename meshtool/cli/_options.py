@@ -189,3 +189,16 @@ def echo_warnings(path, warnings, *, verbose: bool = False, quiet: bool = False,
             console.print(line, markup=False, highlight=False)
         else:
             click.echo(line, err=True)
+
+
+def parse_tiers(text):
+    """``--tiers METHODS``: the checked method names (None without the option); a usage
+    error names the bad method (:func:`meshtool.kernels.tiers.check_methods`)."""
+    if text is None:
+        return None
+    from ..errors import BadParameterError
+    from ..kernels.tiers import check_methods
+    try:
+        return check_methods([x.strip() for x in text.split(",") if x.strip()])
+    except BadParameterError as exc:
+        raise click.BadParameter(str(exc), param_hint="'--tiers'") from None

@@ -12,7 +12,7 @@ import click
 
 from ..criteria import CRITERIA
 from ._options import batch_options, echo_error, echo_warnings, normals_options, \
-    open_executor, output_option, threshold_option
+    open_executor, output_option, parse_tiers, threshold_option
 
 
 @click.command(name="bake")
@@ -47,10 +47,19 @@ from ._options import batch_options, echo_error, echo_warnings, normals_options,
               default=None, metavar="N",
               help="Decide for the normals after N-bit snorm quantization as well (gltfpack "
                    "-vn N; 8 is gltfpack's default): 8, 10, 12 or 16 [default: none].")
+@click.option("--tiers", "tiers_text", default=None, metavar="METHODS",
+              help="Also write per-face normalization classes: an ordered subset of "
+                   "none,newton,taylor,exact, cheapest first, ending with exact (e.g. "
+                   "none,newton,exact). Each face gets the cheapest method whose proven error "
+                   "is within the threshold; normalize = class other than none. PLY: face "
+                   "property 'tier'; glTF split: one primitive per class "
+                   "(extras.meshtool.tier); portable: _TIER; features: the meshtool_tier "
+                   "feature IDs; USD: the meshtool:tier subsets and primvar [default: none, "
+                   "the binary flag only].")
 @batch_options
 @click.option("--overwrite", is_flag=True, help="Rebake outputs that are already up to date.")
 def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt, gltf_layout,
-            scene, asset_root, skip_outside_resources, normal_bits, jobs,
+            scene, asset_root, skip_outside_resources, normal_bits, tiers_text, jobs,
             executor, scheduler, quiet, verbose, overwrite):
     """Compute per-face normalize flags and write them into PLY / glTF files.
 
@@ -60,6 +69,7 @@ def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt
     from ..batch import FAILED, NoInputError, bake_files, plan_batch
     from ..errors import BadParameterError, MeshtoolError
 
+    tiers = parse_tiers(tiers_text)
     try:
         n_total = len(plan_batch(inputs, output, fmt=fmt))
     except NoInputError as exc:
@@ -98,7 +108,8 @@ def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt
                                  scene=scene, progress=on_result, executor=pool,
                                  asset_root=asset_root,
                                  skip_outside_resources=skip_outside_resources,
-                                 normal_bits=None if normal_bits is None else int(normal_bits))
+                                 normal_bits=None if normal_bits is None else int(normal_bits),
+                                 tiers=tiers)
     except BadParameterError as exc:
         raise click.UsageError(str(exc)) from None
     except MeshtoolError as exc:
@@ -160,6 +171,9 @@ def _print_table(results, outdir) -> None:
                      "" if r.faces_normalize is None else str(r.faces_normalize), skip, skip_a,
                      f"{r.seconds:.2f}"))
     head = ("input", "status", "faces", "normalize", "skip", "skip(area)", "s")
+    if any(r.faces_tier is not None for r in results):       # a bake with classes
+        head += ("classes",)
+        rows = [row + (_classes_cell(r),) for row, r in zip(rows, results)]
     count = {s: sum(r.status == s for r in results) for s in (BAKED, UP_TO_DATE, FAILED)}
     tail = (f"{len(results)} file(s): {count[BAKED]} baked, {count[UP_TO_DATE]} up to date, "
             f"{count[FAILED]} failed; summary: {Path(outdir) / 'summary.json'}")
@@ -179,6 +193,14 @@ def _print_table(results, outdir) -> None:
     for row in rows:
         click.echo("  ".join(c.ljust(w) for c, w in zip(row, widths)))
     click.echo(tail)
+
+
+def _classes_cell(r) -> str:
+    """``none 98.3% newton 1.6% exact 0.0%``: the class shares of a bake with classes."""
+    shares = r.tier_shares
+    if shares is None:
+        return ""
+    return " ".join(f"{m} {100 * v:.1f}%" for m, v in shares.items())
 
 
 def _shown_path(path: str) -> str:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import click
 
-from ._options import normals_options, threshold_option
+from ._options import normals_options, parse_tiers, threshold_option
 
 METHOD_CHOICES = ["exact", "rsqrt", "taylor", "newton", "slerp", "none", "adaptive", "tiered"]
 #: What the GL backend draws per method: every face normalizing, none, or the file's flags
@@ -107,7 +107,7 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
     from ..guard import flags_digest
 
     wh = _parse_size(size)
-    tier_methods = _parse_tiers(tiers_text)
+    tier_methods = parse_tiers(tiers_text)
     try:
         scene = None
         cam = None
@@ -215,16 +215,6 @@ def _report_check(bc, name, broken, held) -> bool:
     return False
 
 
-def _parse_tiers(text):
-    from ..errors import BadParameterError
-    from ..kernels.tiers import check_methods
-
-    try:
-        return check_methods([x.strip() for x in text.split(",") if x.strip()])
-    except BadParameterError as exc:
-        raise click.BadParameter(str(exc), param_hint="'--tiers'") from None
-
-
 def _load_tiers(path, mesh, flags_mode):
     """The file's tier classes (None with ``--flags compute`` or without classes; an error
     with ``--flags file`` without classes)."""
@@ -291,7 +281,8 @@ def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, fl
         tiers = _load_tiers(mesh, m, flags_mode)
         if tiers is None:
             source = _computed_tiers_note(tier_methods, threshold)
-            tiers = face_tiers(m, scene=scene, threshold=threshold, methods=tier_methods)
+            tiers = face_tiers(m, scene=scene, threshold=threshold, methods=tier_methods,
+                               criterion=criterion)
         asset = asset_from_mesh(m, None, scene=scene, tiers=tiers)
     digest = None
     if asset is None:

@@ -10,6 +10,12 @@ draws the mesh.
   feature-ID attributes): 1 = normalize, 0 = may skip, equal on the three corners of every
   face. The primitive's ``EXT_mesh_features.featureIds`` entry says so: ``featureCount`` 2,
   ``label`` :data:`LABEL`, ``attribute`` n.
+* with classes (a bake with ``tiers``, issue 16) a second set, labelled
+  :data:`TIER_LABEL`, on the next free ``_FEATURE_ID_m``: the class index (0 = the
+  cheapest method), ``featureCount`` = the number of classes; the method names, in class
+  order, are the primitive's ``extras.meshtool.tiers`` (and the bake parameters' ``tiers``).
+  The 0/1 set stays, for readers that know only the flag; vertices are split where the
+  classes differ.
 * ``_ETA`` and ``_BOUND`` (FLOAT32 SCALAR): per vertex the largest value among the faces
   that use the vertex (vertices are shared by faces of one flag only), so the smallest of a
   face's three corner values is an upper bound of the face's own; +inf is stored as the
@@ -25,7 +31,7 @@ import numpy as np
 
 from .accessors import ARRAY_BUFFER, FLT_MAX, primitive_triangles, read_accessor
 
-__all__ = ["LABEL", "CLASS", "SCHEMA_ID", "MESH_FEATURES", "STRUCTURAL_METADATA",
+__all__ = ["LABEL", "TIER_LABEL", "CLASS", "tier_attribute", "SCHEMA_ID", "MESH_FEATURES", "STRUCTURAL_METADATA",
            "PROPERTY_ATTRIBUTES", "vertex_max", "declare_metadata", "feature_attribute_name",
            "feature_accessors", "strip_features", "mark_primitive", "feature_set",
            "flag_attribute", "face_flags"]
@@ -34,6 +40,8 @@ MESH_FEATURES = "EXT_mesh_features"
 STRUCTURAL_METADATA = "EXT_structural_metadata"
 #: The label of meshtool's feature-ID set (labels must match ``^[a-zA-Z_][a-zA-Z0-9_]*$``).
 LABEL = "meshtool_normalize"
+#: The label of the feature-ID set of the classes (:func:`tier_attribute`).
+TIER_LABEL = "meshtool_tier"
 #: The metadata class of the property attributes, and the id of the schema meshtool writes.
 CLASS = "meshtool_face"
 SCHEMA_ID = "meshtool"
@@ -103,9 +111,11 @@ def declare_metadata(doc: dict) -> int | None:
     return len(pas) - 1
 
 
-def feature_accessors(out, faces, normalize, face_eta, face_bound, n_vertices: int) -> dict:
+def feature_accessors(out, faces, normalize, face_eta, face_bound, n_vertices: int,
+                      tier=None) -> dict:
     """The accessors of the feature IDs and of ``_ETA`` / ``_BOUND`` for vertices shared by
-    faces of one flag only: ``{"ids": i, "_ETA": j, "_BOUND": k}``.
+    faces of one flag (and class) only: ``{"ids": i, "_ETA": j, "_BOUND": k}``, with
+    ``"tier_ids"`` when ``tier`` ((F,) class indices) is given.
 
     Parameters
     ----------
@@ -120,33 +130,44 @@ def feature_accessors(out, faces, normalize, face_eta, face_bound, n_vertices: i
     # takes, and Blender 5.0's importer fails on an UNSIGNED_BYTE custom attribute
     ids = np.zeros(n_vertices, dtype=np.float32)
     ids[faces.reshape(-1)] = np.repeat(np.asarray(normalize, dtype=np.float32), 3)
-    return {"ids": out.accessor(ids.reshape(-1, 1), "SCALAR", target=ARRAY_BUFFER),
-            "_ETA": out.accessor(vertex_max(faces, face_eta, n_vertices), "SCALAR",
-                                 target=ARRAY_BUFFER),
-            "_BOUND": out.accessor(vertex_max(faces, face_bound, n_vertices), "SCALAR",
-                                   target=ARRAY_BUFFER)}
+    acc = {"ids": out.accessor(ids.reshape(-1, 1), "SCALAR", target=ARRAY_BUFFER),
+           "_ETA": out.accessor(vertex_max(faces, face_eta, n_vertices), "SCALAR",
+                                target=ARRAY_BUFFER),
+           "_BOUND": out.accessor(vertex_max(faces, face_bound, n_vertices), "SCALAR",
+                                  target=ARRAY_BUFFER)}
+    if tier is not None:
+        tids = np.zeros(n_vertices, dtype=np.float32)
+        tids[faces.reshape(-1)] = np.repeat(np.asarray(tier, dtype=np.float32), 3)
+        acc["tier_ids"] = out.accessor(tids.reshape(-1, 1), "SCALAR", target=ARRAY_BUFFER)
+    return acc
 
 
 def strip_features(prim: dict) -> dict:
     """Remove meshtool's feature IDs, ``_ETA`` and ``_BOUND`` (an earlier bake's) from a
     primitive's attributes, in place; the primitive."""
     attrs = prim.get("attributes") if isinstance(prim.get("attributes"), dict) else {}
-    mine = flag_attribute(prim)
-    if mine is not None:
-        attrs.pop(mine, None)
+    for mine in (tier_attribute(prim), flag_attribute(prim)):
+        if mine is not None:
+            attrs.pop(mine, None)
     for key in PROPERTY_ATTRIBUTES.values():
         attrs.pop(key, None)
     return prim
 
 
-def mark_primitive(prim: dict, accessors: dict, property_attribute: int | None) -> dict:
+def mark_primitive(prim: dict, accessors: dict, property_attribute: int | None,
+                   n_tiers: int = 0) -> dict:
     """Give a primitive (already :func:`strip_features`-ed) meshtool's feature-ID attribute,
     ``_ETA``, ``_BOUND`` (``accessors`` of :func:`feature_accessors`) and its two extension
-    objects, in place (other feature-ID sets and property attributes are kept); the
+    objects, in place (other feature-ID sets and property attributes are kept); with
+    ``accessors["tier_ids"]`` the classes' set too (``featureCount`` ``n_tiers``); the
     primitive."""
     attrs = prim["attributes"]
     name = feature_attribute_name(attrs)
     attrs[name] = accessors["ids"]
+    tier_name = None
+    if "tier_ids" in accessors:
+        tier_name = feature_attribute_name(attrs)
+        attrs[tier_name] = accessors["tier_ids"]
     for key in PROPERTY_ATTRIBUTES.values():
         attrs[key] = accessors[key]
     if not isinstance(prim.get("extensions"), dict):
@@ -154,8 +175,11 @@ def mark_primitive(prim: dict, accessors: dict, property_attribute: int | None) 
     ext = prim["extensions"]
     mf = ext.get(MESH_FEATURES) if isinstance(ext.get(MESH_FEATURES), dict) else {}
     sets = [f for f in mf.get("featureIds") or [] if isinstance(f, dict)
-            and f.get("label") != LABEL]
+            and f.get("label") not in (LABEL, TIER_LABEL)]
     sets.append({"featureCount": 2, "attribute": int(name.rsplit("_", 1)[1]), "label": LABEL})
+    if tier_name is not None:
+        sets.append({"featureCount": int(n_tiers), "attribute": int(tier_name.rsplit("_", 1)[1]),
+                     "label": TIER_LABEL})
     ext[MESH_FEATURES] = {**mf, "featureIds": sets}
     if property_attribute is not None:
         sm = ext.get(STRUCTURAL_METADATA) if isinstance(ext.get(STRUCTURAL_METADATA),
@@ -165,13 +189,23 @@ def mark_primitive(prim: dict, accessors: dict, property_attribute: int | None) 
     return prim
 
 
-def feature_set(prim: dict) -> dict | None:
-    """The primitive's ``featureIds`` entry labelled :data:`LABEL` with an attribute, or
-    None."""
+def feature_set(prim: dict, label: str = LABEL) -> dict | None:
+    """The primitive's ``featureIds`` entry labelled ``label`` (default :data:`LABEL`) with
+    an attribute, or None."""
     for f in _feature_ids(prim):
-        if f.get("label") == LABEL and isinstance(f.get("attribute"), int):
+        if f.get("label") == label and isinstance(f.get("attribute"), int):
             return f
     return None
+
+
+def tier_attribute(prim: dict) -> str | None:
+    """The vertex attribute of the classes' feature-ID set (:data:`TIER_LABEL`), or None."""
+    attrs = prim.get("attributes") if isinstance(prim.get("attributes"), dict) else {}
+    fs = feature_set(prim, TIER_LABEL)
+    if fs is None:
+        return None
+    name = f"_FEATURE_ID_{fs['attribute']}"
+    return name if name in attrs else None
 
 
 def flag_attribute(prim: dict) -> str | None:

@@ -57,17 +57,28 @@ def material_infos(js: dict) -> tuple:
     return tuple(out)
 
 
-def clone_material(materials: list, index) -> dict:
-    """The normalize group's clone of material ``index`` (None: the default material)."""
+def clone_material(materials: list, index, tier: str | None = None) -> dict:
+    """The normalize group's clone of material ``index`` (None: the default material).
+
+    ``tier``: the clone of a class's primitives (a bake with classes): ``extras.meshtool``
+    also holds ``tier``; a class other than ``exact`` is named ``... (meshtool normalize,
+    METHOD)`` so that each class keeps a material of its own (an optimizer that merges
+    primitives by material keeps the classes apart).
+    """
+    suffix = CLONE_SUFFIX if tier in (None, "exact") else f" (meshtool normalize, {tier})"
     if index is None:
-        m = {"name": "meshtool normalize (default material)"}
+        m = {"name": "meshtool normalize (default material)" if tier in (None, "exact")
+             else f"meshtool normalize, {tier} (default material)"}
         source = None
     else:
         m = copy.deepcopy(materials[index])
         source = str(m.get("name") or "")
-        m["name"] = (m.get("name") or "material") + CLONE_SUFFIX
+        m["name"] = (m.get("name") or "material") + suffix
     extras = m.get("extras") if isinstance(m.get("extras"), dict) else {}
-    m["extras"] = {**extras, "meshtool": {"normalize": True, "material": source}}
+    mt = {"normalize": True, "material": source}
+    if tier is not None:
+        mt["tier"] = tier
+    m["extras"] = {**extras, "meshtool": mt}
     return m
 
 

@@ -183,8 +183,8 @@ def _is_meshtool_output(asset: Asset) -> bool:
 
 
 def write_asset_ply(path, asset: Asset, *, vertices, vertex_normals32, faces, face_columns,
-                    vertex_rows=None, face_rows=None, corner_order=None, record=None
-                    ) -> WriteReport:
+                    vertex_rows=None, face_rows=None, corner_order=None, record=None,
+                    face_dtypes=None) -> WriteReport:
     """Write an asset with the bake's per-face arrays as binary PLY, atomically.
 
     Parameters
@@ -198,7 +198,8 @@ def write_asset_ply(path, asset: Asset, *, vertices, vertex_normals32, faces, fa
     faces : (M, 3) int
         Output triangles.
     face_columns : dict[str, (M,) array]
-        The bake's face properties in order (written as float32).
+        The bake's face properties in order (written as float32 unless ``face_dtypes``
+        names another type).
     vertex_rows : (N,) int64, optional
         The asset vertex of each output vertex (split or expanded); None: the same vertices.
     face_rows : (M,) int64, optional
@@ -208,6 +209,8 @@ def write_asset_ply(path, asset: Asset, *, vertices, vertex_normals32, faces, fa
         and 2); None: 0 1 2.
     record : dict, optional
         The bake record (a ``materials`` table and ``labels`` are added).
+    face_dtypes : dict[str, numpy dtype], optional
+        The type of a face column other than float32 (the class ``tier``: uchar).
 
     Returns
     -------
@@ -232,7 +235,8 @@ def write_asset_ply(path, asset: Asset, *, vertices, vertex_normals32, faces, fa
     for name, arr in face_columns.items():
         if name in taken:               # a renamed input property cannot clash; ours win
             continue
-        fprops.append(PlyProperty((name,), np.asarray(arr), np.dtype("<f4")))
+        dt = np.dtype((face_dtypes or {}).get(name, "f4")).newbyteorder("<")
+        fprops.append(PlyProperty((name,), np.asarray(arr), dt))
     elements = {"vertex": PlyElement("vertex", len(vertices), tuple(vprops)),
                 "face": PlyElement("face", len(faces), tuple(fprops))}
     for el in asset.elements:

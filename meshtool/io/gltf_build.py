@@ -38,8 +38,8 @@ from .asset_ply import WriteReport
 from .checksum import face_geometry_checksum
 from .companions import image_name
 from ..gltf import features
-from .gltf_edit import (Materials, b64, features_primitive, primitive_record, split_primitive,
-                        write_document)
+from .gltf_edit import (TIER_ATTRIBUTE, Materials, b64, features_primitive, primitive_record,
+                        split_primitive, tier_accessor, write_document)
 from .vertex_split import split_by_corners, unit_placeholder
 
 __all__ = ["write_built", "stand_in_material"]
@@ -261,7 +261,7 @@ def _materials(asset: Asset, out: BufferBuilder, stem: str, dropped, warnings):
 
 def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, normalize, eta,
                 highlight, vertex_normals32, corner_normals32, bound=None,
-                record=None) -> WriteReport:
+                record=None, tier=None, tier_names=()) -> WriteReport:
     """Write a new glTF document for a non-glTF asset with the given flags per face.
 
     Parameters are those of :func:`meshtool.io.gltf_edit.write_baked` (the record gets the
@@ -292,7 +292,8 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
     if corner_normals32 is not None:
         corner_arrays.append(np.ascontiguousarray(corner_normals32, dtype=np.float32))
     if layout == "features":                  # vertices split where the flags differ
-        corner_arrays.append(np.repeat(np.asarray(normalize, dtype=np.uint8)[:, None], 3, 1))
+        group = normalize if tier is None else np.asarray(tier, np.int16) + 1
+        corner_arrays.append(np.repeat(np.asarray(group, dtype=np.uint8)[:, None], 3, 1))
     if corner_arrays and layout in ("split", "features"):
         faces_out, src_v, first = split_by_corners(faces, *corner_arrays)
     else:
@@ -325,7 +326,8 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
         acc["NORMAL"] = out.accessor(vn, "VEC3", target=ARRAY_BUFFER)
         n_vert = len(vn)
     if layout == "features":
-        feature_acc = features.feature_accessors(out, faces_out, normalize, eta, bound, n_vert)
+        feature_acc = features.feature_accessors(out, faces_out, normalize, eta, bound, n_vert,
+                                                 tier)
         prop_attr = features.declare_metadata(js)
     mats_clone = Materials(js)
     for mesh_name, sel in _groups(asset):
@@ -336,20 +338,23 @@ def write_built(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
             material = default_mat if (face_mat is None or mid < 0) else int(mid)
             nz = np.asarray(normalize[fsel], dtype=bool)
             hl = None if highlight is None else np.asarray(highlight[fsel], dtype=bool)
-            rec = primitive_record(k, nz, eta[fsel], hl, layout)
+            tr = None if tier is None else np.asarray(tier[fsel])
+            rec = primitive_record(k, nz, eta[fsel], hl, layout, tr, tier_names)
             rec["file_faces"] = b64(fsel.astype("<u4"))
             if layout == "split":
                 prim = {"attributes": {k2: v for k2, v in acc.items() if k2 != "NORMAL"},
                         "material": material}
                 prims.extend(split_primitive(out, mats_clone, prim, faces_out[fsel], nz,
-                                             acc["NORMAL"], n_vert, k))
+                                             acc["NORMAL"], n_vert, k, tier=tr,
+                                             tier_names=tier_names))
             elif layout == "features":
                 prim = {"attributes": dict(acc), "indices": out.indices(faces_out[fsel], n_vert),
                         "mode": 4, "material": material}
-                prims.append(features_primitive(prim, feature_acc, prop_attr, k, nz))
+                prims.append(features_primitive(prim, feature_acc, prop_attr, k, nz,
+                                                tier_names))
             else:
                 prims.append(_portable(out, asset, chans, faces, fsel, nz, eta, vn,
-                                       corner_normals32, material, k))
+                                       corner_normals32, material, k, tr, tier_names))
             info.append(rec)
         js["meshes"].append({"name": mesh_name, "primitives": prims, "extras": {"meshtool": {
             "schema": "meshtool/1", "layout": layout, "parameters": params,
@@ -391,7 +396,7 @@ def _vertex_accessors(out, asset, chans, src_v, first) -> dict:
 
 
 def _portable(out, asset, chans, faces, fsel, nz, eta, vn_corner_or_vertex, corner_normals32,
-              material, k):
+              material, k, tier=None, tier_names=()):
     tris = faces[fsel]
     flat = tris.reshape(-1)
     attrs = {"POSITION": out.accessor(np.asarray(asset.vertices[flat], dtype=np.float32),
@@ -410,6 +415,9 @@ def _portable(out, asset, chans, faces, fsel, nz, eta, vn_corner_or_vertex, corn
     attrs["_ETA"] = out.accessor(np.repeat(et, 3), "SCALAR", target=ARRAY_BUFFER)
     attrs["_NORMALIZE"] = out.accessor(np.repeat(nz.astype(np.float32), 3), "SCALAR",
                                        target=ARRAY_BUFFER)
-    return {"attributes": attrs, "mode": 4, "material": material,
-            "extras": {"meshtool": {"layout": "portable", "source_primitive": k,
-                                    "faces": int(len(fsel)), "faces_normalize": int(nz.sum())}}}
+    mt = {"layout": "portable", "source_primitive": k, "faces": int(len(fsel)),
+          "faces_normalize": int(nz.sum())}
+    if tier is not None:
+        attrs[TIER_ATTRIBUTE] = tier_accessor(out, tier)
+        mt["tiers"] = list(tier_names)
+    return {"attributes": attrs, "mode": 4, "material": material, "extras": {"meshtool": mt}}

@@ -48,10 +48,12 @@ from .asset_ply import WriteReport
 from .atomic import atomic_path, atomic_write_bytes
 from .checksum import parts_checksum
 from .companions import companion_name, write_companions
+from ..kernels.tiers import TIER_PROPERTY
 from .vertex_split import split_by_corners, split_corners, unit_placeholder
 
-__all__ = ["write_baked", "ply_dropped", "Materials", "split_primitive", "write_document",
-           "b64", "primitive_record", "features_primitive"]
+__all__ = ["write_baked", "ply_dropped", "Materials", "split_primitive", "split_groups",
+           "write_document",
+           "b64", "primitive_record", "features_primitive", "tier_accessor", "TIER_ATTRIBUTE"]
 
 
 def b64(arr) -> str:
@@ -60,33 +62,58 @@ def b64(arr) -> str:
 
 
 class Materials:
-    """Clones of materials for the normalize group (one per source material, made on demand)."""
+    """Clones of materials for the normalize group (one per source material, made on demand;
+    with classes one per source material and class)."""
 
     def __init__(self, doc: dict):
         self.doc = doc
         self.clones: dict = {}
 
-    def clone(self, index) -> int:
-        if index not in self.clones:
+    def clone(self, index, tier: str | None = None) -> int:
+        if (index, tier) not in self.clones:
             mats = self.doc.setdefault("materials", [])
-            mats.append(clone_material(mats, index))
-            self.clones[index] = len(mats) - 1
-        return self.clones[index]
+            mats.append(clone_material(mats, index, tier))
+            self.clones[(index, tier)] = len(mats) - 1
+        return self.clones[(index, tier)]
 
 
-def primitive_record(pi: int, normalize, eta, highlight, layout: str) -> dict:
+def split_groups(normalize, tier=None, tier_names=()) -> list:
+    """The split layout's groups of one primitive's faces, in file order:
+    ``[(normalize, tier name or None, (F,) bool selection), ...]``, empty groups left out.
+
+    Without classes: the normalize faces, then the skip faces. With classes (``tier``
+    indexing ``tier_names``): one group per class in use, the costliest first (``exact``
+    ... ``none``), so that ``none,exact`` orders the faces as the binary split does.
+    """
+    normalize = np.asarray(normalize, dtype=bool)
+    if tier is None:
+        groups = [(True, None, normalize), (False, None, ~normalize)]
+    else:
+        t = np.asarray(tier)
+        groups = [(name != "none", name, t == k) for k, name in reversed(list(
+            enumerate(tier_names)))]
+    return [g for g in groups if g[2].any()]
+
+
+def primitive_record(pi: int, normalize, eta, highlight, layout: str, tier=None,
+                     tier_names=()) -> dict:
     """The mesh extras' record of one source primitive: face counts, per-face eta (base64
     float32, source order), and in the split layout ``face_order`` (output face k of the
-    normalize-then-skip groups is source face ``face_order[k]``) and the highlights in that
-    order."""
+    groups in file order, :func:`split_groups`, is source face ``face_order[k]``) and the
+    highlights in that order. With classes: ``faces_tier`` ({method: faces})."""
     rec = {"source_primitive": pi, "faces": int(len(normalize)),
            "faces_normalize": int(normalize.sum()),
            "faces_skip": int(len(normalize) - normalize.sum()),
            "eta": b64(np.asarray(eta).astype("<f4"))}
+    if tier is not None:
+        counts = np.bincount(np.asarray(tier, np.int64), minlength=len(tier_names))
+        rec["faces_tier"] = {m: int(c) for m, c in zip(tier_names, counts)}
     if highlight is not None:
         rec["faces_highlight"] = int(highlight.sum())
     if layout == "split":
-        order = np.concatenate([np.flatnonzero(normalize), np.flatnonzero(~normalize)])
+        order = np.concatenate([np.flatnonzero(sel) for _, _, sel in
+                                split_groups(normalize, tier, tier_names)] or
+                               [np.zeros(0, np.int64)])
         rec["face_order"] = b64(order.astype("<u4"))
         if highlight is not None:
             rec["highlight"] = b64(highlight[order].astype("<u1"))
@@ -102,31 +129,36 @@ def _with_meshtool_extras(prim: dict, payload: dict) -> dict:
 
 
 def split_primitive(out: BufferBuilder, mats: Materials, prim: dict, tris, normalize,
-                    normal_acc, n_vertices: int, pi: int, index_cache=None, key=None) -> list:
-    """The normalize group and the skip group of one primitive (sharing its accessors)."""
+                    normal_acc, n_vertices: int, pi: int, index_cache=None, key=None,
+                    tier=None, tier_names=()) -> list:
+    """The groups of one primitive (:func:`split_groups`: normalize then skip, or one per
+    class), sharing its accessors. Each is marked ``extras.meshtool`` with ``normalize``,
+    ``source_primitive``, ``faces`` and, with classes, ``tier`` (the method name); a
+    normalize group gets the material clone (per class with classes)."""
     result = []
-    for flag in (True, False):
-        sel = tris[normalize] if flag else tris[~normalize]
-        if len(sel) == 0:
-            continue
+    for flag, name, mask in split_groups(normalize, tier, tier_names):
+        sel = tris[mask]
         p = copy.deepcopy(prim)
         p["attributes"]["NORMAL"] = normal_acc
-        if index_cache is not None and (key, flag) in index_cache:
-            p["indices"] = index_cache[(key, flag)]
+        ck = (key, flag, name)
+        if index_cache is not None and ck in index_cache:
+            p["indices"] = index_cache[ck]
         else:
             p["indices"] = out.indices(sel, n_vertices)
             if index_cache is not None:
-                index_cache[(key, flag)] = p["indices"]
+                index_cache[ck] = p["indices"]
         p["mode"] = 4
         if flag:
-            p["material"] = mats.clone(prim.get("material"))
+            p["material"] = mats.clone(prim.get("material"), name)
             var = (p.get("extensions") or {}).get("KHR_materials_variants")
             if isinstance(var, dict):
                 for mp in var.get("mappings", []):
                     if "material" in mp:
-                        mp["material"] = mats.clone(mp["material"])
-        result.append(_with_meshtool_extras(
-            p, {"normalize": flag, "source_primitive": pi, "faces": int(len(sel))}))
+                        mp["material"] = mats.clone(mp["material"], name)
+        payload = {"normalize": flag, "source_primitive": pi, "faces": int(len(sel))}
+        if name is not None:
+            payload[TIER_PROPERTY] = name
+        result.append(_with_meshtool_extras(p, payload))
     return result
 
 
@@ -168,8 +200,9 @@ def _normal_accessor(doc: Document, out: _Out, nrm_acc, vn32) -> int:
 
 def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, normalize, eta,
                 highlight, vertex_normals32, corner_normals32, bound=None,
-                meshes_transform_warning=(), record: dict | None = None) -> WriteReport:
-    """Write a glTF asset's document with the given flags per canonical face.
+                meshes_transform_warning=(), record: dict | None = None, tier=None,
+                tier_names=()) -> WriteReport:
+    """Write a glTF asset's document with the given flags (and classes) per canonical face.
 
     Parameters
     ----------
@@ -194,6 +227,10 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
         The bake record (``asset.extras.meshtool``); written with ``checksum``, the
         :func:`~meshtool.io.checksum.parts_checksum` of every baked triangle primitive once
         (positions as stored, NORMAL as written), for ``meshtool verify``.
+    tier : (F,) int or None
+        The class of each face, an index into ``tier_names`` (a bake with ``tiers``): split
+        primitives per class, the class as a feature ID (features) or ``_TIER`` (portable).
+    tier_names : tuple of str
 
     Returns
     -------
@@ -230,7 +267,8 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
             t = asset.faces[s:e] - cp.vertex_start
             nz = np.asarray(normalize[s:e], dtype=bool)
             hl = None if highlight is None else np.asarray(highlight[s:e], dtype=bool)
-            rec = primitive_record(pi, nz, eta[s:e], hl, layout)
+            tr = None if tier is None else np.asarray(tier[s:e])
+            rec = primitive_record(pi, nz, eta[s:e], hl, layout, tr, tier_names)
             pos = asset.vertices[cp.vertex_start:cp.vertex_start + cp.vertex_count]
             if layout == "split":
                 if vertex_normals32 is not None:
@@ -244,25 +282,27 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
                         normal_of[vs] = (_normal_accessor(doc, out, prim["attributes"]
                                                           .get("NORMAL"), vn), vn)
                     checksum_parts.append((t, pos, normal_of[vs][1], None))
-                    ikey = (vs, prim.get("indices"), prim.get("mode", 4), nz.tobytes())
+                    ikey = (vs, prim.get("indices"), prim.get("mode", 4), nz.tobytes(),
+                            None if tr is None else tr.tobytes())
                     new_prims.extend(split_primitive(out, mats, prim, t, nz, normal_of[vs][0],
-                                                     cp.vertex_count, pi, index_cache, ikey))
+                                                     cp.vertex_count, pi, index_cache, ikey,
+                                                     tr, tier_names))
                 else:
                     new_prims.extend(_split_creased(doc, out, mats, prim, t, nz,
                                                     corner_normals32[s:e], pi, warnings,
-                                                    checksum_parts, pos))
+                                                    checksum_parts, pos, tr, tier_names))
             elif layout == "features":
                 vs, vc = cp.vertex_start, cp.vertex_count
                 vn = None if vertex_normals32 is None else vertex_normals32[vs:vs + vc]
                 cn = None if corner_normals32 is None else corner_normals32[s:e]
                 new_prims.append(_features_edit(doc, out, prim, t, nz, eta[s:e], bound[s:e],
                                                 vn, cn, pi, prop_attr, warnings,
-                                                checksum_parts, pos))
+                                                checksum_parts, pos, tr, tier_names))
             else:
                 corners = corner_normals32[s:e] if corner_normals32 is not None else \
                     vertex_normals32[cp.vertex_start:cp.vertex_start + cp.vertex_count][t]
                 new_prims.append(_portable_primitive(doc, out, prim, t, nz, eta[s:e],
-                                                     corners, pi, warnings))
+                                                     corners, pi, warnings, tr, tier_names))
                 checksum_parts.append((t, pos, None, unit_placeholder(
                     np.asarray(corners).reshape(-1, 3))[0].reshape(-1, 3, 3)))
             info.append(rec)
@@ -276,7 +316,8 @@ def write_baked(path, asset: Asset, *, fmt: str, layout: str, params: dict, norm
     return WriteReport(files=tuple(files), warnings=tuple(warnings + more))
 
 
-def _split_creased(doc, out, mats, prim, t, nz, cn32, pi, warnings, checksum_parts, pos):
+def _split_creased(doc, out, mats, prim, t, nz, cn32, pi, warnings, checksum_parts, pos,
+                   tier=None, tier_names=()):
     """The split layout with one normal per corner: the primitive's vertices split where its
     corner normals differ, every attribute (and morph target) gathered into new accessors.
     ``(faces, positions, NORMAL)`` as written is appended to ``checksum_parts``."""
@@ -294,15 +335,17 @@ def _split_creased(doc, out, mats, prim, t, nz, cn32, pi, warnings, checksum_par
         p["targets"] = [{name: _gather(doc, out, acc, src_v, name == "POSITION")
                          for name, acc in tg.items()} for tg in prim["targets"]]
     nacc = out.accessor(vn, "VEC3", target=ARRAY_BUFFER)
-    return split_primitive(out, mats, p, faces, nz, nacc, len(src_v), pi)
+    return split_primitive(out, mats, p, faces, nz, nacc, len(src_v), pi, tier=tier,
+                           tier_names=tier_names)
 
 
 def _features_edit(doc, out, prim, t, nz, eta, bound, vn32, cn32, pi, prop_attr, warnings,
-                   checksum_parts, pos):
+                   checksum_parts, pos, tier=None, tier_names=()):
     """The features layout of one primitive: vertices split where the flags (and the corner
     normals, when crease-split) differ; every attribute and morph target gathered.
     ``(faces, positions, NORMAL)`` as written is appended to ``checksum_parts``."""
-    arrays = [np.repeat(nz.astype(np.uint8)[:, None], 3, axis=1)]
+    arrays = [np.repeat((nz if tier is None else np.asarray(tier, np.int16) + 1)
+                        .astype(np.uint8)[:, None], 3, axis=1)]
     if cn32 is not None:
         arrays.append(np.ascontiguousarray(cn32, dtype=np.float32))
     faces, src_v, first = split_by_corners(t, *arrays)
@@ -324,20 +367,30 @@ def _features_edit(doc, out, prim, t, nz, eta, bound, vn32, cn32, pi, prop_attr,
                          for name, acc in tg.items()} for tg in prim["targets"]]
     p["indices"] = out.indices(faces, len(src_v))
     p["mode"] = 4
-    acc = features.feature_accessors(out, faces, nz, eta, bound, len(src_v))
-    return features_primitive(p, acc, prop_attr, pi, nz)
+    acc = features.feature_accessors(out, faces, nz, eta, bound, len(src_v), tier)
+    return features_primitive(p, acc, prop_attr, pi, nz, tier_names)
 
 
-def features_primitive(prim: dict, accessors: dict, prop_attr, pi: int, normalize) -> dict:
+def _tier_extras(payload: dict, tier_names) -> dict:
+    """``extras.meshtool`` of a primitive whose classes are a per-face value: the names."""
+    if tier_names:
+        payload["tiers"] = list(tier_names)
+    return payload
+
+
+def features_primitive(prim: dict, accessors: dict, prop_attr, pi: int, normalize,
+                       tier_names=()) -> dict:
     """A primitive of the features layout: meshtool's feature IDs and property attributes
-    (:func:`meshtool.gltf.features.mark_primitive`) and its ``extras.meshtool``."""
-    features.mark_primitive(prim, accessors, prop_attr)
-    return _with_meshtool_extras(prim, {"layout": "features", "source_primitive": pi,
-                                        "faces": int(len(normalize)),
-                                        "faces_normalize": int(np.sum(normalize))})
+    (:func:`meshtool.gltf.features.mark_primitive`) and its ``extras.meshtool`` (with
+    classes: their method names, ``tiers``)."""
+    features.mark_primitive(prim, accessors, prop_attr, len(tier_names))
+    return _with_meshtool_extras(prim, _tier_extras(
+        {"layout": "features", "source_primitive": pi, "faces": int(len(normalize)),
+         "faces_normalize": int(np.sum(normalize))}, tier_names))
 
 
-def _portable_primitive(doc, out, prim, tris, normalize, eta, corner_normals32, pi, warnings):
+def _portable_primitive(doc, out, prim, tris, normalize, eta, corner_normals32, pi, warnings,
+                        tier=None, tier_names=()):
     flat = tris.reshape(-1)
     p = copy.deepcopy(prim)
     p.pop("indices", None)
@@ -353,13 +406,25 @@ def _portable_primitive(doc, out, prim, tris, normalize, eta, corner_normals32, 
     attrs["_ETA"] = out.accessor(np.repeat(et, 3), "SCALAR", target=ARRAY_BUFFER)
     attrs["_NORMALIZE"] = out.accessor(np.repeat(normalize.astype(np.float32), 3), "SCALAR",
                                        target=ARRAY_BUFFER)
+    if tier is not None:
+        attrs[TIER_ATTRIBUTE] = tier_accessor(out, tier)
     p["attributes"] = attrs
     if "targets" in prim:
         p["targets"] = [{name: _gather(doc, out, acc, flat, name == "POSITION")
                          for name, acc in tg.items()} for tg in prim["targets"]]
-    return _with_meshtool_extras(p, {"layout": "portable", "source_primitive": pi,
-                                     "faces": int(len(tris)),
-                                     "faces_normalize": int(normalize.sum())})
+    return _with_meshtool_extras(p, _tier_extras(
+        {"layout": "portable", "source_primitive": pi, "faces": int(len(tris)),
+         "faces_normalize": int(normalize.sum())}, tier_names))
+
+
+#: The portable layout's vertex attribute of the class (float, the class index per corner).
+TIER_ATTRIBUTE = "_TIER"
+
+
+def tier_accessor(out: BufferBuilder, tier) -> int:
+    """The portable layout's ``_TIER`` accessor: each face's class on its three corners."""
+    return out.accessor(np.repeat(np.asarray(tier, dtype=np.float32), 3), "SCALAR",
+                        target=ARRAY_BUFFER)
 
 
 def write_document(doc: Document | None, out: BufferBuilder, dst: Path, fmt: str,

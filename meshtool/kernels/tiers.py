@@ -42,7 +42,11 @@ import numpy as np
 from ..errors import BadParameterError
 
 __all__ = ["Method", "METHODS", "DEFAULT_METHODS", "method_error", "length_deviation",
-           "specular_error", "face_tier", "check_methods"]
+           "specular_error", "face_tier", "check_methods", "TIER_PROPERTY"]
+
+#: The name of the class wherever a file holds it: the PLY face property, the split glTF
+#: primitives' ``extras.meshtool`` key, the USD primvar / subset family ``meshtool:tier``.
+TIER_PROPERTY = "tier"
 
 
 @dataclass(frozen=True)

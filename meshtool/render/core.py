@@ -316,7 +316,8 @@ def render_views(mesh, *, normalize=None, scene: Scene | None = None, size=(512,
     if "tiered" in order:
         if tiers is None:
             tiers = face_tiers(mesh, scene=None if scene is DEFAULT_SCENE else scene,
-                               threshold=threshold, methods=tier_methods or DEFAULT_METHODS)
+                               threshold=threshold, methods=tier_methods or DEFAULT_METHODS,
+                               criterion=criterion)
         else:
             tiers = as_face_tiers(tiers, mesh.n_faces, tier_methods, path=mesh.path)
         codes = tier_codes(tiers.tier, tiers.methods)

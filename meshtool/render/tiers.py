@@ -24,13 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BadFileError, BadParameterError
-from ..kernels.tiers import DEFAULT_METHODS, METHODS, check_methods, face_tier, method_error
+from ..kernels.tiers import (DEFAULT_METHODS, METHODS, TIER_PROPERTY, check_methods,
+                             method_error)
 
 __all__ = ["FaceTiers", "as_face_tiers", "face_tiers", "proven_error", "read_ply_tiers",
-           "read_gltf_tiers", "read_baked_tiers", "TIER_PROPERTY"]
-
-#: The PLY face property of the class.
-TIER_PROPERTY = "tier"
+           "read_gltf_tiers", "read_baked_tiers", "TIER_PROPERTY", "record_methods", "ply_record_methods",
+           "class_values"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,38 +86,20 @@ def as_face_tiers(tiers, n_faces: int, methods=None, *, path=None) -> FaceTiers:
 
 
 def face_tiers(mesh, *, scene=None, threshold: float | None = None,
-               methods=DEFAULT_METHODS) -> FaceTiers:
-    """The classes of ``mesh`` as a bake decides them, from the stored (float32) normals.
-
-    :func:`meshtool.pipeline.bake` gives the exact bound of every face and the guard's
-    highlight test; :func:`meshtool.kernels.tiers.face_tier` then picks per face the cheapest
-    method whose worst diffuse error is within the diffuse budget (``threshold``; default the
-    scene's, else 0.005) and, where a highlight is possible, whose specular error is within
-    the scene's specular budget (shininess of the face's material); degenerate and undefined
-    faces get ``exact``. ``excess`` (how far a stored normal exceeds unit length) comes from
-    the same stored normals.
+               methods=DEFAULT_METHODS, criterion: str = "bound") -> FaceTiers:
+    """The classes of ``mesh`` exactly as a bake with ``tiers=methods`` decides them
+    (:func:`meshtool.bake.bake`, whose :func:`meshtool.bake.core.decide_tiers` is the one
+    place classes are decided): ``none`` where the flags of ``criterion`` at ``threshold``
+    (default the scene's, else 0.005) say skip, elsewhere the cheapest method whose proven
+    diffuse error (and specular error, where a highlight is possible) fits the budget;
+    degenerate and undefined faces get ``exact``.
     """
-    from ..criteria import face_criteria
-    from ..pipeline import bake
-    from ..scene import as_scene, face_materials
+    from ..bake import bake
+    from ..scene import as_scene
 
-    names = check_methods(methods)
-    scene = as_scene(scene)
-    r = bake(mesh, criterion="bound", threshold=threshold, scene=scene)
-    if r.vertex_normals is not None:
-        crit = face_criteria(vertex_normals=r.vertex_normals, faces=r.mesh.faces,
-                             criteria=["excess"], dtype=np.float64)
-    else:
-        crit = face_criteria(r.corner_normals, criteria=["excess"], dtype=np.float64)
-    kw = {}
-    if r.highlight is not None:
-        kw = {"highlight": r.highlight,
-              "shininess": np.asarray(face_materials(r.mesh, scene).shininess, np.float64),
-              "specular_budget": None if scene is None else float(scene.specular_budget)}
-    tier = face_tier(np.asarray(r.bound, np.float64), budget=r.params.threshold, methods=names,
-                     excess=np.asarray(crit.excess, np.float64),
-                     face_degenerate=r.mesh.face_degenerate, **kw)
-    return FaceTiers(tier=tier, methods=names)
+    r = bake(mesh, criterion=criterion, threshold=threshold, scene=as_scene(scene),
+             tiers=check_methods(methods))
+    return FaceTiers(tier=r.tier, methods=r.tier_methods)
 
 
 def proven_error(tiers: FaceTiers, bound, excess=None) -> np.ndarray:
@@ -134,7 +115,7 @@ def proven_error(tiers: FaceTiers, bound, excess=None) -> np.ndarray:
     return out
 
 
-def _class_values(values, n_methods) -> np.ndarray:
+def class_values(values, n_methods) -> np.ndarray:
     """Stored class values as (n,) int8; anything that is not a class gets the last (exact)."""
     v = np.asarray(values, dtype=np.float64)
     ok = np.isfinite(v) & (v == np.rint(v)) & (v >= 0) & (v < n_methods)
@@ -143,7 +124,7 @@ def _class_values(values, n_methods) -> np.ndarray:
     return out
 
 
-def _record_methods(record):
+def record_methods(record):
     """The method list of a bake record (``tiers`` at the top level or in ``parameters``)."""
     if not isinstance(record, dict):
         return None
@@ -181,15 +162,26 @@ def read_ply_tiers(path, ply=None) -> FaceTiers | None:
         ply = read_ply(p)
     if "face" not in ply or TIER_PROPERTY not in ply["face"].data.dtype.names:
         return None
-    names = _record_methods(read_ply_record(p))
+    names = ply_record_methods(read_ply_record(p), p)
+    return FaceTiers(tier=class_values(ply["face"][TIER_PROPERTY], len(names)), methods=names)
+
+
+def ply_record_methods(record, path) -> tuple:
+    """The checked method names of a PLY's bake record, for its ``tier`` property.
+
+    Raises
+    ------
+    BadFileError
+        The record names no methods, or invalid ones.
+    """
+    names = record_methods(record)
     if names is None:
         raise BadFileError("the PLY has a 'tier' face property but its meshtool record names "
-                           "no methods ('tiers')", p)
+                           "no methods ('tiers')", path)
     try:
-        names = check_methods(names)
+        return check_methods(names)
     except BadParameterError as exc:
-        raise BadFileError(f"the PLY's tier methods are invalid: {exc}", p) from None
-    return FaceTiers(tier=_class_values(ply["face"][TIER_PROPERTY], len(names)), methods=names)
+        raise BadFileError(f"the PLY's tier methods are invalid: {exc}", path) from None
 
 
 def _gltf_tier_names(path) -> dict:

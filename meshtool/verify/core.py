@@ -53,7 +53,9 @@ class VerifyRecord:
         Faces with a flag; of them flagged skip, flagged normalize.
     unsafe : int
         Skip faces whose criterion exceeds the threshold, is undefined, or whose mesh is
-        placed under a transform that is not a rotation times a uniform scale.
+        placed under a transform that is not a rotation times a uniform scale; in a file
+        with classes also the faces whose class's proven error (of the recomputed bound)
+        exceeds the threshold (each face counted once).
     unsafe_transform : int
         Of ``unsafe``, those under such a transform.
     missing : int
@@ -70,6 +72,13 @@ class VerifyRecord:
         has no checksum).
     has_record : bool
         The file holds meshtool's bake record.
+    faces_tier : dict or None
+        ``{method: faces}`` of a file with classes (issue 16; PLY ``tier``, split glTF
+        ``extras.meshtool.tier``, the ``meshtool_tier`` feature IDs, portable ``_TIER``,
+        USD ``meshtool:tier``), by cost; None without classes.
+    unsafe_tier : dict or None
+        ``{method: faces}`` whose recomputed bound gives that method a proven error above
+        the threshold (``exact`` never; every other class under a non-similarity transform).
     error : str or None
         ``"PATH: reason"`` when the file could not be verified.
     warnings : tuple of str
@@ -95,6 +104,8 @@ class VerifyRecord:
     error: str | None = None
     warnings: tuple = ()
     seconds: float = 0.0
+    faces_tier: dict | None = None
+    unsafe_tier: dict | None = None
     record: dict | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -146,17 +157,19 @@ def _checksum_changed(parts, record) -> bool | None:
     return got != want
 
 
-def _skip_values(part, criterion: str) -> np.ndarray:
-    """(F_skip,) criterion value of each skip face of ``part`` (max over its triangles)."""
-    skip_faces = np.flatnonzero(part.flags == 0)
-    if not len(skip_faces):
-        return np.zeros(0)
+def _face_values(part, faces, criterion: str, excess: bool = False):
+    """(n,) criterion value of the faces ``faces`` of ``part`` (max over each face's
+    triangles; +inf for a face without one or undefined), and with ``excess`` the (n,) excess
+    ``max |N_i| - 1`` over its corners too."""
+    faces = np.asarray(faces, dtype=np.int64)
+    if not len(faces):
+        return (np.zeros(0), np.zeros(0)) if excess else np.zeros(0)
     if part.tri_face is None:
-        tri = skip_faces
-        owner = np.arange(len(skip_faces))
+        tri = faces
+        owner = np.arange(len(faces))
     else:
         pos = np.full(part.n_faces, -1, dtype=np.int64)
-        pos[skip_faces] = np.arange(len(skip_faces))
+        pos[faces] = np.arange(len(faces))
         owner_all = pos[part.tri_face]
         tri = np.flatnonzero(owner_all >= 0)
         owner = owner_all[tri]
@@ -168,10 +181,49 @@ def _skip_values(part, criterion: str) -> np.ndarray:
         from ..criteria import face_criteria
         v = np.asarray(face_criteria(part.normals[idx].astype(np.float64)).get(criterion),
                        dtype=np.float64)
-    out = np.full(len(skip_faces), -np.inf)
+    out = _owner_max(owner, v, len(faces))
+    if not excess:
+        return out
+    with np.errstate(all="ignore"):
+        ex = np.linalg.norm(part.normals[idx].astype(np.float64), axis=-1).max(axis=1) - 1
+    return out, _owner_max(owner, ex, len(faces))
+
+
+def _owner_max(owner, v, n) -> np.ndarray:
+    out = np.full(n, -np.inf)
     np.maximum.at(out, owner, v)
-    out[out == -np.inf] = np.inf             # a skip face with no triangle: undefined
+    out[out == -np.inf] = np.inf             # a face with no triangle: undefined
     return np.where(np.isnan(out), np.inf, out)
+
+
+def _skip_values(part, criterion: str) -> np.ndarray:
+    """(F_skip,) criterion value of each skip face of ``part`` (max over its triangles)."""
+    return _face_values(part, np.flatnonzero(part.flags == 0), criterion)
+
+
+def _tier_unsafe(part, t: float, counts: dict, unsafe: dict) -> np.ndarray:
+    """Faces of ``part`` whose class's proven error (:func:`meshtool.kernels.tiers.method_error`
+    of the face's recomputed bound and excess) exceeds ``t`` (every class but ``exact``
+    under a transform that is not a similarity); per-method face and unsafe counts are added
+    to ``counts`` and ``unsafe``. (F,) bool."""
+    from ..kernels.tiers import method_error
+    bad = np.zeros(part.n_faces, dtype=bool)
+    for k, name in enumerate(part.tier_names):
+        sel = np.flatnonzero(part.tiers == k)
+        counts[name] = counts.get(name, 0) + len(sel)
+        if not len(sel) or name == "exact":
+            unsafe.setdefault(name, 0)
+            continue
+        if not part.transform_ok:
+            over = np.ones(len(sel), dtype=bool)
+        else:
+            bound, ex = _face_values(part, sel, "bound", excess=True)
+            with np.errstate(all="ignore"):
+                err = method_error(name, bound, np.minimum(np.maximum(ex, 0), bound))
+            over = ~(err <= t)
+        bad[sel[over]] = True
+        unsafe[name] = unsafe.get(name, 0) + int(np.count_nonzero(over))
+    return bad
 
 
 def _threshold(threshold, record) -> tuple[float, str]:
@@ -236,17 +288,24 @@ def verify(path, *, threshold: float | None = None,
         changed = _checksum_changed(parts, record)
     skip = unsafe = unsafe_t = 0
     worst = None
+    tier_counts: dict = {}
+    tier_unsafe: dict = {}
     for part in parts:
         values = _skip_values(part, criterion)
         skip += len(values)
-        if not len(values):
-            continue
-        worst = max(worst if worst is not None else -np.inf, float(values.max()))
+        bad = np.zeros(part.n_faces, dtype=bool)
+        if len(values):
+            worst = max(worst if worst is not None else -np.inf, float(values.max()))
+            skip_faces = np.flatnonzero(part.flags == 0)
+            if not part.transform_ok:
+                bad[skip_faces] = True
+            else:
+                bad[skip_faces[~(values <= t)]] = True
+        if part.tiers is not None:       # a face is unsafe by its flag or by its class
+            bad |= _tier_unsafe(part, t, tier_counts, tier_unsafe)
+        unsafe += int(np.count_nonzero(bad))
         if not part.transform_ok:
-            unsafe += len(values)
-            unsafe_t += len(values)
-        else:
-            unsafe += int(np.count_nonzero(~(values <= t)))
+            unsafe_t += int(np.count_nonzero(bad))
     ext = os.path.splitext(p)[1].lower()[1:]
     return VerifyRecord(
         path=p, format=ext, layouts=tuple(dict.fromkeys(part.source for part in parts)),
@@ -254,7 +313,14 @@ def verify(path, *, threshold: float | None = None,
         unsafe=unsafe, unsafe_transform=unsafe_t, missing=faces - flagged, worst_bound=worst,
         threshold=t, threshold_source=t_source, criterion=criterion,
         geometry_changed=changed, has_record=record is not None,
-        seconds=time.perf_counter() - t0, record=record)
+        seconds=time.perf_counter() - t0, record=record,
+        faces_tier=_in_cost_order(tier_counts) if tier_counts else None,
+        unsafe_tier=_in_cost_order(tier_unsafe) if tier_counts else None)
+
+
+def _in_cost_order(counts: dict) -> dict:
+    from ..kernels.tiers import METHODS
+    return {m: counts[m] for m in sorted(counts, key=lambda m: METHODS[m].cost)}
 
 
 def _verify_one(args) -> VerifyRecord:
@@ -342,15 +408,16 @@ def fix_files(records, outdir, *, jobs: int | None = None, executor=None, progre
         key = (prm.get("criterion", "eta"),
                threshold if threshold is not None else prm.get("threshold"),
                prm.get("normals", "auto"), prm.get("crease_angle_deg", "auto"),
-               prm.get("normal_bits"), (r.record or {}).get("layout", "split"))
+               prm.get("normal_bits"), (r.record or {}).get("layout", "split"),
+               tuple(prm["tiers"]) if isinstance(prm.get("tiers"), list) else None)
         groups.setdefault(key, []).append(r.path)
-    for (crit, t, normals, crease, bits, layout), paths in groups.items():
+    for (crit, t, normals, crease, bits, layout, tiers), paths in groups.items():
         results.extend(bake_files(
             paths, outdir, criterion=crit, threshold=t, normals=normals,
             crease_angle_deg=crease,
             gltf_layout=layout if layout in ("split", "portable") else "split",
             jobs=jobs, executor=executor, overwrite=True, summary=False, progress=progress,
-            normal_bits=bits))
+            normal_bits=bits, tiers=tiers))
     if results:
         write_summary(results, outdir)
     return results

@@ -16,6 +16,11 @@ Per triangle primitive (each once, in mesh space, as the bake counts them), the 
    tool dropped the primitive's extras): normalize;
 
 else the faces have no flag (``missing``).
+
+Classes (issue 16), where the file has them: ``extras.meshtool.tier`` of a split primitive
+(kept by gltfpack ``-ke``), else of its material clone; the ``meshtool_tier`` feature-ID set
+(features layout) or the ``_TIER`` attribute (portable layout), with the method names of the
+primitive's ``extras.meshtool.tiers`` or the record's parameters.
 """
 
 from __future__ import annotations
@@ -28,7 +33,9 @@ from urllib.parse import unquote
 import numpy as np
 
 from ..errors import BadFileError, UnsupportedFormatError
-from .parts import Part
+from ..gltf import features
+from ..kernels.tiers import METHODS, TIER_PROPERTY
+from .parts import Part, tier_indices
 
 __all__ = ["read_gltf_parts", "accessor", "mesh_transforms_ok", "FLAG_ATTRIBUTES"]
 
@@ -312,4 +319,50 @@ def read_gltf_parts(path) -> tuple[list, dict | None]:
                               tri_normals=faces, positions=positions, normals=normals,
                               transform_ok=transforms.get(mi, True), source=source))
     rec = (g.asset.extras or {}).get("meshtool") if isinstance(g.asset.extras, dict) else None
-    return parts, rec if isinstance(rec, dict) else None
+    rec = rec if isinstance(rec, dict) else None
+    return [_with_tiers(doc, part, rec) for part in parts], rec
+
+
+def _with_tiers(doc: _Doc, part: Part, record) -> Part:
+    """The part with its classes, where the primitive (or its material) has them."""
+    from dataclasses import replace
+
+    from ..render.tiers import record_methods
+    g = doc.g
+    mi, pi = (int(x) for x in part.name.split()[1::2])
+    prim = g.meshes[mi].primitives[pi]
+    name = _meshtool_extras(prim).get(TIER_PROPERTY)
+    if name is None and prim.material is not None and 0 <= prim.material < len(g.materials or []):
+        name = _meshtool_extras(g.materials[prim.material]).get(TIER_PROPERTY)
+    if name is not None:
+        if not isinstance(name, str) or name not in METHODS:
+            raise BadFileError(f"{part.name}: extras.meshtool.tier must be one of "
+                               f"{', '.join(METHODS)}, got {name!r}", doc.path)
+        return replace(part, tiers=np.zeros(part.n_faces, np.int8), tier_names=(name,))
+    attrs = {k: v for k, v in vars(prim.attributes).items() if v is not None}
+    attr = features.tier_attribute(_prim_dict(prim))
+    if attr is None and "_TIER" in attrs:
+        attr = "_TIER"
+    if attr is None or attr not in attrs:
+        return part
+    names = _meshtool_extras(prim).get("tiers") or record_methods(
+        {"parameters": _mesh_parameters(g.meshes[mi])}) or record_methods(record)
+    if not names or any(not isinstance(m, str) or m not in METHODS for m in names):
+        raise BadFileError(f"{part.name} has classes ({attr}) but no valid method names "
+                           "(extras.meshtool.tiers or the record's parameters)", doc.path)
+    vals, same = _per_face(accessor(doc, attrs[attr], raw=True).astype(np.float64),
+                           part.tri_vertices)
+    tiers = tier_indices(np.where(same, vals, np.nan), len(names))
+    return replace(part, tiers=tiers, tier_names=tuple(names))
+
+
+def _prim_dict(prim) -> dict:
+    """The bits of a pygltflib primitive :mod:`meshtool.gltf.features` reads, as a dict."""
+    attrs = {k: v for k, v in vars(prim.attributes).items() if v is not None}
+    return {"attributes": attrs, "extensions": prim.extensions or {}}
+
+
+def _mesh_parameters(mesh) -> dict:
+    mt = _meshtool_extras(mesh)
+    p = mt.get("parameters")
+    return p if isinstance(p, dict) else {}

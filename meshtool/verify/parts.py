@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Part", "fan_triangles", "NORMALIZE", "SKIP", "MISSING"]
+__all__ = ["Part", "fan_triangles", "tier_indices", "NORMALIZE", "SKIP", "MISSING"]
 
 #: Flag values of :attr:`Part.flags`.
 NORMALIZE, SKIP, MISSING = 1, 0, -1
@@ -39,6 +39,11 @@ class Part:
     source : str
         Where its flags came from (``ply``, ``split``, ``portable``, ``features``,
         ``material``, ``usd primvar``, ``usd subsets``, ``none``).
+    tiers : (F,) int8 or None
+        Per face the normalization class (issue 16), an index into ``tier_names``; -1 for a
+        face without one. None: the part carries no classes.
+    tier_names : tuple of str
+        The methods of the classes (cheapest first).
     """
 
     name: str
@@ -50,6 +55,8 @@ class Part:
     tri_face: np.ndarray | None = None
     transform_ok: bool = True
     source: str = "none"
+    tiers: np.ndarray | None = None
+    tier_names: tuple = ()
 
     @property
     def n_faces(self) -> int:
@@ -79,3 +86,13 @@ def fan_triangles(counts) -> tuple[np.ndarray, np.ndarray]:
     j = np.arange(len(tri_face)) - first[tri_face] + 1
     base = offsets[tri_face]
     return np.stack([base, base + j, base + j + 1], axis=1), tri_face
+
+
+def tier_indices(values, n_names: int) -> np.ndarray:
+    """Stored class values as (F,) int8 indices; -1 where a value is not a class (NaN, out of
+    range, not an integer): such a face has no class."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    ok = np.isfinite(v) & (v == np.rint(v)) & (v >= 0) & (v < n_names)
+    out = np.full(v.shape, -1, dtype=np.int8)
+    out[ok] = v[ok].astype(np.int8)
+    return out

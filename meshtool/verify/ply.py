@@ -8,7 +8,7 @@ import json
 import numpy as np
 
 from ..errors import BadFileError
-from .parts import Part, fan_triangles
+from .parts import Part, fan_triangles, tier_indices
 
 __all__ = ["read_ply_parts", "ply_record"]
 
@@ -90,7 +90,20 @@ def read_ply_parts(path) -> tuple[list, dict | None]:
         val = np.asarray(f["normalize"], dtype=np.float64)
         ok = np.isfinite(val)
         flags[ok] = np.where(val[ok] == 0, 0, 1)
+    record = ply_record(ply.comments)
+    tiers, names = _tiers(f, fn, record, path)
     part = Part(name="face", flags=flags, tri_vertices=tris, tri_normals=tris,
                 positions=positions, normals=normals, tri_face=tri_face,
-                source="ply" if "normalize" in fn else "none")
-    return [part], ply_record(ply.comments)
+                source="ply" if "normalize" in fn else "none", tiers=tiers, tier_names=names)
+    return [part], record
+
+
+def _tiers(f, fn, record, path):
+    """(classes, method names) of the face property ``tier`` with the record's ``tiers``;
+    (None, ()) without the property."""
+    from ..kernels.tiers import TIER_PROPERTY
+    from ..render.tiers import ply_record_methods
+    if TIER_PROPERTY not in fn:
+        return None, ()
+    names = ply_record_methods(record, path)
+    return tier_indices(f[TIER_PROPERTY], len(names)), names
