@@ -121,6 +121,13 @@ def _flags(result: BakeResult, sel, faces, stored32, per_corner):
     return crit.eta, crit.bound, result.normalize[sel].copy(), highlight, n_fixed
 
 
+def _tiers(result: BakeResult, sel) -> dict:
+    """The classes of the faces ``sel`` as UsdMesh takes them (none without classes)."""
+    if result.tier is None:
+        return {}
+    return {"face_tier": result.tier[sel], "tier_names": result.tier_methods}
+
+
 def _placeholders(normals32: np.ndarray) -> int:
     """Replace non-finite normal rows by (0, 0, 1) in place; how many (their faces are
     degenerate, so they normalize anyway; USD readers need finite normals)."""
@@ -239,7 +246,7 @@ def _from_mesh(mesh: Mesh, result: BakeResult, name: str, record: dict) -> Stage
         face_vertex_indices=faces.reshape(-1), normals=normals,
         normals_interpolation="faceVarying" if per_corner else "vertex",
         face_eta=eta, face_bound=bound, face_normalize=normalize, face_highlight=highlight,
-        primvars=tuple(primvars),
+        **_tiers(result, slice(None)), primvars=tuple(primvars),
         record={"source": {"file": record.get("input", {}).get("name", name)},
                 **({"normal_placeholders": n_fixed} if n_fixed else {})})
     return StageInput(name=name, children=(usd_mesh,),
@@ -333,7 +340,8 @@ def _node_mesh(mesh, result, js, inst, sel, mat_map, materials, dropped):
         face_vertex_counts=np.full(len(faces), 3), face_vertex_indices=faces.reshape(-1),
         normals=normals, normals_interpolation="faceVarying" if per_corner else "vertex",
         face_eta=eta, face_bound=bound, face_normalize=normalize, face_highlight=highlight,
-        primvars=tuple(primvars), face_material=usd_mats[which.reshape(-1)],
+        **_tiers(result, sel), primvars=tuple(primvars),
+        face_material=usd_mats[which.reshape(-1)],
         double_sided=any(double), record=rec)
 
 

@@ -425,13 +425,14 @@ def _define_mesh(stage, path, m: UsdMesh, materials, px: _Pxr):
     if m.face_tier is not None:
         api.CreatePrimvar("meshtool:tier", T.IntArray, uniform).Set(
             Vt.IntArray.FromNumpy(m.face_tier.astype(np.int32)))
-        _partition(mesh, TIER_FAMILY, {name: m.face_tier == k
-                                       for k, name in enumerate(subset_names[2:2 + n_tiers])},
-                   px)
+        in_use = {name: m.face_tier == k           # one subset per class in use
+                  for k, name in enumerate(subset_names[2:2 + n_tiers])}
+        _partition(mesh, TIER_FAMILY, {k: v for k, v in in_use.items() if v.any()}, px)
     _bind_materials(mesh, m, materials, subset_names[2 + n_tiers:], px)
     record = {"schema": "meshtool/1", **m.record, "faces": m.n_faces,
               "faces_normalize": int(np.count_nonzero(m.face_normalize)),
               "faces_skip": int(m.n_faces - np.count_nonzero(m.face_normalize)),
+              **({"tiers": list(m.tier_names)} if m.face_tier is not None else {}),
               "checksum": geometry_checksum(pts32, counts32, idx32, nrm32,
                                             m.normals_interpolation)}
     mesh.GetPrim().SetCustomDataByKey("meshtool", record_dict(record))
