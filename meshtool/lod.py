@@ -46,6 +46,7 @@ from typing import Iterable, Literal, Sequence
 import numpy as np
 
 from .errors import BadFileError, BadMeshError, BadParameterError, MeshtoolError
+from .kernels.tiers import check_methods
 from .mesh import Mesh
 
 __all__ = [
@@ -151,6 +152,10 @@ class SkipRate:
     flags_sha256 : str or None
         Digest of the per-face flags (original level only): the same as the bake's flags of
         the file at this criterion and threshold (:func:`meshtool.guard.flags_digest`).
+    tier_shares : dict or None
+        With ``tiers``: ``{method: fraction of the faces}`` of the classes the bake gives at
+        this criterion and threshold (:func:`meshtool.bake.core.decide_tiers`; ``none`` is
+        the skip rate); None without.
     """
 
     criterion: str
@@ -161,6 +166,7 @@ class SkipRate:
     false_skip_count: int
     false_skip_rate: float
     flags_sha256: str | None = None
+    tier_shares: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -677,13 +683,15 @@ def stored_criteria(mesh: Mesh, criteria=DEFAULT_CRITERIA):
 
 
 def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
-                     criteria=DEFAULT_CRITERIA) -> tuple[LevelStatistics, dict]:
+                     criteria=DEFAULT_CRITERIA, tiers=None) -> tuple[LevelStatistics, dict]:
     """Statistics of one level; also returns the per-face arrays used (by name).
 
     The arrays: ``criteria`` (FaceCriteria of the stored normals), ``face_degenerate`` and
-    ``normalize`` (``{(criterion, threshold): (F,) bool}``, the bake's flags).
+    ``normalize`` (``{(criterion, threshold): (F,) bool}``, the bake's flags). With
+    ``tiers`` (methods, cheapest first) each rate has the bake's class shares.
     """
     from .bake import decide_flags
+    from .bake.core import decide_tiers
     from .guard import flags_digest, skip_allowed
     m = level.mesh
     t0 = time.perf_counter()
@@ -702,7 +710,13 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
         for c in criteria:
             # the bake's rule (no scene): degenerate faces, glTF specular materials, and the
             # glTF instance rules (one decision, meshtool.bake.decide_flags)
-            normalize = decide_flags(m, crit, criterion=c, threshold=t).normalize
+            decision = decide_flags(m, crit, criterion=c, threshold=t)
+            normalize = decision.normalize
+            shares = None
+            if tiers is not None:
+                tier = decide_tiers(m, crit, decision, methods=tiers, threshold=t)
+                counts = np.bincount(tier.astype(np.int64), minlength=len(tiers))
+                shares = {name: int(k) / nf if nf else 0.0 for name, k in zip(tiers, counts)}
             skip = ~normalize
             flags[(c, float(t))] = normalize
             n_skip = int(np.count_nonzero(skip))
@@ -713,7 +727,8 @@ def level_statistics(level: LodLevel, *, thresholds=DEFAULT_THRESHOLDS,
                 skip_area_rate=(float(np.add.reduce(area, where=skip)) / total_area
                                 if total_area > 0 else None),
                 false_skip_count=n_false, false_skip_rate=n_false / nf if nf else 0.0,
-                flags_sha256=flags_digest(normalize) if original else None))
+                flags_sha256=flags_digest(normalize) if original else None,
+                tier_shares=shares))
     order = {c: i for i, c in enumerate(criteria)}
     rates.sort(key=lambda r: (order[r.criterion], r.threshold))
     ang = face_max_corner_angle_deg(m.corner_normals)
@@ -746,7 +761,7 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
                    refine: Sequence[int] = DEFAULT_REFINE,
                    normals: str = "auto", crease_angle_deg: float | str | None = "auto",
                    max_refined_faces: int = DEFAULT_MAX_REFINED_FACES,
-                   keep=None) -> MeshStatistics:
+                   keep=None, tiers=None) -> MeshStatistics:
     """Per-level statistics of a chain (built from a Mesh or path when not given).
 
     Parameters
@@ -761,6 +776,9 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
         ``keep(level, arrays)`` is called per level with its :class:`LodLevel` and a dict of
         its per-face arrays (:func:`level_statistics`; the report uses it for pictures); its
         result is ignored.
+    tiers : sequence of str, optional
+        Normalization classes (issue 16; e.g. ``("none", "newton", "exact")``): each rate
+        gets the class shares the bake gives (``SkipRate.tier_shares``).
 
     Returns
     -------
@@ -783,6 +801,7 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
     1.0
     """
     ratios, refine, thresholds, criteria = _check_options(ratios, refine, thresholds, criteria)
+    tiers = None if tiers is None else check_methods(tiers)
     if isinstance(source, LodChain):
         chain = source
     else:
@@ -793,7 +812,8 @@ def lod_statistics(source: LodChain | Mesh | str | os.PathLike, *,
     seconds["criteria"] = seconds["statistics"] = 0.0
     out = []
     for level in chain.levels:
-        st, arrays = level_statistics(level, thresholds=thresholds, criteria=criteria)
+        st, arrays = level_statistics(level, thresholds=thresholds, criteria=criteria,
+                                      tiers=tiers)
         seconds["criteria"] += st.seconds["criteria"]
         seconds["statistics"] += st.seconds["statistics"]
         if keep is not None:
@@ -890,6 +910,8 @@ def lod_statistics_files(inputs: Iterable, *, jobs: int | None = None, executor=
     _check_options(options.get("ratios", DEFAULT_RATIOS), options.get("refine", DEFAULT_REFINE),
                    options.get("thresholds", DEFAULT_THRESHOLDS),
                    options.get("criteria", DEFAULT_CRITERIA))
+    if options.get("tiers") is not None:
+        options["tiers"] = check_methods(options["tiers"])
     policy = _policy(options.pop("normals", "auto"), options.pop("crease_angle_deg", "auto"))
     options["normals"] = policy
     if keep is not None and not hasattr(keep, "merge"):

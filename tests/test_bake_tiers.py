@@ -362,3 +362,33 @@ def test_render_tiered_with_baked_classes_keeps_its_per_class_bound(shared_meshe
         tiers = read_baked_tiers(out, m)
         rr = render_views(m, tiers=tiers, size=(96, 96), methods=("exact", "tiered"))
         assert rr.tier_check.ok and rr.tier_check.n_checked > 0, src.name
+
+
+# ----------------------------------------------------------------------------- report
+def test_lod_and_report_show_the_class_shares_per_level(default_bake, tmp_path):
+    from meshtool.lod import lod_statistics
+    from meshtool.report import write_report
+    s = lod_statistics(DEFAULT, ratios=(0.25,), refine=(), thresholds=(0.005,),
+                       criteria=("eta",), tiers=THREE)
+    for lv in s.levels:
+        r = lv.rate("eta", 0.005)
+        assert set(r.tier_shares) == set(THREE)
+        assert r.tier_shares["none"] == pytest.approx(r.skip_rate, abs=0)
+        assert sum(r.tier_shares.values()) == pytest.approx(1.0)
+    orig = next(lv for lv in s.levels if lv.kind == "original")
+    assert orig.rate("eta", 0.005).tier_shares == default_bake.stats.tier_shares  # the bake's
+    assert lod_statistics(DEFAULT, ratios=(), refine=(), thresholds=(0.005,),
+                          criteria=("eta",)).levels[0].rates[0].tier_shares is None
+    res = write_report([DEFAULT], tmp_path / "rep", ratios=(0.25,), refine=(),
+                       thresholds=(0.005,), criteria=("eta", "bound"), pictures=False,
+                       render=False, jobs=1, tiers=THREE)
+    doc = json.loads(res.json_path.read_text())
+    assert doc["parameters"]["tiers"] == list(THREE)
+    page = res.html_path.read_text()
+    for j, lv in enumerate(doc["meshes"][0]["levels"]):
+        k = next(i for i, r in enumerate(lv["rates"]) if r["criterion"] == "eta")
+        for name in THREE:
+            ptr = f"/meshes/0/levels/{j}/rates/{k}/tier_shares/{name}"
+            value = lv["rates"][k]["tier_shares"][name]
+            assert f'data-path="{ptr}" data-scale="100" data-value="{value!r}"' in page
+    assert "newton eta (%)" in page

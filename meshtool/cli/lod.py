@@ -7,7 +7,7 @@ from fractions import Fraction
 import click
 
 from ._options import batch_options, echo_error, echo_warnings, normals_options, \
-    open_executor, output_option
+    open_executor, output_option, parse_tiers
 
 __all__ = ["command", "chain_options", "chain_kwargs", "float_list", "int_list", "str_list",
            "file_line", "file_progress"]
@@ -62,6 +62,10 @@ def chain_options(f):
                      show_default=True, help="Criteria to measure, comma separated."),
         click.option("--max-refined-faces", type=int, default=4_000_000, show_default=True,
                      help="Refined levels predicted above this face count are not made."),
+        click.option("--tiers", "tiers", default=None, metavar="METHODS",
+                     help="Also give, per level, criterion and threshold, the shares of the "
+                          "normalization classes the bake gives (as bake --tiers, e.g. "
+                          "none,newton,exact) next to the skip rate [default: none]."),
     ]
     for option in reversed(options):
         f = option(f)
@@ -69,12 +73,15 @@ def chain_options(f):
 
 
 def chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg,
-                 max_refined_faces) -> dict:
+                 max_refined_faces, tiers=None) -> dict:
     """The :func:`chain_options` values as keyword arguments of :func:`meshtool.lod.lod_statistics`."""
-    return dict(ratios=float_list(ratios, "--ratios"), refine=int_list(refine, "--refine"),
-                thresholds=float_list(thresholds, "--thresholds"),
-                criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
-                max_refined_faces=max_refined_faces)
+    out = dict(ratios=float_list(ratios, "--ratios"), refine=int_list(refine, "--refine"),
+               thresholds=float_list(thresholds, "--thresholds"),
+               criteria=str_list(criteria), normals=normals, crease_angle_deg=crease_angle_deg,
+               max_refined_faces=max_refined_faces)
+    if tiers is not None:             # --tiers: the class shares (the JSON says so)
+        out["tiers"] = parse_tiers(tiers)
+    return out
 
 
 def file_line(rec) -> str:
@@ -103,7 +110,7 @@ def file_progress(verbose: bool, quiet: bool):
 @chain_options
 @batch_options
 def command(inputs, output, ratios, refine, thresholds, criteria, normals, crease_angle_deg,
-            max_refined_faces, jobs, executor, scheduler, quiet, verbose):
+            max_refined_faces, tiers, jobs, executor, scheduler, quiet, verbose):
     """Statistics of skip rate over a chain of LOD levels (JSON).
 
     INPUT... are mesh files or folders (searched recursively). Exit code 1 when some inputs
@@ -116,7 +123,7 @@ def command(inputs, output, ratios, refine, thresholds, criteria, normals, creas
     from ..report.data import lod_document
 
     opts = chain_kwargs(ratios, refine, thresholds, criteria, normals, crease_angle_deg,
-                        max_refined_faces)
+                        max_refined_faces, tiers)
 
     try:
         with open_executor(executor, scheduler, jobs, quiet) as pool:

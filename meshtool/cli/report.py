@@ -23,8 +23,8 @@ __all__ = ["command"]
               help="shading.json of `meshtool bench shading`: add its plot and table.")
 @batch_options
 def command(inputs, output, ratios, refine, thresholds, reference_threshold, criteria, normals,
-            crease_angle_deg, max_refined_faces, no_pictures, no_render, bench, jobs, executor,
-            scheduler, quiet, verbose):
+            crease_angle_deg, max_refined_faces, tiers, no_pictures, no_render, bench, jobs,
+            executor, scheduler, quiet, verbose):
     """HTML + JSON report of skip rate against mesh density.
 
     INPUT... are mesh files or folders (searched recursively). Writes OUTPUT/index.html (one
@@ -41,7 +41,7 @@ def command(inputs, output, ratios, refine, thresholds, reference_threshold, cri
         with open_executor(executor, scheduler, jobs, quiet) as pool:
             res = write_report(
                 inputs, output, **chain_kwargs(ratios, refine, thresholds, criteria, normals,
-                                               crease_angle_deg, max_refined_faces),
+                                               crease_angle_deg, max_refined_faces, tiers),
                 reference_threshold=reference_threshold, pictures=not no_pictures,
                 render=not no_render, bench=bench, progress=progress, jobs=jobs, executor=pool)
     except NoInputError as exc:

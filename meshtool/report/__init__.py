@@ -53,7 +53,8 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                  reference_threshold: float | None = None, pictures: bool = True,
                  render: bool = True, picture_size: tuple[int, int] = (360, 360),
                  max_refined_faces: int | None = None, bench=None,
-                 progress=None, jobs: int | None = None, executor=None) -> ReportResult:
+                 progress=None, jobs: int | None = None, executor=None,
+                 tiers=None) -> ReportResult:
     """Write ``out_dir/index.html``, ``out_dir/report.json`` and the pictures of the page
     (``out_dir/img/*.png``, :mod:`.folder`) for meshes (files or folders).
 
@@ -87,6 +88,9 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
     executor : concurrent.futures.Executor or distributed.Client, optional
         Make each mesh's chain, statistics and pictures there (one task per file); the page
         and JSON are written here.
+    tiers : sequence of str, optional
+        Normalization classes (as ``bake --tiers``): each level's rates get the class shares
+        (``tier_shares``) and the levels table a column of them next to the skip rate.
 
     Returns
     -------
@@ -118,6 +122,9 @@ def write_report(inputs: Iterable | str | os.PathLike, out_dir, *,
                 normals=NormalsPolicy(normals, crease_angle_deg),
                 max_refined_faces=(lod.DEFAULT_MAX_REFINED_FACES if max_refined_faces is None
                                    else int(max_refined_faces)))
+    if tiers is not None:
+        from ..kernels.tiers import check_methods
+        opts["tiers"] = check_methods(tiers)
     _, _, ts, crits = lod._check_options(opts["ratios"], opts["refine"], opts["thresholds"],
                                          opts["criteria"])
     if not ts:

@@ -290,9 +290,12 @@ def _levels_table(doc, i, m) -> str:
     p = doc["parameters"]
     t = p["reference_threshold"]
     crits = p["criteria"]
+    tiers = list(p.get("tiers") or ())      # class shares of the reference criterion
+    tc = p.get("reference_criterion") if p.get("reference_criterion") in crits else crits[0]
     head = (["~level", "~kind", "faces", "vertices", "degenerate", "angle median (deg)",
              "angle p95 (deg)", "eta median", "bound median", "bound/eta median"]
             + [f"skip {CRIT_SHORT.get(c, c)} (%)" for c in crits]
+            + [f"{name} {CRIT_SHORT.get(tc, tc)} (%)" for name in tiers]
             + [f"skip area {CRIT_SHORT.get(c, c)} (%)" for c in crits]
             + [f"false skip {CRIT_SHORT.get(c, c)} (%)" for c in crits if c != "bound"])
     rows = []
@@ -313,6 +316,11 @@ def _levels_table(doc, i, m) -> str:
             for c in crits:
                 k = _rate_index(lv, c, t)
                 cells.append(cell(lv["rates"][k][field], _ptr(*b, "rates", k, field), "pct"))
+            if field == "skip_rate" and tiers:       # next to the skip rate: the classes
+                k = _rate_index(lv, tc, t)
+                shares = lv["rates"][k].get("tier_shares") or {}
+                cells += [cell(shares.get(name), _ptr(*b, "rates", k, "tier_shares", name),
+                               "pct") for name in tiers]
         for c in crits:
             if c != "bound":
                 k = _rate_index(lv, c, t)
