@@ -141,13 +141,15 @@ def test_cli_backend_gl_tiered(tmp_path):
                      "--gl-variant", variant, "--compare", "--size", "96x48"]) == 0
         rep = json.loads(out.with_suffix(".json").read_text())
         assert rep["draw_calls"] == calls and rep["flags"] == "file"
-    # a mesh without classes: computed with --tiers (one draw per class in use)
+    # a mesh without classes: computed with --tiers as the bake computes them, with the
+    # criterion given (the bound here: face 0's eta is above 0.005), one draw per class in use
     obj = tmp_path / "c.obj"
     obj.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in cones.vertices)
                    + "".join(f"vn {x} {y} {z}\n" for x, y, z in cones.vertex_normals)
                    + "".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in cones.faces + 1))
     out = tmp_path / "obj.png"
     assert main(["render", str(obj), "-o", str(out), "--backend", "gl", "--method", "tiered",
-                 "--compare", "--size", "96x48", "--tiers", "none,newton,exact"]) == 0
+                 "--compare", "--size", "96x48", "--tiers", "none,newton,exact",
+                 "--criterion", "bound"]) == 0
     rep = json.loads(out.with_suffix(".json").read_text())
     assert rep["draw_calls"] == 3 and rep["flags"].startswith("computed (none, newton, exact")

@@ -162,7 +162,7 @@ def command(mesh, output, method, scene_path, size, camera, criterion, threshold
             }
             if rr.tiers is not None:
                 report["tiers"] = "file" if tiers is not None else _computed_tiers_note(
-                    rr.tiers.methods, threshold)
+                    rr.tiers.methods, threshold, criterion)
                 report["tier_check"] = rr.tier_check.summary()
             jpath = out.with_suffix(".json")
             jpath.write_text(json.dumps(_json_safe(report), indent=2) + "\n")
@@ -228,8 +228,9 @@ def _load_tiers(path, mesh, flags_mode):
     return tiers
 
 
-def _computed_tiers_note(methods, threshold):
-    return f"computed ({', '.join(methods)} within {threshold:g})"
+def _computed_tiers_note(methods, threshold, criterion):
+    return (f"computed ({', '.join(methods)} within {threshold:g}; none where {criterion} "
+            "skips, as bake --tiers)")
 
 
 def _load(mesh, flags_mode, policy):
@@ -280,7 +281,7 @@ def _render_gl(mesh, output, method, scene, camera, wh, criterion, threshold, fl
         m, _ = _load(mesh, "compute" if flags_mode == "compute" else "auto", policy)
         tiers = _load_tiers(mesh, m, flags_mode)
         if tiers is None:
-            source = _computed_tiers_note(tier_methods, threshold)
+            source = _computed_tiers_note(tier_methods, threshold, criterion)
             tiers = face_tiers(m, scene=scene, threshold=threshold, methods=tier_methods,
                                criterion=criterion)
         asset = asset_from_mesh(m, None, scene=scene, tiers=tiers)
