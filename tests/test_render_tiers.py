@@ -278,7 +278,8 @@ def test_cli_render_tiered(cones, tmp_path, capsys):
     assert main(["render", str(q), "-o", str(tmp_path / "u.png"), "--method", "tiered",
                  "--compare", "--size", "96x48", "--tiers", "none,newton,exact"]) == 0
     rep = json.loads((tmp_path / "u.json").read_text())
-    assert rep["tiers"] == "computed (none, newton, exact within 0.005)"
+    assert rep["tiers"] == ("computed (none, newton, exact within 0.005; none where eta "
+                            "skips, as bake --tiers)")
     assert rep["metrics"]["tier_methods"] == ["none", "newton", "exact"]
     capsys.readouterr()
     assert main(["render", str(q), "-o", str(tmp_path / "v.png"), "--method", "tiered",
