@@ -57,6 +57,9 @@ class FileResult:
         Digest of the per-face flags of a PLY output (:func:`meshtool.guard.flags_digest`).
     faces_tier : dict or None
         ``{method: faces}`` of a bake with classes (``tiers``), in class order.
+    stages : dict
+        Per stage of the bake (``read``, ``normals``, ``bake``, ``write``): wall
+        ``seconds`` and the process's ``peak_rss_bytes`` at its end (empty when not baked).
     """
 
     input: str
@@ -76,6 +79,7 @@ class FileResult:
     dropped: tuple = ()
     flags_sha256: str | None = None
     faces_tier: dict | None = None
+    stages: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -139,7 +143,8 @@ def file_result(src, dst, status, t0, stats: dict | None = None, error=None, war
         skip_rate=stats.get("skip_rate"), skip_rate_area=stats.get("skip_rate_area"),
         faces_highlight=stats.get("faces_highlight"), seconds=time.perf_counter() - t0,
         error=error, warnings=merge_warnings(warnings),
-        effects=dict(stats.get("effects") or {}), faces_tier=stats.get("faces_tier"), **extra)
+        effects=dict(stats.get("effects") or {}), faces_tier=stats.get("faces_tier"),
+        stages=dict(stats.get("stages") or {}), **extra)
 
 
 def totals(results) -> dict:
