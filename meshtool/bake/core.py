@@ -16,7 +16,7 @@ from typing import Literal
 import numpy as np
 
 from ..errors import BadParameterError, describe_value
-from ..guard import decide_normalize
+from ..guard import decide_normalize, quantized_bound
 from ..io.base import RawMesh
 from ..kernels.tiers import check_methods, face_tier
 from ..loading import load
@@ -252,7 +252,6 @@ def decide_tiers(mesh: Mesh, crit, decision: FlagDecision, *, methods, threshold
     (F,) int8
     """
     from ..criteria import face_criteria
-    from ..guard import quantized_bound
     from ..scene import Scene, face_materials
 
     names = check_methods(methods)

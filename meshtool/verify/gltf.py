@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import base64
 import os
+from dataclasses import replace
 from pathlib import Path
 from urllib.parse import unquote
 
@@ -291,6 +292,8 @@ def read_gltf_parts(path) -> tuple[list, dict | None]:
                                      "it first (e.g. gltfpack without -c, gltf-transform "
                                      "copy)", path)
     transforms = mesh_transforms_ok(g)
+    rec = (g.asset.extras or {}).get("meshtool") if isinstance(g.asset.extras, dict) else None
+    rec = rec if isinstance(rec, dict) else None
     parts = []
     for mi, mesh in enumerate(g.meshes or []):
         for pi, prim in enumerate(mesh.primitives or []):
@@ -315,22 +318,17 @@ def read_gltf_parts(path) -> tuple[list, dict | None]:
                 flags, source = np.ones(len(faces), dtype=np.int8), "material"
             else:
                 flags, source = np.full(len(faces), -1, dtype=np.int8), "none"
-            parts.append(Part(name=f"mesh {mi} primitive {pi}", flags=flags, tri_vertices=faces,
-                              tri_normals=faces, positions=positions, normals=normals,
-                              transform_ok=transforms.get(mi, True), source=source))
-    rec = (g.asset.extras or {}).get("meshtool") if isinstance(g.asset.extras, dict) else None
-    rec = rec if isinstance(rec, dict) else None
-    return [_with_tiers(doc, part, rec) for part in parts], rec
+            part = Part(name=f"mesh {mi} primitive {pi}", flags=flags, tri_vertices=faces,
+                        tri_normals=faces, positions=positions, normals=normals,
+                        transform_ok=transforms.get(mi, True), source=source)
+            parts.append(_with_tiers(doc, part, mesh, prim, rec))
+    return parts, rec
 
 
-def _with_tiers(doc: _Doc, part: Part, record) -> Part:
+def _with_tiers(doc: _Doc, part: Part, mesh, prim, record) -> Part:
     """The part with its classes, where the primitive (or its material) has them."""
-    from dataclasses import replace
-
     from ..render.tiers import record_methods
     g = doc.g
-    mi, pi = (int(x) for x in part.name.split()[1::2])
-    prim = g.meshes[mi].primitives[pi]
     name = _meshtool_extras(prim).get(TIER_PROPERTY)
     if name is None and prim.material is not None and 0 <= prim.material < len(g.materials or []):
         name = _meshtool_extras(g.materials[prim.material]).get(TIER_PROPERTY)
@@ -346,7 +344,7 @@ def _with_tiers(doc: _Doc, part: Part, record) -> Part:
     if attr is None or attr not in attrs:
         return part
     names = _meshtool_extras(prim).get("tiers") or record_methods(
-        {"parameters": _mesh_parameters(g.meshes[mi])}) or record_methods(record)
+        {"parameters": _mesh_parameters(mesh)}) or record_methods(record)
     if not names or any(not isinstance(m, str) or m not in METHODS for m in names):
         raise BadFileError(f"{part.name} has classes ({attr}) but no valid method names "
                            "(extras.meshtool.tiers or the record's parameters)", doc.path)
