@@ -62,7 +62,8 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
                            crease_angle_deg=params.crease_angle_deg)
     clock.lap("normals")
     result = replace(bake(mesh, criterion=params.criterion, threshold=params.threshold,
-                          scene=scene, normal_bits=params.normal_bits), params=params)
+                          scene=scene, normal_bits=params.normal_bits, tiers=params.tiers),
+                     params=params)
     clock.lap("bake")
     extra = record_extra if record_extra is not None else \
         {"input": {"name": src.name, **(_input_stamp(src) or {})}}

@@ -36,8 +36,9 @@ __all__ = ["command"]
                                    "features, usd.")
 @batch_options
 def command(inputs, output, ratios, refine, thresholds, reference_threshold, criteria, normals,
-            crease_angle_deg, max_refined_faces, no_pictures, no_render, bench, downstream,
-            downstream_steps, downstream_rows, jobs, executor, scheduler, quiet, verbose):
+            crease_angle_deg, max_refined_faces, tiers, no_pictures, no_render, bench,
+            downstream, downstream_steps, downstream_rows, jobs, executor, scheduler, quiet,
+            verbose):
     """HTML + JSON report of skip rate against mesh density.
 
     INPUT... are mesh files or folders (searched recursively). Writes OUTPUT/index.html (one
@@ -57,9 +58,10 @@ def command(inputs, output, ratios, refine, thresholds, reference_threshold, cri
                       if downstream else None)
             res = write_report(
                 inputs, output, **chain_kwargs(ratios, refine, thresholds, criteria, normals,
-                                               crease_angle_deg, max_refined_faces),
+                                               crease_angle_deg, max_refined_faces, tiers),
                 reference_threshold=reference_threshold, pictures=not no_pictures,
-                render=not no_render, bench=bench, downstream=matrix, progress=progress, jobs=jobs, executor=pool)
+                render=not no_render, bench=bench, downstream=matrix, progress=progress,
+                jobs=jobs, executor=pool)
     except NoInputError as exc:
         raise click.ClickException(str(exc)) from None
     except BadParameterError as exc:
