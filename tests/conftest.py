@@ -35,7 +35,7 @@ settings.register_profile("fuzz", derandomize=False, deadline=None, database=Non
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 # the compiled kernels are what the tests test: no numpy stand-in while a kernel is not in
-# numba's cache yet (criteria_fast.COLD_FACES; tests/test_coldstart.py tests that path), also
+# numba's cache yet (kernels.jit.COLD_FACES; tests/test_coldstart.py tests that path), also
 # in the CLI subprocesses the tests start
 os.environ["MESHTOOL_COLD_FACES"] = "0"
 

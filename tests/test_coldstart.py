@@ -43,10 +43,10 @@ def test_stand_in_equals_the_compiled_pass_bit_for_bit(monkeypatch, want, layout
         vn = vn.astype(in_dtype)
     src = ({"vertex_normals": vn, "faces": faces} if layout == "vertex"
            else {"corner_normals": vn[faces]})
-    monkeypatch.setattr(fast, "COLD_FACES", 0)
+    monkeypatch.setattr(jit, "COLD_FACES", 0)
     compiled = fast.fused(**src, want=want, dtype=dtype)
     calls = []
-    monkeypatch.setattr(fast, "COLD_FACES", 10 ** 6)
+    monkeypatch.setattr(jit, "COLD_FACES", 10 ** 6)
     monkeypatch.setattr(fast, "_ready", lambda *a: calls.append(a) or False)
     stand_in = fast.fused(**src, want=want, dtype=dtype)
     assert calls, "the stand-in was not taken"
@@ -59,9 +59,9 @@ def test_stand_in_equals_the_compiled_pass_bit_for_bit(monkeypatch, want, layout
 def test_large_inputs_and_ready_kernels_run_compiled(monkeypatch):
     vn, faces = _corpus(np.random.default_rng(6))
     monkeypatch.setattr(fast, "face_outputs", lambda *a: pytest.fail("stand-in taken"))
-    monkeypatch.setattr(fast, "COLD_FACES", len(faces))          # not below: compiled
+    monkeypatch.setattr(jit, "COLD_FACES", len(faces))          # not below: compiled
     fast.fused(vertex_normals=vn, faces=faces)
-    monkeypatch.setattr(fast, "COLD_FACES", 10 ** 6)
+    monkeypatch.setattr(jit, "COLD_FACES", 10 ** 6)
     fast.fused(vertex_normals=vn, faces=faces)                   # compiled now: ready
 
 
@@ -106,19 +106,19 @@ def test_is_ready_loads_from_the_disk_cache(tmp_path):
 
 def test_warmup_compiles_the_bakes_kernels(monkeypatch):
     from meshtool.cli import warmup
-    monkeypatch.setattr(fast, "COLD_FACES", 123)
+    monkeypatch.setattr(jit, "COLD_FACES", 123)
     seen = []
     real = fast.fused
 
     def spy(*a, **kw):
-        seen.append(fast.COLD_FACES)
+        seen.append(jit.COLD_FACES)
         return real(*a, **kw)
 
     monkeypatch.setattr(fast, "fused", spy)
     secs = warmup.warm(["bake"])
     assert set(secs) == {"bake"} and secs["bake"] > 0
     assert seen and set(seen) == {0}                 # compiled, not the stand-in
-    assert fast.COLD_FACES == 123                    # put back
+    assert jit.COLD_FACES == 123                    # put back
     # the bake's pass (float32 vertex normals through int64 faces, in float64) is ready now
     vn = np.zeros((3, 3), np.float32)
     vn.setflags(write=False)

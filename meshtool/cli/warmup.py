@@ -50,11 +50,11 @@ def warm(commands=tuple(COMMANDS), *, log=None) -> dict:
     click.ClickException
         A command that failed (its message).
     """
-    from ..kernels import criteria_fast
+    from ..kernels import jit
     from . import cli
     seconds = {}
-    before = criteria_fast.COLD_FACES
-    criteria_fast.COLD_FACES = 0                 # compile even for these small meshes
+    before = jit.COLD_FACES
+    jit.COLD_FACES = 0                           # compile even for these small meshes
     try:
         with tempfile.TemporaryDirectory(prefix="meshtool-warmup-") as tmp:
             _meshes(Path(tmp))
@@ -70,7 +70,7 @@ def warm(commands=tuple(COMMANDS), *, log=None) -> dict:
                 if log:
                     log(f"warmup: {name} {seconds[name]:.1f} s")
     finally:
-        criteria_fast.COLD_FACES = before
+        jit.COLD_FACES = before
     return seconds
 
 

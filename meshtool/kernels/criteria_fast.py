@@ -54,13 +54,6 @@ OUTPUTS = ("eta", "eta_naive", "eta_linear", "eta_quadratic", "bound", "excess",
 #: gains (a glTF file of 123 primitives of ~8,500 faces baked 1.4x faster on one thread).
 SERIAL_FACES = 1 << 16
 
-#: Below this many faces, a pass whose kernel is not compiled yet (neither in memory nor in
-#: numba's disk cache) runs the numpy reference instead, bit for bit the same numbers: at 20k
-#: faces the reference takes ~20 ms, compiling the kernel 5 to 20 s (docs/numerics.md, cold
-#: start). 0: always compile (``meshtool warmup``; the test suite sets the environment variable
-#: ``MESHTOOL_COLD_FACES=0``, so that the compiled kernels are what it tests).
-COLD_FACES = int(os.environ.get("MESHTOOL_COLD_FACES", 200_000))
-
 #: Faces per kernel call inside one thread's range (the size of the scratch buffers that take
 #: the values nobody asked for).
 CHUNK_FACES = 1 << 15
@@ -516,7 +509,7 @@ def fused(corner_normals=None, *, vertex_normals=None, faces=None, want=OUTPUTS[
         raise ValueError(f"unknown outputs {sorted(unknown)}; choose from {OUTPUTS}")
     all_values = not set(want) <= set(_WRITES[False])
     kernel = _KERNELS[layout, all_values]
-    if 0 < n < COLD_FACES and not _ready(kernel, inputs, dt):
+    if 0 < n < _jit.COLD_FACES and not _ready(kernel, inputs, dt):
         cn = inputs[0] if layout == "corner" else inputs[0][inputs[1]]
         return face_outputs(cn.astype(dt, copy=False), want)
     outs = {name: np.empty(n, dtype=dt) for name in dict.fromkeys(want)}

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .normals import PreparedMesh, prepare, unit_rows
+from .normals import PreparedMesh, atan2, edge_cross, prepare, unit_rows, unit_sums
 
 __all__ = ["fan_corner_normals", "fan_corner_normals_reference", "corner_angles",
            "smooth_edges"]
@@ -364,7 +364,74 @@ def fan_corner_normals(vertices, faces, crease_angle_deg: float, smooth_vertex_n
     split = np.zeros(len(v), dtype=bool)
     if n == 0:
         return out, split
-    _fan_kernel()(np.ascontiguousarray(v, dtype=np.float64), np.ascontiguousarray(f),
-                  np.ascontiguousarray(valid), float(np.cos(np.radians(float(crease_angle_deg)))),
-                  np.ascontiguousarray(smooth_vertex_normals, dtype=np.float64), out, split)
+    from . import jit
+    jit.call(n, _fan_kernel(), _fan_numpy, np.ascontiguousarray(v, dtype=np.float64),
+             np.ascontiguousarray(f), np.ascontiguousarray(valid),
+             float(np.cos(np.radians(float(crease_angle_deg)))),
+             np.ascontiguousarray(smooth_vertex_normals, dtype=np.float64), out, split)
     return out, split
+
+
+def _fan_numpy(v, f, valid, cos_t, smooth_vn, out, split) -> None:
+    """Numpy stand-in of :func:`_fan_kernel`, bit for bit: the same face normals, smooth
+    edges and fans (``scipy.sparse.csgraph`` components instead of union-find: the same
+    partition), the fan sums accumulated corner by corner in the kernel's order
+    (``np.bincount``), corner angles from the C library's ``atan2``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nf = len(f)
+    with np.errstate(all="ignore"):
+        x, y, nrm = edge_cross(v, f)
+        ln = np.sqrt((nrm[:, 0] * nrm[:, 0] + nrm[:, 1] * nrm[:, 1]) + nrm[:, 2] * nrm[:, 2])
+        ok = valid & (ln > 0.0) & np.isfinite(ln)
+        fn = np.where(ok[:, None], nrm / np.where(ok, ln, 1.0)[:, None], 0.0)
+    # each edge a -> b with a < b, as the kernel visits it from a's corner list; smooth where
+    # exactly one other valid face has it, running b -> a, within the crease angle
+    slot = np.flatnonzero(np.repeat(ok, 3))                  # corner 3 i + k starts edge k
+    a = f.reshape(-1)[slot]
+    b = f[:, [1, 2, 0]].reshape(-1)[slot]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    order = np.lexsort((hi, lo))
+    s_lo, s_hi, s_slot = lo[order], hi[order], slot[order]
+    start = np.ones(len(order), dtype=bool)
+    start[1:] = (s_lo[1:] != s_lo[:-1]) | (s_hi[1:] != s_hi[:-1])
+    group = np.cumsum(start) - 1
+    first = start & (np.bincount(group)[group] == 2)
+    ia, ib = s_slot[first], s_slot[np.flatnonzero(first) + 1]
+    fa, fb = ia // 3, ib // 3
+    up = f.reshape(-1)[ia] < f.reshape(-1)[ib]               # ia runs min -> max
+    i, g = np.where(up, fa, fb), np.where(up, fb, fa)
+    ci, cg = np.where(up, ia, ib), np.where(up, ib, ia)      # edge slots: a -> b in i
+    with np.errstate(invalid="ignore"):
+        d = (fn[i, 0] * fn[g, 0] + fn[i, 1] * fn[g, 1]) + fn[i, 2] * fn[g, 2]
+    opposite = f.reshape(-1)[ia] == f[:, [1, 2, 0]].reshape(-1)[ib]
+    smooth = opposite & (d >= cos_t)
+    i, g, ci, cg = i[smooth], g[smooth], ci[smooth], cg[smooth]
+    # in g the edge runs b -> a: g's corner at a ends its edge slot, at b starts it
+    k, kk = ci % 3, cg % 3
+    rows = np.concatenate([ci, 3 * i + (k + 1) % 3])
+    cols = np.concatenate([3 * g + (kk + 1) % 3, cg])
+    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(3 * nf, 3 * nf))
+    n_fans, label = connected_components(graph, directed=False)
+    # split vertices: their valid corners carry more than one fan
+    corner = np.flatnonzero(np.repeat(ok, 3))
+    vert, lab = f.reshape(-1)[corner], label[corner]
+    srt = np.lexsort((lab, vert))
+    vs, ls = vert[srt], lab[srt]
+    differs = (vs[1:] == vs[:-1]) & (ls[1:] != ls[:-1])
+    split[:] = False
+    split[vs[1:][differs]] = True
+    # fan sums over the corners at split vertices, face by face, corner by corner
+    fan = np.repeat(ok, 3) & split[f.reshape(-1)]
+    cid = np.flatnonzero(fan)
+    fi, ki = cid // 3, cid % 3
+    va, vb, vc = f[fi, ki], f[fi, (ki + 1) % 3], f[fi, (ki + 2) % 3]
+    dot = (((v[vb, 0] - v[va, 0]) * (v[vc, 0] - v[va, 0])
+            + (v[vb, 1] - v[va, 1]) * (v[vc, 1] - v[va, 1]))
+           + (v[vb, 2] - v[va, 2]) * (v[vc, 2] - v[va, 2]))
+    w = atan2(ln[fi], dot)
+    sums = [np.bincount(label[cid], weights=w * fn[fi, c], minlength=n_fans) for c in range(3)]
+    flat = out.reshape(-1, 3)
+    flat[:] = np.asarray(smooth_vn, dtype=np.float64)[f.reshape(-1)]
+    flat[cid] = unit_sums(*(sm[label[cid]] for sm in sums), np.ones(len(cid), dtype=bool))

@@ -12,31 +12,23 @@ __all__ = ["face_areas", "face_degenerate", "face_areas_and_degenerate", "face_a
 
 
 def face_areas_reference(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Numpy reference of :func:`face_areas`."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if len(f) == 0:
-        return np.zeros(0)
-    a = v[f[:, 0]]
-    e1 = v[f[:, 1]] - a
-    e2 = v[f[:, 2]] - a
-    with np.errstate(all="ignore"):
-        s = np.maximum(np.abs(e1).max(axis=1), np.abs(e2).max(axis=1))
-        s = np.where(s > 0, s, 1.0)
-        c = np.cross(e1 / s[:, None], e2 / s[:, None])
-        area = 0.5 * np.linalg.norm(c, axis=1) * s * s
-    return np.where(np.isfinite(area), area, 0.0)
+    """Numpy reference of :func:`face_areas` (the compiled pass's numbers bit for bit)."""
+    return _reference(vertices, faces)[0]
 
 
 def face_degenerate_reference(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Numpy reference of :func:`face_degenerate`."""
+    return _reference(vertices, faces)[1]
+
+
+def _reference(vertices, faces):
     v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if len(f) == 0:
-        return np.zeros(0, dtype=bool)
-    rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
-    finite = np.isfinite(v[f]).all(axis=(1, 2))
-    return rep | ~finite | (face_areas_reference(v, f) <= 0.0)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    area = np.zeros(len(f))
+    degen = np.zeros(len(f), dtype=bool)
+    if len(f):
+        _area_and_degenerate_numpy(v, f, area, degen)
+    return area, degen
 
 
 _COMPILED = None
@@ -90,8 +82,30 @@ def face_areas_and_degenerate(vertices, faces):
     area = np.empty(len(f))
     degen = np.empty(len(f), dtype=np.bool_)
     if len(f):
-        _compiled()(v, f, area, degen)
+        from . import jit
+        jit.call(len(f), _compiled(), _area_and_degenerate_numpy, v, f, area, degen)
     return area, degen
+
+
+def _area_and_degenerate_numpy(v, f, area, degen) -> None:
+    """Numpy stand-in of the compiled pass, bit for bit (same operations in the same
+    order; a non-finite corner gives area 0 in both, whichever scale it picked)."""
+    a = v[f[:, 0]]
+    e1 = v[f[:, 1]] - a
+    e2 = v[f[:, 2]] - a
+    with np.errstate(all="ignore"):
+        s = np.maximum(np.abs(e1).max(axis=1), np.abs(e2).max(axis=1))
+        s = np.where(s > 0.0, s, 1.0)
+        e1 = e1 / s[:, None]
+        e2 = e2 / s[:, None]
+        cx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+        cy = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+        cz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        out = 0.5 * np.sqrt((cx * cx + cy * cy) + cz * cz) * s * s
+    area[:] = np.where(np.isfinite(out), out, 0.0)
+    rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    finite = np.isfinite(v[f]).all(axis=(1, 2))
+    degen[:] = rep | ~finite | (area <= 0.0)
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ which is set to the same number.
 """
 
 import contextlib
+import os
 import threading
 
 import numba
@@ -21,6 +22,15 @@ from numba.core.compiler_lock import global_compiler_lock
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
 _local = threading.local()
+
+#: Below this many faces, a kernel that is not compiled yet (neither in memory nor in numba's
+#: disk cache) is replaced by its numpy stand-in, bit for bit the same numbers
+#: (:func:`call`): at 20k faces the stand-ins take milliseconds, compiling the kernels 1 to 20 s
+#: each (docs/numerics.md, cold start). 400,000 keeps the second refined level of a 20k-face
+#: ``lod`` (327,680 faces) on the stand-ins, where each pass takes well under a second. 0:
+#: always compile (``meshtool warmup``; the test suite sets the environment variable
+#: ``MESHTOOL_COLD_FACES=0``, so that the compiled kernels are what it tests).
+COLD_FACES = int(os.environ.get("MESHTOOL_COLD_FACES", 400_000))
 
 
 def is_ready(dispatcher, *args) -> bool:
@@ -47,6 +57,20 @@ def is_ready(dispatcher, *args) -> bool:
         return True
     except AttributeError:  # pragma: no cover - another numba's internals
         return True
+
+
+def cold(n: int, dispatcher, *args) -> bool:
+    """Whether a kernel call over ``n`` faces should take the numpy stand-in: ``n`` is below
+    :data:`COLD_FACES` and ``dispatcher(*args)`` would compile (:func:`is_ready`)."""
+    return 0 < n < COLD_FACES and not is_ready(dispatcher, *args)
+
+
+def call(n: int, dispatcher, stand_in, *args):
+    """``dispatcher(*args)``, or ``stand_in(*args)`` (same results bit for bit, tested per
+    kernel) where :func:`cold` says so."""
+    if cold(n, dispatcher, *args):
+        return stand_in(*args)
+    return dispatcher(*args)
 
 
 def max_threads() -> int:

@@ -15,6 +15,7 @@ NaN normal, so a face using it has NaN corners and undefined (+inf) criteria: it
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -146,7 +147,8 @@ def _prepared_positions(vertices) -> tuple[np.ndarray, np.ndarray]:
     v = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
     finite = np.empty(len(v), dtype=np.bool_)
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    n_finite = int(_BBOX_KERNEL(v, finite, lo, hi)) if len(v) else 0
+    n_finite = (int(_jit().call(len(v), _BBOX_KERNEL, _bbox_numpy, v, finite, lo, hi))
+                if len(v) else 0)
     if n_finite == 0:
         return np.zeros_like(v), finite
     center = lo * 0.5 + hi * 0.5                      # as normalized_positions
@@ -160,10 +162,44 @@ def _prepared_positions(vertices) -> tuple[np.ndarray, np.ndarray]:
     return out, finite
 
 
+def _jit():
+    """:mod:`meshtool.kernels.jit` (imports numba: not at the CLI's start)."""
+    from . import jit
+    return jit
+
+
+def _first_zero(col, value):
+    """``value``, or where it is a zero, the first zero of ``col`` (its sign): numba's
+    ``min``/``max`` keep the first of equal values, numpy's reductions do not say which."""
+    if value != 0:
+        return value
+    return col[np.flatnonzero(col == 0)[0]]
+
+
+def _bbox_numpy(v, finite, lo, hi) -> int:
+    """Numpy stand-in of the bounding-box kernel of :func:`_prepared_positions`, same
+    outputs bit for bit (the sign of a zero bound included)."""
+    finite[:] = np.isfinite(v).all(axis=1)
+    n = int(finite.sum())
+    if n:
+        w = v if n == len(v) else v[finite]
+        for k in range(3):
+            lo[k] = _first_zero(w[:, k], w[:, k].min())
+            hi[k] = _first_zero(w[:, k], w[:, k].max())
+    return n
+
+
+def _valid_numpy(v, finite, f, out) -> None:
+    """Numpy stand-in of the kernel of :func:`_valid_faces` (exact operations: same
+    booleans)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        out[:] = _valid_faces_reference(v, finite, f)
+
+
 def _valid_faces_reference(v, finite, f):
     i0, i1, i2 = f[:, 0], f[:, 1], f[:, 2]
     valid = (i0 != i1) & (i1 != i2) & (i0 != i2) & finite[i0] & finite[i1] & finite[i2]
-    c = _cross(v, f)
+    c = edge_cross(v, f)[2]
     return valid & ((c[:, 0] != 0) | (c[:, 1] != 0) | (c[:, 2] != 0))
 
 
@@ -195,19 +231,21 @@ def _valid_faces(v, finite, f):
                 out[i] = ok
         _VALID_KERNEL = kernel
     out = np.empty(len(f), dtype=np.bool_)
-    _VALID_KERNEL(v, np.ascontiguousarray(finite), f, out)
+    _jit().call(len(f), _VALID_KERNEL, _valid_numpy, v, np.ascontiguousarray(finite), f, out)
     return out
 
 
-def _cross(v, f):
+def edge_cross(v, f):
+    """Edges ``x = b - a``, ``y = c - a`` and ``n = x cross y`` of every face, as the
+    compiled kernels evaluate them: (x, y, n) of (F, 3) float64."""
     a = v[f[:, 0]]
-    e1 = v[f[:, 1]] - a
-    e2 = v[f[:, 2]] - a
-    out = np.empty_like(e1)
-    out[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
-    out[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
-    out[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    return out
+    x = v[f[:, 1]] - a
+    y = v[f[:, 2]] - a
+    n = np.empty_like(x)
+    n[:, 0] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
+    n[:, 1] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
+    n[:, 2] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
+    return x, y, n
 
 
 def face_normals(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +266,7 @@ def face_normals(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     prep = prepare(vertices, faces)
     if len(prep.faces) == 0:
         return np.zeros((0, 3)), prep.valid
-    n, ok = unit_rows(_cross(prep.positions, prep.faces))
+    n, ok = unit_rows(edge_cross(prep.positions, prep.faces)[2])
     valid = prep.valid & ok
     n[~valid] = np.nan
     return n, valid
@@ -382,8 +420,64 @@ def vertex_normals(vertices, faces, weighting: str = "angle", *,
         raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {weighting!r}")
     v, f, valid = prep if prep is not None else prepare(vertices, faces)
     out = np.empty(v.shape)
-    _vertex_normal_kernel()(v, f, valid, WEIGHTINGS.index(weighting), out)
+    _jit().call(len(f), _vertex_normal_kernel(), _vertex_normals_numpy, v, f, valid,
+                WEIGHTINGS.index(weighting), out)
     return out
+
+
+#: ``atan2`` as the compiled kernels evaluate it (the C library's, correctly rounded in
+#: practice); numpy's ``arctan2`` is a SIMD approximation that differs in the last bit for
+#: about 1 % of arguments, so the stand-ins call this one (per element: they only run on
+#: small meshes, see :func:`meshtool.kernels.jit.call`).
+_atan2 = np.frompyfunc(math.atan2, 2, 1)
+
+
+def atan2(y, x) -> np.ndarray:
+    """Elementwise ``math.atan2`` of two float64 arrays, the compiled kernels' numbers."""
+    y = np.asarray(y, dtype=np.float64)
+    return _atan2(y, x).astype(np.float64) if y.size else np.zeros(y.shape)
+
+
+def unit_sums(x, y, z, use) -> np.ndarray:
+    """(N, 3): the rows (x, y, z) scaled by their largest component and made unit length,
+    as the compiled kernels do it; NaN rows where ``use`` is False or that largest component
+    is zero or not finite."""
+    with np.errstate(all="ignore"):
+        m = np.maximum(np.maximum(np.abs(x), np.abs(y)), np.abs(z))
+        ok = use & (m > 0.0) & np.isfinite(m)
+        m = np.where(ok, m, 1.0)
+        x, y, z = x / m, y / m, z / m
+        ln = np.sqrt((x * x + y * y) + z * z)
+        out = np.stack([x / ln, y / ln, z / ln], axis=1)
+    out[~ok] = np.nan
+    return out
+
+
+def _vertex_normals_numpy(v, f, valid, mode, out) -> None:
+    """Numpy stand-in of :func:`_vertex_normal_kernel`, bit for bit: the same products and
+    quotients, the weighted normals accumulated with ``np.add.at`` in the kernel's order
+    (face by face, corners a, b, c), ``atan2`` from the C library (:func:`atan2`)."""
+    with np.errstate(all="ignore"):
+        x, y, n = edge_cross(v, f)
+        ln = np.sqrt((n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]) + n[:, 2] * n[:, 2])
+        keep = valid & (ln > 0.0) & np.isfinite(ln)
+        x, y, n, ln, fk = x[keep], y[keep], n[keep], ln[keep], f[keep]
+        n = n / ln[:, None]
+        if mode == 0:
+            w = np.repeat(ln[:, None], 3, axis=1)
+        elif mode == 1:
+            z = v[fk[:, 2]] - v[fk[:, 1]]
+            w = np.empty((len(fk), 3))
+            w[:, 0] = atan2(ln, (x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1]) + x[:, 2] * y[:, 2])
+            w[:, 1] = atan2(ln, -((x[:, 0] * z[:, 0] + x[:, 1] * z[:, 1]) + x[:, 2] * z[:, 2]))
+            w[:, 2] = atan2(ln, (y[:, 0] * z[:, 0] + y[:, 1] * z[:, 1]) + y[:, 2] * z[:, 2])
+        else:
+            w = np.ones((len(fk), 3))
+        acc = np.zeros((len(v), 3))
+        np.add.at(acc, fk.reshape(-1), (w[:, :, None] * n[:, None, :]).reshape(-1, 3))
+    used = np.zeros(len(v), dtype=bool)
+    used[fk.reshape(-1)] = True
+    out[:] = unit_sums(acc[:, 0], acc[:, 1], acc[:, 2], used)
 
 
 def corner_normals_from_vertices(vertex_normals, faces) -> np.ndarray:
