@@ -4,11 +4,18 @@ A *cold* run starts with an empty numba compile cache (a fresh ``NUMBA_CACHE_DIR
 compiled kernel the command uses is compiled in that process); a *warm* run uses a cache the
 same command filled before. Runs are interleaved (cold, warm, cold, warm ...) and the medians
 are reported with the ratio cold / warm per command, the goal being <= 4 for a 20k-face mesh.
+Each run's wall time and CPU time (user + system of the child process, from
+``resource.getrusage(RUSAGE_CHILDREN)`` deltas: steadier than wall time on a loaded machine)
+are recorded; the ratio is given for both.
+
+``--trees A,B`` compares source trees (e.g. main's checkout and a branch) in the same run:
+each run puts one tree first on ``PYTHONPATH``, and the trees take turns within every
+cold/warm pair, so that both see the same machine load.
 
 Usage::
 
     python scripts/bench_coldstart.py [--mesh data/default.ply] [--runs 5]
-        [--commands bake,lod,report,render] [--json PATH]
+        [--commands bake,lod,report,render] [--trees PATH,PATH] [--json PATH]
 
 Only the standard library: each run is ``python -m meshtool CMD ...`` in a subprocess timed
 from its start to its exit (``time.perf_counter``), its output in a temporary folder.
@@ -19,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -37,17 +45,32 @@ COMMANDS = {
 }
 
 
-def _run(argv, cache_dir) -> float:
+def _run(argv, cache_dir, tree=None) -> tuple[float, float]:
+    """(wall seconds, CPU seconds) of one ``meshtool`` process."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    if tree:
+        env["PYTHONPATH"] = os.pathsep.join([tree, *filter(None, [os.environ.get("PYTHONPATH")])])
     with tempfile.TemporaryDirectory() as out:
         args = [a.format(mesh=ARGS.mesh, out=out) for a in argv]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         proc = subprocess.run([sys.executable, "-m", "meshtool", *args], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         dt = time.perf_counter() - t
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode:
         raise SystemExit(f"meshtool {' '.join(args)} failed ({proc.returncode}):\n{proc.stderr}")
-    return dt
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return dt, cpu
+
+
+def _summary(cold, warm) -> dict:
+    cw, cc = statistics.median(c[0] for c in cold), statistics.median(c[1] for c in cold)
+    ww, wc = statistics.median(w[0] for w in warm), statistics.median(w[1] for w in warm)
+    return {"cold_s": [c[0] for c in cold], "warm_s": [w[0] for w in warm],
+            "cold_cpu_s": [c[1] for c in cold], "warm_cpu_s": [w[1] for w in warm],
+            "cold_median_s": cw, "warm_median_s": ww, "ratio": cw / ww,
+            "cold_cpu_median_s": cc, "warm_cpu_median_s": wc, "cpu_ratio": cc / wc}
 
 
 def main(argv=None) -> int:
@@ -56,26 +79,37 @@ def main(argv=None) -> int:
     ap.add_argument("--mesh", default="data/default.ply")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--commands", default="bake,lod,report,render")
+    ap.add_argument("--trees", default="",
+                    help="comma-separated source trees to compare (default: the installed one)")
     ap.add_argument("--json", dest="json_path")
     ARGS = ap.parse_args(argv)
     names = ARGS.commands.split(",")
     unknown = set(names) - set(COMMANDS)
     if unknown:
         ap.error(f"unknown commands {sorted(unknown)} (choose from {', '.join(COMMANDS)})")
-    record = {"benchmark": "coldstart", "mesh": ARGS.mesh, "runs": ARGS.runs, "commands": {}}
+    trees = [str(Path(t).resolve()) for t in ARGS.trees.split(",") if t] or [None]
+    record = {"benchmark": "coldstart", "mesh": ARGS.mesh, "runs": ARGS.runs,
+              "trees": trees, "commands": {}}
     with tempfile.TemporaryDirectory() as root:
         for name in names:
-            warm_cache = Path(root) / f"warm-{name}"
-            _run(COMMANDS[name], warm_cache)                 # fills the warm cache
-            cold, warm = [], []
+            cold = {t: [] for t in trees}
+            warm = {t: [] for t in trees}
+            for k, tree in enumerate(trees):
+                _run(COMMANDS[name], Path(root) / f"warm-{name}-{k}", tree)   # fills the cache
             for r in range(ARGS.runs):
-                cold.append(_run(COMMANDS[name], Path(root) / f"cold-{name}-{r}"))
-                warm.append(_run(COMMANDS[name], warm_cache))
-            c, w = statistics.median(cold), statistics.median(warm)
-            record["commands"][name] = {"cold_s": cold, "warm_s": warm, "cold_median_s": c,
-                                        "warm_median_s": w, "ratio": c / w}
-            print(f"{name:8s} cold {c:6.2f} s  warm {w:6.2f} s  cold/warm {c / w:5.2f}  "
-                  f"(medians of {ARGS.runs}, interleaved)", flush=True)
+                for k, tree in enumerate(trees):
+                    cold[tree].append(_run(COMMANDS[name], Path(root) / f"cold-{name}-{k}-{r}",
+                                           tree))
+                    warm[tree].append(_run(COMMANDS[name], Path(root) / f"warm-{name}-{k}", tree))
+            for tree in trees:
+                rec = _summary(cold[tree], warm[tree])
+                key = name if tree is None else f"{name}@{tree}"
+                record["commands"][key] = rec
+                print(f"{name:8s} cold {rec['cold_median_s']:6.2f} s  warm {rec['warm_median_s']:6.2f} s"
+                      f"  cold/warm {rec['ratio']:5.2f}  CPU cold {rec['cold_cpu_median_s']:6.2f} s"
+                      f"  warm {rec['warm_cpu_median_s']:6.2f} s  cold/warm {rec['cpu_ratio']:5.2f}"
+                      f"  (medians of {ARGS.runs}, interleaved){'' if tree is None else '  ' + tree}",
+                      flush=True)
     if ARGS.json_path:
         Path(ARGS.json_path).write_text(json.dumps(record, indent=1) + "\n")
     return 0
