@@ -54,7 +54,9 @@ def _run(argv, cache_dir, tree=None) -> tuple[float, float]:
         args = [a.format(mesh=ARGS.mesh, out=out) for a in argv]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "meshtool", *args], env=env,
+        # run from the output folder: ``-m`` puts the working directory first on sys.path,
+        # where a checkout would shadow the tree asked for
+        proc = subprocess.run([sys.executable, "-m", "meshtool", *args], env=env, cwd=out,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         dt = time.perf_counter() - t
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -83,11 +85,13 @@ def main(argv=None) -> int:
                     help="comma-separated source trees to compare (default: the installed one)")
     ap.add_argument("--json", dest="json_path")
     ARGS = ap.parse_args(argv)
+    ARGS.mesh = str(Path(ARGS.mesh).resolve())
     names = ARGS.commands.split(",")
     unknown = set(names) - set(COMMANDS)
     if unknown:
         ap.error(f"unknown commands {sorted(unknown)} (choose from {', '.join(COMMANDS)})")
-    trees = [str(Path(t).resolve()) for t in ARGS.trees.split(",") if t] or [None]
+    trees = ([str(Path(t).resolve()) for t in ARGS.trees.split(",") if t]
+             or [os.environ.get("PYTHONPATH") or str(Path(__file__).resolve().parent.parent)])
     record = {"benchmark": "coldstart", "mesh": ARGS.mesh, "runs": ARGS.runs,
               "trees": trees, "commands": {}}
     with tempfile.TemporaryDirectory() as root:
@@ -103,12 +107,12 @@ def main(argv=None) -> int:
                     warm[tree].append(_run(COMMANDS[name], Path(root) / f"warm-{name}-{k}", tree))
             for tree in trees:
                 rec = _summary(cold[tree], warm[tree])
-                key = name if tree is None else f"{name}@{tree}"
+                key = name if len(trees) == 1 else f"{name}@{tree}"
                 record["commands"][key] = rec
                 print(f"{name:8s} cold {rec['cold_median_s']:6.2f} s  warm {rec['warm_median_s']:6.2f} s"
                       f"  cold/warm {rec['ratio']:5.2f}  CPU cold {rec['cold_cpu_median_s']:6.2f} s"
                       f"  warm {rec['warm_cpu_median_s']:6.2f} s  cold/warm {rec['cpu_ratio']:5.2f}"
-                      f"  (medians of {ARGS.runs}, interleaved){'' if tree is None else '  ' + tree}",
+                      f"  (medians of {ARGS.runs}, interleaved){'' if len(trees) == 1 else '  ' + tree}",
                       flush=True)
     if ARGS.json_path:
         Path(ARGS.json_path).write_text(json.dumps(record, indent=1) + "\n")
