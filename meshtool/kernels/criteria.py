@@ -66,6 +66,13 @@ def _undefined_to_inf(value, corner_normals):
     return value
 
 
+def _pick(keep, a, b):
+    """``a`` where ``keep`` else ``b``: the compiled kernels' ``a if keep else b``, which
+    fixes the sign of an equal zero (``np.maximum(0.0, -0.0)`` does not say which it gives;
+    the numpy stand-in of a cold kernel must give the same bits, docs/numerics.md)."""
+    return np.where(keep, a, b)
+
+
 def _sq3(d):
     """Squared length of (..., 3) vectors as ``(x*x + y*y) + z*z`` (the compiled kernels' order)."""
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
@@ -133,8 +140,8 @@ def face_eta_naive(corner_normals) -> np.ndarray:
     """
     cn = _as_corners(corner_normals)
     with np.errstate(all="ignore"):
-        e01, e02, e12 = (1 - np.sqrt(np.maximum((1 + _dot3(cn[:, i], cn[:, j])) * 0.5, 0))
-                         for i, j in EDGES)
+        h = ((1 + _dot3(cn[:, i], cn[:, j])) * 0.5 for i, j in EDGES)
+        e01, e02, e12 = (1 - np.sqrt(_pick(x > 0, x, 0)) for x in h)
         eta = (e01 + e02) + e12
     return _undefined_to_inf(eta.astype(cn.dtype, copy=False), cn)
 
@@ -186,7 +193,9 @@ def _f_edge(dij, ui, uj):
     """max over w in [0, 1] of (1-w) w D + (1-w) ui + w uj (concave in w): (value, w), (F,)."""
     with np.errstate(all="ignore"):
         w = ((dij + uj) - ui) / (2 * dij)
-    w = np.where(dij > 0, np.clip(w, 0, 1), np.where(uj > ui, 1, 0)).astype(dij.dtype)
+    w = _pick(w > 0, w, 0)
+    w = _pick(w < 1, w, 1)
+    w = np.where(dij > 0, w, np.where(uj > ui, 1, 0)).astype(dij.dtype)
     return ((1 - w) * w) * dij + (1 - w) * ui + w * uj, w
 
 
@@ -272,22 +281,24 @@ def face_bound(corner_normals) -> np.ndarray:
         lam_in[rows, order[:, 2]] = t
         lam = np.where(better[:, None], lam_in, lam)
         la, lb, lc = lam[:, 0], lam[:, 1], lam[:, 2]
-        f = np.minimum(f, 1)
-        pmin = np.sqrt(np.maximum(1 - f, 0))
+        f = _pick(f > 1, 1, f)
+        q = 1 - f
+        pmin = np.sqrt(_pick(q > 0, q, 0))
         under = f / (1 + pmin)                              # 1 - min |p|, no cancellation
         near = f > 0.75                                     # |p| < 1/2: take p directly
         if near.any():
             p = (la[:, None] * cn[:, 0] + lb[:, None] * cn[:, 1]) + lc[:, None] * cn[:, 2]
             under = np.where(near, 1 - np.sqrt(_sq3(p)), under)
         over = _excess(u)                                   # max |N_i| - 1
-        bound = np.maximum(under, over).astype(dt, copy=False)
+        bound = _pick(under >= over, under, over).astype(dt, copy=False)
     return _undefined_to_inf(bound, cn)
 
 
 def _excess(u):
     """``max_i |N_i| - 1`` from the (F, 3) ``u_i = 1 - |N_i|^2`` (in the compute dtype), as
     ``-u / (1 + sqrt(1 - u))`` of the smallest ``u`` (no cancellation near 1)."""
-    m = u.min(axis=1)
+    m = _pick(u[:, 0] <= u[:, 1], u[:, 0], u[:, 1])
+    m = _pick(m <= u[:, 2], m, u[:, 2])
     return (-m) / (1 + np.sqrt(1 - m))
 
 
@@ -340,16 +351,18 @@ def face_method_error(corner_normals, method: str) -> np.ndarray:
     if method not in ("newton", "taylor"):
         raise BadParameterError(f"unknown normalization method {method!r}")
     with np.errstate(all="ignore"):
-        bp = np.maximum(bound, dt(0))
-        b = np.minimum(bp, dt(1))
-        x = np.minimum(np.maximum(face_excess(cn), dt(0)), bp)
+        bp = _pick(bound > 0, bound, dt(0))
+        b = _pick(bp < 1, bp, dt(1))
+        x = face_excess(cn)
+        x = _pick(x > 0, x, dt(0))
+        x = _pick(x < bp, x, bp)
         if method == "newton":
             lo = ((b * b) * (dt(3) - b)) * dt(0.5)
             hi = ((x * x) * (dt(3) + x)) * dt(0.5)
         else:
             lo = ((b * b) * b) * (((dt(20) - dt(15) * b) + dt(3) * (b * b)) * dt(0.125))
             hi = ((x * x) * x) * (((dt(20) + dt(15) * x) + dt(3) * (x * x)) * dt(0.125))
-        err = np.maximum(lo, hi)
+        err = _pick(lo >= hi, lo, hi)
     return _undefined_to_inf(err.astype(cn.dtype, copy=False), cn)
 
 

@@ -90,10 +90,10 @@ def face_areas_and_degenerate(vertices, faces):
 def _area_and_degenerate_numpy(v, f, area, degen) -> None:
     """Numpy stand-in of the compiled pass, bit for bit (same operations in the same
     order; a non-finite corner gives area 0 in both, whichever scale it picked)."""
-    a = v[f[:, 0]]
-    e1 = v[f[:, 1]] - a
-    e2 = v[f[:, 2]] - a
     with np.errstate(all="ignore"):
+        a = v[f[:, 0]]
+        e1 = v[f[:, 1]] - a
+        e2 = v[f[:, 2]] - a
         s = np.maximum(np.abs(e1).max(axis=1), np.abs(e2).max(axis=1))
         s = np.where(s > 0.0, s, 1.0)
         e1 = e1 / s[:, None]

@@ -1,0 +1,269 @@
+"""Cold start (issue 17 item 1): the numpy stand-ins of the normals, crease-fan and area
+kernels give the compiled kernels' numbers bit for bit, are taken only while a kernel is not
+compiled and the mesh is small (``jit.COLD_FACES``, ``MESHTOOL_COLD_FACES=0`` off), a cold
+bake compiles nothing and writes the same bytes as a compiled one, and a warm process
+compiles nothing (docs/numerics.md, "Cold start")."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import example, given
+from hypothesis import strategies as st
+
+from meshtool.kernels import fans, geometry, jit
+from meshtool.kernels import normals as kn
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@contextlib.contextmanager
+def _mode(cold: bool):
+    """Every kernel call takes the stand-in (``cold``) or the compiled kernel."""
+    before = jit.COLD_FACES, jit.is_ready
+    jit.COLD_FACES = 10 ** 9 if cold else 0
+    if cold:
+        jit.is_ready = lambda *a: False
+    try:
+        yield
+    finally:
+        jit.COLD_FACES, jit.is_ready = before
+
+
+def _outputs(v, f):
+    """Everything the stand-ins stand in for, through the public functions."""
+    out = {}
+    prep = kn.prepare(v, f)
+    out["positions"], out["valid"] = prep.positions, prep.valid
+    for w in kn.WEIGHTINGS:
+        out["vn_" + w] = kn.vertex_normals(v, f, w, prep=prep)
+    smooth = out["vn_angle"]
+    for angle in (1.0, 30.0, 89.0, 180.0):
+        out[f"fan_{angle}"], out[f"split_{angle}"] = fans.fan_corner_normals(
+            v, f, angle, smooth, prep=prep)
+    out["area"], out["degenerate"] = geometry.face_areas_and_degenerate(v, f)
+    return out
+
+
+def _assert_same(v, f):
+    v = np.asarray(v, dtype=np.float64)
+    f = np.asarray(f, dtype=np.int64).reshape(-1, 3)
+    with _mode(cold=False):
+        compiled = _outputs(v, f)
+    with _mode(cold=True):
+        stand_in = _outputs(v, f)
+    for name, want in compiled.items():
+        got = stand_in[name]
+        assert got.dtype == want.dtype and got.shape == want.shape, name
+        # bytes: NaN payloads and signed zeros included
+        assert got.tobytes() == want.tobytes(), (name, np.flatnonzero(
+            (got != want) & ~(np.isnan(got) & np.isnan(want)))[:5])
+
+
+def _base(name):
+    if name == "icosphere":
+        m = trimesh.creation.icosphere(subdivisions=2)
+    elif name == "box":
+        m = trimesh.creation.box()
+    elif name == "cylinder":
+        m = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=12)
+    else:
+        m = trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=10,
+                                   minor_sections=6)
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+
+
+@st.composite
+def meshes(draw):
+    """Closed meshes with creases, noise, flipped and duplicated faces, welded or split
+    vertices, non-finite or repeated corners, tiny and huge scales; or random soups over a
+    few grid vertices (coplanar and zero-area faces, non-manifold edges)."""
+    seed = draw(st.integers(0, 2 ** 32 - 1))
+    rng = np.random.default_rng(seed)
+    if draw(st.booleans()):
+        v, f = _base(draw(st.sampled_from(["icosphere", "box", "cylinder", "torus"])))
+        v = v + draw(st.sampled_from([0.0, 1e-3, 0.1])) * rng.normal(size=v.shape)
+        f = f.copy()
+        flip = rng.random(len(f)) < draw(st.sampled_from([0.0, 0.05]))
+        f[flip] = f[flip][:, ::-1]
+        if draw(st.booleans()):
+            f = np.concatenate([f, f[rng.integers(0, len(f), 3)]])        # duplicates
+    else:
+        n = draw(st.integers(3, 12))
+        v = rng.integers(-2, 3, size=(n, 3)).astype(np.float64)
+        f = rng.integers(0, n, size=(draw(st.integers(1, 40)), 3))
+    special = draw(st.sampled_from(["none", "nan", "inf", "zero-sign", "repeat"]))
+    if special == "nan":
+        v[rng.integers(0, len(v))] = np.nan
+    elif special == "inf":
+        v[rng.integers(0, len(v)), 1] = np.inf
+    elif special == "zero-sign":
+        v[v == 0] = -0.0
+        v[rng.integers(0, len(v))] = 0.0
+    elif special == "repeat":
+        f[rng.integers(0, len(f)), 1] = f[rng.integers(0, len(f)), 0]
+    scale = draw(st.sampled_from([1.0, 2.0 ** -500, 2.0 ** 500, 3e-7]))
+    return v * scale + draw(st.sampled_from([0.0, 1e6])), f
+
+
+@given(meshes())
+@example((np.zeros((3, 3)), np.array([[0, 1, 2]])))
+@example((np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.zeros((0, 3), np.int64)))
+def test_stand_ins_equal_the_compiled_kernels_bit_for_bit(mesh):
+    _assert_same(*mesh)
+
+
+@given(meshes(), st.sampled_from([np.float32, np.float64]), st.booleans())
+def test_criteria_stand_in_equals_the_compiled_pass_on_mesh_normals(mesh, in_dtype, flat):
+    """The criteria pass of a cold bake: smooth vertex normals, or flat faces (three equal,
+    exactly unit normals: bound and excess are zeros, whose sign must agree too)."""
+    from meshtool.kernels import criteria_fast as fast
+    v, f = mesh
+    with _mode(cold=False):
+        vn = kn.vertex_normals(v, f)
+        if flat:
+            fn, _ = kn.face_normals(v, f)
+            cn = np.repeat(fn[:, None, :], 3, axis=1).astype(in_dtype)
+            src = {"corner_normals": cn}
+        else:
+            src = {"vertex_normals": vn.astype(in_dtype), "faces": f}
+        for want, dtype in ((fast.OUTPUTS, None), (("eta", "bound"), np.float64)):
+            compiled = fast.fused(**src, want=want, dtype=dtype)
+            with _mode(cold=True):
+                stand_in = fast.fused(**src, want=want, dtype=dtype)
+            for name in want:
+                assert stand_in[name].tobytes() == compiled[name].tobytes(), name
+
+
+def test_stand_ins_equal_the_compiled_kernels_on_the_default_mesh():
+    m = trimesh.load(os.path.join(REPO, "data", "default.ply"), process=False)
+    _assert_same(m.vertices, m.faces)
+
+
+def test_atan2_is_the_compiled_kernels_atan2():
+    """numpy's arctan2 is not (SIMD, last-bit differences): the stand-ins call the C
+    library's, as numba's compiled code does."""
+    import numba
+
+    @numba.njit
+    def atan2_loop(y, x, out):
+        for i in range(len(y)):
+            out[i] = np.arctan2(y[i], x[i])
+
+    rng = np.random.default_rng(3)
+    y = np.abs(rng.normal(size=20_000)) * 10.0 ** rng.uniform(-8, 3, 20_000)
+    x = rng.normal(size=20_000) * 10.0 ** rng.uniform(-8, 3, 20_000)
+    out = np.empty_like(y)
+    atan2_loop(y, x, out)
+    assert kn.atan2(y, x).tobytes() == out.tobytes()
+
+
+def _spy(monkeypatch, module, name):
+    calls = []
+    real = getattr(module, name)
+    monkeypatch.setattr(module, name, lambda *a: calls.append(1) or real(*a))
+    return calls
+
+
+@pytest.mark.parametrize("module, stand_in, run", [
+    (kn, "_vertex_normals_numpy", lambda v, f: kn.vertex_normals(v, f)),
+    (kn, "_valid_numpy", lambda v, f: kn.prepare(v, f)),
+    (kn, "_bbox_numpy", lambda v, f: kn.prepare(v, f)),
+    (fans, "_fan_numpy", lambda v, f: fans.fan_corner_normals(v, f, 30.0, kn.vertex_normals(v, f))),
+    (geometry, "_area_and_degenerate_numpy", lambda v, f: geometry.face_areas(v, f)),
+], ids=["vertex_normals", "valid", "bbox", "fans", "areas"])
+def test_stand_in_only_while_cold_and_small(monkeypatch, module, stand_in, run):
+    v, f = _base("box")
+    calls = _spy(monkeypatch, module, stand_in)
+    ready = [False]
+    monkeypatch.setattr(jit, "is_ready", lambda *a: ready[0])
+    monkeypatch.setattr(jit, "COLD_FACES", 10 ** 6)
+    run(v, f)
+    assert calls, "cold and small: the stand-in"
+    calls.clear()
+    monkeypatch.setattr(jit, "COLD_FACES", min(len(v), len(f)))     # not below
+    run(v, f)
+    assert not calls, "not small: compiled"
+    monkeypatch.setattr(jit, "COLD_FACES", 0)
+    run(v, f)
+    assert not calls, "MESHTOOL_COLD_FACES=0: compiled"
+    monkeypatch.setattr(jit, "COLD_FACES", 10 ** 6)
+    ready[0] = True
+    run(v, f)
+    assert not calls, "compiled already: compiled"
+
+
+def _env(**kw):
+    env = {k: v for k, v in os.environ.items() if k != "MESHTOOL_COLD_FACES"}
+    env["PYTHONPATH"] = os.pathsep.join([REPO, *filter(None, [env.get("PYTHONPATH")])])
+    env.update({k: str(v) for k, v in kw.items()})
+    return env
+
+
+def test_cold_faces_from_the_environment():
+    code = "from meshtool.kernels import jit; print(jit.COLD_FACES)"
+    run = [sys.executable, "-c", code]
+    assert subprocess.run(run, env=_env(), capture_output=True, text=True,
+                          check=True).stdout.split() == ["400000"]
+    assert subprocess.run(run, env=_env(MESHTOOL_COLD_FACES=0), capture_output=True, text=True,
+                          check=True).stdout.split() == ["0"]
+
+
+#: Runs the CLI in this process, then prints how many meshtool kernels numba compiled (cache
+#: misses: a kernel loaded from the cache is no miss).
+_COUNTING = textwrap.dedent("""
+    import gc, sys
+    from numba.core.dispatcher import Dispatcher
+    from meshtool.cli import cli
+    code = cli.main(sys.argv[1:], prog_name="meshtool", standalone_mode=False)
+    misses = sorted(d.py_func.__qualname__ for d in gc.get_objects()
+                    if isinstance(d, Dispatcher) and d.py_func.__module__.startswith("meshtool")
+                    for _ in range(sum(d.stats.cache_misses.values())))
+    print("MISSES", len(misses), *misses)
+""")
+
+
+def _misses(argv, env):
+    proc = subprocess.run([sys.executable, "-c", _COUNTING, *argv], env=env, cwd=REPO,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    line = [x for x in proc.stdout.splitlines() if x.startswith("MISSES")][-1].split()
+    return int(line[1]), line[2:]
+
+
+def test_a_cold_bake_compiles_nothing_and_writes_the_compiled_bakes_bytes(tmp_path):
+    """Fresh numba cache, default COLD_FACES: the stand-ins run, nothing compiles, and the
+    files (a smooth sphere, a creased box: both without normals, so normals and crease fans
+    are computed) are byte for byte those of a bake with every kernel compiled."""
+    src = tmp_path / "src"
+    src.mkdir()
+    trimesh.creation.icosphere(subdivisions=3).export(src / "sphere.ply",
+                                                      include_attributes=False)
+    trimesh.creation.box().export(src / "box.ply", include_attributes=False)
+    outs = {}
+    for mode, env in (("cold", _env(NUMBA_CACHE_DIR=tmp_path / "empty-cache")),
+                      ("compiled", _env(MESHTOOL_COLD_FACES=0))):
+        out = tmp_path / mode
+        n, names = _misses(["bake", str(src / "sphere.ply"), str(src / "box.ply"), "-o",
+                            str(out), "-q"], env)
+        if mode == "cold":
+            assert n == 0, names
+        outs[mode] = {p.name: p.read_bytes() for p in sorted(out.rglob("*.ply"))}
+    assert len(outs["cold"]) == 2 and outs["cold"] == outs["compiled"]
+
+
+def test_a_warm_process_compiles_nothing():
+    """After ``meshtool warmup`` a second warmup (every command on the same meshes, stand-ins
+    off) loads every kernel from the cache and compiles none."""
+    env = _env(MESHTOOL_COLD_FACES=0)          # the suite's cache: the kernels it compiled
+    subprocess.run([sys.executable, "-m", "meshtool", "warmup", "-q"], env=env, cwd=REPO,
+                   check=True, capture_output=True)
+    n, names = _misses(["warmup", "-q"], env)
+    assert n == 0, names
