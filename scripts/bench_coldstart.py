@@ -1,8 +1,9 @@
 """Cold start against warm: whole-process wall times of meshtool commands (issue 17 item 1).
 
-A *cold* run starts with an empty numba compile cache (a fresh ``NUMBA_CACHE_DIR``, so every
-compiled kernel the command uses is compiled in that process); a *warm* run uses a cache the
-same command filled before. Runs are interleaved (cold, warm, cold, warm ...) and the medians
+A *cold* run starts with an empty numba compile cache (a fresh ``NUMBA_CACHE_DIR``: every
+kernel the command uses is compiled in that process, or replaced by its numpy stand-in where
+the mesh is small); a *warm* run uses a cache the same command filled before with the
+stand-ins off (``MESHTOOL_COLD_FACES=0``), so that it runs the compiled kernels. Runs are interleaved (cold, warm, cold, warm ...) and the medians
 are reported with the ratio cold / warm per command, the goal being <= 4 for a 20k-face mesh.
 Each run's wall time and CPU time (user + system of the child process, from
 ``resource.getrusage(RUSAGE_CHILDREN)`` deltas: steadier than wall time on a loaded machine)
@@ -45,9 +46,14 @@ COMMANDS = {
 }
 
 
-def _run(argv, cache_dir, tree=None) -> tuple[float, float]:
-    """(wall seconds, CPU seconds) of one ``meshtool`` process."""
+def _run(argv, cache_dir, tree=None, compile_all=False) -> tuple[float, float]:
+    """(wall seconds, CPU seconds) of one ``meshtool`` process; ``compile_all``: with the
+    numpy stand-ins off (``MESHTOOL_COLD_FACES=0``), so that it compiles every kernel it
+    uses into the cache."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    env.pop("MESHTOOL_COLD_FACES", None)
+    if compile_all:
+        env["MESHTOOL_COLD_FACES"] = "0"
     if tree:
         env["PYTHONPATH"] = os.pathsep.join([tree, *filter(None, [os.environ.get("PYTHONPATH")])])
     with tempfile.TemporaryDirectory() as out:
@@ -99,7 +105,9 @@ def main(argv=None) -> int:
             cold = {t: [] for t in trees}
             warm = {t: [] for t in trees}
             for k, tree in enumerate(trees):
-                _run(COMMANDS[name], Path(root) / f"warm-{name}-{k}", tree)   # fills the cache
+                # fills the warm cache with every kernel compiled, as `meshtool warmup`
+                # would (a run with the stand-ins would leave it empty)
+                _run(COMMANDS[name], Path(root) / f"warm-{name}-{k}", tree, compile_all=True)
             for r in range(ARGS.runs):
                 for k, tree in enumerate(trees):
                     cold[tree].append(_run(COMMANDS[name], Path(root) / f"cold-{name}-{k}-{r}",

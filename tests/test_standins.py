@@ -99,7 +99,7 @@ def meshes(draw):
         n = draw(st.integers(3, 12))
         v = rng.integers(-2, 3, size=(n, 3)).astype(np.float64)
         f = rng.integers(0, n, size=(draw(st.integers(1, 40)), 3))
-    special = draw(st.sampled_from(["none", "nan", "inf", "zero-sign", "repeat"]))
+    special = draw(st.sampled_from(["none", "nan", "inf", "zero-sign", "flat", "repeat"]))
     if special == "nan":
         v[rng.integers(0, len(v))] = np.nan
     elif special == "inf":
@@ -107,14 +107,19 @@ def meshes(draw):
     elif special == "zero-sign":
         v[v == 0] = -0.0
         v[rng.integers(0, len(v))] = 0.0
+    elif special == "flat":                  # a flat mesh, its zero column of both signs
+        v[:, 2] = np.where(rng.random(len(v)) < 0.5, -0.0, 0.0)
     elif special == "repeat":
         f[rng.integers(0, len(f)), 1] = f[rng.integers(0, len(f)), 0]
-    scale = draw(st.sampled_from([1.0, 2.0 ** -500, 2.0 ** 500, 3e-7]))
-    return v * scale + draw(st.sampled_from([0.0, 1e6])), f
+    v = v * draw(st.sampled_from([1.0, 2.0 ** -500, 2.0 ** 500, 3e-7]))
+    if draw(st.booleans()):
+        v = v + 1e6                           # (adding 0.0 would turn -0.0 into 0.0)
+    return v, f
 
 
 @given(meshes())
 @example((np.zeros((3, 3)), np.array([[0, 1, 2]])))
+@example((np.array([[1, 0, -0.0], [0, 1, 0.0], [0, 0, 0.0]]), np.array([[0, 1, 2]])))  # min: -0.0
 @example((np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.zeros((0, 3), np.int64)))
 def test_stand_ins_equal_the_compiled_kernels_bit_for_bit(mesh):
     _assert_same(*mesh)
