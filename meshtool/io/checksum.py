@@ -9,8 +9,6 @@ checksum"); :mod:`meshtool.verify` recomputes it from the file as read.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 __all__ = ["face_geometry_checksum", "parts_checksum", "CHECKSUM_PREFIX", "CHUNK_FACES"]
@@ -24,10 +22,6 @@ CHUNK_FACES = 1 << 14
 _SEEDS = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xD1B54A32D192ED03))
 _CANONICAL_NAN = np.uint32(0x7FC00000)
 
-#: Below this many faces the numpy definition stands in while the compiled kernel is not in
-#: numba's cache (``MESHTOOL_COLD_FACES``, as :data:`meshtool.kernels.criteria_fast.COLD_FACES`;
-#: 0 turns the stand-in off).
-COLD_FACES = int(os.environ.get("MESHTOOL_COLD_FACES", 200_000))
 
 
 def _splitmix(z: np.ndarray) -> np.ndarray:
@@ -95,7 +89,7 @@ def _sums(faces, positions, vertex_normals, corner_normals):
         raise ValueError(f"{n} faces but {len(cn)} faces of corner normals")
     if faces.dtype not in (np.int32, np.int64):
         faces = faces.astype(np.int64)
-    if n >= COLD_FACES or _compiled_ready(faces, pos, vn, cn):
+    if not _cold(faces, pos, vn, cn):
         return (n, *_compiled_sums(faces, pos, vn, cn))
     if n and (faces.min() < 0 or faces.max() >= len(pos)):
         raise IndexError(f"face indices outside [0, {len(pos)})")
@@ -128,13 +122,14 @@ def _compiled_sums(faces, pos, vn, cn):
     return sums[0], sums[1]
 
 
-def _compiled_ready(faces, pos, vn, cn) -> bool:
-    """Whether the compiled kernel runs without compiling (else the numpy definition, the
-    same integers, stands in for a small mesh: no compile on a cold machine)."""
+def _cold(faces, pos, vn, cn) -> bool:
+    """Whether the numpy definition stands in (the same integers): the compiled kernel is not
+    in numba's cache and the mesh is small (:func:`meshtool.kernels.jit.cold`), so a cold
+    machine compiles nothing for a small bake."""
+    from ..kernels import jit
     from ..kernels.checksum import face_hash_sums
-    from ..kernels.jit import is_ready
-    return is_ready(face_hash_sums, *_bits_args(faces[:0], pos[:0], None if vn is None else
-                                                vn[:0], None if cn is None else cn[:0]))
+    return jit.cold(len(faces), face_hash_sums, *_bits_args(
+        faces[:0], pos[:0], None if vn is None else vn[:0], None if cn is None else cn[:0]))
 
 
 def _numpy_sums(faces, pos, vn, cn):
