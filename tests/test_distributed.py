@@ -92,9 +92,10 @@ def _summary(root: Path) -> dict:
 
 def _no_seconds(files):
     """summary.json's file entries without timings (``effects`` holds the seconds of each
-    effect) and paths (they name other folders)."""
-    return [{k: v for k, v in _strip_seconds(f).items() if k not in ("effects", "input", "output")}
-            for f in files]
+    effect, ``stages`` the seconds and peak memory of each stage of the process that baked
+    it) and paths (they name other folders)."""
+    return [{k: v for k, v in _strip_seconds(f).items()
+             if k not in ("effects", "stages", "input", "output")} for f in files]
 
 
 def test_dask_outputs_are_the_bytes_of_the_local_executor(library, local_run, cluster, tmp_path):

@@ -271,7 +271,7 @@ def test_tiers_highlight_and_extra_primvars(tmp_path, pxr):
     assert list(api.GetPrimvar("meshtool:tier").Get()) == [2, 0]
     tiers = {s.GetPrim().GetName(): list(s.GetIndicesAttr().Get())
              for s in UsdGeom.Subset.GetGeomSubsets(mesh, "face", "meshtool:tier")}
-    assert tiers == {"none": [1], "newton": [], "exact": [0]}
+    assert tiers == {"none": [1], "exact": [0]}          # the classes in use (docs/schema.md)
     assert UsdGeom.Subset.ValidateFamily(mesh, "face", "meshtool:tier") == (True, "")
     assert str(api.GetPrimvar("ids").GetTypeName()) == "int64[]"
     wide = api.GetPrimvar("wide")
