@@ -23,7 +23,6 @@ _SEEDS = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xD1B54A32D192ED03))
 _CANONICAL_NAN = np.uint32(0x7FC00000)
 
 
-
 def _splitmix(z: np.ndarray) -> np.ndarray:
     """splitmix64's finalizer on uint64 arrays (wrapping arithmetic)."""
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)

@@ -402,10 +402,7 @@ _WRITES = {True: OUTPUTS, False: ("eta", "bound")}
 _pool = _jit.pool          # the process's kernel thread pool, shared with the other kernels
 
 
-def _ranges(n: int, parts: int):
-    """``parts`` contiguous (lo, hi) ranges covering [0, n), sizes differing by at most 1."""
-    edges = np.linspace(0, n, parts + 1).round().astype(np.int64)
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+_ranges = _jit.ranges      # contiguous thread ranges, shared with the other kernels
 
 
 def _run(kernel, inputs, n, outs, writes, dtype):
