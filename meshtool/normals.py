@@ -23,6 +23,7 @@ import numpy as np
 
 from .asset import Asset
 from .errors import BadMeshError, BadParameterError, describe_value
+from .kernels.geometry import finite_rows
 from .mesh import Mesh
 
 __all__ = ["compute_normals", "NORMALS_CHOICES", "NormalsPolicy", "DEFAULT_CREASE_ANGLE_DEG",
@@ -234,7 +235,7 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
     crease_angle_deg = effective_crease_angle(crease_angle_deg, normals, has_normals=usable,
                                               format=getattr(raw, "format", None))
 
-    finite = np.isfinite(v).all(axis=1)
+    finite = finite_rows(v)
     if not finite.all():
         touching = int((~finite[f]).any(axis=1).sum()) if len(f) else 0
         warnings.append(f"{int((~finite).sum())} vertices have non-finite coordinates; the "
@@ -285,15 +286,16 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
                 corner = None
 
     if len(f):
-        used = np.zeros(len(v), dtype=bool)
-        used[f.ravel()] = True
-        vbad = np.zeros(len(v), dtype=bool)
         if vertex_normals is not None:
-            vbad = ~np.isfinite(vertex_normals).all(axis=1)
+            vbad = ~finite_rows(vertex_normals)
         else:
-            cbad = ~np.isfinite(corner).all(axis=2)
-            vbad[f[cbad]] = True
-        undefined = used & vbad & finite
+            vbad = np.zeros(len(v), dtype=bool)
+            vbad[f[~np.isfinite(corner).all(axis=2)]] = True
+        undefined = vbad & finite
+        if undefined.any():             # only then the (F, 3) scatter of the used vertices
+            used = np.zeros(len(v), dtype=bool)
+            used[f.ravel()] = True
+            undefined &= used
         if undefined.any():
             faces_hit = int(undefined[f].any(axis=1).sum())
             warnings.append(f"{int(undefined.sum())} vertices have no defined normal (only "

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..asset import Asset
 from ..errors import BadFileError, MeshtoolError, UnsupportedFormatError
+from ..kernels.geometry import finite_rows
 from ..resolve import Resolver
 from . import gltf_read, obj_read, off_read, ply_read, stl_read
 from .base import RawMesh
@@ -122,7 +123,7 @@ def _check(asset: Asset, path: str) -> Asset:
     if n is not None and n.shape != v.shape:
         raise BadFileError(f"normals {n.shape} do not match vertices {v.shape}", path)
     warnings = list(asset.warnings)
-    n_bad = int(np.count_nonzero(~np.isfinite(v).all(axis=1)))
+    n_bad = len(v) - int(np.count_nonzero(finite_rows(v)))
     if n_bad:
         warnings.append(f"{n_bad} vertices with NaN or infinite coordinates")
     return asset.replace(vertices=v, faces=f, normals=n, warnings=tuple(warnings))

@@ -20,6 +20,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .geometry import finite_rows
+
 __all__ = [
     "WEIGHTINGS", "PreparedMesh", "prepare", "unit_rows", "normalized_positions",
     "face_normals", "vertex_normals",
@@ -48,7 +50,7 @@ def unit_rows(vectors) -> tuple[np.ndarray, np.ndarray]:
     v = np.asarray(vectors, dtype=np.float64).reshape(-1, 3)
     with np.errstate(all="ignore"):
         m = np.abs(v).max(axis=1) if len(v) else np.zeros(0)
-        ok = np.isfinite(v).all(axis=1) & (m > 0)
+        ok = finite_rows(v) & (m > 0)
         w = v / np.where(ok, m, 1.0)[:, None]
         n = np.sqrt((w * w).sum(axis=1))
         unit = w / n[:, None]
