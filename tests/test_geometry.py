@@ -117,3 +117,41 @@ def test_vertex_normals_are_the_same_on_any_number_of_threads(monkeypatch, weigh
         monkeypatch.setattr(jit, "get_num_threads", lambda n=n: n)
         assert np.array_equal(kn.vertex_normals(v, f, weighting), one, equal_nan=True)
     assert np.isfinite(one).all(axis=1).mean() > 0.99
+
+
+def test_finite_rows_is_isfinite_all_over_the_row():
+    from meshtool.kernels.geometry import finite_rows
+    a = np.arange(30, dtype=np.float64).reshape(10, 3)
+    for row, col, bad in ((1, 0, np.nan), (3, 1, np.inf), (6, 2, -np.inf), (9, 0, np.nan)):
+        a[row, col] = bad
+    ok = finite_rows(a)
+    assert np.array_equal(ok, np.isfinite(a).all(axis=1)) and ok.sum() == 6
+    assert finite_rows(np.zeros((0, 3))).shape == (0,)
+    assert np.array_equal(finite_rows(a.astype(np.float32)), ok)
+
+
+def test_overlapped_runs_on_another_thread_only_with_two_or_more():
+    """jit.overlapped: with one kernel thread (--jobs 1) the work runs at once on the caller's
+    thread; with more, on a thread of its own whose kernels get one thread fewer; an error
+    reaches whoever asks for the result."""
+    import threading
+
+    from meshtool.kernels import jit
+
+    def where():
+        return threading.current_thread() is threading.main_thread(), jit.get_num_threads()
+
+    with jit.num_threads(1):
+        fut = jit.overlapped(where)
+        assert fut.done() and fut.result() == (True, 1)
+    if jit.max_threads() >= 2:
+        with jit.num_threads(2):
+            assert jit.overlapped(where).result(timeout=30) == (False, 1)
+
+    def fail():
+        raise IndexError("face indices outside [0, 3)")
+
+    for n in (1, 2):
+        with jit.num_threads(n):
+            with pytest.raises(IndexError, match="outside"):
+                jit.overlapped(fail).result(timeout=30)

@@ -229,3 +229,85 @@ def test_shared_meshes_flags_from_stored_normals(src, tmp_path):
     extra = got & may_skip
     assert np.all(face_degenerate(pos, faces)[extra]), np.flatnonzero(extra)[:10]
     assert int(got.sum()) == res.faces_normalize
+
+
+def test_pending_record_value_is_written_after_the_body(tmp_path, baked, monkeypatch):
+    """A Pending record value (the bake's geometry checksum, computed while the body is
+    written) is waited for after the body and ends up in the header: the file is the same
+    bytes as with the value given."""
+    from concurrent.futures import Future
+
+    from meshtool.io import ply_write
+    m, r = baked
+    elements = ply_write._simple_elements(m.vertices, m.faces, r.vertex_normals,
+                                          {"eta": r.eta}, None)
+    value = "x" * 37
+    order = []
+
+    class Late(Future):
+        def result(self, timeout=None):
+            order.append("result")
+            return value
+
+    real_blocks = ply_write._blocks
+
+    def blocks(el, rows):
+        order.append(f"body {el.name}")
+        yield from real_blocks(el, rows)
+
+    monkeypatch.setattr(ply_write, "_blocks", blocks)
+    ply_write.write_elements(tmp_path / "p.ply", elements,
+                             record={"a": 1, "checksum": ply_write.Pending("0" * 37, Late())})
+    assert order == ["body vertex", "body face", "result"]         # waited for last
+    monkeypatch.setattr(ply_write, "_blocks", real_blocks)
+    ply_write.write_elements(tmp_path / "v.ply", elements, record={"a": 1, "checksum": value})
+    assert (tmp_path / "p.ply").read_bytes() == (tmp_path / "v.ply").read_bytes()
+    assert read_ply_record(tmp_path / "p.ply")["checksum"] == value
+    done = Future()
+    done.set_result(value)
+    assert b"".join(bytes(c) for c in ply_write.encode_ply(
+        elements, record={"a": 1, "checksum": ply_write.Pending("0" * 37, done)})) == \
+        (tmp_path / "v.ply").read_bytes()
+
+
+def test_pending_record_value_that_fails_or_changes_length_writes_nothing(tmp_path, baked):
+    from concurrent.futures import Future
+
+    from meshtool.io import ply_write
+    m, r = baked
+    elements = ply_write._simple_elements(m.vertices, m.faces, r.vertex_normals, {}, None)
+    bad = Future()
+    bad.set_exception(IndexError("face indices outside [0, 3)"))
+    with pytest.raises(IndexError, match="outside"):
+        ply_write.write_elements(tmp_path / "f.ply", elements,
+                                 record={"checksum": ply_write.Pending("0" * 5, bad)})
+    longer = Future()
+    longer.set_result("123456")
+    with pytest.raises(ValueError, match="placeholder"):
+        ply_write.write_elements(tmp_path / "g.ply", elements,
+                                 record={"checksum": ply_write.Pending("0" * 5, longer)})
+    assert sorted(p.name for p in tmp_path.iterdir()) == []     # no output, no temp file
+
+
+def test_bake_on_two_threads_writes_the_bytes_of_one(tmp_path):
+    """The geometry checksum is computed during the write on two threads (overlapped), inline
+    on one: the same file, and its record's checksum is the one of the stored geometry."""
+    from meshtool.bench.bake import write_input_ply
+    from meshtool.io.checksum import face_geometry_checksum
+    from meshtool.kernels import jit
+    import plyfile
+    src = tmp_path / "in.ply"
+    write_input_ply(src, 5000)
+    outs = []
+    for n in (1, 2):
+        with jit.num_threads(n):
+            m = meshtool.load(src)
+            outs.append(tmp_path / f"o{n}.ply")
+            meshtool.save(bake(m), outs[-1])
+    assert outs[0].read_bytes() == outs[1].read_bytes()
+    ply = plyfile.PlyData.read(str(outs[1]))
+    v = ply["vertex"]
+    pos = np.stack([v["x"], v["y"], v["z"]], axis=1)
+    nrm = np.stack([v["nx"], v["ny"], v["nz"]], axis=1)
+    faces = np.stack(ply["face"]["vertex_indices"])
+    assert read_ply_record(outs[1])["checksum"] == face_geometry_checksum(faces, pos, nrm)

@@ -249,12 +249,23 @@ def _save_ply(result: BakeResult, asset: Asset, path, record) -> tuple:
         vertices = asset.vertices[rows]
     cols = _face_columns(result.eta, result.bound, result.normalize, result.highlight,
                          result.tier)
-    record = {**_tier_record(record, result),
-              "checksum": face_geometry_checksum(faces, vertices, vn)}   # for verify
+    record = {**_tier_record(record, result),                # the checksum (for verify),
+              "checksum": _checksum_while_writing(faces, vertices, vn)}   # during the write
     report = write_asset_ply(path, asset, vertices=vertices, vertex_normals32=vn, faces=faces,
                              face_columns=cols, vertex_rows=rows, record=record,
                              face_dtypes=_PLY_FACE_DTYPES)
     return report, dict(record.get("stats") or {}), result.normalize
+
+
+def _checksum_while_writing(faces, vertices, vn):
+    """The record's geometry checksum, computed on another thread while the PLY body is
+    written (:class:`meshtool.io.ply_write.Pending`; at 21M faces it took 0.33 s of the
+    write's 1.2 s on two threads)."""
+    from ..io.checksum import checksum_placeholder
+    from ..io.ply_write import Pending
+    from ..kernels.jit import overlapped
+    return Pending(checksum_placeholder(len(faces)),
+                   overlapped(face_geometry_checksum, faces, vertices, vn))
 
 
 def _save_ply_world(result: BakeResult, asset: Asset, path, record) -> tuple:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_geometry_checksum", "parts_checksum", "CHECKSUM_PREFIX", "CHUNK_FACES"]
+__all__ = ["face_geometry_checksum", "parts_checksum", "checksum_placeholder", "CHECKSUM_PREFIX",
+           "CHUNK_FACES"]
 
 #: Prefix of the checksum string (the version of its definition).
 CHECKSUM_PREFIX = "meshtool-faces-1:"
@@ -63,6 +64,11 @@ def face_geometry_checksum(faces, positions, vertex_normals=None, corner_normals
         deliberate forgery). Computed :data:`CHUNK_FACES` faces at a time.
     """
     return parts_checksum([(faces, positions, vertex_normals, corner_normals)])
+
+
+def checksum_placeholder(n_faces: int) -> str:
+    """A string as long as the checksum of ``n_faces`` faces (its 32 hex digits zeros)."""
+    return f"{CHECKSUM_PREFIX}{int(n_faces)}:{'0' * 32}"
 
 
 def parts_checksum(parts) -> str:

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import BadMeshError
 
-__all__ = ["PlyProperty", "PlyElement", "encode_ply", "write_elements", "ply_bytes",
+__all__ = ["PlyProperty", "PlyElement", "Pending", "encode_ply", "write_elements", "ply_bytes",
            "write_ply", "read_ply_record", "RECORD_PREFIX", "FACE_PROPERTIES", "PLY_TYPE_NAMES"]
 
 #: Header comment carrying the bake record (parameters, input stamp, statistics) as JSON.
@@ -124,6 +124,35 @@ class PlyElement:
             if p.counts is not None and self.rows is not None:
                 raise BadMeshError(f"{self.name} property {p.names[0]!r}: a ragged list with "
                                    "row selection is not supported")
+
+
+@dataclass(frozen=True, eq=False)
+class Pending:
+    """A top-level record value that is still being computed while the body is written.
+
+    ``placeholder`` has exactly the length the value will have (the geometry checksum's
+    ``"meshtool-faces-1:F:"`` + 32 hex digits): the header is written with it, and once the
+    body is written, again with ``future.result()`` at the same offset, before the file is
+    synced and renamed into place.
+    """
+
+    placeholder: str
+    future: object          #: concurrent.futures.Future of a str
+
+
+def _settled(record, final: bool):
+    """The record with each :class:`Pending` value as its placeholder or its result."""
+    if record is None or not any(isinstance(v, Pending) for v in record.values()):
+        return record
+    out = {}
+    for k, v in record.items():
+        if isinstance(v, Pending):
+            v = v.future.result() if final else v.placeholder
+            if final and len(v) != len(record[k].placeholder):   # pragma: no cover - a bug
+                raise ValueError(f"record value {k!r} is {len(v)} characters, its placeholder "
+                                 f"{len(record[k].placeholder)}")
+        out[k] = v
+    return out
 
 
 def _header(elements, comments, record) -> bytes:
@@ -256,26 +285,36 @@ def encode_ply(elements, *, comments=(), record=None) -> list:
     """
     for el in elements:
         el.check()
-    return [_header(elements, comments, record),
+    return [_header(elements, comments, _settled(record, True)),
             *(bytes(b) for el in elements for b in _blocks(el, None))]
 
 
 def write_elements(path, elements, *, comments=(), record=None) -> int:
     """Write :func:`encode_ply`'s file to ``path`` atomically (temporary file, fsync,
-    rename), packing :data:`WRITE_ROWS` records at a time. Returns the size in bytes."""
+    rename), packing :data:`WRITE_ROWS` records at a time. Returns the size in bytes.
+
+    A :class:`Pending` value of ``record`` is waited for after the body is written (the
+    header is then rewritten in place with it), so that computing it overlaps the write."""
     from .atomic import atomic_path
     for el in elements:
         el.check()
     size = 0
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            head = _header(elements, comments, record)
+            head = _header(elements, comments, _settled(record, False))
             fh.write(head)
             size += len(head)
             for el in elements:
                 for block in _blocks(el, WRITE_ROWS):
                     fh.write(block)
                     size += len(block)
+            final = _settled(record, True)
+            if final is not record:          # Pending values: the header again, same length
+                again = _header(elements, comments, final)
+                if len(again) != len(head):  # pragma: no cover - guarded by _settled
+                    raise ValueError("the PLY header changed length")
+                fh.seek(0)
+                fh.write(again)
     return size
 
 

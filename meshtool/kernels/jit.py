@@ -14,13 +14,14 @@ which is set to the same number.
 import contextlib
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numba
 from numba.core import sigutils
 from numba.core.compiler_lock import global_compiler_lock
 
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+
 
 _local = threading.local()
 
@@ -152,3 +153,28 @@ def run_ranges(work, n: int) -> list:
     if len(parts) <= 1:
         return [work(lo, hi) for lo, hi in parts]
     return [fut.result() for fut in [pool().submit(work, lo, hi) for lo, hi in parts]]
+
+
+def overlapped(fn, *args) -> Future:
+    """``fn(*args)`` on a thread of its own while the caller goes on (a write), as a Future.
+
+    Only where this thread's kernels may use two threads or more: the new thread's kernels
+    get one thread fewer (the caller keeps a core); otherwise ``fn`` runs here, now, and the
+    Future is already done (``--jobs 1`` stays one core).
+    """
+    fut: Future = Future()
+    n = get_num_threads()
+
+    def run():
+        if n > 1:
+            _local.n = n - 1
+        try:
+            fut.set_result(fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for it
+            fut.set_exception(exc)
+
+    if n > 1:
+        threading.Thread(target=run, name="meshtool-overlapped", daemon=True).start()
+    else:
+        run()
+    return fut
