@@ -135,3 +135,29 @@ def test_warmup_command_line():
     assert "warmup: bake" in r.output and "warmup: done in" in r.output
     r = CliRunner().invoke(cli, ["warmup", "--commands", "bake", "-q"])
     assert r.exit_code == 0 and r.output == ""
+
+
+def test_numba_starts_without_importing_scipy_linalg_and_dot_still_compiles():
+    """meshtool.kernels.jit answers numba's import-time BLAS probe by whether scipy is
+    installed (0.14 s of every command's start went to importing scipy.linalg for it): no
+    scipy.linalg after loading a cached kernel, numba still believes BLAS is there, and a
+    compiled np.dot imports scipy when it is compiled and gives numpy's answer."""
+    code = textwrap.dedent("""
+        import sys
+        import numpy as np
+        from meshtool.kernels import jit
+        from meshtool.kernels.geometry import face_areas
+        from numba.core.registry import cpu_target
+        cpu_target.target_context.refresh()          # what the first cached kernel does
+        face_areas(np.eye(3), np.array([[0, 1, 2]]))
+        import numba.np.arraymath as am
+        print("linalg" if "scipy.linalg" in sys.modules else "no-linalg", am._HAVE_BLAS)
+        import numba
+        dot = numba.njit(lambda a, b: np.dot(a, b))
+        a = np.arange(6.0).reshape(2, 3)
+        assert np.array_equal(dot(a, a.T), a @ a.T)
+        print("dot ok", "scipy.linalg" in sys.modules)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split("\n")
+    assert out[0] == "no-linalg True" and out[1] == "dot ok True"

@@ -23,6 +23,32 @@ from numba.core.compiler_lock import global_compiler_lock
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
 
+def _import_arraymath_without_scipy() -> None:
+    """Import ``numba.np.arraymath`` (numba's first compile or cache load does) with its
+    import-time BLAS probe answered by whether scipy is installed, not by importing
+    ``scipy.linalg`` (0.14 s of every command's start, for ``np.dot`` in compiled code, which
+    meshtool's kernels do not use). numba's own ``ensure_blas`` is left as it is: a kernel
+    that does use ``np.dot`` imports scipy when it is compiled, as before."""
+    import importlib.util
+    try:
+        from numba.np import linalg
+        original = linalg.ensure_blas
+    except (ImportError, AttributeError):  # pragma: no cover - another numba
+        return
+
+    def probe():
+        if importlib.util.find_spec("scipy") is None:
+            raise ImportError("scipy 0.16+ is required for linear algebra")
+
+    linalg.ensure_blas = probe
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        linalg.ensure_blas = original
+
+
+_import_arraymath_without_scipy()
+
 _local = threading.local()
 
 #: Below this many faces, a kernel that is not compiled yet (neither in memory nor in numba's
