@@ -4,11 +4,12 @@ Three measurements, each of whole processes (interpreter start and imports inclu
 user sees them):
 
 1. ``io``: on a binary PLY of about 1M faces, the wall time of ``meshtool bake FILE -o DIR``
+   (its default: the kernels on every core) and of the same with ``--jobs 1`` (one core)
    against, in the same run, a process that only loads the same file with trimesh
    (``process=False``) and writes it back with trimesh's ``export_ply`` including the same face
    properties (eta, bound, normalize, quality as float32) and vertex normals (given, not
-   computed): the bare I/O. Repeats are interleaved; medians are reported. Target: bake at
-   most 1.5x the bare I/O.
+   computed): the bare I/O, which runs on one core. Repeats are interleaved; medians are
+   reported. Targets (issue 13): at most 1.0x the bare I/O at 1.3M faces, 0.6x at 21M.
 2. ``jobs``: a folder of 20 meshes baked with ``--jobs 1`` and with ``--jobs 2``. Target: at
    least 1.7x (needs two free cores).
 3. ``memory``: peak resident memory (``ru_maxrss`` of the bake process) per face on a mesh of
@@ -114,33 +115,46 @@ def _timed(cmd) -> float:
 
 def _bake_cmd(inputs, out, jobs=1):
     # --crease-angle none: the smooth bumpy sphere's angle-weighted normals, one per vertex,
-    # as the bare I/O writes them (the default 30 degree split would add a few vertices)
+    # as the bare I/O writes them (the default 30 degree split would add a few vertices).
+    # jobs=None: the command's default (every core)
     return [sys.executable, "-m", "meshtool", "bake", *map(str, inputs), "-o", str(out), "-q",
-            "--overwrite", "--jobs", str(jobs), "--crease-angle", "none"]
+            "--overwrite", *(() if jobs is None else ("--jobs", str(jobs))),
+            "--crease-angle", "none"]
+
+
+def io_target(n_faces: int) -> float:
+    """Issue 13's target ratio of the bake to the bare I/O: 1.0x up to 1.3M faces, 0.6x from
+    21M faces (at least 5M faces: 0.6x, where the bare I/O dominates)."""
+    return 1.0 if n_faces < 5_000_000 else 0.6
 
 
 def bench_io(work: Path, n_faces: int, repeats: int) -> dict:
     src = work / "io_input.ply"
     n = write_input_ply(src, n_faces)
-    bake_t, bare_t, bake_c, bare_c = [], [], [], []
-    bare_cmd = [sys.executable, "-c", _BARE_IO, str(src), str(work / "io_bare.ply")]
-    _timed(_bake_cmd([src], work / "io_out"))            # warm: numba cache, page cache
-    _timed(bare_cmd)
+    runs = {"bake": ([], []), "bake_jobs1": ([], []), "bare_io": ([], [])}
+    cmds = {"bake": _bake_cmd([src], work / "io_out", None),
+            "bake_jobs1": _bake_cmd([src], work / "io_out1", 1),
+            "bare_io": [sys.executable, "-c", _BARE_IO, str(src), str(work / "io_bare.ply")]}
+    for cmd in cmds.values():                          # warm: numba cache, page cache
+        _timed(cmd)
     for _ in range(repeats):
-        for cmd, wall, cpu in ((_bake_cmd([src], work / "io_out"), bake_t, bake_c),
-                               (bare_cmd, bare_t, bare_c)):
+        for key, cmd in cmds.items():
             w, c = _timed_cpu(cmd)
-            wall.append(w)
-            cpu.append(c)
-    b, io = statistics.median(bake_t), statistics.median(bare_t)
-    bc, ioc = statistics.median(bake_c), statistics.median(bare_c)
-    # both processes run one compute thread (--jobs 1), so their CPU seconds are the wall
+            runs[key][0].append(w)
+            runs[key][1].append(c)
+    med = {k: (statistics.median(w), statistics.median(c)) for k, (w, c) in runs.items()}
+    (b, bc), (b1, b1c), (io, ioc) = med["bake"], med["bake_jobs1"], med["bare_io"]
+    # the bare I/O and --jobs 1 run one compute thread, so their CPU seconds are the wall
     # time a quiet machine would show; on a loaded one they are the steadier comparison
-    return {"faces": n, "bake_s": b, "bare_io_s": io, "ratio": b / io, "target_ratio": 1.5,
-            "bake_cpu_s": bc, "bare_io_cpu_s": ioc, "cpu_ratio": bc / ioc,
-            "bake_runs_s": bake_t, "bare_io_runs_s": bare_t,
-            "bake_runs_cpu_s": bake_c, "bare_io_runs_cpu_s": bare_c,
-            "stages": _stages(work / "io_out"),
+    return {"faces": n, "bake_s": b, "bake_jobs1_s": b1, "bare_io_s": io, "ratio": b / io,
+            "ratio_jobs1": b1 / io, "target_ratio": io_target(n),
+            "bake_cpu_s": bc, "bake_jobs1_cpu_s": b1c, "bare_io_cpu_s": ioc,
+            "cpu_ratio_jobs1": b1c / ioc,
+            "bake_runs_s": runs["bake"][0], "bake_jobs1_runs_s": runs["bake_jobs1"][0],
+            "bare_io_runs_s": runs["bare_io"][0],
+            "bake_runs_cpu_s": runs["bake"][1], "bake_jobs1_runs_cpu_s": runs["bake_jobs1"][1],
+            "bare_io_runs_cpu_s": runs["bare_io"][1],
+            "stages": _stages(work / "io_out"), "stages_jobs1": _stages(work / "io_out1"),
             "output_bytes": (work / "io_out" / "io_input.ply").stat().st_size,
             "bare_output_bytes": (work / "io_bare.ply").stat().st_size}
 
@@ -165,7 +179,7 @@ def bench_jobs(work: Path, n_meshes: int, n_faces: int, repeats: int) -> dict:
 def bench_memory(work: Path, n_faces: int) -> dict:
     src = work / "mem_input.ply"
     n = write_input_ply(src, n_faces)
-    r = subprocess.run([sys.executable, "-c", _PEAK, *_bake_cmd([src], work / "mem_out")],
+    r = subprocess.run([sys.executable, "-c", _PEAK, *_bake_cmd([src], work / "mem_out", None)],
                        capture_output=True, text=True, env=_env())
     peak, rc = r.stdout.split()
     if int(rc) != 0:
@@ -189,9 +203,9 @@ def _stages(outdir: Path) -> dict:
         return {}
 
 
-def _print_stages(stages: dict, faces: int) -> None:
+def _print_stages(stages: dict, faces: int, what: str = "") -> None:
     if stages:
-        print("       stages (last run): " + ", ".join(
+        print(f"       stages{' of ' + what if what else ''} (last run): " + ", ".join(
             f"{k} {v['seconds']:.2f} s (peak {v['peak_rss_bytes'] / faces:.0f} B/face)"
             for k, v in stages.items()))
 
@@ -230,8 +244,11 @@ def _print(res: dict) -> None:
         r = res["io"]
         print(f"io     {r['faces']:,} faces: bake {r['bake_s']:.2f} s, bare trimesh I/O "
               f"{r['bare_io_s']:.2f} s -> {r['ratio']:.2f}x (target <= {r['target_ratio']}x); "
-              f"CPU {r['bake_cpu_s']:.2f} s vs {r['bare_io_cpu_s']:.2f} s -> {r['cpu_ratio']:.2f}x")
+              f"--jobs 1 {r['bake_jobs1_s']:.2f} s -> {r['ratio_jobs1']:.2f}x (CPU "
+              f"{r['bake_jobs1_cpu_s']:.2f} s vs {r['bare_io_cpu_s']:.2f} s -> "
+              f"{r['cpu_ratio_jobs1']:.2f}x)")
         _print_stages(r.get("stages"), r["faces"])
+        _print_stages(r.get("stages_jobs1"), r["faces"], "--jobs 1")
     if "jobs" in res:
         r = res["jobs"]
         print(f"jobs   {r['meshes']} meshes, {r['faces_total']:,} faces: --jobs 1 {r['jobs1_s']:.2f} s, "
