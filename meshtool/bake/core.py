@@ -335,7 +335,7 @@ def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStat
     skip_area = float(np.add.reduce(areas, where=skip)) if n else 0.0  # no BLAS (np.dot)
     del areas
     finite = np.isfinite(eta)
-    eta_f = eta[finite]
+    eta_f = eta if finite.all() else eta[finite]      # no (F,) copy in the usual case
     return BakeStats(
         faces=n, vertices=mesh.n_vertices, faces_normalize=n_norm, faces_skip=n - n_norm,
         skip_rate=(n - n_norm) / n if n else 0.0,

@@ -328,9 +328,11 @@ def _vertex_normal_kernel():
         @nb.njit(cache=True, nogil=True)
         def kernel(v, f, valid, mode, lo, hi, out):  # pragma: no cover - compiled
             # the vertices [lo, hi) only: every face in file order, its corners in that range
-            # accumulated (so each vertex sums its faces in face order, whatever the range)
+            # accumulated (so each vertex sums its faces in face order, whatever the range),
+            # in out[lo:hi] itself (no second (V, 3) array), then made unit there
             nv = hi - lo
-            acc = np.zeros((nv, 3))
+            acc = out[lo:hi]
+            acc[:] = 0.0
             used = np.zeros(nv, dtype=np.bool_)
             for i in range(f.shape[0]):
                 ia, ib, ic = f[i, 0], f[i, 1], f[i, 2]
@@ -387,7 +389,6 @@ def _vertex_normal_kernel():
                     acc[t, 2] += w * nz
                     used[t] = True
             for t in range(nv):
-                k = lo + t
                 x, y, z = acc[t, 0], acc[t, 1], acc[t, 2]
                 m = max(abs(x), abs(y), abs(z))
                 if used[t] and m > 0.0 and np.isfinite(m):
@@ -395,13 +396,13 @@ def _vertex_normal_kernel():
                     y /= m
                     z /= m
                     ln = np.sqrt(x * x + y * y + z * z)
-                    out[k, 0] = x / ln
-                    out[k, 1] = y / ln
-                    out[k, 2] = z / ln
+                    acc[t, 0] = x / ln
+                    acc[t, 1] = y / ln
+                    acc[t, 2] = z / ln
                 else:
-                    out[k, 0] = np.nan
-                    out[k, 1] = np.nan
-                    out[k, 2] = np.nan
+                    acc[t, 0] = np.nan
+                    acc[t, 1] = np.nan
+                    acc[t, 2] = np.nan
         _VN_KERNEL = kernel
     return _VN_KERNEL
 
