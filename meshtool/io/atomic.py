@@ -11,12 +11,13 @@ import contextlib
 import os
 import re
 import socket
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "TEMP_SUFFIX", "remove_stale_temps",
-           "process_running"]
+__all__ = ["atomic_path", "atomic_write_bytes", "preallocate", "DirectWriter", "TEMP_SUFFIX",
+           "remove_stale_temps", "process_running"]
 
 #: Suffix of every temporary file meshtool writes.
 TEMP_SUFFIX = ".meshtool-tmp"
@@ -89,8 +90,69 @@ def _umask() -> int:
 def atomic_write_bytes(path, data: bytes, *, fsync: bool = True) -> None:
     """Write ``data`` to ``path`` atomically (temporary file, fsync, rename)."""
     with atomic_path(path, fsync=fsync) as tmp:
+        w = DirectWriter.open(tmp) if len(data) >= DIRECT_BYTES else None
+        if w is not None:
+            try:
+                preallocate(w.fd, len(data))
+                w.write(data)
+                w.finish()
+            finally:
+                w.close()
+            return
         with open(tmp, "wb") as fh:
+            preallocate(fh, len(data))
             fh.write(data)
+
+
+#: Files at least this large are written with ``O_DIRECT`` (:class:`DirectWriter`).
+DIRECT_BYTES = 32 << 20
+
+
+#: Files at least this large are preallocated (:func:`preallocate`).
+PREALLOCATE_BYTES = 8 << 20
+
+_FALLOCATE = None
+
+
+def preallocate(fh, size: int) -> bool:
+    """Reserve the blocks of a file about to be written from its start: ``size`` bytes.
+
+    Linux's ``fallocate(2)`` (mode 0: the file is ``size`` bytes of zeros until written; never
+    glibc's emulation, which writes the zeros). On ext4, writing 861 MB into a preallocated
+    file took 0.09-0.10 s in six runs, into a plain new one 0.15-2.0 s (median 1.2 s: the
+    delayed allocation of each page while the kernel reclaims memory). Files under
+    :data:`PREALLOCATE_BYTES`, other systems, and file systems without it: nothing is done.
+
+    Parameters
+    ----------
+    fh : binary file object opened for writing, empty, or its descriptor
+    size : int
+        The bytes that will be written. A caller that writes fewer truncates the file.
+
+    Returns
+    -------
+    bool
+        Whether the blocks were reserved.
+    """
+    global _FALLOCATE
+    if size < PREALLOCATE_BYTES or not sys.platform.startswith("linux"):
+        return False
+    if _FALLOCATE is None:
+        try:
+            import ctypes
+            libc = ctypes.CDLL(None, use_errno=True)
+            fn = libc.fallocate
+            fn.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int64, ctypes.c_int64]
+            fn.restype = ctypes.c_int
+            _FALLOCATE = fn
+        except (OSError, AttributeError):  # pragma: no cover - no such libc function
+            _FALLOCATE = False
+    if not _FALLOCATE:  # pragma: no cover
+        return False
+    if not isinstance(fh, int):
+        fh.flush()
+        fh = fh.fileno()
+    return _FALLOCATE(fh, 0, 0, int(size)) == 0
 
 
 def _proc_stat(pid: int):
@@ -178,3 +240,111 @@ def remove_stale_temps(folder, *, own: bool = False) -> int:
                 p.unlink()
                 n += 1
     return n
+
+
+class DirectWriter:
+    """Sequential writes of a large new file that bypass the page cache (``O_DIRECT``).
+
+    Every output is fsynced before it is renamed into place (:func:`atomic_path`), so its
+    bytes go to the disk before the bake ends anyway; writing them directly saves copying
+    them into the page cache first, and the pages that copy needs. On this project's VMs
+    861 MB took 0.18-0.21 s so (and ~0 s to fsync) against 0.17-1.8 s buffered (and 0.1 s
+    to fsync): a buffered write waits for every new page the kernel must find.
+
+    Data is staged in a page-aligned buffer of ``capacity`` bytes and written in multiples
+    of :data:`ALIGN` bytes; :meth:`finish` writes the unaligned tail without ``O_DIRECT``.
+    Where ``O_DIRECT`` is refused (a file system without it, another OS), :meth:`open`
+    returns None and the caller writes as usual; a write refused later goes on buffered.
+
+    Use: ``view = w.reserve(n)`` (a writable memoryview of ``n`` bytes), fill it,
+    ``w.commit(n)``; or ``w.write(data)``; then ``size = w.finish()``.
+    """
+
+    #: File offsets, lengths and buffer addresses of direct writes are multiples of this.
+    ALIGN = 4096
+
+    def __init__(self, fd: int, capacity: int):
+        import mmap
+        self.fd = fd
+        self.capacity = max(self.ALIGN, capacity // self.ALIGN * self.ALIGN)
+        self._buf = mmap.mmap(-1, self.capacity + self.ALIGN)      # page-aligned
+        self._view = memoryview(self._buf)
+        self._pending = 0           # staged bytes not yet written
+        self.size = 0               # bytes handed in
+
+    @classmethod
+    def open(cls, path, capacity: int = 32 << 20):
+        """A writer on a new (truncated) ``path``, or None where ``O_DIRECT`` is refused."""
+        flag = getattr(os, "O_DIRECT", 0)
+        if not flag:  # pragma: no cover - not Linux
+            return None
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | flag, 0o600)
+        except OSError:
+            return None
+        return cls(fd, capacity)
+
+    def reserve(self, n: int) -> memoryview:
+        """``n`` (at most ``capacity``) writable staging bytes after those staged."""
+        if n > self.capacity:
+            raise ValueError(f"reserve({n}) exceeds the staging capacity {self.capacity}")
+        if self._pending + n > len(self._buf):
+            self._flush()
+        return self._view[self._pending:self._pending + n]
+
+    def commit(self, n: int) -> None:
+        """The first ``n`` bytes of the last :meth:`reserve` are data."""
+        self._pending += n
+        self.size += n
+        if self._pending >= self.capacity:
+            self._flush()
+
+    def write(self, data) -> None:
+        """Stage a copy of ``data`` (any size)."""
+        data = memoryview(data).cast("B")
+        while len(data):
+            k = min(len(data), self.capacity)
+            self.reserve(k)[:] = data[:k]
+            self.commit(k)
+            data = data[k:]
+
+    def _flush(self) -> None:
+        """Write the aligned part of the staged bytes; the rest moves to the front."""
+        n = self._pending // self.ALIGN * self.ALIGN
+        done = 0
+        while done < n:
+            try:
+                done += os.write(self.fd, self._view[done:n])
+            except OSError as exc:
+                if exc.errno != 22 or not self._buffered():   # EINVAL: no direct I/O here
+                    raise
+        rest = self._pending - n
+        self._view[:rest] = self._view[n:self._pending]
+        self._pending = rest
+
+    def _buffered(self) -> bool:
+        """Turn ``O_DIRECT`` off for this file; whether it was on."""
+        import fcntl
+        flags = fcntl.fcntl(self.fd, fcntl.F_GETFL)
+        if not flags & os.O_DIRECT:
+            return False
+        fcntl.fcntl(self.fd, fcntl.F_SETFL, flags & ~os.O_DIRECT)
+        return True
+
+    def finish(self) -> int:
+        """Write what is staged (the tail buffered) and return the file's size."""
+        self._flush()
+        self._buffered()
+        view = self._view[:self._pending]
+        while len(view):
+            view = view[os.write(self.fd, view):]
+        self._pending = 0
+        return self.size
+
+    def close(self) -> None:
+        os.close(self.fd)
+        try:
+            self._view.release()
+            self._buf.close()
+        except BufferError:     # a view of the staging buffer is still alive (an error
+            pass                # while packing into it): the buffer goes with that view

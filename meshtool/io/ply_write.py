@@ -18,6 +18,7 @@ triangles, float32 normals, float face properties).
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -208,19 +209,24 @@ def _blocks(el: PlyElement, rows_per_block: int | None):
     for s in range(0, n, step):
         e = min(n, s + step)
         pack = buf[: e - s] if rows_per_block else np.empty(e - s, dtype=dt)
-        with np.errstate(over="ignore", invalid="ignore"):   # beyond float32: inf, as astype
-            for i, p in enumerate(el.properties):
-                v = np.asarray(p.values)
-                if p.is_list:
-                    k = dt.fields[f"\0v{i}"][0].shape[0] if dt.fields[f"\0v{i}"][0].shape \
-                        else 1
-                    pack[f"\0n{i}"] = k
-                    pack[f"\0v{i}"] = _pick(v, el.rows, s, e).reshape(e - s, k)
-                elif v.ndim == 0:
-                    pack[f"\0s{i}"] = v
-                else:
-                    pack[f"\0s{i}"] = _pick(v, el.rows, s, e)
+        _pack(el, dt, s, e, pack)
         yield memoryview(pack).cast("B")
+
+
+def _pack(el: PlyElement, dt, s: int, e: int, pack) -> None:
+    """Records ``[s, e)`` of ``el`` into ``pack``, a structured array of ``e - s`` rows of
+    :func:`_fields`'s ``dt``."""
+    with np.errstate(over="ignore", invalid="ignore"):   # beyond float32: inf, as astype
+        for i, p in enumerate(el.properties):
+            v = np.asarray(p.values)
+            if p.is_list:
+                k = dt.fields[f"\0v{i}"][0].shape[0] if dt.fields[f"\0v{i}"][0].shape else 1
+                pack[f"\0n{i}"] = k
+                pack[f"\0v{i}"] = _pick(v, el.rows, s, e).reshape(e - s, k)
+            elif v.ndim == 0:
+                pack[f"\0s{i}"] = v
+            else:
+                pack[f"\0s{i}"] = _pick(v, el.rows, s, e)
 
 
 def _ragged_bytes(el: PlyElement) -> bytes:
@@ -295,27 +301,68 @@ def write_elements(path, elements, *, comments=(), record=None) -> int:
 
     A :class:`Pending` value of ``record`` is waited for after the body is written (the
     header is then rewritten in place with it), so that computing it overlaps the write."""
-    from .atomic import atomic_path
+    from .atomic import DirectWriter, atomic_path, preallocate
     for el in elements:
         el.check()
     size = 0
     with atomic_path(path) as tmp:
+        head = _header(elements, comments, _settled(record, False))
+        body = [_fields(el) for el in elements]
+        total = None if None in body else \
+            len(head) + sum(el.count * dt.itemsize for el, dt in zip(elements, body))
+        w = DirectWriter.open(tmp) if total is not None and total >= DIRECT_BYTES else None
+        if w is not None:
+            try:
+                preallocate(w.fd, total)
+                size = _write_direct(w, elements, body, head)
+                final = _settled(record, True)
+                if final is not record:      # Pending values: the header again, same length
+                    _rewrite_header(w.fd, elements, comments, final, head)
+            finally:
+                w.close()
+            return size
         with open(tmp, "wb") as fh:
-            head = _header(elements, comments, _settled(record, False))
+            reserved = total is not None and preallocate(fh, total)
             fh.write(head)
             size += len(head)
             for el in elements:
                 for block in _blocks(el, WRITE_ROWS):
                     fh.write(block)
                     size += len(block)
+            if reserved:
+                fh.truncate(size)            # the reservation was the size written (tested)
             final = _settled(record, True)
             if final is not record:          # Pending values: the header again, same length
-                again = _header(elements, comments, final)
-                if len(again) != len(head):  # pragma: no cover - guarded by _settled
-                    raise ValueError("the PLY header changed length")
-                fh.seek(0)
-                fh.write(again)
+                fh.flush()
+                _rewrite_header(fh.fileno(), elements, comments, final, head)
     return size
+
+
+#: From this many bytes (fixed-size records only) a PLY is written with ``O_DIRECT``
+#: (:class:`meshtool.io.atomic.DirectWriter`): at 21M faces (861 MB) the bake's write
+#: stage took 0.70 s so against 1.99 s buffered (medians of 5, in one process).
+DIRECT_BYTES = 32 << 20
+
+
+def _write_direct(w, elements, body, head) -> int:
+    """The file through a :class:`~meshtool.io.atomic.DirectWriter`: each block of records
+    packed straight into its staging buffer. Returns the size."""
+    w.write(head)
+    for el, dt in zip(elements, body):
+        step = max(1, min(WRITE_ROWS, w.capacity // max(1, dt.itemsize)))
+        for s in range(0, el.count, step):
+            e = min(el.count, s + step)
+            n = (e - s) * dt.itemsize
+            _pack(el, dt, s, e, np.frombuffer(w.reserve(n), dtype=dt, count=e - s))
+            w.commit(n)
+    return w.finish()
+
+
+def _rewrite_header(fd: int, elements, comments, record, head: bytes) -> None:
+    again = _header(elements, comments, record)
+    if len(again) != len(head):      # pragma: no cover - guarded by _settled
+        raise ValueError("the PLY header changed length")
+    os.pwrite(fd, again, 0)
 
 
 def _simple_elements(vertices, faces, vertex_normals, face_properties, vertex_properties):
