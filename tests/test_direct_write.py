@@ -1,6 +1,7 @@
-"""Large outputs are written with O_DIRECT (meshtool.io.atomic.DirectWriter): the same bytes
-as the buffered writer for any record size and staging capacity, a file system that refuses
-direct I/O at open or at a write gets the buffered path, and the atomic protocol holds."""
+"""Large files: outputs are written with O_DIRECT (meshtool.io.atomic.DirectWriter), the same
+bytes as the buffered writer for any record size and staging capacity, a file system that
+refuses direct I/O at open or at a write gets the buffered path, and the atomic protocol holds;
+large PLY inputs are memory-mapped (meshtool.resolve.read_file_view), read as from bytes."""
 
 from __future__ import annotations
 
@@ -166,3 +167,63 @@ def test_bake_output_is_the_same_direct_or_buffered(tmp_path, monkeypatch):
     assert (tmp_path / "b.ply").read_bytes() == (tmp_path / "d.ply").read_bytes()
     assert oct((tmp_path / "d.ply").stat().st_mode & 0o777) == \
         oct((tmp_path / "b.ply").stat().st_mode & 0o777)
+
+
+def _asset_arrays(asset):
+    out = {"vertices": asset.vertices, "faces": asset.faces, "normals": asset.normals}
+    for a in asset.attributes:
+        out[f"{a.domain}:{a.name}"] = a.values
+        if a.counts is not None:
+            out[f"{a.domain}:{a.name}:counts"] = a.counts
+    return out, list(asset.comments), list(asset.warnings)
+
+
+@pytest.mark.parametrize("make", ["meshlab_ascii", "meshlab_binary", "lists", "hardcase"])
+def test_mapped_ply_reads_as_read_bytes(tmp_path, monkeypatch, make):
+    """The PLY reader on a memory map (any file from MAP_BYTES) gives the asset it gives on
+    the file's bytes: every array, comment and warning."""
+    import asset_fixtures as af
+    import hardcases as hc
+    from meshtool import resolve
+    from meshtool.io import read_asset
+    path = tmp_path / "in.ply"
+    if make == "meshlab_ascii":
+        af.meshlab_ply(path)
+    elif make == "meshlab_binary":
+        af.meshlab_ply(path, binary=True)
+    elif make == "lists":
+        af.binary_ply_with_lists(path)
+    else:
+        v, f, n = hc.base_mesh(8)
+        path.write_bytes(hc.ply_binary(v, f, n) + b"\0\0\0")   # trailing bytes: a warning
+    want = _asset_arrays(read_asset(path))
+    monkeypatch.setattr(resolve, "MAP_BYTES", 0)
+    mapped = []
+    real = resolve.read_file_view
+
+    def view(p):
+        d = real(p)
+        mapped.append(type(d).__name__)
+        return d
+
+    import meshtool.io.ply_read as pr
+    monkeypatch.setattr(pr, "read_file_view", view)
+    got = _asset_arrays(read_asset(path))
+    assert mapped == ["mmap"]
+    assert got[1:] == want[1:] and sorted(got[0]) == sorted(want[0])
+    for k, a in want[0].items():
+        b = got[0][k]
+        assert (a is None and b is None) or np.array_equal(np.asarray(a), np.asarray(b),
+                                                           equal_nan=True), k
+
+
+def test_mapped_read_errors_are_the_read_errors(tmp_path, monkeypatch):
+    from meshtool import resolve
+    from meshtool.errors import BadFileError
+    monkeypatch.setattr(resolve, "MAP_BYTES", 0)
+    (tmp_path / "empty.ply").write_bytes(b"")
+    (tmp_path / "dir.ply").mkdir()
+    for name, msg in (("missing.ply", "not found"), ("empty.ply", "empty"),
+                      ("dir.ply", "directory")):
+        with pytest.raises(BadFileError, match=msg):
+            resolve.read_file_view(tmp_path / name)

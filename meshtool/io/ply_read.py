@@ -22,7 +22,7 @@ import numpy as np
 
 from ..asset import Asset, Attribute, Element, Image, Material, Provenance, TextureRef
 from ..errors import BadFileError
-from ..resolve import Resolver, read_file_bytes
+from ..resolve import Resolver, read_file_view
 from .ply_elements import _binary_one_list, _binary_walk, _Element, _Prop  # noqa: F401
 from .ply_elements import parse_header, read_elements
 from .polygons import validated_triangles
@@ -71,7 +71,7 @@ def read_ply(path, resolver: Resolver | None = None) -> Asset:
     """
     p = str(path)
     resolver = resolver or Resolver(p)
-    data = read_file_bytes(p)
+    data = read_file_view(p)
     warnings: list[str] = []
     header = parse_header(data, p, warnings)
     els = read_elements(data, header, p, warnings)
