@@ -16,6 +16,17 @@ from meshtool.io import atomic, ply_write
 from meshtool.io.ply_write import PlyElement, PlyProperty
 
 
+@pytest.fixture
+def direct(tmp_path):
+    """Skip where the file system of the test's folder refuses O_DIRECT (the writers then
+    take the buffered path, which the rest of the suite tests)."""
+    w = atomic.DirectWriter.open(tmp_path / ".probe")
+    if w is None:
+        pytest.skip(f"O_DIRECT is refused in {tmp_path} (file system without direct I/O)")
+    w.close()
+    os.unlink(tmp_path / ".probe")
+
+
 def _elements(n_vertices=5003, n_faces=9001, seed=0):
     rng = np.random.default_rng(seed)
     v = rng.normal(size=(n_vertices, 3))
@@ -41,7 +52,7 @@ def _buffered(tmp_path, elements, record=None, name="buffered.ply"):
 
 
 @pytest.mark.parametrize("capacity", [4096, 3 * 4096, 1 << 20])
-def test_direct_bytes_equal_buffered_bytes(tmp_path, monkeypatch, capacity):
+def test_direct_bytes_equal_buffered_bytes(direct, tmp_path, monkeypatch, capacity):
     """Records of 24 and 22 bytes against 4096-byte alignment, a staging buffer smaller than
     a block of records (many flushes, rows per block cut to fit) or larger than the file."""
     elements = _elements()
@@ -63,7 +74,7 @@ def test_direct_bytes_equal_buffered_bytes(tmp_path, monkeypatch, capacity):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["buffered.ply", "d.ply"]
 
 
-def test_direct_write_with_a_pending_checksum(tmp_path, monkeypatch):
+def test_direct_write_with_a_pending_checksum(direct, tmp_path, monkeypatch):
     from concurrent.futures import Future
     elements = _elements(n_vertices=700, n_faces=1300)
     want = _buffered(tmp_path, elements, {"checksum": "c" * 40})
@@ -75,7 +86,7 @@ def test_direct_write_with_a_pending_checksum(tmp_path, monkeypatch):
     assert (tmp_path / "p.ply").read_bytes() == want
 
 
-def test_no_direct_io_at_open_or_at_a_write_falls_back_to_buffered(tmp_path, monkeypatch):
+def test_no_direct_io_at_open_or_at_a_write_falls_back_to_buffered(direct, tmp_path, monkeypatch):
     elements = _elements(n_vertices=3000, n_faces=4000)
     want = _buffered(tmp_path, elements)
     monkeypatch.setattr(ply_write, "DIRECT_BYTES", 0)
@@ -108,7 +119,7 @@ def test_no_direct_io_at_open_or_at_a_write_falls_back_to_buffered(tmp_path, mon
     assert len(seen) == 1 and (tmp_path / "b.ply").read_bytes() == want
 
 
-def test_a_failing_direct_write_leaves_no_file(tmp_path, monkeypatch):
+def test_a_failing_direct_write_leaves_no_file(direct, tmp_path, monkeypatch):
     elements = _elements(n_vertices=3000, n_faces=4000)
     monkeypatch.setattr(ply_write, "DIRECT_BYTES", 0)
 
@@ -121,7 +132,7 @@ def test_a_failing_direct_write_leaves_no_file(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_direct_writer_stages_any_sizes(tmp_path):
+def test_direct_writer_stages_any_sizes(direct, tmp_path):
     """reserve/commit and write of sizes around the alignment and the capacity."""
     rng = np.random.default_rng(1)
     chunks = [rng.integers(0, 256, size=n, dtype=np.uint8).tobytes()
@@ -143,7 +154,7 @@ def test_direct_writer_stages_any_sizes(tmp_path):
     assert (tmp_path / "x.bin").read_bytes() == b"".join(chunks)
 
 
-def test_large_glb_bytes_written_directly(tmp_path, monkeypatch):
+def test_large_glb_bytes_written_directly(direct, tmp_path, monkeypatch):
     data = np.random.default_rng(2).integers(0, 256, size=50_001, dtype=np.uint8).tobytes()
     monkeypatch.setattr(atomic, "DIRECT_BYTES", 0)
     opened = []
