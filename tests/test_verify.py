@@ -194,6 +194,27 @@ def test_checksum_kernel_is_the_numpy_definition(face_dtype, per_corner):
     assert _compiled_sums(faces, pos, vn, cn) == got
 
 
+def test_checksum_of_float64_positions_rounds_them_as_astype_float32():
+    """The compiled pass reads float64 positions and rounds each to float32 itself (no (V, 3)
+    float32 copy): the checksum of their astype(float32), ties to even, beyond float32's range
+    to inf, NaN, signed zeros and subnormals included, through the public function too."""
+    from meshtool.io.checksum import _compiled_sums, _numpy_sums
+
+    rng = np.random.default_rng(12)
+    pos = rng.normal(size=(300, 3)) * np.exp(rng.uniform(-30, 30, size=(300, 1)))
+    pos[0] = (1 + 2.0 ** -24, 1 + 3 * 2.0 ** -24, -(1 + 2.0 ** -24))   # ties
+    pos[1] = (3.5e38, -1e300, 1e-46)                                     # overflow, underflow
+    pos[2] = (np.nan, -0.0, 1.2e-40)                                     # a float32 subnormal
+    nrm = rng.normal(size=(300, 3)).astype(np.float32)
+    faces = rng.integers(0, 300, size=(2000, 3))
+    with np.errstate(over="ignore"):
+        pos32 = pos.astype(np.float32)
+    want = _numpy_sums(faces, pos32, nrm, None)[1:]
+    assert _compiled_sums(faces, pos, nrm, None) == want
+    assert _compiled_sums(faces, pos32, nrm, None) == want
+    assert face_geometry_checksum(faces, pos, nrm) == face_geometry_checksum(faces, pos32, nrm)
+
+
 def test_a_baked_ply_verifies_and_sees_a_changed_normal(tmp_path):
     res = meshtool.bake_files([DEFAULT_PLY], tmp_path / "out", jobs=1)[0]
     r = verify(res.output)

@@ -86,7 +86,9 @@ def parts_checksum(parts) -> str:
 
 def _sums(faces, positions, vertex_normals, corner_normals):
     faces = np.asarray(faces)
-    pos = np.asarray(positions, dtype="<f4")
+    pos = np.asarray(positions)
+    if pos.dtype not in (np.float32, np.float64) or not pos.dtype.isnative:
+        pos = pos.astype(np.float64)   # the compiled pass rounds float64 rows to float32 itself
     vn = None if vertex_normals is None else np.asarray(vertex_normals, dtype="<f4")
     cn = None if vn is not None else np.asarray(corner_normals, dtype="<f4").reshape(-1, 3, 3)
     n = len(faces)
@@ -98,12 +100,14 @@ def _sums(faces, positions, vertex_normals, corner_normals):
         return (n, *_compiled_sums(faces, pos, vn, cn))
     if n and (faces.min() < 0 or faces.max() >= len(pos)):
         raise IndexError(f"face indices outside [0, {len(pos)})")
+    with np.errstate(over="ignore"):             # beyond float32: inf, as the kernel
+        pos = pos.astype("<f4", copy=False)
     return _numpy_sums(faces, pos, vn, cn)
 
 
 def _bits_args(faces, pos, vn, cn):
     nrm = vn if vn is not None else cn.reshape(-1, 9)
-    return (np.ascontiguousarray(faces), np.ascontiguousarray(pos).view("<u4"),
+    return (np.ascontiguousarray(faces), np.ascontiguousarray(pos),
             np.ascontiguousarray(nrm).view("<u4"), vn is None, *_SEEDS)
 
 

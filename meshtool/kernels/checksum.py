@@ -39,14 +39,15 @@ def _canonical(b):
 
 
 @njit(cache=True, nogil=True)
-def face_hash_sums(faces, position_bits, normal_bits, per_corner, seed0, seed1):
+def face_hash_sums(faces, positions, normal_bits, per_corner, seed0, seed1):
     """Sums over the faces of the two 64-bit face hashes.
 
     Parameters
     ----------
     faces : (F, 3) int32 or int64
-    position_bits : (V, 3) uint32
-        float32 positions' bits.
+    positions : (V, 3) float32 or float64
+        Rounded to float32 here, one value at a time (as ``astype(float32)`` rounds: no
+        (V, 3) float32 copy of float64 positions).
     normal_bits : (V, 3) or (F, 9) uint32
         float32 normals' bits, per vertex, or per face corner when ``per_corner``.
     per_corner : bool
@@ -58,16 +59,20 @@ def face_hash_sums(faces, position_bits, normal_bits, per_corner, seed0, seed1):
         False (and partial sums) when a face index is outside the vertices.
     """
     bits = np.empty(18, dtype=np.uint32)
+    corner = np.empty(3, dtype=np.float32)
+    corner_bits = corner.view(np.uint32)
     total0 = np.uint64(0)
     total1 = np.uint64(0)
-    n_vertices = position_bits.shape[0]
+    n_vertices = positions.shape[0]
     for f in range(faces.shape[0]):
         for c in range(3):
             v = faces[f, c]
             if v < 0 or v >= n_vertices or (not per_corner and v >= normal_bits.shape[0]):
                 return False, total0, total1
             for k in range(3):
-                bits[3 * c + k] = _canonical(position_bits[v, k])
+                corner[k] = positions[v, k]
+            for k in range(3):
+                bits[3 * c + k] = _canonical(corner_bits[k])
                 if per_corner:
                     bits[9 + 3 * c + k] = _canonical(normal_bits[f, 3 * c + k])
                 else:
