@@ -116,6 +116,7 @@ class Mesh(MeshCounts):
             cn = np.take(d["vertex_normals"], f.ravel(), axis=0).reshape(f.shape[0], 3, 3)
             cn = _frozen(cn)
             object.__setattr__(self, "corner_normals", cn)
+            object.__setattr__(self, "_corner_gathered", True)
             return cn
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
@@ -128,6 +129,17 @@ class Mesh(MeshCounts):
         area = _frozen(face_areas(self.vertices, self.faces))
         object.__setattr__(self, "_face_areas", area)
         return area
+
+    def release_caches(self) -> None:
+        """Drop what the mesh computed on the side and keeps: the face areas (8 bytes a face,
+        computed with ``face_degenerate``) and the corner normals gathered from
+        ``vertex_normals`` on first access (72 bytes a face; never corner normals passed in). Both are computed again on next access, with the same
+        values; a pipeline that is done with them (``bake_file`` before it writes) lowers its
+        peak memory."""
+        d = self.__dict__
+        d.pop("_face_areas", None)
+        if d.pop("_corner_gathered", False):          # not corner normals given at construction
+            d.pop("corner_normals", None)
 
     def replace(self, **changes) -> "Mesh":
         """Return a copy with some fields replaced (validated again)."""

@@ -65,6 +65,7 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
                           scene=scene, normal_bits=params.normal_bits, tiers=params.tiers),
                      params=params)
     clock.lap("bake")
+    mesh.release_caches()               # the face areas are in the statistics now
     extra = record_extra if record_extra is not None else \
         {"input": {"name": src.name, **(_input_stamp(src) or {})}}
     report = save(result, dst, format=fmt, gltf_layout=layout, source=src,
