@@ -311,3 +311,46 @@ def test_bake_on_two_threads_writes_the_bytes_of_one(tmp_path):
     nrm = np.stack([v["nx"], v["ny"], v["nz"]], axis=1)
     faces = np.stack(ply["face"]["vertex_indices"])
     assert read_ply_record(outs[1])["checksum"] == face_geometry_checksum(faces, pos, nrm)
+
+
+def test_blockwise_column_writes_the_bytes_of_its_array(tmp_path, monkeypatch):
+    """A Blockwise column (the bake's quality: eta as float32, +inf as the float32 maximum)
+    computed per block of records, also through a row selection, is the same file as the
+    column computed whole."""
+    from meshtool.bake.save import _quality
+    from meshtool.io import ply_write
+    from meshtool.io.ply_write import Blockwise, PlyElement, PlyProperty
+    rng = np.random.default_rng(4)
+    eta = rng.random(1000) * 10.0 ** rng.integers(-3, 40, size=1000)
+    eta[[3, 17]] = np.inf
+    eta[5] = 1e300
+    rows = rng.integers(0, 1000, size=1500)
+    whole = _quality(eta)
+    assert whole[3] == whole[5] == np.finfo(np.float32).max
+    monkeypatch.setattr(ply_write, "WRITE_ROWS", 97)
+    files = []
+    for k, col in enumerate((whole, Blockwise(eta, _quality))):
+        el = PlyElement("face", 1500, (PlyProperty(("quality",), col, np.dtype("<f4")),),
+                        rows=rows)
+        files.append(tmp_path / f"{k}.ply")
+        ply_write.write_elements(files[-1], [el])
+    assert files[0].read_bytes() == files[1].read_bytes()
+    assert np.array_equal(np.asarray(Blockwise(eta, _quality)), whole)
+
+
+def test_release_caches_drops_only_what_is_computed_again(baked):
+    """Mesh.release_caches: the face areas and the corner normals gathered from the vertex
+    normals go, and come back with the same values; corner normals given are kept."""
+    m, _ = baked
+    area = m.face_areas().copy()
+    corner = m.corner_normals.copy()                 # given at construction here
+    m.release_caches()
+    assert "_face_areas" not in m.__dict__ and "corner_normals" in m.__dict__
+    assert np.array_equal(m.face_areas(), area) and np.array_equal(m.corner_normals, corner)
+    lazy = Mesh(vertices=m.vertices, faces=m.faces, corner_normals=None,
+                vertex_normals=m.vertex_normals)
+    gathered = lazy.corner_normals
+    lazy.release_caches()
+    assert "corner_normals" not in lazy.__dict__ and "_face_areas" not in lazy.__dict__
+    assert np.array_equal(lazy.corner_normals, gathered)
+    assert np.array_equal(lazy.face_areas(), area)

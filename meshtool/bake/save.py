@@ -29,6 +29,7 @@ from ..guard import flags_digest, skip_allowed
 from ..io import gltf_build, gltf_edit
 from ..io.asset_ply import WriteReport, write_asset_ply
 from ..io.checksum import face_geometry_checksum
+from ..io.ply_write import Blockwise
 from ..io.vertex_split import split_corners, unit_placeholder
 from ..mesh import Mesh
 from ..kernels.tiers import TIER_PROPERTY
@@ -219,12 +220,18 @@ def _dedupe(attrs):
         yield a
 
 
+def _quality(eta):
+    """The PLY ``quality`` of eta values: float32, +inf as the float32 maximum."""
+    with np.errstate(over="ignore"):
+        return np.fmin(eta, np.finfo(np.float32).max, dtype=np.float32)
+
+
 def _face_columns(eta, bound, normalize, highlight, tier=None) -> dict:
     # the writer casts each block to float32 (as astype would): no (F,) float32 copies here.
-    # quality = eta in float32 with +inf (undefined, or beyond float32) as the float32 maximum
-    with np.errstate(over="ignore"):
-        quality = np.fmin(eta, np.finfo(np.float32).max, dtype=np.float32)
-    cols = {"eta": eta, "bound": bound, "normalize": normalize, "quality": quality}
+    # quality = eta in float32 with +inf (undefined, or beyond float32) as the float32
+    # maximum, computed a block at a time by the writer
+    cols = {"eta": eta, "bound": bound, "normalize": normalize,
+            "quality": Blockwise(eta, _quality)}
     if highlight is not None:
         cols["highlight"] = highlight
     if tier is not None:                # uchar (write_asset_ply's face_dtypes)

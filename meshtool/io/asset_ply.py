@@ -29,7 +29,7 @@ import numpy as np
 
 from ..asset import Asset
 from .companions import companion_name, image_name, write_companions
-from .ply_write import PlyElement, PlyProperty, write_elements
+from .ply_write import Blockwise, PlyElement, PlyProperty, write_elements
 
 __all__ = ["WriteReport", "write_asset_ply", "FLAG_NAMES", "vertex_property_names"]
 
@@ -236,7 +236,8 @@ def write_asset_ply(path, asset: Asset, *, vertices, vertex_normals32, faces, fa
         if name in taken:               # a renamed input property cannot clash; ours win
             continue
         dt = np.dtype((face_dtypes or {}).get(name, "f4")).newbyteorder("<")
-        fprops.append(PlyProperty((name,), np.asarray(arr), dt))
+        fprops.append(PlyProperty((name,), arr if isinstance(arr, Blockwise) else
+                                  np.asarray(arr), dt))
     elements = {"vertex": PlyElement("vertex", len(vertices), tuple(vprops)),
                 "face": PlyElement("face", len(faces), tuple(fprops))}
     for el in asset.elements:

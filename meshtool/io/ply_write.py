@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import BadMeshError
 
-__all__ = ["PlyProperty", "PlyElement", "Pending", "encode_ply", "write_elements", "ply_bytes",
+__all__ = ["PlyProperty", "PlyElement", "Pending", "Blockwise", "encode_ply", "write_elements", "ply_bytes",
            "write_ply", "read_ply_record", "RECORD_PREFIX", "FACE_PROPERTIES", "PLY_TYPE_NAMES"]
 
 #: Header comment carrying the bake record (parameters, input stamp, statistics) as JSON.
@@ -55,6 +55,34 @@ def _ply_type(dtype) -> str:
     return PLY_TYPE_NAMES[dt]
 
 
+class Blockwise:
+    """A scalar column computed a block of rows at a time from another: ``fn(source[rows])``,
+    so that the writer needs no (N,) copy of it (the bake's ``quality``: eta as float32 with
+    +inf as the float32 maximum). ``fn`` is elementwise. ``np.asarray`` of it is the whole
+    column."""
+
+    def __init__(self, source, fn):
+        self.source = np.asarray(source)
+        self.fn = fn
+        self.shape = self.source.shape
+        self.ndim = self.source.ndim
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def __getitem__(self, rows):
+        return self.fn(self.source[rows])
+
+    def __array__(self, dtype=None, copy=None):
+        out = self.fn(self.source)
+        return out if dtype is None else out.astype(dtype, copy=False)
+
+
+def _values(p):
+    """A property's values as an array, or its :class:`Blockwise` (sliced per block)."""
+    return p.values if isinstance(p.values, Blockwise) else np.asarray(p.values)
+
+
 @dataclass(frozen=True, eq=False)
 class PlyProperty:
     """Properties of one element with one source array.
@@ -64,9 +92,9 @@ class PlyProperty:
     names : tuple of str
         Scalar properties: one name per column of ``values`` (``("x", "y", "z")``). A list
         property: its one name.
-    values : ndarray
+    values : ndarray or Blockwise
         Scalars: (N,) or (N, len(names)). A fixed-length list: (N, k). A ragged list: flat,
-        with ``counts``.
+        with ``counts``. A :class:`Blockwise` column (scalars only) is computed per block.
     dtype : numpy dtype
         The type written (values are cast as ``astype`` casts them).
     count_dtype : numpy dtype or None
@@ -115,7 +143,7 @@ class PlyElement:
     def check(self) -> None:
         """Raise BadMeshError when a property's rows do not match the element."""
         for p in self.properties:
-            v = np.asarray(p.values)
+            v = _values(p)
             if v.ndim == 0:
                 continue
             n = len(p.counts) if p.counts is not None else len(v)
@@ -218,7 +246,7 @@ def _pack(el: PlyElement, dt, s: int, e: int, pack) -> None:
     :func:`_fields`'s ``dt``."""
     with np.errstate(over="ignore", invalid="ignore"):   # beyond float32: inf, as astype
         for i, p in enumerate(el.properties):
-            v = np.asarray(p.values)
+            v = _values(p)
             if p.is_list:
                 k = dt.fields[f"\0v{i}"][0].shape[0] if dt.fields[f"\0v{i}"][0].shape else 1
                 pack[f"\0n{i}"] = k
