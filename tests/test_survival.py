@@ -10,8 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import meshtool
 from conftest import survival_module
 from meshtool import downstream as sv
+
+DEFAULT_PLY = Path(__file__).resolve().parents[1] / "data" / "default.ply"
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -227,3 +230,38 @@ def test_summed_cells_and_joined_runs(tmp_path, capsys):
     assert survival_module().main(["-o", str(tmp_path / "x"), "--by-step", "--from-json",
                                    str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == "| gt weld | 25.0% (1 err) / 0 |"
+
+
+def test_ply_fan_triangles_are_the_per_polygon_fans():
+    """downstream.faces._fan_triangles: triangles (0, k, k + 1) of every face list and the face
+    of each, vectorized, for fixed-length lists and ragged ones (quads, pentagons, triangles,
+    a degenerate 2-list), against the polygon-by-polygon definition."""
+    from meshtool.downstream.faces import _fan_triangles
+    rng = np.random.default_rng(3)
+    ragged = np.empty(7, dtype=object)
+    for i, n in enumerate([3, 4, 5, 3, 2, 6, 4]):
+        ragged[i] = rng.integers(0, 50, size=n).astype(np.int32)
+    fixed = rng.integers(0, 50, size=(9, 4)).astype(np.int32)
+    for polys in (ragged, fixed, fixed[:, :3]):
+        want_t, want_r = [], []
+        for i, p in enumerate(polys):
+            for k in range(1, len(p) - 1):
+                want_t.append((p[0], p[k], p[k + 1]))
+                want_r.append(i)
+        tris, rows = _fan_triangles(polys)
+        got = sorted(zip(rows.tolist(), map(tuple, tris.tolist())))
+        assert got == sorted(zip(want_r, want_t)) and tris.dtype == np.int64
+
+
+def test_face_flags_of_a_baked_ply_are_its_normalize_property(tmp_path):
+    import plyfile
+    from meshtool.downstream.faces import face_flags
+    out = meshtool.bake_files([DEFAULT_PLY], tmp_path / "out", jobs=1)[0].output
+    ff = face_flags(out)
+    ply = plyfile.PlyData.read(str(out))
+    want = (np.asarray(ply["face"]["normalize"]) != 0).astype(np.int8)
+    assert np.array_equal(ff.flags, want) and 0 < want.sum() < len(want)
+    v = ply["vertex"]
+    pos = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
+    tri = np.stack(ply["face"]["vertex_indices"]).astype(np.int64)
+    np.testing.assert_array_equal(ff.centroids, pos[tri].mean(axis=1))

@@ -57,29 +57,46 @@ def face_flags(path) -> FaceFlags:
 
 
 def _ply_flags(path) -> FaceFlags:
-    from plyfile import PlyData
-    ply = PlyData.read(str(path))
+    from plyfile import PlyData, PlyElementParseError
+    try:                          # all triangles (meshtool's outputs): fixed-length records
+        ply = PlyData.read(str(path), known_list_len={"face": {"vertex_indices": 3,
+                                                               "vertex_index": 3}})
+    except PlyElementParseError:  # polygons: the generic list reader
+        ply = PlyData.read(str(path))
     v = ply["vertex"]
     pos = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
     face = ply["face"]
-    key = "vertex_indices" if "vertex_indices" in face.data.dtype.names else "vertex_index"
-    polys = face[key]
-    counts = np.array([len(p) for p in polys])
     names = face.data.dtype.names
-    vals = np.asarray(face["normalize"], dtype=np.float64) if "normalize" in names else None
-    tris, rows = [], []
-    for n in np.unique(counts):              # fan-triangulate each polygon size at once
-        sel = np.flatnonzero(counts == n)
-        idx = np.stack([np.asarray(polys[i], dtype=np.int64) for i in sel])
-        for k in range(1, n - 1):
-            tris.append(idx[:, [0, k, k + 1]])
-            rows.append(sel)
-    tris = np.concatenate(tris) if tris else np.zeros((0, 3), np.int64)
-    rows = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    key = "vertex_indices" if "vertex_indices" in names else "vertex_index"
+    tris, rows = _fan_triangles(face[key])
     flags = np.full(len(tris), -1, np.int8)
-    if vals is not None:
+    if "normalize" in names:
+        vals = np.asarray(face["normalize"], dtype=np.float64)
         flags[:] = np.where(vals[rows] == 0, 0, 1)
     return FaceFlags(pos[tris].mean(axis=1), flags, _extent(pos))
+
+
+def _fan_triangles(polys):
+    """Fan triangles (0, k, k + 1) of PLY face lists, and the face of each: (T, 3), (T,).
+
+    ``polys``: (F, k) int array (fixed-length lists) or an object array of (n_i,) arrays."""
+    polys = np.asarray(polys)
+    if polys.dtype != object:
+        idx = polys.astype(np.int64).reshape(len(polys), -1)
+        n = idx.shape[1]
+        tris = np.concatenate([idx[:, [0, k, k + 1]] for k in range(1, n - 1)]) if n >= 3 \
+            else np.zeros((0, 3), np.int64)
+        rows = np.tile(np.arange(len(idx)), max(n - 2, 0))
+        return tris, rows
+    counts = np.fromiter(map(len, polys), dtype=np.int64, count=len(polys))
+    flat = np.concatenate(polys).astype(np.int64, copy=False) if len(polys) \
+        else np.zeros(0, np.int64)
+    per = np.maximum(counts - 2, 0)                    # triangles of each polygon
+    rows = np.repeat(np.arange(len(counts)), per)
+    start = np.repeat(np.cumsum(counts) - counts, per)
+    k = np.arange(len(rows)) - np.repeat(np.cumsum(per) - per, per) + 1
+    tris = np.stack([flat[start], flat[start + k], flat[start + k + 1]], axis=1)
+    return tris, rows
 
 
 def _gltf_flags(path) -> FaceFlags:
