@@ -399,9 +399,6 @@ _WRITES = {True: OUTPUTS, False: ("eta", "bound")}
 
 # ----------------------------------------------------------------------------- threads
 
-_pool = _jit.pool          # the process's kernel thread pool, shared with the other kernels
-
-
 _ranges = _jit.ranges      # contiguous thread ranges, shared with the other kernels
 
 
@@ -419,14 +416,7 @@ def _run(kernel, inputs, n, outs, writes, dtype):
             arrays = [outs[name][s:e] if name in outs else scratch[name] for name in writes]
             kernel(*inputs, np.uint64(s), np.uint64(e), *arrays, t)
 
-    threads = _jit.get_num_threads() if n >= SERIAL_FACES else 1
-    parts = _ranges(n, max(1, threads))
-    if len(parts) <= 1:
-        for lo, hi in parts:
-            work(lo, hi)
-        return
-    for fut in [_pool().submit(work, lo, hi) for lo, hi in parts]:
-        fut.result()
+    _jit.run_ranges(work, n, _jit.get_num_threads() if n >= SERIAL_FACES else 1)
 
 
 # ----------------------------------------------------------------------------- public

@@ -168,13 +168,15 @@ def ranges(n: int, parts: int):
     return out
 
 
-def run_ranges(work, n: int) -> list:
+def run_ranges(work, n: int, threads: int | None = None) -> list:
     """``[work(lo, hi) for each range]`` over [0, n): one range per thread the kernels may use
     (:func:`get_num_threads`) on :func:`pool`, or the whole of it on the calling thread below
-    :data:`SERIAL_ITEMS`. ``work`` calls a ``nogil`` kernel on its slice; the results come back
-    in range order, so a caller that combines them in that order gets the same answer for any
-    thread count where the combination is exact (per-item outputs; integer sums)."""
-    threads = get_num_threads() if n >= SERIAL_ITEMS else 1
+    :data:`SERIAL_ITEMS`; ``threads`` (the caller's own threshold decided it) overrides that.
+    ``work`` calls a ``nogil`` kernel on its slice; the results come back in range order, so a
+    caller that combines them in that order gets the same answer for any thread count where
+    the combination is exact (per-item outputs; integer sums)."""
+    if threads is None:
+        threads = get_num_threads() if n >= SERIAL_ITEMS else 1
     parts = ranges(n, threads)
     if len(parts) <= 1:
         return [work(lo, hi) for lo, hi in parts]

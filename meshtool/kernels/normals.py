@@ -444,13 +444,8 @@ def vertex_normals(vertices, faces, weighting: str = "angle", *,
     # one vertex range per kernel thread: each reads every face and sums only its vertices'
     # corners, in face order, so any split gives the serial sums bit for bit (faces that
     # touch two ranges are evaluated by both)
-    parts = jit.ranges(len(v), jit.get_num_threads() if len(f) >= PARALLEL_FACES else 1)
-    if len(parts) <= 1:
-        kernel(v, f, valid, mode, 0, len(v), out)
-    else:
-        for fut in [jit.pool().submit(kernel, v, f, valid, mode, lo, hi, out)
-                    for lo, hi in parts]:
-            fut.result()
+    jit.run_ranges(lambda lo, hi: kernel(v, f, valid, mode, lo, hi, out), len(v),
+                   jit.get_num_threads() if len(f) >= PARALLEL_FACES else 1)
     return out
 
 
