@@ -17,11 +17,11 @@ DEFAULT_VIEW_DIR = np.array([0.25, 0.35, 1.0]) / np.linalg.norm([0.25, 0.35, 1.0
 
 
 def _bounding_sphere(vertices):
-    from .raster import bounding_sphere, readonly
+    from .raster import readonly, sphere
     if len(vertices) == 0:
         return np.zeros(3), 1.0
     (v,) = readonly(np.asarray(vertices, dtype=np.float64))
-    c, r = bounding_sphere(v)
+    c, r = sphere(v)
     if not (np.isfinite(r) and np.isfinite(c).all()):
         raise BadParameterError("mesh has no finite vertex coordinates")
     return c, max(float(r), 1e-12)
@@ -87,7 +87,7 @@ def project(vertices, cam: Camera, size, *, bounds_radius: float | None = None) 
     distance to its centre); a face with a corner behind the near plane is not drawn
     (no clipping), a fragment beyond the far plane is dropped.
     """
-    from .raster import project_vertices, readonly
+    from .raster import project_into, readonly
 
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     w, h = size
@@ -101,8 +101,8 @@ def project(vertices, cam: Camera, size, *, bounds_radius: float | None = None) 
         oh = cam.ortho_height if cam.ortho_height else 2.1 * r
         near = dc - 1.01 * r
         z_b = 2 / max(far - near, 1e-300)
-        project_vertices(*readonly(v, cam.position, s, u, f), True, 1 / (oh * w / h / 2), 1 / (oh / 2),
-                         -1 - near * z_b, z_b, near, w, h, screen, visible)
+        project_into(*readonly(v, cam.position, s, u, f), True, 1 / (oh * w / h / 2), 1 / (oh / 2),
+                     -1 - near * z_b, z_b, near, w, h, screen, visible)
         ortho = True
     elif cam.projection == "perspective":
         near = max(dc - 1.01 * r, 1e-4 * max(dc, r))
@@ -110,8 +110,8 @@ def project(vertices, cam: Camera, size, *, bounds_radius: float | None = None) 
         # standard depth: affine in 1/z, maps near -> -1, far -> 1
         z_a = (far + near) / (far - near)
         z_b = -2 * far * near / (far - near)
-        project_vertices(*readonly(v, cam.position, s, u, f), False, 1 / (t * w / h), 1 / t, z_a, z_b,
-                         near, w, h, screen, visible)
+        project_into(*readonly(v, cam.position, s, u, f), False, 1 / (t * w / h), 1 / t, z_a, z_b,
+                     near, w, h, screen, visible)
         ortho = False
     else:
         raise BadParameterError(f"unknown camera projection {cam.projection!r}")

@@ -13,17 +13,24 @@ fragment's world position is never interpolated and the light vectors are the co
 ``tiered`` reads each face's method from a per-face code array (:func:`tier_codes`: a scale
 method's code per face) and shades the face with exactly the arithmetic of that method, so
 a tiered image equals, face by face, the image of each class's method.
+
+Cold start (docs/numerics.md): while :func:`_shade` or :func:`_diffuse_pair` is not compiled
+(neither in memory nor in numba's disk cache) and fewer than ``jit.COLD_FACES`` pixels are
+covered, :func:`_shade_numpy` / :func:`_diffuse_pair_numpy` give the same numbers bit for bit
+instead of compiling (the specular power from the C library, :func:`libm_pow`, as the
+compiled code calls it; ``slerp`` has no stand-in: it compiles).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from meshtool.kernels import jit as _jit_config  # noqa: F401  (threading layer)
+from meshtool.kernels import jit
 from numba import njit, prange
 
 from .raster import readonly as _ro
 
-__all__ = ["shade", "diffuse_pair", "METHOD_CODE", "tier_codes", "TIER_CODE_METHODS"]
+__all__ = ["shade", "diffuse_pair", "METHOD_CODE", "tier_codes", "TIER_CODE_METHODS",
+           "libm_pow"]
 
 EXACT, RSQRT, TAYLOR, NEWTON, SLERP, NONE, ADAPTIVE, TIERED = range(8)
 METHOD_CODE = {"exact": EXACT, "rsqrt": RSQRT, "taylor": TAYLOR, "newton": NEWTON,
@@ -209,6 +216,172 @@ def _diffuse_pair(face_id, bary, cn, vertices, faces, method, codes, kd, dir_l, 
             d_abs[r, c] = sa
 
 
+# ----------------------------------------------------------------------------- stand-ins
+# numpy versions of _shade and _diffuse_pair for a cold start, bit for bit: the same operations
+# in the same order and dtype (no FMA: numba compiles without fastmath), each pixel's branch
+# as a selection, sqrt and division exact in both, the power from the C library.
+
+_POW = {}
+
+
+def libm_pow(dtype):
+    """Elementwise ``pow`` of the C library for ``dtype`` (``powf`` for float32), as numba's
+    compiled ``x ** y`` calls it, or None where the library cannot be loaded.
+
+    numpy's ``power`` is a SIMD approximation (AVX-512 here) that differs in the last bit
+    (16 % of float32 and 5 % of float64 arguments in [0, 1) to powers 1 .. 128, measured);
+    ``math.pow`` in float64 then rounded is not ``powf`` either (0.08 %). One ctypes call
+    per element: the stand-ins run only on small images.
+    """
+    dt = np.dtype(dtype)
+    if dt not in _POW:
+        try:
+            import ctypes
+            import ctypes.util
+            lib = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+            c = ctypes.c_float if dt == np.float32 else ctypes.c_double
+            fn = getattr(lib, "powf" if dt == np.float32 else "pow")
+            fn.restype, fn.argtypes = c, [c, c]
+            ufunc = np.frompyfunc(fn, 2, 1)
+            _POW[dt] = lambda x, y: (ufunc(x, y).astype(dt) if np.size(x)
+                                     else np.zeros(np.shape(x), dt))
+        except (OSError, AttributeError, TypeError):  # pragma: no cover - no C library
+            _POW[dt] = None
+    return _POW[dt]
+
+
+def _normal_numpy(method, cn, f, l0, l1, l2, flag, k):
+    """:func:`normal_at` for fragments of faces ``f``: ``method`` (n,) codes (no SLERP),
+    ``flag`` (n,) bool or a bool."""
+    nx = l0 * cn[f, 0, 0] + l1 * cn[f, 1, 0] + l2 * cn[f, 2, 0]
+    ny = l0 * cn[f, 0, 1] + l1 * cn[f, 1, 1] + l2 * cn[f, 2, 1]
+    nz = l0 * cn[f, 0, 2] + l1 * cn[f, 1, 2] + l2 * cn[f, 2, 2]
+    m = method
+    keep = (m == NONE) | ((m == ADAPTIVE) & ~np.asarray(flag, dtype=bool))
+    exact = ~keep & ((m == EXACT) | (m == ADAPTIVE))
+    scaled = ~keep & ~exact                    # rsqrt, taylor, else newton (as the kernel)
+    x = nx * nx + ny * ny + nz * nz
+    s = np.sqrt(x)
+    divide = exact & (s > k[6])
+    d = x - k[2]
+    r = np.where(m == RSQRT, k[2] / np.sqrt(x),
+                 np.where(m == TAYLOR, k[2] - d * k[0] + k[1] * (d * d), (k[3] - x) * k[0]))
+    return tuple(np.where(divide, c / s, np.where(scaled, c * r, c)) for c in (nx, ny, nz))
+
+
+def _fragments(face_id, bary, method, codes, flags):
+    """Covered pixels (rows, cols), their faces, barycentrics, method codes and flags."""
+    rows, cols = np.nonzero(face_id >= 0)
+    f = face_id[rows, cols].astype(np.int64)
+    b = bary[rows, cols]
+    m = codes[f].astype(np.int64) if method == TIERED else np.full(len(f), method, np.int64)
+    # flags are read by adaptive only (a caller may pass a placeholder otherwise)
+    use = flags is not None and (m == ADAPTIVE).any()
+    flag = flags[f] if use else np.zeros(len(f), dtype=bool)
+    return rows, cols, f, b[:, 0], b[:, 1], b[:, 2], m, flag
+
+
+def _position_numpy(vertices, faces, f, l0, l1, l2):
+    a, b, e = faces[f, 0], faces[f, 1], faces[f, 2]
+    return tuple(l0 * vertices[a, i] + l1 * vertices[b, i] + l2 * vertices[e, i]
+                 for i in range(3))
+
+
+def _light_numpy(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz):
+    n_dir = dir_l.shape[0]
+    if j < n_dir:
+        return dir_l[j, 0], dir_l[j, 1], dir_l[j, 2], dir_i[j]
+    q = j - n_dir
+    lx = pt_pos[q, 0] - px
+    ly = pt_pos[q, 1] - py
+    lz = pt_pos[q, 2] - pz
+    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
+    return lx / ll, ly / ll, lz / ll, pt_i[q]
+
+
+def _shade_numpy(face_id, bary, cn, vertices, faces, method, flags, codes, kd, ks, shin,
+                 ambient, dir_l, dir_i, pt_pos, pt_i, eye, view, ortho, has_spec, k, out):
+    """Stand-in of :func:`_shade` (same arguments, same ``out`` bit for bit; no SLERP)."""
+    rows, cols, f, l0, l1, l2, m, flag = _fragments(face_id, bary, method, codes, flags)
+    n_dir = dir_l.shape[0]
+    n_pt = pt_pos.shape[0]
+    need_pos = n_pt > 0 or (has_spec and not ortho)
+    zero = k[6]
+    with np.errstate(all="ignore"):
+        nx, ny, nz = _normal_numpy(m, cn, f, l0, l1, l2, flag, k)
+        kdf = kd[f]
+        ksf = ks[f]
+        acc = ambient * kdf
+        px = py = pz = zero
+        if need_pos:
+            px, py, pz = _position_numpy(vertices, faces, f, l0, l1, l2)
+        vx, vy, vz = view[0], view[1], view[2]
+        if has_spec and not ortho:
+            vx = eye[0] - px
+            vy = eye[1] - py
+            vz = eye[2] - pz
+            vl = np.sqrt(vx * vx + vy * vy + vz * vz)
+            vx = vx / vl
+            vy = vy / vl
+            vz = vz / vl
+        for j in range(n_dir + n_pt):          # lights: a handful
+            lx, ly, lz, li = _light_numpy(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz)
+            d = nx * lx + ny * ly + nz * lz
+            acc = np.where(d > zero, acc + li * (kdf * d), acc)
+            if has_spec:
+                hx = lx + vx
+                hy = ly + vy
+                hz = lz + vz
+                hl = np.sqrt(hx * hx + hy * hy + hz * hz)
+                sp = (nx * hx + ny * hy + nz * hz) / hl
+                lit = np.flatnonzero((ksf > zero) & (hl > zero) & (sp > zero))
+                power = libm_pow(sp.dtype)(sp[lit], shin[f[lit]])
+                acc[lit] = acc[lit] + li * (ksf[lit] * power)
+    out[rows, cols] = acc
+
+
+def _diffuse_pair_numpy(face_id, bary, cn, vertices, faces, method, codes, kd, dir_l, dir_i,
+                        pt_pos, pt_i, k, d_exact, d_none, d_abs):
+    """Stand-in of :func:`_diffuse_pair` (same arguments and outputs bit for bit)."""
+    rows, cols, f, l0, l1, l2, m, _ = _fragments(face_id, bary, method, codes, None)
+    n_dir = dir_l.shape[0]
+    n_pt = pt_pos.shape[0]
+    zero = k[6]
+    with np.errstate(all="ignore"):
+        mx, my, mz = _normal_numpy(m, cn, f, l0, l1, l2, False, k)
+        ex, ey, ez = _normal_numpy(np.full(len(f), EXACT), cn, f, l0, l1, l2, True, k)
+        px = py = pz = zero
+        if n_pt > 0:
+            px, py, pz = _position_numpy(vertices, faces, f, l0, l1, l2)
+        kdf = kd[f]
+        se = np.full(len(f), zero)
+        sn = np.full(len(f), zero)
+        sa = np.full(len(f), zero)
+        for j in range(n_dir + n_pt):
+            lx, ly, lz, li = _light_numpy(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz)
+            de = ex * lx + ey * ly + ez * lz
+            lit = de > zero
+            se = np.where(lit, se + li * (kdf * de), se)
+            sa = np.where(lit, sa + li * (kdf * (np.abs(ex * lx) + np.abs(ey * ly)
+                                                 + np.abs(ez * lz))), sa)
+            dn = mx * lx + my * ly + mz * lz
+            sn = np.where(dn > zero, sn + li * (kdf * dn), sn)
+    d_exact[rows, cols] = se
+    d_none[rows, cols] = sn
+    d_abs[rows, cols] = sa
+
+
+def _cold(face_id, kernel, method, codes, args, power=None) -> bool:
+    """Whether ``kernel(*args)`` should take its stand-in: fewer than ``jit.COLD_FACES``
+    covered pixels (the stand-in's work), the kernel not compiled, a method the stand-in
+    has (no ``slerp``), and the C library's power where the shading needs one."""
+    if method == SLERP or (method == TIERED and (codes == SLERP).any()):
+        return False
+    if power is not None and libm_pow(power) is None:  # pragma: no cover - no C library
+        return False
+    return jit.cold(max(1, int(np.count_nonzero(face_id >= 0))), kernel, *args)
+
+
 def constants(dtype):
     """The constants of the kernels, rounded once to the working dtype."""
     return np.array([0.5, 0.375, 1.0, 3.0, 1e-6, 2.0, 0.0], dtype=dtype)
@@ -259,10 +432,16 @@ def shade(coverage, cn, vertices, faces, method: str, flags, params, out=None, *
     if out is None:
         out = np.zeros(face_id.shape, dtype=dt)
     p = params
-    _shade(*_ro(face_id, bary, cn, vertices, faces), METHOD_CODE[method],
-           *_ro(flags, _codes(method, codes), p.kd, p.ks, p.shininess), dt.type(p.ambient),
-           *_ro(p.dir_l, p.dir_i, p.pt_pos, p.pt_i, p.eye, p.view), p.orthographic,
-           p.has_specular, *_ro(constants(dt)), out)
+    code = METHOD_CODE[method]
+    c = _codes(method, codes)
+    args = (*_ro(face_id, bary, cn, vertices, faces), code,
+            *_ro(flags, c, p.kd, p.ks, p.shininess), dt.type(p.ambient),
+            *_ro(p.dir_l, p.dir_i, p.pt_pos, p.pt_i, p.eye, p.view), p.orthographic,
+            p.has_specular, *_ro(constants(dt)), out)
+    if _cold(face_id, _shade, code, c, args, dt if p.has_specular else None):
+        _shade_numpy(*args)
+    else:
+        _shade(*args)
     return out
 
 
@@ -283,7 +462,13 @@ def diffuse_pair(coverage, cn, vertices, faces, params, method: str = "none", *,
     d_method = np.zeros(shape, dt)
     d_abs = np.zeros(shape, dt)
     p = params
-    _diffuse_pair(*_ro(face_id, bary, cn, vertices, faces), METHOD_CODE[method],
-                  *_ro(_codes(method, codes), p.kd, p.dir_l, p.dir_i, p.pt_pos, p.pt_i,
-                       constants(dt)), d_exact, d_method, d_abs)
+    code = METHOD_CODE[method]
+    c = _codes(method, codes)
+    args = (*_ro(face_id, bary, cn, vertices, faces), code,
+            *_ro(c, p.kd, p.dir_l, p.dir_i, p.pt_pos, p.pt_i, constants(dt)), d_exact,
+            d_method, d_abs)
+    if _cold(face_id, _diffuse_pair, code, c, args):
+        _diffuse_pair_numpy(*args)
+    else:
+        _diffuse_pair(*args)
     return d_exact, d_method, d_abs
