@@ -42,6 +42,11 @@ COMMANDS = {
     "report": ["report", "{mesh}", "-o", "{out}/report", "--no-pictures", "-q"],
     "render": ["render", "{mesh}", "-o", "{out}/render.png", "--size", "128x128",
                "--method", "adaptive"],
+    "render-exact": ["render", "{mesh}", "-o", "{out}/render.png", "--size", "128x128",
+                     "--method", "exact"],
+    "render-none": ["render", "{mesh}", "-o", "{out}/render.png", "--size", "128x128",
+                    "--method", "none"],
+    "render-default": ["render", "{mesh}", "-o", "{out}/render.png"],   # 512x512, adaptive
     "warmup": ["warmup", "-q"],
 }
 

@@ -228,8 +228,8 @@ def bounding_sphere_numpy(v):
     else:
         lo = np.full(3, np.inf)
         hi = np.full(3, -np.inf)
-    c = (lo + hi) / 2
     with np.errstate(all="ignore"):
+        c = (lo + hi) / 2
         d = (v[:, 0] - c[0]) ** 2 + (v[:, 1] - c[1]) ** 2 + (v[:, 2] - c[2]) ** 2
     d = d[d < np.inf]
     r2 = float(d.max()) if len(d) else 0.0
