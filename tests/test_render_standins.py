@@ -16,7 +16,7 @@ import textwrap
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from meshtool.kernels import jit
@@ -61,7 +61,8 @@ def _default_mesh():
 def _tricky_mesh():
     """An icosphere with flipped (back-facing) faces, degenerate faces (a repeated vertex,
     three collinear corners, a zero-area sliver), faces beside and behind the view, a NaN
-    vertex, and two coincident faces (equal depth: the lower index wins)."""
+    vertex, and a face drawn three times (both windings; the same corners again, at equal
+    depth: the lower index wins)."""
     s = trimesh.creation.icosphere(subdivisions=2)
     v = np.asarray(s.vertices, dtype=np.float64)
     f = np.asarray(s.faces, dtype=np.int64).copy()
@@ -74,7 +75,7 @@ def _tricky_mesh():
                         [-0.6, -0.6, 1.3], [0.6, -0.6, 1.3], [0.0, 0.6, 1.3]])
     extra_f = np.array([[n, n, n + 1], [n, n + 1, n + 2], [n + 3, n + 4, n + 5],
                         [n + 6, n + 7, n + 8], [n + 9, 0, 1], [n + 10, n + 11, n + 12],
-                        [n + 12, n + 11, n + 10]])
+                        [n + 12, n + 11, n + 10], [n + 10, n + 11, n + 12]])
     v = np.vstack([v, extra_v])
     f = np.vstack([f, extra_f])
     # unit vertex normals, each corner scaled by 0.9 .. 1.1 (the methods differ)
@@ -168,39 +169,64 @@ def test_stand_ins_equal_the_kernels_on_back_degenerate_and_hidden_faces(scene, 
 
 @st.composite
 def _screens(draw):
-    """Screen-space vertices on a 1/4-pixel grid (edges through pixel centres, shared edges,
-    equal depths), some not visible, some non-finite, and faces over them."""
-    n_v = draw(st.integers(3, 12))
-    w = draw(st.integers(1, 12))
-    h = draw(st.integers(1, 12))
-    coord = st.integers(-8, 4 * 14).map(lambda i: i / 4.0)
-    xs = [draw(coord) for _ in range(n_v)]
-    ys = [draw(coord) for _ in range(n_v)]
+    """Screen-space vertices on a 1/2- or 1/4-pixel grid over the image (edges through pixel
+    centres, horizontal and vertical edges, shared edges, equal depths), faces over them in
+    both windings and drawn twice, maybe a vertex not visible or a non-finite coordinate."""
+    w = draw(st.integers(2, 10))
+    h = draw(st.integers(2, 10))
+    n_v = draw(st.integers(3, 10))
+    step = draw(st.sampled_from([0.5, 0.25]))            # 0.5: many edges through centres
+    xs = [draw(st.integers(-1, int(w / step) + 1)) * step for _ in range(n_v)]
+    ys = [draw(st.integers(-1, int(h / step) + 1)) * step for _ in range(n_v)]
     zs = [draw(st.sampled_from([-1.5, -1.0, -0.25, 0.0, -0.0, 0.25, 0.5, 1.0, 1.25]))
           for _ in range(n_v)]
     qs = [draw(st.sampled_from([1.0, 0.5, 2.0, 0.1])) for _ in range(n_v)]
     screen = np.array([xs, ys, zs, qs], dtype=np.float64).T.copy()
+    visible = np.ones(n_v, dtype=bool)
+    if draw(st.booleans()):
+        visible[draw(st.integers(0, n_v - 1))] = False
     if draw(st.booleans()):
         screen[draw(st.integers(0, n_v - 1)), draw(st.integers(0, 3))] = draw(
             st.sampled_from([np.nan, np.inf, -np.inf, 1e300]))
-    visible = np.array([draw(st.booleans()) or i % 2 == 0 for i in range(n_v)])
-    n_f = draw(st.integers(1, 10))
-    faces = np.array([[draw(st.integers(0, n_v - 1)) for _ in range(3)] for _ in range(n_f)],
+    n_f = draw(st.integers(1, 12))
+    faces = np.array([draw(st.permutations(range(n_v)))[:3] for _ in range(n_f)],
                      dtype=np.int64)
-    if draw(st.booleans()):
+    more = draw(st.sampled_from(["", "reversed", "again"]))
+    if more == "reversed":
         faces = np.vstack([faces, faces[:, ::-1]])            # the same faces, both windings
+    elif more == "again":
+        faces = np.vstack([faces, faces])                     # equal depth: the first wins
     return screen, visible, faces, w, h
 
 
-@given(case=_screens(), dtype=st.sampled_from([np.float32, np.float64]))
-def test_raster_stand_in_equals_the_kernel_on_hard_screens(case, dtype):
+#: A square (0.5 .. 4.5)^2 split along its diagonal, every edge through pixel centres (top,
+#: bottom, left, right and diagonal: the fill rule decides each), its first half drawn again
+#: at equal depth (the first face wins).
+_SQUARE = (np.array([[0.5, 0.5, 0.25, 1.0], [4.5, 0.5, 0.25, 0.5], [0.5, 4.5, -0.0, 2.0],
+                     [4.5, 4.5, 0.0, 1.0]]), np.ones(4, dtype=bool),
+           np.array([[0, 1, 2], [1, 3, 2], [0, 1, 2]]), 6, 6)
+
+
+# cheap examples (milliseconds): more than the profile's 40, so that rare ties turn up
+@settings(max_examples=max(300, settings().max_examples))
+@given(case=_screens(), dtype=st.sampled_from([np.float32, np.float64]),
+       chunk=st.sampled_from([raster.RASTER_CHUNK, 1, 7]))
+@example(case=_SQUARE, dtype=np.float32, chunk=raster.RASTER_CHUNK)
+@example(case=_SQUARE, dtype=np.float64, chunk=5)
+def test_raster_stand_in_equals_the_kernel_on_hard_screens(case, dtype, chunk):
     """Pixel-centre ties, shared edges, equal depths, both windings, points behind the near
-    plane and non-finite coordinates: the same coverage, barycentrics and depth."""
+    plane and non-finite coordinates: the same coverage, barycentrics and depth, whatever
+    number of (pixel, face) pairs the stand-in takes at a time."""
     screen, visible, faces, w, h = case
     outs = []
+    before = raster.RASTER_CHUNK
     for cold in (False, True):
-        with _mode(cold), np.errstate(all="ignore"):
-            outs.append(raster.rasterize(screen, visible, faces, (w, h), dtype=dtype))
+        raster.RASTER_CHUNK = chunk
+        try:
+            with _mode(cold), np.errstate(all="ignore"):
+                outs.append(raster.rasterize(screen, visible, faces, (w, h), dtype=dtype))
+        finally:
+            raster.RASTER_CHUNK = before
     for name, got, want in zip(("face_id", "bary", "depth"), outs[1], outs[0]):
         _same(got, want, name)
 
@@ -210,9 +236,11 @@ def test_raster_stand_in_in_steps_equals_one_step(monkeypatch):
     the same images (a later face replaces an earlier one only where strictly nearer)."""
     m = _tricky_mesh()
     with _mode(cold=True):
-        whole = rasterize_mesh(m, size=(40, 30))[:3]
+        whole = rasterize_mesh(m, size=(40, 30), camera=CLOSE[None])[:3]
         monkeypatch.setattr(raster, "RASTER_CHUNK", 37)
-        steps = rasterize_mesh(m, size=(40, 30))[:3]
+        steps = rasterize_mesh(m, size=(40, 30), camera=CLOSE[None])[:3]
+    # the face drawn twice with the same corners (equal depth): the lower index wins
+    assert (whole[0] == m.n_faces - 3).any() and not (whole[0] == m.n_faces - 1).any()
     for a, b in zip(steps, whole):
         _same(a, b)
 
