@@ -237,10 +237,13 @@ def libm_pow(dtype):
     if dt not in _POW:
         try:
             import ctypes
-            import ctypes.util
-            lib = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+            name = "powf" if dt == np.float32 else "pow"
+            try:        # the process's own symbol, the one numba's compiled code resolves
+                fn = getattr(ctypes.CDLL(None), name)
+            except (OSError, AttributeError):  # pragma: no cover - libm not in the process
+                import ctypes.util
+                fn = getattr(ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6"), name)
             c = ctypes.c_float if dt == np.float32 else ctypes.c_double
-            fn = getattr(lib, "powf" if dt == np.float32 else "pow")
             fn.restype, fn.argtypes = c, [c, c]
             ufunc = np.frompyfunc(fn, 2, 1)
             _POW[dt] = lambda x, y: (ufunc(x, y).astype(dt) if np.size(x)
