@@ -267,12 +267,15 @@ def _save_ply(result: BakeResult, asset: Asset, path, record) -> tuple:
 def _checksum_while_writing(faces, vertices, vn):
     """The record's geometry checksum, computed on another thread while the PLY body is
     written (:class:`meshtool.io.ply_write.Pending`; at 21M faces it took 0.33 s of the
-    write's 1.2 s on two threads)."""
+    write's 1.2 s on two threads). It gets every kernel thread: a large output is written
+    with ``O_DIRECT``, where the writing thread mostly waits (write stage 0.62 s against
+    0.69 s with one thread fewer, medians of 5)."""
     from ..io.checksum import checksum_placeholder
     from ..io.ply_write import Pending
-    from ..kernels.jit import overlapped
+    from ..kernels.jit import get_num_threads, overlapped
     return Pending(checksum_placeholder(len(faces)),
-                   overlapped(face_geometry_checksum, faces, vertices, vn))
+                   overlapped(face_geometry_checksum, faces, vertices, vn,
+                              threads=get_num_threads()))
 
 
 def _save_ply_world(result: BakeResult, asset: Asset, path, record) -> tuple:

@@ -183,19 +183,20 @@ def run_ranges(work, n: int, threads: int | None = None) -> list:
     return [fut.result() for fut in [pool().submit(work, lo, hi) for lo, hi in parts]]
 
 
-def overlapped(fn, *args) -> Future:
+def overlapped(fn, *args, threads: int | None = None) -> Future:
     """``fn(*args)`` on a thread of its own while the caller goes on (a write), as a Future.
 
-    Only where this thread's kernels may use two threads or more: the new thread's kernels
-    get one thread fewer (the caller keeps a core); otherwise ``fn`` runs here, now, and the
-    Future is already done (``--jobs 1`` stays one core).
+    Only where this thread's kernels may use two threads or more; the new thread's kernels
+    get ``threads`` (default: one fewer, so that the caller keeps a core; all of them for a
+    caller that mostly waits, as an ``O_DIRECT`` write does). Otherwise ``fn`` runs here,
+    now, and the Future is already done (``--jobs 1`` stays one core).
     """
     fut: Future = Future()
     n = get_num_threads()
 
     def run():
         if n > 1:
-            _local.n = n - 1
+            _local.n = max(1, min(n, n - 1 if threads is None else int(threads)))
         try:
             fut.set_result(fn(*args))
         except BaseException as exc:  # noqa: BLE001 - handed to whoever waits for it
