@@ -8,6 +8,7 @@ from typing import Mapping
 
 import numpy as np
 
+from .asset import index_range
 from .errors import BadParameterError
 from .kernels import criteria as _ref
 
@@ -99,9 +100,9 @@ def _normals_input(corner_normals, vertex_normals, faces):
     f = np.asarray(faces)
     if f.ndim != 2 or f.shape[1] != 3 or (f.size and f.dtype.kind not in "iu"):
         raise BadParameterError(f"faces must be an (F, 3) integer array, got {f.dtype} {f.shape}")
-    if f.size and (int(f.min()) < 0 or int(f.max()) >= len(vn)):
-        raise BadParameterError(
-            f"face vertex indices must be in [0, {len(vn)}), got {int(f.min())}..{int(f.max())}")
+    lo, hi = index_range(f) if f.size else (0, -1)
+    if lo < 0 or hi >= len(vn):
+        raise BadParameterError(f"face vertex indices must be in [0, {len(vn)}), got {lo}..{hi}")
     return None, vn, f.astype(np.int64, copy=False) if f.dtype.kind == "u" else f, len(f)
 
 

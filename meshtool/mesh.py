@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .asset import Asset, FaceSource, MeshCounts, frozen_array as _frozen
+from .asset import Asset, FaceSource, MeshCounts, frozen_array as _frozen, index_range
 from .errors import BadMeshError
 
 __all__ = ["Mesh", "FaceSource"]
@@ -78,7 +78,7 @@ class Mesh(MeshCounts):
             raise BadMeshError(f"vertices must have shape (V, 3), got {v.shape}", self.path)
         if f.ndim != 2 or f.shape[1] != 3:
             raise BadMeshError(f"faces must have shape (F, 3), got {f.shape}", self.path)
-        if f.size and (f.min() < 0 or f.max() >= len(v)):
+        if f.size and (index_range(f)[0] < 0 or index_range(f)[1] >= len(v)):
             bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
             raise BadMeshError(
                 f"{bad} face vertex indices out of range [0, {len(v)})", self.path)

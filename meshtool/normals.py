@@ -21,7 +21,7 @@ from typing import Literal, Union
 
 import numpy as np
 
-from .asset import Asset
+from .asset import Asset, index_range
 from .errors import BadMeshError, BadParameterError, describe_value
 from .kernels.geometry import finite_rows
 from .mesh import Mesh
@@ -151,7 +151,7 @@ def _check_raw(raw):
     if f.dtype.kind not in "iu":
         raise BadMeshError(f"face indices must be integers, got {f.dtype}", path)
     f = f.astype(np.int64, copy=False)   # a reader's arrays are used as they are: no copy
-    if f.size and (f.min() < 0 or f.max() >= len(v)):
+    if f.size and (index_range(f)[0] < 0 or index_range(f)[1] >= len(v)):
         bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
         raise BadMeshError(f"{bad} face vertex indices out of range [0, {len(v)})", path)
     with np.errstate(all="ignore"):

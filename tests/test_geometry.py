@@ -147,6 +147,8 @@ def test_overlapped_runs_on_another_thread_only_with_two_or_more():
     if jit.max_threads() >= 2:
         with jit.num_threads(2):
             assert jit.overlapped(where).result(timeout=30) == (False, 1)
+            assert jit.overlapped(where, threads=2).result(timeout=30) == (False, 2)
+            assert jit.overlapped(where, threads=9).result(timeout=30) == (False, 2)
 
     def fail():
         raise IndexError("face indices outside [0, 3)")
@@ -155,3 +157,40 @@ def test_overlapped_runs_on_another_thread_only_with_two_or_more():
         with jit.num_threads(n):
             with pytest.raises(IndexError, match="outside"):
                 jit.overlapped(fail).result(timeout=30)
+
+
+def test_index_range_is_remembered_only_for_arrays_that_cannot_change():
+    """asset.index_range: an array read-only down to its memory is read once (the bake's
+    checks of one faces array); a writable array, or a read-only view of a writable one, is
+    read every time and sees a change; the memory of a dead array is forgotten."""
+    import gc
+
+    from meshtool import asset
+    base = np.arange(12).reshape(4, 3)
+    view = base.view()
+    view.setflags(write=False)
+    assert asset.index_range(view) == (0, 11) and id(view) not in asset._RANGES
+    base[0, 0] = -5                                   # through the writable base
+    assert asset.index_range(view) == (-5, 11)
+    frozen = np.arange(30).reshape(10, 3).copy()
+    frozen.setflags(write=False)
+    assert asset.index_range(frozen) == (0, 29) and id(frozen) in asset._RANGES
+    asset._RANGES[id(frozen)] = (asset._RANGES[id(frozen)][0], 7, 8)    # the memo is used
+    assert asset.index_range(frozen) == (7, 8)
+    from_bytes = np.frombuffer(np.arange(6, dtype=np.int64).tobytes(), dtype=np.int64)
+    assert asset._immutable(from_bytes) and asset.index_range(from_bytes) == (0, 5)
+    key = id(frozen)
+    del frozen
+    gc.collect()
+    assert key not in asset._RANGES
+
+
+def test_ply_reader_faces_are_read_only_down_to_their_memory(tmp_path):
+    from meshtool import asset
+    from meshtool.bench.bake import write_input_ply
+    from meshtool.io import read_asset
+    write_input_ply(tmp_path / "m.ply", 3000)
+    a = read_asset(tmp_path / "m.ply")
+    assert asset._immutable(a.faces)
+    with pytest.raises(ValueError, match="read-only"):
+        a.faces[0, 0] = 1

@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from ..asset import Asset
+from ..asset import Asset, index_range
 from ..errors import BadFileError, MeshtoolError, UnsupportedFormatError
 from ..kernels.geometry import finite_rows
 from ..resolve import Resolver
@@ -118,7 +118,7 @@ def _check(asset: Asset, path: str) -> Asset:
         raise BadFileError(f"reader produced vertices {v.shape} and faces {f.shape}", path)
     if len(f) == 0:
         raise BadFileError(f"no faces ({len(v)} vertices, 0 triangles)", path)
-    if f.min() < 0 or f.max() >= len(v):
+    if index_range(f)[0] < 0 or index_range(f)[1] >= len(v):
         raise BadFileError(f"face vertex indices outside [0, {len(v)})", path)
     if n is not None and n.shape != v.shape:
         raise BadFileError(f"normals {n.shape} do not match vertices {v.shape}", path)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..asset import Asset
+from ..asset import Asset, index_range
 from .companions import companion_name, image_name, write_companions
 from .ply_write import Blockwise, PlyElement, PlyProperty, write_elements
 
@@ -227,7 +227,7 @@ def write_asset_ply(path, asset: Asset, *, vertices, vertex_normals32, faces, fa
     vprops += _vertex_props(asset, vertex_rows, dropped)
     ct, it = (asset.provenance.info.get("face_list") or ("u1", "i4"))
     it = np.dtype(it)
-    if len(faces) and (it.kind not in "iu" or int(faces.max()) > np.iinfo(it).max):
+    if len(faces) and (it.kind not in "iu" or index_range(faces)[1] > np.iinfo(it).max):
         it = np.dtype("<i4")
     fprops = [PlyProperty(("vertex_indices",), faces, it.newbyteorder("<"), np.dtype(ct))]
     fprops += _face_props(asset, face_rows, corner_order, dropped, warnings)

@@ -128,6 +128,10 @@ def read_ply(path, resolver: Resolver | None = None) -> Asset:
     else:
         faces, face_polygon = validated_triangles(vertices, counts, flat, p, "PLY face",
                                                   polygon_ids=not all_tri)
+    for base in (faces, flat):      # the faces and their memory: read-only (index_range)
+        while isinstance(base, np.ndarray):
+            base.setflags(write=False)
+            base = base.base
     index_dtype = face_el.props[[q.name for q in face_el.props].index(key)]
     for prop in face_el.props:
         if prop.name == key:
