@@ -165,7 +165,7 @@ def test_index_range_is_remembered_only_for_arrays_that_cannot_change():
     read every time and sees a change; the memory of a dead array is forgotten."""
     import gc
 
-    from meshtool import asset
+    from meshtool.kernels import geometry as asset
     base = np.arange(12).reshape(4, 3)
     view = base.view()
     view.setflags(write=False)
@@ -186,7 +186,7 @@ def test_index_range_is_remembered_only_for_arrays_that_cannot_change():
 
 
 def test_ply_reader_faces_are_read_only_down_to_their_memory(tmp_path):
-    from meshtool import asset
+    from meshtool.kernels import geometry as asset
     from meshtool.bench.bake import write_input_ply
     from meshtool.io import read_asset
     write_input_ply(tmp_path / "m.ply", 3000)

@@ -100,10 +100,16 @@ def _prepared_reference(v):
 @pytest.mark.parametrize("case", ["plain", "translated", "huge", "tiny", "subnormal",
                                   "some nonfinite", "all nonfinite", "one vertex", "empty",
                                   "flat"])
-def test_prepared_positions_equal_the_numpy_reference(case):
+@pytest.mark.parametrize("split", [False, True], ids=["one thread", "rows split"])
+def test_prepared_positions_equal_the_numpy_reference(case, split, monkeypatch):
     """prepare()'s compiled bounding box gives the positions of normalized_positions (the
     numpy reference) with non-finite rows set to 0, value for value, and the same rows
-    marked finite."""
+    marked finite; also with the new rows filled on two kernel threads."""
+    from meshtool.kernels import threads
+    from meshtool.kernels import jit
+    if split:
+        monkeypatch.setattr(threads, "PARALLEL_ROWS", 1)
+        monkeypatch.setattr(jit, "get_num_threads", lambda: 2)
     rng = np.random.default_rng(zlib.crc32(case.encode()))
     v = rng.normal(size=(5000, 3))
     if case == "translated":

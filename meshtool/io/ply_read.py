@@ -23,6 +23,7 @@ import numpy as np
 from ..asset import Asset, Attribute, Element, Image, Material, Provenance, TextureRef
 from ..errors import BadFileError
 from ..resolve import Resolver, read_file_view
+from ..kernels.threads import cast, fill_rows
 from .ply_elements import _binary_one_list, _binary_walk, _Element, _Prop  # noqa: F401
 from .ply_elements import parse_header, read_elements
 from .polygons import validated_triangles
@@ -114,7 +115,7 @@ def read_ply(path, resolver: Resolver | None = None) -> Asset:
     if key is None:
         raise BadFileError("PLY face element has no 'vertex_indices' list property", p)
     counts, flat = face[key]
-    flat = np.asarray(flat).astype(np.int64).reshape(-1)   # one copy, from a view of the file
+    flat = cast(np.asarray(flat), np.int64).reshape(-1)    # one copy, from a view of the file
     n_rec = face_el.count
     wedge = [q for q in face_el.props if q.count_dtype and q.name != key
              and q.name.lower() in WEDGE_UV_NAMES
@@ -177,8 +178,12 @@ def _columns(element: dict, names) -> np.ndarray:
     """(n, k) float64 of scalar properties, converted straight into place (no per-column
     float64 copies to stack)."""
     out = np.empty((len(element[names[0]]), len(names)), dtype=np.float64)
-    for j, name in enumerate(names):
-        out[:, j] = element[name]
+
+    def work(lo, hi):
+        for j, name in enumerate(names):
+            out[lo:hi, j] = element[name][lo:hi]
+
+    fill_rows(work, len(out))         # the new rows filled on the kernel threads
     return out
 
 

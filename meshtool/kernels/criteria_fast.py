@@ -30,7 +30,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from meshtool.asset import index_range
+from meshtool.kernels.geometry import index_range
 from meshtool.kernels import jit as _jit
 from numba import njit, types
 from numba.extending import overload

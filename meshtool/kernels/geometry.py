@@ -6,10 +6,48 @@ imported lazily) that the public function calls; the tests hold one to the other
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 __all__ = ["face_areas", "face_degenerate", "face_areas_and_degenerate", "face_areas_reference",
-           "face_degenerate_reference", "finite_rows"]
+           "face_degenerate_reference", "finite_rows", "index_range"]
+
+
+_RANGES: dict = {}
+
+
+def _immutable(a) -> bool:
+    """Whether ``a``'s values cannot change: read-only down to its memory (no writable base
+    array; bytes or a read-only buffer at the bottom)."""
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    if a is None or isinstance(a, bytes):
+        return True
+    try:
+        return memoryview(a).readonly
+    except TypeError:
+        return False
+
+
+def index_range(a) -> tuple[int, int]:
+    """``(min, max)`` of a non-empty integer array, remembered for an array whose values
+    cannot change (read-only down to its memory, as a reader's and a Mesh's faces are), so
+    that the checks of one bake's stages (reader contract, normals, Mesh, criteria, writer)
+    read the (F, 3) faces once: 0.024 s a check at 21M faces."""
+    key = id(a)
+    hit = _RANGES.get(key)
+    if hit is not None and hit[0]() is a:
+        return hit[1], hit[2]
+    lo, hi = int(a.min()), int(a.max())
+    if _immutable(a):
+        def drop(ref, key=key):
+            if _RANGES.get(key, (None,))[0] is ref:
+                del _RANGES[key]
+        _RANGES[key] = (weakref.ref(a, drop), lo, hi)
+    return lo, hi
 
 
 def finite_rows(a) -> np.ndarray:

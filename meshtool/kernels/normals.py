@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .threads import fill_rows
 from .geometry import finite_rows
 
 __all__ = [
@@ -154,11 +155,17 @@ def _prepared_positions(vertices) -> tuple[np.ndarray, np.ndarray]:
     if n_finite == 0:
         return np.zeros_like(v), finite
     center = lo * 0.5 + hi * 0.5                      # as normalized_positions
-    with np.errstate(invalid="ignore", over="ignore"):
-        out = v - center
     extent = float(np.maximum(hi - center, center - lo).max())   # = max |out| of finite rows
-    if extent > 0 and np.isfinite(extent):
-        np.ldexp(out, -int(np.frexp(extent)[1]), out=out)
+    shift = -int(np.frexp(extent)[1]) if extent > 0 and np.isfinite(extent) else None
+    out = np.empty_like(v)
+
+    def work(lo_, hi_):                 # the new rows filled on the kernel threads
+        with np.errstate(invalid="ignore", over="ignore"):
+            np.subtract(v[lo_:hi_], center, out=out[lo_:hi_])
+            if shift is not None:
+                np.ldexp(out[lo_:hi_], shift, out=out[lo_:hi_])
+
+    fill_rows(work, len(v))
     if n_finite < len(v):
         out[~finite] = 0.0
     return out, finite
