@@ -128,6 +128,13 @@ def test_finite_rows_is_isfinite_all_over_the_row():
     assert np.array_equal(ok, np.isfinite(a).all(axis=1)) and ok.sum() == 6
     assert finite_rows(np.zeros((0, 3))).shape == (0,)
     assert np.array_equal(finite_rows(a.astype(np.float32)), ok)
+    from meshtool.kernels import jit, threads
+    old = threads.PARALLEL_ROWS, jit.get_num_threads
+    threads.PARALLEL_ROWS, jit.get_num_threads = 1, (lambda: 3)       # rows split
+    try:
+        assert np.array_equal(finite_rows(a), ok)
+    finally:
+        threads.PARALLEL_ROWS, jit.get_num_threads = old
 
 
 def test_overlapped_runs_on_another_thread_only_with_two_or_more():

@@ -54,10 +54,20 @@ def finite_rows(a) -> np.ndarray:
     """(N,) bool: the rows of an (N, 3) array whose three values are finite.
 
     ``np.isfinite(a).all(axis=1)`` by three column ANDs, about 5x faster (0.02 s against
-    0.12 s at 10M rows: a reduction over an axis of length 3 is numpy's slow case).
+    0.12 s at 10M rows: a reduction over an axis of length 3 is numpy's slow case), its rows
+    filled on the kernel threads (:func:`meshtool.kernels.threads.fill_rows`).
     """
-    ok = np.isfinite(a)
-    return ok[:, 0] & ok[:, 1] & ok[:, 2]
+    from .threads import fill_rows
+    a = np.asarray(a)
+    out = np.empty(len(a), dtype=bool)
+
+    def work(lo, hi):
+        ok = np.isfinite(a[lo:hi])
+        np.logical_and(ok[:, 0], ok[:, 1], out=out[lo:hi])
+        np.logical_and(out[lo:hi], ok[:, 2], out=out[lo:hi])
+
+    fill_rows(work, len(a))
+    return out
 
 
 def face_areas_reference(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
