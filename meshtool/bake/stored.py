@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels.threads import cast
 from ..mesh import Mesh
 
 __all__ = ["stored_normals", "criteria_from_stored"]
@@ -20,9 +21,9 @@ def stored_normals(mesh: Mesh) -> tuple[np.ndarray | None, np.ndarray | None]:
     vertex_normals : (V, 3) float32 or None
     corner_normals : (F, 3, 3) float32 or None (only when ``vertex_normals`` is None)
     """
-    if mesh.vertex_normals is not None:
-        return np.ascontiguousarray(mesh.vertex_normals, dtype=np.float32), None
-    return None, np.ascontiguousarray(mesh.corner_normals, dtype=np.float32)
+    if mesh.vertex_normals is not None:          # new rows filled on the kernel threads
+        return cast(mesh.vertex_normals, np.float32), None
+    return None, cast(mesh.corner_normals, np.float32)
 
 
 def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,
