@@ -125,14 +125,26 @@ def test_fused_pass_equals_the_reference_for_every_output(layout, in_dtype, dtyp
     assert np.isinf(got["bound"][:20:4]).all()                   # zero / NaN / inf corners
 
 
-def test_any_subset_of_outputs_gives_the_same_numbers():
-    """What is asked for does not change a value: each single output, the bake's pair (its
-    own kernel) and the whole set agree bit for bit."""
-    cn = corpus(np.random.default_rng(12))
-    everything = fast.fused(cn, want=fast.OUTPUTS)
+@pytest.mark.parametrize("layout", ["corner", "vertex"])
+def test_any_subset_of_outputs_gives_the_same_numbers(layout):
+    """What is asked for does not change a value: each single output, the bake's pair and the
+    five diffuse criteria (each its own kernel) and the whole set agree bit for bit."""
+    rng = np.random.default_rng(12)
+    if layout == "corner":
+        src = {"corner_normals": corpus(rng)}
+    else:
+        vn = rng.normal(size=(500, 3))
+        vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+        vn[:50] = vn[50:100] + 1e-4 * rng.normal(size=(50, 3))
+        src = {"vertex_normals": vn, "faces": rng.integers(0, 500, size=(4000, 3))}
+    everything = fast.fused(**src, want=fast.OUTPUTS)
+    five = fast.OUTPUTS[:5]
+    assert fast._pass_for(five) == "five" and fast._pass_for(("eta", "bound")) == "eta_bound"
+    assert fast._pass_for(("eta", "excess")) == "all"
     for want in [(name,) for name in fast.OUTPUTS] + [("eta", "bound"), ("bound", "eta"),
-                                                     ("bound", "eta_quadratic", "eta")]:
-        got = fast.fused(cn, want=want)
+                                                     ("bound", "eta_quadratic", "eta"), five,
+                                                     five[::-1], ("eta_naive", "excess")]:
+        got = fast.fused(**src, want=want)
         assert list(got) == list(dict.fromkeys(want))
         for name in want:
             np.testing.assert_array_equal(got[name], everything[name], err_msg=str(want))

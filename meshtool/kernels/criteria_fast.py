@@ -253,6 +253,7 @@ def _face(ax, ay, az, bx, by, bz, cx, cy, cz):
 BLOCK = 512
 _ROWS_ALL = 17          # 9 inputs, then the 8 OUTPUTS
 _ROWS_EB = 11           # 9 inputs, then eta, bound
+_ROWS_FIVE = 14         # 9 inputs, then the five diffuse criteria
 
 
 @njit(inline="always", **_JIT)
@@ -284,6 +285,21 @@ def _compute_block_eb(buf, m):
                   buf[7 * BLOCK + j], buf[8 * BLOCK + j])
         buf[9 * BLOCK + j] = v[0]
         buf[10 * BLOCK + j] = v[4]
+
+
+@njit(inline="always", **_JIT)
+def _compute_block_five(buf, m):
+    """The five diffuse criteria of faces 0..m-1 into rows 9..13 of ``buf`` (LLVM drops the
+    excess and the method errors nobody stores)."""
+    for j in range(m):
+        v = _face(buf[j], buf[BLOCK + j], buf[2 * BLOCK + j], buf[3 * BLOCK + j],
+                  buf[4 * BLOCK + j], buf[5 * BLOCK + j], buf[6 * BLOCK + j],
+                  buf[7 * BLOCK + j], buf[8 * BLOCK + j])
+        buf[9 * BLOCK + j] = v[0]
+        buf[10 * BLOCK + j] = v[1]
+        buf[11 * BLOCK + j] = v[2]
+        buf[12 * BLOCK + j] = v[3]
+        buf[13 * BLOCK + j] = v[4]
 
 
 @njit(inline="always", **_JIT)
@@ -355,6 +371,35 @@ def _all_vertex(vn, faces, lo, hi, eta, naive, lin, quad, bound, excess, newton,
         _store_all(buf, e - s, s - lo, eta, naive, lin, quad, bound, excess, newton, taylor)
 
 
+@njit(inline="always", **_JIT)
+def _store_five(buf, m, o, eta, naive, lin, quad, bound):
+    _store(buf, 9, m, o, eta)
+    _store(buf, 10, m, o, naive)
+    _store(buf, 11, m, o, lin)
+    _store(buf, 12, m, o, quad)
+    _store(buf, 13, m, o, bound)
+
+
+@njit(nogil=True, **_JIT)
+def _five_corner(cn, lo, hi, eta, naive, lin, quad, bound, t):
+    buf = np.empty(_ROWS_FIVE * BLOCK, dtype=type(t))
+    for s in range(lo, hi, BLOCK):
+        e = min(hi, s + BLOCK)
+        _gather_corner(cn, s, e, buf, t)
+        _compute_block_five(buf, e - s)
+        _store_five(buf, e - s, s - lo, eta, naive, lin, quad, bound)
+
+
+@njit(nogil=True, **_JIT)
+def _five_vertex(vn, faces, lo, hi, eta, naive, lin, quad, bound, t):
+    buf = np.empty(_ROWS_FIVE * BLOCK, dtype=type(t))
+    for s in range(lo, hi, BLOCK):
+        e = min(hi, s + BLOCK)
+        _gather_vertex(vn, faces, s, e, buf, t)
+        _compute_block_five(buf, e - s)
+        _store_five(buf, e - s, s - lo, eta, naive, lin, quad, bound)
+
+
 @njit(nogil=True, **_JIT)
 def _eta_bound_corner(cn, lo, hi, eta, bound, t):
     buf = np.empty(_ROWS_EB * BLOCK, dtype=type(t))
@@ -392,10 +437,17 @@ def _ceiling_vertex(vn, faces, lo, hi, out):
                        + ((vn[b, 1] + vn[b, 2]) + (vn[c, 0] + vn[c, 1]))) + vn[c, 2]
 
 
-#: (layout, all outputs?) -> kernel, and the outputs each kernel writes
-_KERNELS = {("corner", True): _all_corner, ("vertex", True): _all_vertex,
-            ("corner", False): _eta_bound_corner, ("vertex", False): _eta_bound_vertex}
-_WRITES = {True: OUTPUTS, False: ("eta", "bound")}
+#: (layout, outputs) -> kernel, and the outputs each kernel writes: "eta_bound" (the bake's
+#: pass), "five" (the five diffuse criteria, what face_criteria's defaults ask), "all"
+_KERNELS = {("corner", "all"): _all_corner, ("vertex", "all"): _all_vertex,
+            ("corner", "five"): _five_corner, ("vertex", "five"): _five_vertex,
+            ("corner", "eta_bound"): _eta_bound_corner, ("vertex", "eta_bound"): _eta_bound_vertex}
+_WRITES = {"all": OUTPUTS, "five": OUTPUTS[:5], "eta_bound": ("eta", "bound")}
+
+
+def _pass_for(want) -> str:
+    """The narrowest pass that writes every name of ``want``."""
+    return next(k for k in ("eta_bound", "five", "all") if set(want) <= set(_WRITES[k]))
 
 
 # ----------------------------------------------------------------------------- threads
@@ -480,14 +532,14 @@ def fused(corner_normals=None, *, vertex_normals=None, faces=None, want=OUTPUTS[
     unknown = set(want) - set(OUTPUTS)
     if unknown:
         raise ValueError(f"unknown outputs {sorted(unknown)}; choose from {OUTPUTS}")
-    all_values = not set(want) <= set(_WRITES[False])
-    kernel = _KERNELS[layout, all_values]
+    which = _pass_for(want)
+    kernel = _KERNELS[layout, which]
     if 0 < n < _jit.COLD_FACES and not _ready(kernel, inputs, dt):
         cn = inputs[0] if layout == "corner" else inputs[0][inputs[1]]
         return face_outputs(cn.astype(dt, copy=False), want)
     outs = {name: np.empty(n, dtype=dt) for name in dict.fromkeys(want)}
     if n:
-        _run(kernel, inputs, n, outs, _WRITES[all_values], dt)
+        _run(kernel, inputs, n, outs, _WRITES[which], dt)
     return outs
 
 
@@ -495,7 +547,7 @@ def _ready(kernel, inputs, dtype) -> bool:
     """Whether ``kernel`` runs on these inputs without compiling (:func:`jit.is_ready`, with
     the argument types :func:`_run` passes)."""
     out = np.empty(1, dtype=dtype)
-    n_out = len(_WRITES[kernel in (_all_corner, _all_vertex)])
+    n_out = len(_WRITES[next(w for (_, w), k in _KERNELS.items() if k is kernel)])
     return _jit.is_ready(kernel, *inputs, np.uint64(0), np.uint64(1), *([out] * n_out),
                          dtype.type(0))
 
