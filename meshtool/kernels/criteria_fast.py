@@ -249,8 +249,11 @@ def _face(ax, ay, az, bx, by, bz, cx, cy, cz):
 # (9, BLOCK) buffer in the compute type (a plain copy loop), and the criteria are computed from
 # that buffer, whose nine rows are contiguous: a vectorized loop with plain vector loads.
 
-#: Faces per gathered block (9 x 512 numbers: 18 KiB in float32, inside L1/L2).
-BLOCK = 512
+#: Faces per gathered block (9 x 256 numbers: 9 KiB in float32, inside L1). 256 against 512,
+#: ``bench kernels --sizes 1000000 --repeats 7``, two runs each, % of the same run's ceiling:
+#: all_five_gather 77-82 % against 68-70 %, eta_bound 79 % against 70 %, the bake's pass 72 %
+#: both (float32, two threads).
+BLOCK = 256
 _ROWS_ALL = 17          # 9 inputs, then the 8 OUTPUTS
 _ROWS_EB = 11           # 9 inputs, then eta, bound
 _ROWS_FIVE = 14         # 9 inputs, then the five diffuse criteria
