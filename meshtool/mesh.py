@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .asset import Asset, FaceSource, MeshCounts, frozen_array as _frozen, index_range
+from .asset import Asset, FaceSource, MeshCounts, frozen_array as _frozen
+from .kernels.geometry import indices_within
 from .errors import BadMeshError
 
 __all__ = ["Mesh", "FaceSource"]
@@ -78,7 +79,7 @@ class Mesh(MeshCounts):
             raise BadMeshError(f"vertices must have shape (V, 3), got {v.shape}", self.path)
         if f.ndim != 2 or f.shape[1] != 3:
             raise BadMeshError(f"faces must have shape (F, 3), got {f.shape}", self.path)
-        if f.size and (index_range(f)[0] < 0 or index_range(f)[1] >= len(v)):
+        if not indices_within(f, len(v)):
             bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
             raise BadMeshError(
                 f"{bad} face vertex indices out of range [0, {len(v)})", self.path)

@@ -21,9 +21,9 @@ from typing import Literal, Union
 
 import numpy as np
 
-from .asset import Asset, index_range
+from .asset import Asset
 from .errors import BadMeshError, BadParameterError, describe_value
-from .kernels.geometry import finite_rows
+from .kernels.geometry import finite_rows, indices_within
 from .mesh import Mesh
 
 __all__ = ["compute_normals", "NORMALS_CHOICES", "NormalsPolicy", "DEFAULT_CREASE_ANGLE_DEG",
@@ -151,7 +151,7 @@ def _check_raw(raw):
     if f.dtype.kind not in "iu":
         raise BadMeshError(f"face indices must be integers, got {f.dtype}", path)
     f = f.astype(np.int64, copy=False)   # a reader's arrays are used as they are: no copy
-    if f.size and (index_range(f)[0] < 0 or index_range(f)[1] >= len(v)):
+    if not indices_within(f, len(v)):
         bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
         raise BadMeshError(f"{bad} face vertex indices out of range [0, {len(v)})", path)
     with np.errstate(all="ignore"):

@@ -15,6 +15,7 @@ Hypothesis profiles (``--hypothesis-profile=NAME`` or ``HYPOTHESIS_PROFILE=NAME`
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 from pathlib import Path
@@ -78,3 +79,18 @@ def survival_module():
         sys.modules["survival"] = mod        # dataclasses look their module up while defined
         spec.loader.exec_module(mod)
     return sys.modules["survival"]
+
+
+@contextlib.contextmanager
+def stand_ins(cold: bool):
+    """Every kernel call takes its numpy stand-in (``cold``) or the compiled kernel
+    (``meshtool.kernels.jit.COLD_FACES`` and ``is_ready`` set for the block)."""
+    from meshtool.kernels import jit
+    before = jit.COLD_FACES, jit.is_ready
+    jit.COLD_FACES = 10 ** 9 if cold else 0
+    if cold:
+        jit.is_ready = lambda *a: False
+    try:
+        yield
+    finally:
+        jit.COLD_FACES, jit.is_ready = before

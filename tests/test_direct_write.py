@@ -159,10 +159,15 @@ def test_large_glb_bytes_written_directly(direct, tmp_path, monkeypatch):
     monkeypatch.setattr(atomic, "DIRECT_BYTES", 0)
     opened = []
     real_open = atomic.DirectWriter.open.__func__
-    monkeypatch.setattr(atomic.DirectWriter, "open",
-                        classmethod(lambda cls, p: opened.append(p) or real_open(cls, p)))
+
+    def open_(cls, p):
+        opened.append(real_open(cls, p))
+        return opened[-1]
+
+    monkeypatch.setattr(atomic.DirectWriter, "open", classmethod(open_))
     atomic.atomic_write_bytes(tmp_path / "x.glb", data)
-    assert opened and (tmp_path / "x.glb").read_bytes() == data
+    assert len(opened) == 1 and opened[0] is not None           # the direct path ran
+    assert (tmp_path / "x.glb").read_bytes() == data
     assert [p.name for p in tmp_path.iterdir()] == ["x.glb"]
 
 

@@ -186,6 +186,9 @@ def test_index_range_is_remembered_only_for_arrays_that_cannot_change():
     assert asset.index_range(frozen) == (7, 8)
     from_bytes = np.frombuffer(np.arange(6, dtype=np.int64).tobytes(), dtype=np.int64)
     assert asset._immutable(from_bytes) and asset.index_range(from_bytes) == (0, 5)
+    for a, n, ok in ((np.zeros((0, 3), int), 0, True), (np.array([[0, 1, 2]]), 3, True),
+                     (np.array([[0, 1, 3]]), 3, False), (np.array([[-1, 1, 2]]), 3, False)):
+        assert asset.indices_within(a, n) is ok
     key = id(frozen)
     del frozen
     gc.collect()

@@ -7,7 +7,6 @@ kernels (docs/numerics.md, "Cold start")."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import subprocess
 import sys
@@ -19,6 +18,7 @@ import trimesh
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from conftest import stand_ins
 from meshtool.kernels import jit
 from meshtool.mesh import Mesh
 from meshtool.render import raster, render_views, shade
@@ -31,17 +31,6 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_PLY = os.path.join(REPO, "data", "default.ply")
 
 
-@contextlib.contextmanager
-def _mode(cold: bool):
-    """Every kernel call takes the stand-in (``cold``) or the compiled kernel."""
-    before = jit.COLD_FACES, jit.is_ready
-    jit.COLD_FACES = 10 ** 9 if cold else 0
-    if cold:
-        jit.is_ready = lambda *a: False
-    try:
-        yield
-    finally:
-        jit.COLD_FACES, jit.is_ready = before
 
 
 def _same(got, want, name=""):
@@ -133,9 +122,9 @@ def _assert_kernels_same(mesh, scene, cam, size, dtype):
     rng = np.random.default_rng(7)
     flags = rng.random(mesh.n_faces) < 0.5
     tiers = rng.integers(0, 5, mesh.n_faces)
-    with _mode(cold=False):
+    with stand_ins(cold=False):
         compiled = _kernel_outputs(mesh, scene, cam, size, dtype, flags, tiers)
-    with _mode(cold=True):
+    with stand_ins(cold=True):
         stand_in = _kernel_outputs(mesh, scene, cam, size, dtype, flags, tiers)
     assert (compiled["face_id"] >= 0).any()
     for name, want in compiled.items():
@@ -223,7 +212,7 @@ def test_raster_stand_in_equals_the_kernel_on_hard_screens(case, dtype, chunk):
     for cold in (False, True):
         raster.RASTER_CHUNK = chunk
         try:
-            with _mode(cold), np.errstate(all="ignore"):
+            with stand_ins(cold), np.errstate(all="ignore"):
                 outs.append(raster.rasterize(screen, visible, faces, (w, h), dtype=dtype))
         finally:
             raster.RASTER_CHUNK = before
@@ -235,7 +224,7 @@ def test_raster_stand_in_in_steps_equals_one_step(monkeypatch):
     """The stand-in takes the (pixel, face) pairs a chunk at a time: any chunk size gives
     the same images (a later face replaces an earlier one only where strictly nearer)."""
     m = _tricky_mesh()
-    with _mode(cold=True):
+    with stand_ins(cold=True):
         whole = rasterize_mesh(m, size=(40, 30), camera=CLOSE[None])[:3]
         monkeypatch.setattr(raster, "RASTER_CHUNK", 37)
         steps = rasterize_mesh(m, size=(40, 30), camera=CLOSE[None])[:3]
@@ -252,16 +241,16 @@ def test_bounding_sphere_stand_in_keeps_the_first_zero():
                   [-0.0, 0.0, -0.0]])
     for rows in (v, v[::-1], v[[1, 0, 3, 4, 2]]):
         (r,) = raster.readonly(rows)
-        with _mode(cold=False):
+        with stand_ins(cold=False):
             want = raster.sphere(r)
-        with _mode(cold=True):
+        with stand_ins(cold=True):
             got = raster.sphere(r)
         _same(got[0], want[0], "centre")
         assert float(got[1]) == float(want[1])
     (none,) = raster.readonly(np.full((2, 3), np.nan))
-    with _mode(cold=False):
+    with stand_ins(cold=False):
         want = raster.sphere(none)
-    with _mode(cold=True):
+    with stand_ins(cold=True):
         got = raster.sphere(none)
     _same(got[0], want[0], "no finite vertex")
     assert np.isnan(got[0]).all() and float(got[1]) == float(want[1]) == 0.0
@@ -309,9 +298,9 @@ def test_a_render_with_the_stand_ins_equals_the_compiled_render(methods, scene, 
     arrays with every kernel compiled and with every stand-in."""
     mesh = _default_mesh()
     sc = _scenes()[scene][0]
-    with _mode(cold=False):
+    with stand_ins(cold=False):
         compiled = _render_outputs(mesh, sc, methods, (128, 96), dtype)
-    with _mode(cold=True):
+    with stand_ins(cold=True):
         stand_in = _render_outputs(mesh, sc, methods, (128, 96), dtype)
     assert set(stand_in) == set(compiled)
     for name, want in compiled.items():
@@ -320,7 +309,7 @@ def test_a_render_with_the_stand_ins_equals_the_compiled_render(methods, scene, 
 
 def test_slerp_has_no_stand_in_and_compiles(monkeypatch):
     mesh = _default_mesh()
-    with _mode(cold=True):
+    with stand_ins(cold=True):
         face_id, bary, _, proj, _ = rasterize_mesh(mesh, size=(16, 16))
         params = shading_params(mesh, DEFAULT_SCENE, proj, np.float32)
         cn = np.ascontiguousarray(mesh.corner_normals, np.float32)
@@ -362,7 +351,7 @@ def test_stand_in_only_while_cold_and_small(monkeypatch, stand_in, module):
     monkeypatch.setattr(jit, "COLD_FACES", 10 ** 6)
     run()
     assert calls, "cold and small: the stand-in"
-    with _mode(cold=False):
+    with stand_ins(cold=False):
         fid, bary, _, proj, _ = rasterize_mesh(mesh, size=size, camera=CLOSE[None])
     assert (fid >= 0).sum() > 50
     n = {"bounding_sphere_numpy": len(mesh.vertices), "project_vertices_numpy": len(mesh.vertices),

@@ -6,7 +6,6 @@ compiles nothing (docs/numerics.md, "Cold start")."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import subprocess
 import sys
@@ -18,23 +17,13 @@ import trimesh
 from hypothesis import example, given
 from hypothesis import strategies as st
 
+from conftest import stand_ins
 from meshtool.kernels import fans, geometry, jit
 from meshtool.kernels import normals as kn
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-@contextlib.contextmanager
-def _mode(cold: bool):
-    """Every kernel call takes the stand-in (``cold``) or the compiled kernel."""
-    before = jit.COLD_FACES, jit.is_ready
-    jit.COLD_FACES = 10 ** 9 if cold else 0
-    if cold:
-        jit.is_ready = lambda *a: False
-    try:
-        yield
-    finally:
-        jit.COLD_FACES, jit.is_ready = before
 
 
 def _outputs(v, f):
@@ -55,9 +44,9 @@ def _outputs(v, f):
 def _assert_same(v, f):
     v = np.asarray(v, dtype=np.float64)
     f = np.asarray(f, dtype=np.int64).reshape(-1, 3)
-    with _mode(cold=False):
+    with stand_ins(cold=False):
         compiled = _outputs(v, f)
-    with _mode(cold=True):
+    with stand_ins(cold=True):
         stand_in = _outputs(v, f)
     for name, want in compiled.items():
         got = stand_in[name]
@@ -131,7 +120,7 @@ def test_criteria_stand_in_equals_the_compiled_pass_on_mesh_normals(mesh, in_dty
     exactly unit normals: bound and excess are zeros, whose sign must agree too)."""
     from meshtool.kernels import criteria_fast as fast
     v, f = mesh
-    with _mode(cold=False):
+    with stand_ins(cold=False):
         vn = kn.vertex_normals(v, f)
         if flat:
             fn, _ = kn.face_normals(v, f)
@@ -141,7 +130,7 @@ def test_criteria_stand_in_equals_the_compiled_pass_on_mesh_normals(mesh, in_dty
             src = {"vertex_normals": vn.astype(in_dtype), "faces": f}
         for want, dtype in ((fast.OUTPUTS, None), (("eta", "bound"), np.float64)):
             compiled = fast.fused(**src, want=want, dtype=dtype)
-            with _mode(cold=True):
+            with stand_ins(cold=True):
                 stand_in = fast.fused(**src, want=want, dtype=dtype)
             for name in want:
                 assert stand_in[name].tobytes() == compiled[name].tobytes(), name

@@ -8,9 +8,9 @@ import os
 
 import numpy as np
 
-from ..asset import Asset, index_range
+from ..asset import Asset
 from ..errors import BadFileError, MeshtoolError, UnsupportedFormatError
-from ..kernels.geometry import finite_rows
+from ..kernels.geometry import finite_rows, indices_within
 from ..resolve import Resolver
 from . import gltf_read, obj_read, off_read, ply_read, stl_read
 from .base import RawMesh
@@ -118,7 +118,7 @@ def _check(asset: Asset, path: str) -> Asset:
         raise BadFileError(f"reader produced vertices {v.shape} and faces {f.shape}", path)
     if len(f) == 0:
         raise BadFileError(f"no faces ({len(v)} vertices, 0 triangles)", path)
-    if index_range(f)[0] < 0 or index_range(f)[1] >= len(v):
+    if not indices_within(f, len(v)):
         raise BadFileError(f"face vertex indices outside [0, {len(v)})", path)
     if n is not None and n.shape != v.shape:
         raise BadFileError(f"normals {n.shape} do not match vertices {v.shape}", path)

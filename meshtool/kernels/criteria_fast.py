@@ -30,7 +30,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from meshtool.kernels.geometry import index_range
+from meshtool.kernels.geometry import indices_within
 from meshtool.kernels import jit as _jit
 from numba import njit, types
 from numba.extending import overload
@@ -496,7 +496,7 @@ def _inputs(corner_normals, vertex_normals, faces, check_faces=True):
     vn = _readonly(vn.reshape(-1, 3))
     f0 = np.asarray(faces)
     f = _readonly(f0 if f0.dtype in (np.int32, np.int64) else f0.astype(np.int64)).reshape(-1, 3)
-    if check_faces and f.size and (index_range(f0)[0] < 0 or index_range(f0)[1] >= len(vn)):
+    if check_faces and not indices_within(f0, len(vn)):
         # the kernels do not check
         raise IndexError(f"face vertex indices out of range [0, {len(vn)})")
     return "vertex", (vn, f), f.shape[0], vn.dtype

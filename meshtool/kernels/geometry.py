@@ -11,7 +11,7 @@ import weakref
 import numpy as np
 
 __all__ = ["face_areas", "face_degenerate", "face_areas_and_degenerate", "face_areas_reference",
-           "face_degenerate_reference", "finite_rows", "index_range"]
+           "face_degenerate_reference", "finite_rows", "index_range", "indices_within"]
 
 
 _RANGES: dict = {}
@@ -48,6 +48,15 @@ def index_range(a) -> tuple[int, int]:
                 del _RANGES[key]
         _RANGES[key] = (weakref.ref(a, drop), lo, hi)
     return lo, hi
+
+
+def indices_within(a, n: int) -> bool:
+    """Whether every value of the integer array ``a`` is in [0, n) (:func:`index_range`,
+    one read of ``a`` at most)."""
+    if not np.size(a):
+        return True
+    lo, hi = index_range(a)
+    return lo >= 0 and hi < n
 
 
 def finite_rows(a) -> np.ndarray:

@@ -284,22 +284,9 @@ def _fragments(face_id, bary, method, codes, flags):
     return rows, cols, f, b[:, 0], b[:, 1], b[:, 2], m, flag
 
 
-def _position_numpy(vertices, faces, f, l0, l1, l2):
-    a, b, e = faces[f, 0], faces[f, 1], faces[f, 2]
-    return tuple(l0 * vertices[a, i] + l1 * vertices[b, i] + l2 * vertices[e, i]
-                 for i in range(3))
-
-
-def _light_numpy(j, dir_l, dir_i, pt_pos, pt_i, px, py, pz):
-    n_dir = dir_l.shape[0]
-    if j < n_dir:
-        return dir_l[j, 0], dir_l[j, 1], dir_l[j, 2], dir_i[j]
-    q = j - n_dir
-    lx = pt_pos[q, 0] - px
-    ly = pt_pos[q, 1] - py
-    lz = pt_pos[q, 2] - pz
-    ll = np.sqrt(lx * lx + ly * ly + lz * lz)
-    return lx / ll, ly / ll, lz / ll, pt_i[q]
+# the kernels' own Python bodies, on arrays of fragments (the same operations in order)
+_position_numpy = _position.py_func
+_light_numpy = _light.py_func
 
 
 def _shade_numpy(face_id, bary, cn, vertices, faces, method, flags, codes, kd, ks, shin,
