@@ -6,6 +6,7 @@ compiles nothing (docs/numerics.md, "Cold start")."""
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -141,22 +142,59 @@ def test_stand_ins_equal_the_compiled_kernels_on_the_default_mesh():
     _assert_same(m.vertices, m.faces)
 
 
-def test_atan2_is_the_compiled_kernels_atan2():
-    """numpy's arctan2 is not (SIMD, last-bit differences): the stand-ins call the C
-    library's, as numba's compiled code does."""
+def _angle_sample():
+    """(s, c) pairs of the corner angle's domain: uniform angles, angles near 0, pi/2 and pi
+    (1e-15 to 1), both sides of the reduction's two thresholds, lengths over 12 decades."""
+    rng = np.random.default_rng(3)
+    n = 60_000
+    ang = rng.uniform(0.0, np.pi, n)
+    tiny = 10.0 ** rng.uniform(-15, 0, n // 6)
+    ang[: n // 6] = tiny
+    ang[n // 6: n // 3] = np.pi - tiny
+    ang[n // 3: n // 2] = np.pi / 2 + tiny * rng.choice([-1.0, 1.0], n // 6)
+    edges = np.array([np.arctan(0.66), np.arctan(2.41421356237309504880)])
+    ang[n // 2: 2 * n // 3] = (edges[rng.integers(0, 2, n // 6)]
+                               * (1 + rng.uniform(-1e-9, 1e-9, n // 6)))
+    r = 10.0 ** rng.uniform(-6, 6, n)
+    s = np.abs(np.sin(ang)) * r
+    c = np.cos(ang) * r
+    keep = s > 0
+    extra_s = np.array([1.0, 1.0, 1.0, 3.0, 5e-324, 1.0, 2.0, 1e-300])
+    extra_c = np.array([1.0, 0.0, -1.0, -0.0, 1.0, -5e-324, -3.0, -1.0])
+    return np.concatenate([s[keep], extra_s]), np.concatenate([c[keep], extra_c])
+
+
+def test_corner_angle_within_one_ulp_of_atan2():
+    """The kernels' corner angle (Cephes' atan) against the C library's atan2 (correctly
+    rounded in practice): within 1 ulp everywhere, exact at the reduction's anchors."""
+    s, c = _angle_sample()
+    got = kn.corner_angle_numpy(s, c)
+    ref = np.array([math.atan2(a, b) for a, b in zip(s, c)])
+    ulp = np.abs(got - ref) / np.spacing(ref)
+    assert ulp.max() <= 1.0, (s[ulp.argmax()], c[ulp.argmax()], ulp.max())
+    for a, b in [(1.0, 1.0), (1.0, 0.0), (1.0, -1.0), (1.0, -0.0), (3.0, 3.0)]:
+        assert kn.corner_angle(a, b) == math.atan2(a, b)
+    assert 0 < got.min() and got.max() <= np.pi
+
+
+def test_corner_angle_compiled_equals_numpy_and_python():
+    """The compiled angle (inlined into the normals kernels), the numpy stand-in's and the
+    plain Python function give the same bits."""
     import numba
 
-    @numba.njit
-    def atan2_loop(y, x, out):
-        for i in range(len(y)):
-            out[i] = np.arctan2(y[i], x[i])
+    angle = kn._corner_angle_compiled()
 
-    rng = np.random.default_rng(3)
-    y = np.abs(rng.normal(size=20_000)) * 10.0 ** rng.uniform(-8, 3, 20_000)
-    x = rng.normal(size=20_000) * 10.0 ** rng.uniform(-8, 3, 20_000)
-    out = np.empty_like(y)
-    atan2_loop(y, x, out)
-    assert kn.atan2(y, x).tobytes() == out.tobytes()
+    @numba.njit
+    def loop(y, x, out):
+        for i in range(len(y)):
+            out[i] = angle(y[i], x[i])
+
+    s, c = _angle_sample()
+    out = np.empty_like(s)
+    loop(s, c, out)
+    assert kn.corner_angle_numpy(s, c).tobytes() == out.tobytes()
+    py = np.array([kn.corner_angle(a, b) for a, b in zip(s[:5000], c[:5000])])
+    assert py.tobytes() == out[:5000].tobytes()
 
 
 def _spy(monkeypatch, module, name):

@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .normals import PreparedMesh, atan2, edge_cross, prepare, unit_rows, unit_sums
+from .normals import (PreparedMesh, _corner_angle_compiled, corner_angle_numpy,
+                      edge_cross, prepare, unit_rows, unit_sums)
 
 __all__ = ["fan_corner_normals", "fan_corner_normals_reference", "corner_angles",
            "smooth_edges"]
@@ -155,15 +156,16 @@ def fan_corner_normals_reference(vertices, faces, crease_angle_deg: float,
 
 
 _FAN_KERNEL = None
-_fan_find = _fan_angle_at = None        # set by _fan_kernel (compiled helpers)
+_fan_find = _fan_angle_at = _fan_angle = None     # set by _fan_kernel (compiled helpers)
 
 
 def _fan_kernel():
     """numba kernel: face normals and corner angles, each edge's twin through the vertex ->
     corner lists, union-find of the corners joined by smooth edges, fan sums, unit length."""
-    global _FAN_KERNEL
+    global _FAN_KERNEL, _fan_angle
     if _FAN_KERNEL is None:
         import numba as nb
+        _fan_angle = _corner_angle_compiled()
 
         @nb.njit(cache=True, nogil=True)
         def find(parent, c):  # pragma: no cover - compiled
@@ -178,12 +180,13 @@ def _fan_kernel():
 
         @nb.njit(cache=True, nogil=True)
         def angle_at(v, a, b, c, area2):  # pragma: no cover - compiled
-            """The corner angle at vertex a of the face (a, b, c), atan2(|x cross y|, x . y):
-            |x cross y| is the face's double area at every corner."""
+            """The corner angle at vertex a of the face (a, b, c), atan2(|x cross y|, x . y)
+            (:func:`~meshtool.kernels.normals.corner_angle`): |x cross y| is the face's
+            double area at every corner."""
             dot = ((v[b, 0] - v[a, 0]) * (v[c, 0] - v[a, 0])
                    + (v[b, 1] - v[a, 1]) * (v[c, 1] - v[a, 1])
                    + (v[b, 2] - v[a, 2]) * (v[c, 2] - v[a, 2]))
-            return np.arctan2(area2, dot)
+            return _fan_angle(area2, dot)
 
         # the kernel calls these through module globals, not as closure variables: numba's
         # cache key hashes a closure's variables, pickled dispatchers that differ in every
@@ -376,7 +379,7 @@ def _fan_numpy(v, f, valid, cos_t, smooth_vn, out, split) -> None:
     """Numpy stand-in of :func:`_fan_kernel`, bit for bit: the same face normals, smooth
     edges and fans (``scipy.sparse.csgraph`` components instead of union-find: the same
     partition), the fan sums accumulated corner by corner in the kernel's order
-    (``np.bincount``), corner angles from the C library's ``atan2``."""
+    (``np.bincount``), corner angles from ``corner_angle_numpy``."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -430,7 +433,7 @@ def _fan_numpy(v, f, valid, cos_t, smooth_vn, out, split) -> None:
     dot = (((v[vb, 0] - v[va, 0]) * (v[vc, 0] - v[va, 0])
             + (v[vb, 1] - v[va, 1]) * (v[vc, 1] - v[va, 1]))
            + (v[vb, 2] - v[va, 2]) * (v[vc, 2] - v[va, 2]))
-    w = atan2(ln[fi], dot)
+    w = corner_angle_numpy(ln[fi], dot)
     sums = [np.bincount(label[cid], weights=w * fn[fi, c], minlength=n_fans) for c in range(3)]
     flat = out.reshape(-1, 3)
     flat[:] = np.asarray(smooth_vn, dtype=np.float64)[f.reshape(-1)]

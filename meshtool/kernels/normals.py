@@ -15,7 +15,6 @@ NaN normal, so a face using it has NaN corners and undefined (+inf) criteria: it
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -25,7 +24,7 @@ from .geometry import finite_rows
 
 __all__ = [
     "WEIGHTINGS", "PreparedMesh", "prepare", "unit_rows", "normalized_positions",
-    "face_normals", "vertex_normals",
+    "face_normals", "vertex_normals", "corner_angle", "corner_angle_numpy",
     "corner_normals_from_vertices", "crease_corner_normals",
 ]
 
@@ -324,13 +323,14 @@ def _vertex_normal_kernel():
 
     Face normal: cross(b - a, c - a) made unit (libigl ``per_face_normals``). Weights: area =
     |cross| (libigl's double area), angle = the corner angle as atan2(|x cross y|, x . y) of
-    the two edges at the corner (libigl's ``internal_angles`` uses the law of cosines, which
-    loses digits on sliver triangles), uniform = 1. Only faces with ``valid`` count;
+    the two edges at the corner (:func:`corner_angle`; libigl's ``internal_angles`` uses the
+    law of cosines, which loses digits on sliver triangles), uniform = 1. Only faces with ``valid`` count;
     a vertex whose sum is zero or not finite gets NaN.
     """
-    global _VN_KERNEL
+    global _VN_KERNEL, _vn_angle
     if _VN_KERNEL is None:
         import numba as nb
+        _vn_angle = _corner_angle_compiled()
 
         @nb.njit(cache=True, nogil=True)
         def kernel(v, f, valid, mode, lo, hi, out):  # pragma: no cover - compiled
@@ -384,11 +384,11 @@ def _vertex_normal_kernel():
                     elif mode == 1:      # angle: atan2(|x cross y|, x . y), accurate for slivers
                         # every corner's |cross| is the face's 2 * area (ln)
                         if k == 0:
-                            w = np.arctan2(ln, e1x * e2x + e1y * e2y + e1z * e2z)
+                            w = _vn_angle(ln, e1x * e2x + e1y * e2y + e1z * e2z)
                         elif k == 1:
-                            w = np.arctan2(ln, -(e1x * e3x + e1y * e3y + e1z * e3z))
+                            w = _vn_angle(ln, -(e1x * e3x + e1y * e3y + e1z * e3z))
                         else:
-                            w = np.arctan2(ln, e2x * e3x + e2y * e3y + e2z * e3z)
+                            w = _vn_angle(ln, e2x * e3x + e2y * e3y + e2z * e3z)
                     else:                # uniform
                         w = 1.0
                     acc[t, 0] += w * nx
@@ -460,17 +460,99 @@ def vertex_normals(vertices, faces, weighting: str = "angle", *,
 PARALLEL_FACES = 1 << 18
 
 
-#: ``atan2`` as the compiled kernels evaluate it (the C library's, correctly rounded in
-#: practice); numpy's ``arctan2`` is a SIMD approximation that differs in the last bit for
-#: about 1 % of arguments, so the stand-ins call this one (per element: they only run on
-#: small meshes, see :func:`meshtool.kernels.jit.call`).
-_atan2 = np.frompyfunc(math.atan2, 2, 1)
+# Corner angles: atan2(s, c) for s = |x cross y| > 0 and c = x . y, as Cephes' ``atan``
+# evaluates it (S. L. Moshier, atan.c: reduction to |u| <= 0.66, then a (4, 5) rational
+# minimax in u^2). Within 1 ulp of the correctly rounded angle (tested on dense samples
+# against the C library's ``atan2``), and about 2x cheaper than that call inside the kernels:
+# its branches are on the ratio, not on special cases. A pure function of two floats, so the
+# compiled kernels (:func:`_corner_angle_compiled`) and the numpy stand-ins
+# (:func:`corner_angle_numpy`) give the same bits.
+_ATAN_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1,
+           -7.500855792314704667340e1, -1.228866684490136173410e2,
+           -6.485021904942025371773e1)
+_ATAN_Q = (2.485846490142306297962e1, 1.650270098316988542046e2,
+           4.328810604912902668951e2, 4.853903996359136964868e2,
+           1.945506571482613964425e2)
+_P0, _P1, _P2, _P3, _P4 = _ATAN_P
+_Q0, _Q1, _Q2, _Q3, _Q4 = _ATAN_Q
+_MOREBITS = 6.123233995736765886130e-17      # pi/2 - float(pi/2)
+_T3P8 = 2.41421356237309504880               # tan(3 pi / 8)
+_PIO2 = 1.57079632679489661923
+_PIO4 = 7.85398163397448309616e-1
+_PI = 3.14159265358979323846
 
 
-def atan2(y, x) -> np.ndarray:
-    """Elementwise ``math.atan2`` of two float64 arrays, the compiled kernels' numbers."""
-    y = np.asarray(y, dtype=np.float64)
-    return _atan2(y, x).astype(np.float64) if y.size else np.zeros(y.shape)
+def corner_angle(s, c):
+    """The angle between two edges, ``atan2(s, c)``, for one pair of floats.
+
+    Parameters
+    ----------
+    s : float
+        ``|x cross y|`` of the edges, > 0 and finite.
+    c : float
+        ``x . y``, finite; ``|s|`` and ``|c|`` below 1e300 (the kernels pass normalized
+        positions: both below 8).
+
+    Returns
+    -------
+    float
+        In (0, pi), within 1 ulp of the correctly rounded ``atan2(s, c)``. Compiled as
+        :func:`_corner_angle_compiled`; :func:`corner_angle_numpy` is the array form.
+    """
+    a = abs(c)
+    if s > _T3P8 * a:                 # angle near pi/2: atan(t) = pi/2 - atan(1/t)
+        u = -a / s
+        base = _PIO2
+        extra = _MOREBITS
+    elif s <= 0.66 * a:               # near 0 (or pi)
+        u = s / a
+        base = 0.0
+        extra = 0.0
+    else:                             # atan(t) = pi/4 + atan((t - 1) / (t + 1))
+        u = (s - a) / (s + a)
+        base = _PIO4
+        extra = 0.5 * _MOREBITS
+    z = u * u
+    p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+    q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+    r = base + ((u * (z * p / q) + u) + extra)
+    if c < 0.0:
+        r = (_PI - r) + 2.0 * _MOREBITS
+    return r
+
+
+def corner_angle_numpy(s, c) -> np.ndarray:
+    """:func:`corner_angle` of float64 arrays, elementwise, the compiled kernels' bits."""
+    s = np.asarray(s, dtype=np.float64)
+    c = np.asarray(c, dtype=np.float64)
+    a = np.abs(c)
+    with np.errstate(all="ignore"):
+        near_right = s > _T3P8 * a
+        small = ~near_right & (s <= 0.66 * a)
+        u = np.where(near_right, -a / s, np.where(small, s / a, (s - a) / (s + a)))
+        base = np.where(near_right, _PIO2, np.where(small, 0.0, _PIO4))
+        extra = np.where(near_right, _MOREBITS, np.where(small, 0.0, 0.5 * _MOREBITS))
+        z = u * u
+        p = (((_P0 * z + _P1) * z + _P2) * z + _P3) * z + _P4
+        q = ((((z + _Q0) * z + _Q1) * z + _Q2) * z + _Q3) * z + _Q4
+        r = base + ((u * (z * p / q) + u) + extra)
+        return np.where(c < 0.0, (_PI - r) + 2.0 * _MOREBITS, r)
+
+
+_ANGLE_COMPILED = None
+
+
+def _corner_angle_compiled():
+    """:func:`corner_angle` compiled (inlined into the kernels that call it).
+
+    The kernels call it through a module global. numba's disk cache of a kernel in another
+    file does not see a change of this function: the stand-in tests (compiled against numpy,
+    bit for bit) fail on such a stale cache."""
+    global _ANGLE_COMPILED
+    if _ANGLE_COMPILED is None:
+        import numba as nb
+        _ANGLE_COMPILED = nb.njit(cache=True, nogil=True, inline="always")(corner_angle)
+    return _ANGLE_COMPILED
 
 
 def unit_sums(x, y, z, use) -> np.ndarray:
@@ -491,7 +573,7 @@ def unit_sums(x, y, z, use) -> np.ndarray:
 def _vertex_normals_numpy(v, f, valid, mode, out) -> None:
     """Numpy stand-in of :func:`_vertex_normal_kernel`, bit for bit: the same products and
     quotients, the weighted normals accumulated with ``np.add.at`` in the kernel's order
-    (face by face, corners a, b, c), ``atan2`` from the C library (:func:`atan2`)."""
+    (face by face, corners a, b, c), the angles from :func:`corner_angle_numpy`."""
     with np.errstate(all="ignore"):
         x, y, n = edge_cross(v, f)
         ln = np.sqrt((n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]) + n[:, 2] * n[:, 2])
@@ -503,9 +585,12 @@ def _vertex_normals_numpy(v, f, valid, mode, out) -> None:
         elif mode == 1:
             z = v[fk[:, 2]] - v[fk[:, 1]]
             w = np.empty((len(fk), 3))
-            w[:, 0] = atan2(ln, (x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1]) + x[:, 2] * y[:, 2])
-            w[:, 1] = atan2(ln, -((x[:, 0] * z[:, 0] + x[:, 1] * z[:, 1]) + x[:, 2] * z[:, 2]))
-            w[:, 2] = atan2(ln, (y[:, 0] * z[:, 0] + y[:, 1] * z[:, 1]) + y[:, 2] * z[:, 2])
+            w[:, 0] = corner_angle_numpy(
+                ln, (x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1]) + x[:, 2] * y[:, 2])
+            w[:, 1] = corner_angle_numpy(
+                ln, -((x[:, 0] * z[:, 0] + x[:, 1] * z[:, 1]) + x[:, 2] * z[:, 2]))
+            w[:, 2] = corner_angle_numpy(
+                ln, (y[:, 0] * z[:, 0] + y[:, 1] * z[:, 1]) + y[:, 2] * z[:, 2])
         else:
             w = np.ones((len(fk), 3))
         acc = np.zeros((len(v), 3))
