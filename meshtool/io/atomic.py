@@ -251,13 +251,16 @@ class DirectWriter:
     861 MB took 0.18-0.21 s so (and ~0 s to fsync) against 0.17-1.8 s buffered (and 0.1 s
     to fsync): a buffered write waits for every new page the kernel must find.
 
-    Data is staged in a page-aligned buffer of ``capacity`` bytes and written in multiples
-    of :data:`ALIGN` bytes; :meth:`finish` writes the unaligned tail without ``O_DIRECT``.
-    Where ``O_DIRECT`` is refused (a file system without it, another OS), :meth:`open`
-    returns None and the caller writes as usual; a write refused later goes on buffered.
+    Data is staged in two page-aligned buffers of ``capacity`` bytes each: while one is
+    written (on a background thread; ``os.write`` releases the GIL), the caller fills the
+    other, so the writes overlap the packing of the next records. Writes go out in file
+    order, one at a time, in multiples of :data:`ALIGN` bytes; :meth:`finish` writes the
+    unaligned tail without ``O_DIRECT``. Where ``O_DIRECT`` is refused (a file system
+    without it, another OS), :meth:`open` returns None and the caller writes as usual; a
+    write refused later goes on buffered. A write's error is raised by the next call.
 
     Use: ``view = w.reserve(n)`` (a writable memoryview of ``n`` bytes), fill it,
-    ``w.commit(n)``; or ``w.write(data)``; then ``size = w.finish()``.
+    ``w.commit(n)``; or ``w.write(data)``; then ``size = w.finish()``; always ``close()``.
     """
 
     #: File offsets, lengths and buffer addresses of direct writes are multiples of this.
@@ -267,13 +270,16 @@ class DirectWriter:
         import mmap
         self.fd = fd
         self.capacity = max(self.ALIGN, capacity // self.ALIGN * self.ALIGN)
-        self._buf = mmap.mmap(-1, self.capacity + self.ALIGN)      # page-aligned
-        self._view = memoryview(self._buf)
-        self._pending = 0           # staged bytes not yet written
-        self.size = 0               # bytes handed in
+        self._bufs = [mmap.mmap(-1, self.capacity + self.ALIGN) for _ in range(2)]
+        self._views = [memoryview(b) for b in self._bufs]
+        self._view = self._views[0]     # the buffer being filled
+        self._pending = 0               # staged bytes not yet written
+        self.size = 0                   # bytes handed in
+        self._pool = None               # the background writer (one thread, made lazily)
+        self._inflight = None           # the Future of the write under way
 
     @classmethod
-    def open(cls, path, capacity: int = 32 << 20):
+    def open(cls, path, capacity: int = 16 << 20):
         """A writer on a new (truncated) ``path``, or None where ``O_DIRECT`` is refused."""
         flag = getattr(os, "O_DIRECT", 0)
         if not flag:  # pragma: no cover - not Linux
@@ -288,7 +294,7 @@ class DirectWriter:
         """``n`` (at most ``capacity``) writable staging bytes after those staged."""
         if n > self.capacity:
             raise ValueError(f"reserve({n}) exceeds the staging capacity {self.capacity}")
-        if self._pending + n > len(self._buf):
+        if self._pending + n > len(self._view):
             self._flush()
         return self._view[self._pending:self._pending + n]
 
@@ -309,18 +315,37 @@ class DirectWriter:
             data = data[k:]
 
     def _flush(self) -> None:
-        """Write the aligned part of the staged bytes; the rest moves to the front."""
+        """Hand the aligned part of the staged bytes to the background writer (after the
+        write before it is done) and stage the rest at the front of the other buffer."""
         n = self._pending // self.ALIGN * self.ALIGN
+        self._wait()
+        full, other = self._view, self._views[1] if self._view is self._views[0] \
+            else self._views[0]
+        rest = self._pending - n
+        other[:rest] = full[n:self._pending]
+        self._view, self._pending = other, rest
+        if n:
+            if self._pool is None:
+                from concurrent.futures import ThreadPoolExecutor
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix="meshtool-write")
+            self._inflight = self._pool.submit(self._write_all, full[:n])
+
+    def _write_all(self, view) -> None:
+        """Write ``view`` at the file's offset (the background writer's task)."""
         done = 0
-        while done < n:
+        while done < len(view):
             try:
-                done += os.write(self.fd, self._view[done:n])
+                done += os.write(self.fd, view[done:])
             except OSError as exc:
                 if exc.errno != 22 or not self._buffered():   # EINVAL: no direct I/O here
                     raise
-        rest = self._pending - n
-        self._view[:rest] = self._view[n:self._pending]
-        self._pending = rest
+        view.release()
+
+    def _wait(self) -> None:
+        """Wait for the write under way; raise its error."""
+        if self._inflight is not None:
+            f, self._inflight = self._inflight, None
+            f.result()
 
     def _buffered(self) -> bool:
         """Turn ``O_DIRECT`` off for this file; whether it was on."""
@@ -334,6 +359,7 @@ class DirectWriter:
     def finish(self) -> int:
         """Write what is staged (the tail buffered) and return the file's size."""
         self._flush()
+        self._wait()
         self._buffered()
         view = self._view[:self._pending]
         while len(view):
@@ -342,9 +368,18 @@ class DirectWriter:
         return self.size
 
     def close(self) -> None:
-        os.close(self.fd)
+        """Wait for the write under way (its error is not raised here: the caller is
+        finishing or already unwinding), close the file, free the buffers."""
         try:
-            self._view.release()
-            self._buf.close()
-        except BufferError:     # a view of the staging buffer is still alive (an error
-            pass                # while packing into it): the buffer goes with that view
+            self._wait()
+        except OSError:
+            pass
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+        os.close(self.fd)
+        for view, buf in zip(self._views, self._bufs):
+            try:
+                view.release()
+                buf.close()
+            except BufferError:     # a view of the staging buffer is still alive (an error
+                pass                # while packing into it): the buffer goes with that view

@@ -250,11 +250,26 @@ def _pack(el: PlyElement, dt, s: int, e: int, pack) -> None:
             if p.is_list:
                 k = dt.fields[f"\0v{i}"][0].shape[0] if dt.fields[f"\0v{i}"][0].shape else 1
                 pack[f"\0n{i}"] = k
-                pack[f"\0v{i}"] = _pick(v, el.rows, s, e).reshape(e - s, k)
+                _put(pack, f"\0v{i}", _pick(v, el.rows, s, e).reshape(e - s, k))
             elif v.ndim == 0:
                 pack[f"\0s{i}"] = v
             else:
-                pack[f"\0s{i}"] = _pick(v, el.rows, s, e)
+                _put(pack, f"\0s{i}", _pick(v, el.rows, s, e))
+
+
+def _put(pack, name: str, values) -> None:
+    """``pack[name] = values`` (cast as ``astype`` casts): the values cast to the field's
+    type in a contiguous block first, then copied into the records as fixed-size opaque
+    items. numpy's casting assignment into a strided, unaligned field is the slow part of
+    packing (21M faces: 0.25 s against 0.16 s, measured in one process)."""
+    ftype, offset = pack.dtype.fields[name][:2]
+    base, shape = ftype.subdtype if ftype.subdtype else (ftype, ())
+    rows = len(pack)
+    block = np.ascontiguousarray(np.asarray(values).astype(base, copy=False)
+                                 ).reshape(rows, *shape)
+    item = np.dtype((np.void, ftype.itemsize))
+    np.ndarray((rows,), dtype=item, buffer=pack, offset=offset,
+               strides=(pack.itemsize,))[...] = block.view(item).reshape(rows)
 
 
 def _ragged_bytes(el: PlyElement) -> bytes:
