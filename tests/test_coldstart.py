@@ -161,3 +161,50 @@ def test_numba_starts_without_importing_scipy_linalg_and_dot_still_compiles():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300, check=True).stdout.split("\n")
     assert out[0] == "no-linalg True" and out[1] == "dot ok True"
+
+
+def test_prestart_imports_numba_on_a_background_thread_once():
+    """bake_file starts numba's import and contexts while the input is read
+    (meshtool.kernels.prestart): a fresh process gets numba from the background thread,
+    once; where numba is imported already nothing starts; the bake's output is the one
+    without it, byte for byte."""
+    code = textwrap.dedent("""
+        import sys
+        from meshtool.kernels import prestart
+        assert "numba" not in sys.modules
+        first = prestart.prestart()
+        names = [prestart._thread.name] if prestart._thread is not None else []
+        second = prestart.prestart()
+        prestart.wait()
+        print(first, second, "meshtool-prestart" in names, "numba" in sys.modules,
+              "meshtool.kernels.jit" in sys.modules)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()
+    assert out == ["True", "False", "True", "True", "True"]
+    import meshtool.kernels.prestart as ps
+    assert "numba" in sys.modules and ps.prestart() is False
+
+
+def test_bake_with_prestart_writes_the_same_bytes(tmp_path):
+    """The same bake in a fresh process with the background start and without it (numba
+    imported first): the same output bytes."""
+    import os
+    src = os.path.join(os.path.dirname(__file__), "..", "data", "default.ply")
+    code = textwrap.dedent("""
+        import sys
+        if sys.argv[2] == "early":
+            import numba  # noqa: F401  (prestart then starts nothing)
+        from meshtool.bake.file import bake_file
+        from meshtool.bake.records import BakeParameters
+        from meshtool.kernels import prestart
+        bake_file(sys.argv[1], sys.argv[3], params=BakeParameters())
+        print(prestart._thread is not None)
+    """)
+    started = []
+    for mode in ("early", "prestart"):
+        out = subprocess.run([sys.executable, "-c", code, src, mode, str(tmp_path / f"{mode}.ply")],
+                             capture_output=True, text=True, timeout=300, check=True).stdout
+        started.append(out.split()[-1])
+    assert started == ["False", "True"]
+    assert (tmp_path / "early.ply").read_bytes() == (tmp_path / "prestart.ply").read_bytes()

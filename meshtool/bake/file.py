@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..io import read_asset
+from ..kernels.prestart import prestart
 from ..normals import compute_normals
 from ..resolve import ResourcePolicy
 from ..resources import check_file_memory
@@ -54,6 +55,7 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     """
     src = Path(src)
     check_file_memory(src)
+    prestart()                          # numba's start overlaps the read (a new process)
     clock = _StageClock()
     resolver = ResourcePolicy(asset_root, skip_outside_resources).resolver(src)
     asset = read_asset(src, resolver=resolver)

@@ -61,6 +61,16 @@ _local = threading.local()
 COLD_FACES = int(os.environ.get("MESHTOOL_COLD_FACES", 400_000))
 
 
+def start_contexts() -> None:
+    """Build numba's CPU typing and target contexts now (their registries: ~0.07 s), as the
+    first kernel call or cache load would (:mod:`meshtool.kernels.prestart` calls this on a
+    background thread while a mesh is read). Compiles nothing."""
+    from numba.core.registry import cpu_target
+    with global_compiler_lock:
+        cpu_target.typing_context.refresh()
+        cpu_target.target_context.refresh()
+
+
 def is_ready(dispatcher, *args) -> bool:
     """Whether ``dispatcher(*args)`` runs without compiling: the specialization for these
     argument types is in memory, or in numba's disk cache (then it is loaded here, as the call
@@ -75,6 +85,8 @@ def is_ready(dispatcher, *args) -> bool:
         if sig in dispatcher.overloads:
             return True
         with global_compiler_lock:
+            if sig in dispatcher.overloads:
+                return True
             cres = dispatcher._cache.load_overload(sigutils.normalize_signature(sig)[0],
                                                    dispatcher.targetctx)
             if cres is None:
