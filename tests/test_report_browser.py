@@ -184,3 +184,23 @@ def test_library_table_sorts_in_the_browser(page, tmp_path, column, order):
 def test_report_json_is_the_document(page):
     _, html, doc = page
     assert json.loads((html.parent / "report.json").read_text()) == doc
+
+
+def test_the_mesh_a_link_opens_shows_its_pictures_at_once(page, tmp_path):
+    """A #mesh link's section shows its pictures from the script itself, not from the
+    observer's first rendering frame (which a busy headless browser dumped the page before,
+    once in a full test run): with an observer that never reports, the opened mesh's
+    pictures are loaded and the first mesh's still wait."""
+    _, html, doc = page
+    stub = ("<script>window.IntersectionObserver = function(){ this.observe = function(){};"
+            " this.unobserve = function(){}; };</script>")
+    quiet = _variant(html, tmp_path, lambda text: text.replace("<head>", "<head>" + stub, 1))
+    assert stub in quiet.read_text()
+    last, first = doc["meshes"][-1]["id"], doc["meshes"][0]["id"]
+    out = _chromium(tmp_path, "--virtual-time-budget=5000", "--window-size=1200,900",
+                    "--dump-dom", quiet.resolve().as_uri() + f"#{last}")
+    assert out.returncode == 0, out.stderr[-2000:]
+    sections = {m: re.search(rf'<h2 id="{m}">.*?(?=<h2 |$)', out.stdout, re.S).group(0)
+                for m in (first, last)}
+    assert "<img " in sections[last] and " data-src=" not in sections[last]
+    assert " data-src=" in sections[first]

@@ -147,6 +147,15 @@ document.querySelectorAll('details.rates').forEach(function(det){
     entries.forEach(function(e){ if (e.isIntersecting) { show(e.target); io.unobserve(e.target); } });
   }, {rootMargin: '1500px 0px'});
   later.forEach(function(img){ io.observe(img); });
+  // the mesh a #link opens at (or jumps to): its pictures now, not when the observer's
+  // first rendering frame comes (a headless or busy browser may dump the page before it)
+  function opened(){ var el = location.hash && document.getElementById(
+      decodeURIComponent(location.hash.slice(1)));
+    var sec = el && el.closest && el.closest('section');
+    if (sec) Array.prototype.forEach.call(sec.querySelectorAll('img[data-src]'),
+      function(img){ show(img); io.unobserve(img); }); }
+  opened();
+  window.addEventListener('hashchange', opened);
 })();
 window.addEventListener('load', function(){
   var ok = Array.prototype.filter.call(document.images, function(i){
