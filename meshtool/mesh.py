@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .asset import Asset, FaceSource, MeshCounts, frozen_array as _frozen
-from .kernels.geometry import indices_within
+from .kernels.geometry import index_dtype, indices_within
 from .errors import BadMeshError
 
 __all__ = ["Mesh", "FaceSource"]
@@ -26,8 +26,10 @@ class Mesh(MeshCounts):
     ----------
     vertices : (V, 3) float64
         Vertex positions (world space for a flattened glTF scene).
-    faces : (F, 3) int64
-        Vertex indices of each triangle, in the order of the file.
+    faces : (F, 3) int32 or int64
+        Vertex indices of each triangle, in the order of the file: int32 where they came
+        as 32-bit signed (or narrower) integers, as a PLY reader gives them, else int64
+        (:func:`meshtool.kernels.geometry.index_dtype`).
     corner_normals : (F, 3, 3) float64
         ``corner_normals[f, k]`` is the unit normal at corner ``k`` of face ``f`` (the layout of
         libigl's ``per_corner_normals``). These are what the criteria read. May be passed as
@@ -84,7 +86,7 @@ class Mesh(MeshCounts):
             raise BadMeshError(
                 f"{bad} face vertex indices out of range [0, {len(v)})", self.path)
         object.__setattr__(self, "vertices", _frozen(v, np.float64))
-        object.__setattr__(self, "faces", _frozen(f, np.int64))
+        object.__setattr__(self, "faces", _frozen(f, index_dtype(f)))
         object.__setattr__(self, "vertex_normals", _frozen(self.vertex_normals))
         if self.corner_normals is None:
             vn = self.vertex_normals
@@ -141,6 +143,27 @@ class Mesh(MeshCounts):
         d.pop("_face_areas", None)
         if d.pop("_corner_gathered", False):          # not corner normals given at construction
             d.pop("corner_normals", None)
+
+    def with_stored_normals(self) -> "Mesh":
+        """The same mesh with its normals rounded to float32, as a bake stores them and reads
+        them back (:func:`meshtool.bake.stored.stored_normals` returns these as they are):
+        the flags, criteria and outputs of a bake of either are the same, bit for bit. For a
+        pipeline that only bakes (``bake_file``): the float64 normals (12 bytes a face) are
+        not kept. The face areas computed at construction come along."""
+        from .kernels.threads import cast
+        if self.vertex_normals is not None:
+            if self.vertex_normals.dtype == np.float32:
+                return self
+            out = self.replace(vertex_normals=cast(self.vertex_normals, np.float32),
+                               corner_normals=None)
+        else:
+            if self.corner_normals.dtype == np.float32:
+                return self
+            out = self.replace(corner_normals=cast(self.corner_normals, np.float32))
+        area = self.__dict__.get("_face_areas")
+        if area is not None:
+            object.__setattr__(out, "_face_areas", area)
+        return out
 
     def replace(self, **changes) -> "Mesh":
         """Return a copy with some fields replaced (validated again)."""

@@ -23,7 +23,7 @@ import numpy as np
 
 from .asset import Asset
 from .errors import BadMeshError, BadParameterError, describe_value
-from .kernels.geometry import finite_rows, indices_within
+from .kernels.geometry import finite_rows, index_dtype, indices_within
 from .mesh import Mesh
 
 __all__ = ["compute_normals", "NORMALS_CHOICES", "NormalsPolicy", "DEFAULT_CREASE_ANGLE_DEG",
@@ -150,7 +150,7 @@ def _check_raw(raw):
         raise BadMeshError(f"faces must have shape (F, 3), got {f.shape}", path)
     if f.dtype.kind not in "iu":
         raise BadMeshError(f"face indices must be integers, got {f.dtype}", path)
-    f = f.astype(np.int64, copy=False)   # a reader's arrays are used as they are: no copy
+    f = f.astype(index_dtype(f), copy=False)   # a reader's arrays as they are: no copy
     if not indices_within(f, len(v)):
         bad = int(np.count_nonzero((f < 0) | (f >= len(v))))
         raise BadMeshError(f"{bad} face vertex indices out of range [0, {len(v)})", path)
@@ -302,6 +302,7 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
                             f"degenerate faces or cancelling face normals); the {faces_hit} "
                             "faces using them get undefined criteria and always normalize")
 
+    del prep, valid             # the prepared positions (V, 3) go before the Mesh's areas come
     return Mesh(vertices=v, faces=f, corner_normals=corner, vertex_normals=vertex_normals,
                 normals_source=source, authored_normals=authored,
                 vertex_attributes=dict(getattr(raw, "vertex_attributes", None) or {}),

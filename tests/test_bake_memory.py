@@ -16,13 +16,14 @@ from meshtool.pipeline import bake, save
 # measured 2026-12-12 at 0.48M and 5.1M faces, peak bytes per face of each stage (before the
 # reader's and compute_normals' copies were removed, the per-face material arrays of a
 # scene-less bake and the float32 copies of the face properties: 118 / 107 / +16 B/face)
-LOAD_BYTES_PER_FACE = 95      # now 74, smooth normals (crease_angle_deg=None)
+LOAD_BYTES_PER_FACE = 56      # 52 since 2026-12-24 (int32 faces from the PLY's `int` list, the
+#                              prepared positions freed before the areas), smooth normals
 # the default policy for a file without normals (a 30 degree crease split, batch issue 14)
 # finds the smooth fans of every vertex even where nothing splits: 267 B/face measured
 # 2026-12-17 at 0.48M faces; a regression against the smooth load, to bring down with issue 17
 # item 3 (the bake near the I/O limit)
 LOAD_CREASE_BYTES_PER_FACE = 290
-BAKE_BYTES_PER_FACE = 100     # now 91 (the mesh, eta, bound, flags, float32 normals)
+BAKE_BYTES_PER_FACE = 80      # 69 since 2026-12-24 (the mesh, eta, bound, flags, float32 normals)
 
 
 def _stage_peaks(path, out, crease_angle_deg=None) -> dict:

@@ -74,4 +74,4 @@ def test_ply_read_split_is_the_serial_read(tmp_path, monkeypatch):
         monkeypatch.undo()
         np.testing.assert_array_equal(one.vertices, two.vertices)
         np.testing.assert_array_equal(one.faces, two.faces)
-        assert one.faces.dtype == two.faces.dtype == np.int64
+        assert one.faces.dtype == two.faces.dtype == np.int32     # the file's `int` list

@@ -326,6 +326,12 @@ def _scene_tag(scene) -> str:
     return str(tag) if tag else "scene"
 
 
+def _all_finite(a) -> bool:
+    """Whether a float array has no NaN or infinity, from its two extremes (NaN propagates
+    through both): no (F,) boolean arrays."""
+    return a.size == 0 or bool(np.isfinite(a.max()) and np.isfinite(a.min()))
+
+
 def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStats:
     n = mesh.n_faces
     n_norm = int(np.count_nonzero(normalize))
@@ -333,14 +339,15 @@ def _stats(mesh, eta, value, normalize, highlight, effects, seconds) -> BakeStat
     areas = mesh.face_areas()        # compiled, scale-robust (no overflow at 1e100)
     total = float(areas.sum())
     skip_area = float(np.add.reduce(areas, where=skip)) if n else 0.0  # no BLAS (np.dot)
-    del areas
-    finite = np.isfinite(eta)
-    eta_f = eta if finite.all() else eta[finite]      # no (F,) copy in the usual case
+    del areas, skip
+    eta_finite = _all_finite(eta)
+    eta_f = eta if eta_finite else eta[np.isfinite(eta)]   # no (F,) copy as a rule
+    value_finite = eta_finite if value is eta else _all_finite(value)
     return BakeStats(
         faces=n, vertices=mesh.n_vertices, faces_normalize=n_norm, faces_skip=n - n_norm,
         skip_rate=(n - n_norm) / n if n else 0.0,
         skip_rate_area=skip_area / total if total > 0 else 0.0,
-        faces_undefined=int(np.count_nonzero(~np.isfinite(value))),
+        faces_undefined=0 if value_finite else int(np.count_nonzero(~np.isfinite(value))),
         faces_degenerate=int(np.count_nonzero(mesh.face_degenerate)),
         faces_highlight=None if highlight is None else int(np.count_nonzero(highlight)),
         eta_max=float(eta_f.max()) if eta_f.size else None,

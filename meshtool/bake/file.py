@@ -61,8 +61,8 @@ def bake_file(src, dst, *, params: BakeParameters, fmt: str | None = None,
     asset = read_asset(src, resolver=resolver)
     clock.lap("read")
     mesh = compute_normals(asset, normals=params.normals,
-                           crease_angle_deg=params.crease_angle_deg)
-    clock.lap("normals")
+                           crease_angle_deg=params.crease_angle_deg).with_stored_normals()
+    clock.lap("normals")                # only the float32 normals a bake reads are kept
     result = replace(bake(mesh, criterion=params.criterion, threshold=params.threshold,
                           scene=scene, normal_bits=params.normal_bits, tiers=params.tiers),
                      params=params)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..asset import Asset
 from ..errors import BadFileError, MeshtoolError, UnsupportedFormatError
-from ..kernels.geometry import finite_rows, indices_within
+from ..kernels.geometry import finite_rows, index_dtype, indices_within
 from ..resolve import Resolver
 from . import gltf_read, obj_read, off_read, ply_read, stl_read
 from .base import RawMesh
@@ -59,7 +59,8 @@ def read_asset(path, *, resolver: Resolver | None = None) -> Asset:
     Returns
     -------
     Asset
-        ``vertices`` (V, 3) float64, ``faces`` (F, 3) int64 with F >= 1 and every index in
+        ``vertices`` (V, 3) float64, ``faces`` (F, 3) int32 or int64
+        (:func:`meshtool.kernels.geometry.index_dtype`) with F >= 1 and every index in
         ``[0, V)``, ``normals`` (V, 3) float64 or None.
 
     Raises
@@ -109,8 +110,8 @@ def _check(asset: Asset, path: str) -> Asset:
     v, f = asset.vertices, asset.faces
     if v.dtype != np.float64 or not v.flags.c_contiguous:
         v = np.ascontiguousarray(v, dtype=np.float64)
-    if f.dtype != np.int64 or not f.flags.c_contiguous:
-        f = np.ascontiguousarray(f, dtype=np.int64)
+    if f.dtype != index_dtype(f) or not f.flags.c_contiguous:
+        f = np.ascontiguousarray(f, dtype=index_dtype(f))
     n = asset.normals
     if n is not None and (n.dtype != np.float64 or not n.flags.c_contiguous):
         n = np.ascontiguousarray(n, dtype=np.float64)

@@ -24,6 +24,7 @@ from ..asset import Asset, Attribute, Element, Image, Material, Provenance, Text
 from ..errors import BadFileError
 from ..resolve import Resolver, read_file_view
 from ..kernels.threads import cast, fill_rows
+from ..kernels.geometry import index_dtype as _index_dtype
 from .ply_elements import _binary_one_list, _binary_walk, _Element, _Prop  # noqa: F401
 from .ply_elements import parse_header, read_elements
 from .polygons import validated_triangles
@@ -115,7 +116,8 @@ def read_ply(path, resolver: Resolver | None = None) -> Asset:
     if key is None:
         raise BadFileError("PLY face element has no 'vertex_indices' list property", p)
     counts, flat = face[key]
-    flat = cast(np.asarray(flat), np.int64).reshape(-1)    # one copy, from a view of the file
+    flat = np.asarray(flat)                # one copy, from a view of the file
+    flat = cast(flat, _index_dtype(flat)).reshape(-1)
     n_rec = face_el.count
     wedge = [q for q in face_el.props if q.count_dtype and q.name != key
              and q.name.lower() in WEDGE_UV_NAMES

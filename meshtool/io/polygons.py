@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import BadFileError
+from ..kernels.geometry import index_dtype
 
 __all__ = ["triangulate_polygons", "validated_triangles", "MAX_EAR_CLIP"]
 
@@ -59,7 +60,8 @@ def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndar
     ([[0, 1, 2], [0, 1, 2], [0, 2, 3]], [0, 1, 1])
     """
     counts = np.asarray(counts, dtype=np.int64)
-    flat = np.asarray(flat, dtype=np.int64)
+    flat = np.asarray(flat)
+    flat = flat.astype(index_dtype(flat), copy=False)     # int32 stays int32 (no copy)
     n_poly = len(counts)
     if n_poly and int(counts.min()) < 3:
         raise ValueError("polygons need at least 3 corners")
@@ -72,7 +74,7 @@ def triangulate_polygons(vertices: np.ndarray, counts: np.ndarray, flat: np.ndar
     np.cumsum(n_tri, out=tri_start[1:])
     corner_start = np.zeros(n_poly + 1, dtype=np.int64)
     np.cumsum(counts, out=corner_start[1:])
-    faces = np.empty((int(tri_start[-1]), 3), dtype=np.int64)
+    faces = np.empty((int(tri_start[-1]), 3), dtype=flat.dtype)
     face_polygon = np.repeat(np.arange(n_poly, dtype=np.int64), n_tri)
 
     tri = np.flatnonzero(counts == 3)

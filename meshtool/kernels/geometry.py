@@ -11,7 +11,8 @@ import weakref
 import numpy as np
 
 __all__ = ["face_areas", "face_degenerate", "face_areas_and_degenerate", "face_areas_reference",
-           "face_degenerate_reference", "finite_rows", "index_range", "indices_within"]
+           "face_degenerate_reference", "finite_rows", "index_range", "indices_within",
+           "index_dtype"]
 
 
 _RANGES: dict = {}
@@ -30,6 +31,17 @@ def _immutable(a) -> bool:
         return memoryview(a).readonly
     except TypeError:
         return False
+
+
+def index_dtype(a) -> np.dtype:
+    """The dtype faces are kept in: int32 for indices stored in 32 bits or fewer that are
+    signed, or unsigned and narrower (a PLY ``int`` / ``ushort`` list, what nearly every
+    file has: half the memory and bandwidth of int64, and what the writers store), int64
+    otherwise (``uint32``, ``int64``, an API user's arrays)."""
+    dt = np.asarray(a).dtype
+    if dt.kind == "i" and dt.itemsize <= 4 or dt.kind == "u" and dt.itemsize <= 2:
+        return np.dtype(np.int32)
+    return np.dtype(np.int64)
 
 
 def index_range(a) -> tuple[int, int]:
@@ -146,7 +158,8 @@ def _compiled():
 def face_areas_and_degenerate(vertices, faces):
     """Both :func:`face_areas` and :func:`face_degenerate` from one pass: ((F,), (F,) bool)."""
     v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces, dtype=np.int64)
+    f = np.asarray(faces)
+    f = np.ascontiguousarray(f, dtype=index_dtype(f))
     area = np.empty(len(f))
     degen = np.empty(len(f), dtype=np.bool_)
     if len(f):

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .threads import fill_rows
-from .geometry import finite_rows
+from .geometry import finite_rows, index_dtype
 
 __all__ = [
     "WEIGHTINGS", "PreparedMesh", "prepare", "unit_rows", "normalized_positions",
@@ -100,7 +100,7 @@ class PreparedMesh(NamedTuple):
     """Positions and faces ready for libigl: see :func:`prepare`."""
 
     positions: np.ndarray    #: (V, 3) float64, normalized, non-finite rows set to 0
-    faces: np.ndarray        #: (F, 3) int64
+    faces: np.ndarray        #: (F, 3) int32 or int64 (:func:`~.geometry.index_dtype`)
     valid: np.ndarray        #: (F,) bool, faces passed to libigl
 
 
@@ -111,7 +111,8 @@ def prepare(vertices, faces) -> PreparedMesh:
     product of its edges (after :func:`normalized_positions`) is not zero.
     """
     v, finite = _prepared_positions(vertices)
-    f = np.ascontiguousarray(np.asarray(faces, dtype=np.int64).reshape(-1, 3))
+    f = np.asarray(faces)
+    f = np.ascontiguousarray(f.astype(index_dtype(f), copy=False).reshape(-1, 3))
     if len(f) == 0:
         return PreparedMesh(v, f, np.zeros(0, dtype=bool))
     return PreparedMesh(v, f, _valid_faces(v, finite, f))
