@@ -208,3 +208,21 @@ def test_bake_with_prestart_writes_the_same_bytes(tmp_path):
         started.append(out.split()[-1])
     assert started == ["False", "True"]
     assert (tmp_path / "early.ply").read_bytes() == (tmp_path / "prestart.ply").read_bytes()
+
+
+def test_prestart_while_the_main_thread_defines_and_runs_a_kernel():
+    """The background start and a kernel defined and called on the main thread at once (what
+    `meshtool bake` does: it starts the background first, then imports modules that define
+    kernels): no lock-order deadlock between numba's context locks and its compiler lock
+    (the first version took them the other way round and hung every time here)."""
+    code = textwrap.dedent("""
+        from meshtool.kernels import prestart
+        prestart.prestart()
+        import numpy as np
+        from meshtool.kernels.geometry import face_areas
+        print(face_areas(np.eye(3), np.array([[0, 1, 2]]))[0])
+    """)
+    for _ in range(3):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=120, check=True).stdout
+        assert float(out) == pytest.approx(np.sqrt(3) / 2)

@@ -66,9 +66,14 @@ def start_contexts() -> None:
     first kernel call or cache load would (:mod:`meshtool.kernels.prestart` calls this on a
     background thread while a mesh is read). Compiles nothing."""
     from numba.core.registry import cpu_target
+    # built first, outside the compiler lock: numba builds them under their own lock and
+    # takes the compiler lock inside (CPUContext.init); taking the two the other way round
+    # deadlocked against a kernel defined on the main thread meanwhile
+    typing_context = cpu_target.typing_context
+    target_context = cpu_target.target_context
     with global_compiler_lock:
-        cpu_target.typing_context.refresh()
-        cpu_target.target_context.refresh()
+        typing_context.refresh()
+        target_context.refresh()
 
 
 def is_ready(dispatcher, *args) -> bool:

@@ -20,7 +20,8 @@ _thread: threading.Thread | None = None
 
 def prestart() -> bool:
     """Start importing numba (through :mod:`meshtool.kernels.jit`) and refreshing its CPU
-    typing and target contexts on a daemon thread, once per process. Returns whether it
+    typing and target contexts on a daemon thread, once per process (``meshtool bake`` calls
+    it first thing; :func:`meshtool.bake.bake_file` too). Returns whether it
     started one (not where numba is imported already).
 
     A module the caller then imports waits for the background import (Python's per-module
@@ -40,10 +41,12 @@ def prestart() -> bool:
 
     _thread = threading.Thread(target=run, name="meshtool-prestart", daemon=True)
     _thread.start()
+    import atexit
+    atexit.register(wait)       # a process that ends first (a bad input) does not end mid-import
     return True
 
 
 def wait() -> None:
-    """Wait for the background start (tests; a caller that wants the figures apart)."""
+    """Wait for the background start (at exit; tests)."""
     if _thread is not None:
         _thread.join()
