@@ -1,5 +1,3 @@
-import sys
+from meshtool.cli import entry
 
-from meshtool.cli import main
-
-sys.exit(main())
+entry()

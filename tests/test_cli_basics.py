@@ -44,3 +44,27 @@ def test_cli_runs_blas_on_one_thread_unless_the_user_says_otherwise():
                            env={**base, **extra}, timeout=60)
         assert r.returncode == 0, r.stderr
         assert r.stdout.split("\n")[-2] == want, r.stdout
+
+
+def test_the_program_ends_without_teardown_after_its_exit_handlers(tmp_path):
+    """meshtool.cli.entry (the console script, python -m meshtool): the exit code of main,
+    the atexit handlers run, everything printed reaches a pipe; then os._exit, so a finalizer
+    of the interpreter's teardown never runs."""
+    code = ("import atexit, sys\n"
+            "atexit.register(lambda: print('handler ran'))\n"
+            "class Late:\n    def __del__(self): print('teardown ran')\n"
+            "keep = Late()\nsys.argv = ['meshtool'] + sys.argv[1:]\n"
+            "from meshtool.cli import entry\nentry()\n")
+    ok = subprocess.run([sys.executable, "-c", code, "--version"], capture_output=True,
+                        text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.split("\n")[:2] == ["meshtool, version " + ok.stdout.split()[2],
+                                         "handler ran"]
+    assert "teardown ran" not in ok.stdout
+    bad = subprocess.run([sys.executable, "-c", code, "bake", str(tmp_path / "none.ply"),
+                          "-o", str(tmp_path / "out")], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 1 and "none.ply" in bad.stderr and "handler ran" in bad.stdout
+    usage = subprocess.run([sys.executable, "-m", "meshtool", "bake"], capture_output=True,
+                           text=True, timeout=60)
+    assert usage.returncode == 2 and "Usage" in usage.stderr

@@ -70,6 +70,27 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 _SHOWN: set = set()
 
 
+def entry() -> None:
+    """The ``meshtool`` program (console script and ``python -m meshtool``): :func:`main`,
+    then the process ends without the interpreter's teardown.
+
+    Freeing every object one by one at exit, numba's compiled kernels and LLVM's modules
+    among them, took 0.13 s of a 0.50 s bake of ``data/default.ply`` (0.09 s after a 21M-face
+    bake) and does nothing a process needs: the ``atexit`` handlers run and the standard
+    streams are flushed here first, every output is already written, fsynced and renamed.
+    In-process callers (tests, scripts) use :func:`main`, which returns.
+    """
+    rc = main()
+    import atexit
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed pipe: nothing more can reach it
+            pass
+    os._exit(rc)
+
+
 def main(argv=None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 some inputs failed, 2 usage error).
 
