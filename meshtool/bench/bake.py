@@ -203,10 +203,14 @@ def _stages(outdir: Path) -> dict:
         return {}
 
 
-def _print_stages(stages: dict, faces: int, what: str = "") -> None:
+def _print_stages(stages: dict, faces: int, what: str = "", peaks: bool = True) -> None:
+    """The stage times; their peaks only where the bake ran from a small process (the memory
+    run): a child forked from this one starts with its peak (Linux keeps ``ru_maxrss``
+    across ``fork`` and ``exec``), and this one holds the input it wrote."""
     if stages:
         print(f"       stages{' of ' + what if what else ''} (last run): " + ", ".join(
-            f"{k} {v['seconds']:.2f} s (peak {v['peak_rss_bytes'] / faces:.0f} B/face)"
+            f"{k} {v['seconds']:.2f} s" + (f" (peak {v['peak_rss_bytes'] / faces:.0f} B/face)"
+                                           if peaks else "")
             for k, v in stages.items()))
 
 
@@ -247,8 +251,8 @@ def _print(res: dict) -> None:
               f"--jobs 1 {r['bake_jobs1_s']:.2f} s -> {r['ratio_jobs1']:.2f}x (CPU "
               f"{r['bake_jobs1_cpu_s']:.2f} s vs {r['bare_io_cpu_s']:.2f} s -> "
               f"{r['cpu_ratio_jobs1']:.2f}x)")
-        _print_stages(r.get("stages"), r["faces"])
-        _print_stages(r.get("stages_jobs1"), r["faces"], "--jobs 1")
+        _print_stages(r.get("stages"), r["faces"], peaks=False)
+        _print_stages(r.get("stages_jobs1"), r["faces"], "--jobs 1", peaks=False)
     if "jobs" in res:
         r = res["jobs"]
         print(f"jobs   {r['meshes']} meshes, {r['faces_total']:,} faces: --jobs 1 {r['jobs1_s']:.2f} s, "
