@@ -66,10 +66,11 @@ def command(inputs, output, criterion, threshold, normals, crease_angle_deg, fmt
     INPUT: mesh files and folders (searched recursively). Writes OUTDIR/summary.json; reruns
     keep the outputs that are verified up to date.
     """
-    from ..kernels.prestart import prestart
-    prestart()                  # numba's start overlaps the planning and the first read
     from ..batch import FAILED, NoInputError, bake_files, plan_batch
     from ..errors import BadParameterError, MeshtoolError
+    from ..kernels.prestart import prestart
+    prestart()        # numba's start overlaps the planning and the first read (after this
+    #                   thread's own imports: numpy's import lock is not waited for)
 
     tiers = parse_tiers(tiers_text)
     try:
