@@ -177,6 +177,29 @@ def test_corner_angle_within_one_ulp_of_atan2():
     assert 0 < got.min() and got.max() <= np.pi
 
 
+def test_triangle_angles_within_four_ulp_the_largest_from_the_other_two():
+    """The vertex-normal kernel's three corner angles of a face: the two smaller ones within
+    1 ulp of atan2, the largest (pi minus their sum) within 4, on random triangles, slivers
+    and needles included; the three sum to pi within rounding."""
+    rng = np.random.default_rng(5)
+    n = 20_000
+    p = rng.standard_normal((n, 3, 3))
+    q = n // 4
+    p[:q, 2] = (p[:q, 0] + (p[:q, 1] - p[:q, 0]) * rng.uniform(0, 1, (q, 1))
+                + 1e-7 * rng.standard_normal((q, 3)))          # slivers: an angle near pi
+    p[q:2 * q, 1] = p[q:2 * q, 0] + 1e-6 * rng.standard_normal((q, 3))   # needles
+    x, y, z = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 2] - p[:, 1]
+    s = np.sqrt((np.cross(x, y) ** 2).sum(axis=1))
+    d = np.stack([(x * y).sum(1), -(x * z).sum(1), (y * z).sum(1)], axis=1)
+    got = kn.triangle_angles_numpy(s, d[:, 0], d[:, 1], d[:, 2])
+    ref = np.array([[math.atan2(a, b) for b in row] for a, row in zip(s, d)])
+    ulp = np.sort(np.abs(got - ref) / np.spacing(ref), axis=1)
+    assert ulp[:, 2].max() <= 4.0 and ulp[:, 1].max() <= 1.0, ulp.max(axis=0)
+    big = np.abs(got - ref).argmax(axis=1)
+    assert np.all((ref[np.arange(n), big] >= np.pi / 3 - 1e-9) | (ulp[:, 2] <= 1.0))
+    np.testing.assert_allclose(got.sum(axis=1), np.pi, rtol=0, atol=4e-15)
+
+
 def test_corner_angle_compiled_equals_numpy_and_python():
     """The compiled angle (inlined into the normals kernels), the numpy stand-in's and the
     plain Python function give the same bits."""

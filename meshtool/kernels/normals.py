@@ -25,6 +25,7 @@ from .geometry import finite_rows, index_dtype
 __all__ = [
     "WEIGHTINGS", "PreparedMesh", "prepare", "unit_rows", "normalized_positions",
     "face_normals", "vertex_normals", "corner_angle", "corner_angle_numpy",
+    "triangle_angles_numpy",
     "corner_normals_from_vertices", "crease_corner_normals",
 ]
 
@@ -367,6 +368,24 @@ def _vertex_normal_kernel():
                 e3x = v[ic, 0] - v[ib, 0]
                 e3y = v[ic, 1] - v[ib, 1]
                 e3z = v[ic, 2] - v[ib, 2]
+                if mode == 1:            # angle: atan2(|x cross y|, x . y), accurate for slivers
+                    # every corner's |cross| is the face's 2 * area (ln); the largest angle
+                    # (the smallest dot product) is pi minus the other two (triangle_angles)
+                    d0 = e1x * e2x + e1y * e2y + e1z * e2z
+                    d1 = -(e1x * e3x + e1y * e3y + e1z * e3z)
+                    d2 = e2x * e3x + e2y * e3y + e2z * e3z
+                    if d0 <= d1 and d0 <= d2:
+                        w1 = _vn_angle(ln, d1)
+                        w2 = _vn_angle(ln, d2)
+                        w0 = (_PI - (w1 + w2)) + 2.0 * _MOREBITS
+                    elif d1 <= d2:
+                        w0 = _vn_angle(ln, d0)
+                        w2 = _vn_angle(ln, d2)
+                        w1 = (_PI - (w0 + w2)) + 2.0 * _MOREBITS
+                    else:
+                        w0 = _vn_angle(ln, d0)
+                        w1 = _vn_angle(ln, d1)
+                        w2 = (_PI - (w0 + w1)) + 2.0 * _MOREBITS
                 for k in range(3):
                     if k == 0:
                         if not ina:
@@ -382,14 +401,8 @@ def _vertex_normal_kernel():
                         t = ic - lo
                     if mode == 0:        # area
                         w = ln
-                    elif mode == 1:      # angle: atan2(|x cross y|, x . y), accurate for slivers
-                        # every corner's |cross| is the face's 2 * area (ln)
-                        if k == 0:
-                            w = _vn_angle(ln, e1x * e2x + e1y * e2y + e1z * e2z)
-                        elif k == 1:
-                            w = _vn_angle(ln, -(e1x * e3x + e1y * e3y + e1z * e3z))
-                        else:
-                            w = _vn_angle(ln, e2x * e3x + e2y * e3y + e2z * e3z)
+                    elif mode == 1:      # the corner's angle, from above
+                        w = w0 if k == 0 else (w1 if k == 1 else w2)
                     else:                # uniform
                         w = 1.0
                     acc[t, 0] += w * nx
@@ -540,6 +553,29 @@ def corner_angle_numpy(s, c) -> np.ndarray:
         return np.where(c < 0.0, (_PI - r) + 2.0 * _MOREBITS, r)
 
 
+def triangle_angles_numpy(s, d0, d1, d2) -> np.ndarray:
+    """(N, 3) corner angles of triangles as the vertex-normal kernel computes them: the two
+    smaller ones by :func:`corner_angle` (``atan2(s, d_k)``, ``s`` the doubled area, ``d_k``
+    the dot product of the corner's two edges), the largest (at the smallest ``d_k``, the
+    first of equal ones) as pi minus their sum. The largest is at least about pi/3, so that
+    difference loses nothing: within 4 ulp of the correctly rounded angle (tested), one
+    ``atan`` fewer a face."""
+    d = np.stack([np.asarray(d0, dtype=np.float64), np.asarray(d1, dtype=np.float64),
+                  np.asarray(d2, dtype=np.float64)], axis=1)
+    big = np.where((d[:, 0] <= d[:, 1]) & (d[:, 0] <= d[:, 2]), 0,
+                   np.where(d[:, 1] <= d[:, 2], 1, 2))
+    s = np.asarray(s, dtype=np.float64)
+    out = np.empty_like(d)
+    rows = np.arange(len(d))
+    first, second = np.where(big == 0, 1, 0), np.where(big == 2, 1, 2)
+    a = corner_angle_numpy(s, d[rows, first])
+    b = corner_angle_numpy(s, d[rows, second])
+    out[rows, first] = a
+    out[rows, second] = b
+    out[rows, big] = (_PI - (a + b)) + 2.0 * _MOREBITS
+    return out
+
+
 _ANGLE_COMPILED = None
 
 
@@ -585,13 +621,10 @@ def _vertex_normals_numpy(v, f, valid, mode, out) -> None:
             w = np.repeat(ln[:, None], 3, axis=1)
         elif mode == 1:
             z = v[fk[:, 2]] - v[fk[:, 1]]
-            w = np.empty((len(fk), 3))
-            w[:, 0] = corner_angle_numpy(
-                ln, (x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1]) + x[:, 2] * y[:, 2])
-            w[:, 1] = corner_angle_numpy(
-                ln, -((x[:, 0] * z[:, 0] + x[:, 1] * z[:, 1]) + x[:, 2] * z[:, 2]))
-            w[:, 2] = corner_angle_numpy(
-                ln, (y[:, 0] * z[:, 0] + y[:, 1] * z[:, 1]) + y[:, 2] * z[:, 2])
+            w = triangle_angles_numpy(
+                ln, (x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1]) + x[:, 2] * y[:, 2],
+                -((x[:, 0] * z[:, 0] + x[:, 1] * z[:, 1]) + x[:, 2] * z[:, 2]),
+                (y[:, 0] * z[:, 0] + y[:, 1] * z[:, 1]) + y[:, 2] * z[:, 2])
         else:
             w = np.ones((len(fk), 3))
         acc = np.zeros((len(v), 3))
