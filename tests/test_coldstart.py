@@ -125,6 +125,13 @@ def test_warmup_compiles_the_bakes_kernels(monkeypatch):
     f = np.zeros((1, 3), np.int64)
     f.setflags(write=False)
     assert fast._ready(fast._eta_bound_vertex, (vn, f), np.dtype(np.float64))
+    # and the vertex split of crease-split normals (the box's corners), for int32 faces
+    from meshtool.kernels import split
+    fv, bits = np.zeros(3, np.int32), np.zeros((3, 3), np.uint32)
+    fv.setflags(write=False)
+    bits.setflags(write=False)
+    assert jit.is_ready(split._kernel(), fv, bits, 1, np.empty(3, np.int64),
+                        np.empty(1, np.int64))
 
 
 def test_warmup_command_line():

@@ -4,9 +4,9 @@ numba compiles a kernel on its first call for each argument type signature and c
 machine code on disk (docs/numerics.md, "Cold start"); a first bake on a machine with an empty
 cache spends most of its time compiling. ``warmup`` runs each command once on small meshes it
 makes itself (an icosphere as PLY without normals, so that normals are computed and split at
-creases, as PLY with normals, and as GLB), with the numpy stand-ins for uncached kernels turned
-off, so that every specialization those runs use is compiled and in the cache afterwards.
-``scripts/setup.sh`` runs it after installing; the Dask worker plugin runs it on every worker
+creases, as PLY with normals, and as GLB; a box, whose corners split), with the numpy
+stand-ins for uncached kernels turned off, so that every specialization those runs use is
+compiled and in the cache afterwards. ``scripts/setup.sh`` runs it after installing; the Dask worker plugin runs it on every worker
 that joins (a no-op in milliseconds where the cache is already filled).
 """
 
@@ -24,8 +24,8 @@ __all__ = ["command", "warm", "COMMANDS"]
 #: The commands warmed, each as argument lists run in this process (``{d}``: a temporary
 #: folder holding the meshes).
 COMMANDS = {
-    "bake": [["bake", "{d}/smooth.ply", "{d}/normals.ply", "{d}/sphere.glb", "-o", "{d}/baked",
-              "-q"]],
+    "bake": [["bake", "{d}/smooth.ply", "{d}/normals.ply", "{d}/sphere.glb", "{d}/box.ply", "-o",
+              "{d}/baked", "-q"]],
     "lod": [["lod", "{d}/smooth.ply", "-o", "{d}/lod.json", "-q"]],
     "report": [["report", "{d}/normals.ply", "-o", "{d}/report", "-q"]],
     "render": [["render", "{d}/smooth.ply", "-o", "{d}/render.png", "--size", "32x32",
@@ -39,6 +39,8 @@ def _meshes(folder: Path) -> None:
     m.export(folder / "smooth.ply", include_attributes=False)          # no normals
     m.export(folder / "normals.ply", vertex_normal=True)
     m.export(folder / "sphere.glb")
+    # right-angled edges: corners split at the default crease angle (the vertex split kernel)
+    trimesh.creation.box().export(folder / "box.ply", include_attributes=False)
 
 
 def warm(commands=tuple(COMMANDS), *, log=None) -> dict:

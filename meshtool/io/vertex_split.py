@@ -66,8 +66,9 @@ def split_corners(faces, corner_normals32):
     """Split vertices so that each corner's normal is a vertex normal (crease-split normals).
 
     Every used vertex keeps one place, in vertex order, with the normal of its first corner;
-    each other distinct normal at a vertex becomes one new vertex after them. Linear in the
-    corners except for the (few) corners whose normal differs from their vertex's first.
+    each other distinct normal at a vertex becomes one new vertex after them, ordered by
+    vertex, then by the corner where it first appears (:mod:`meshtool.kernels.split`: one
+    compiled pass over the corners; 21M faces took 7.8 s through ``np.unique`` before).
 
     Parameters
     ----------
@@ -86,33 +87,19 @@ def split_corners(faces, corner_normals32):
     >>> f = np.array([[0, 1, 2], [0, 2, 3]])
     >>> cn = np.zeros((2, 3, 3), np.float32); cn[..., 2] = 1; cn[1, 0] = (1, 0, 0)
     >>> nf, src, vn = split_corners(f, cn)
-    >>> len(src), src.tolist().count(0)
-    (5, 2)
+    >>> len(src), src.tolist().count(0), nf.tolist()
+    (5, 2, [[0, 1, 2], [4, 2, 3]])
     """
-    faces = np.asarray(faces, dtype=np.int64)
+    from ..kernels.split import split_ids
+    faces = np.asarray(faces)
     n = len(faces)
     cn = np.ascontiguousarray(corner_normals32, dtype=np.float32).reshape(-1, 3)
     if n == 0:
-        return faces.reshape(0, 3), np.zeros(0, dtype=np.int64), cn.reshape(0, 3)
+        return (np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64),
+                cn.reshape(0, 3))
     fv = faces.reshape(-1)
-    nc = len(fv)
-    first = np.full(int(fv.max()) + 1, nc, dtype=np.int64)
-    np.minimum.at(first, fv, np.arange(nc))           # each vertex's first corner
-    used = first < nc
-    bits = cn.view(np.uint32)
-    other = (bits != bits[first[fv]]).any(axis=1)     # a normal other than the first's
-    ids = (np.cumsum(used) - 1)[fv]
-    source_vertex = np.flatnonzero(used)
-    normals = cn[first[source_vertex]]
-    if other.any():
-        oc = np.flatnonzero(other)
-        hi = (fv[oc] >> 32).astype(np.uint32)
-        cols = [hi[:, None]] if hi.any() else []
-        key = np.ascontiguousarray(np.concatenate(
-            cols + [fv[oc].astype(np.uint32)[:, None], bits[oc]], axis=1))
-        kv = key.view(np.dtype((np.void, key.dtype.itemsize * key.shape[1]))).ravel()
-        _, firsto, inverse = np.unique(kv, return_index=True, return_inverse=True)
-        ids[oc] = len(source_vertex) + inverse.ravel()
-        source_vertex = np.concatenate([source_vertex, fv[oc][firsto]])
-        normals = np.concatenate([normals, cn[oc][firsto]])
+    ids, first, rep = split_ids(fv, cn.view(np.uint32), int(fv.max()) + 1)
+    kept = np.flatnonzero(first >= 0)
+    source_vertex = np.concatenate([kept, fv[rep].astype(np.int64)])
+    normals = np.concatenate([cn[first[kept]], cn[rep]])
     return ids.reshape(n, 3), source_vertex, normals
