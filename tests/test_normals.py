@@ -456,3 +456,20 @@ def test_the_fan_kernel_equals_its_reference(crease):
     _, split = fan_corner_normals(None, None, 179.0, vertex_normals(v, f, "angle"),
                                   prep=prepare(v, f))
     assert split[f[0]].all()
+
+
+def test_the_fan_kernel_with_int64_ids_equals_int32(monkeypatch):
+    """The fan kernel keeps corner and vertex ids in int32 below 2^31 of them
+    (kernels.fans.INT32_IDS); the int64 build gives the same normals, bit for bit."""
+    from meshtool.kernels import fans
+    from meshtool.kernels.normals import prepare, vertex_normals
+    for v, f in _fan_cases():
+        prep = prepare(v, f)
+        vn = vertex_normals(None, None, "angle", prep=prep)
+        assert fans._index_type(3 * len(f), len(v)) is np.int32
+        a, sa = fans.fan_corner_normals(None, None, 30.0, vn, prep=prep)
+        monkeypatch.setattr(fans, "INT32_IDS", 0)
+        assert fans._index_type(3 * len(f), len(v)) is np.int64
+        b, sb = fans.fan_corner_normals(None, None, 30.0, vn, prep=prep)
+        monkeypatch.undo()
+        assert a.tobytes() == b.tobytes() and sa.tobytes() == sb.tobytes()

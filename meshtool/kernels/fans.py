@@ -196,7 +196,7 @@ def _fan_kernel():
         _fan_find, _fan_angle_at = find, angle_at
 
         @nb.njit(cache=True, nogil=True)
-        def kernel(v, f, valid, cos_t, smooth_vn, out, split):  # pragma: no cover - compiled
+        def kernel(v, f, valid, cos_t, smooth_vn, out, split, like):  # pragma: no cover - compiled
             nf = f.shape[0]
             nv = v.shape[0]
             fn = np.zeros((nf, 3))
@@ -225,9 +225,11 @@ def _fan_kernel():
                 start[a + 1] += start[a]
             fill = start[:-1].copy()
             nc = start[nv]
-            corners = np.empty(nc, dtype=np.int64)     # per vertex, contiguous: cache-friendly
-            nxt = np.empty(nc, dtype=np.int64)         # the corner's next and previous vertex
-            prv = np.empty(nc, dtype=np.int64)
+            # corner and vertex ids in ``like``'s type (int32 below 2^31 corners: half the
+            # memory the union-find walks)
+            corners = np.empty(nc, dtype=like.dtype)   # per vertex, contiguous: cache-friendly
+            nxt = np.empty(nc, dtype=like.dtype)       # the corner's next and previous vertex
+            prv = np.empty(nc, dtype=like.dtype)
             for i in range(nf):
                 if ok[i]:
                     for k in range(3):
@@ -237,7 +239,9 @@ def _fan_kernel():
                         nxt[j] = f[i, (k + 1) % 3]
                         prv[j] = f[i, (k + 2) % 3]
                         fill[a] += 1
-            parent = np.arange(3 * nf)
+            parent = np.empty(3 * nf, dtype=like.dtype)
+            for c in range(3 * nf):
+                parent[c] = c
             for a in range(nv):
                 for j in range(start[a], start[a + 1]):
                     b = nxt[j]
@@ -260,8 +264,8 @@ def _fan_kernel():
                             opposite = False
                     if n_other != 1 or not opposite:
                         continue     # sharp: a boundary, a non-manifold edge, a winding flip
-                    c = corners[j]
-                    c2 = corners[twin_j]
+                    c = np.int64(corners[j])
+                    c2 = np.int64(corners[twin_j])
                     i, k = c // 3, c % 3
                     g, kk = c2 // 3, c2 % 3
                     if g == i:
@@ -288,7 +292,7 @@ def _fan_kernel():
                             break
             # fan sums, only where a vertex is split: corner-angle weights as in the smooth
             # kernel (atan2(|x cross y|, x . y), every corner's |cross| being 2 * area)
-            slot = np.full(3 * nf, -1, dtype=np.int64)
+            slot = np.full(3 * nf, -1, dtype=like.dtype)
             n_slots = 0
             for i in range(nf):
                 if ok[i] and (split[f[i, 0]] or split[f[i, 1]] or split[f[i, 2]]):
@@ -371,11 +375,21 @@ def fan_corner_normals(vertices, faces, crease_angle_deg: float, smooth_vertex_n
     jit.call(n, _fan_kernel(), _fan_numpy, np.ascontiguousarray(v, dtype=np.float64),
              np.ascontiguousarray(f), np.ascontiguousarray(valid),
              float(np.cos(np.radians(float(crease_angle_deg)))),
-             np.ascontiguousarray(smooth_vertex_normals, dtype=np.float64), out, split)
+             np.ascontiguousarray(smooth_vertex_normals, dtype=np.float64), out, split,
+             np.empty(0, dtype=_index_type(3 * n, len(v))))
     return out, split
 
 
-def _fan_numpy(v, f, valid, cos_t, smooth_vn, out, split) -> None:
+#: Below this many corners (and vertices) the fan kernel keeps its corner and vertex ids
+#: in int32.
+INT32_IDS = 2**31
+
+
+def _index_type(n_corners: int, n_vertices: int):
+    return np.int32 if n_corners < INT32_IDS and n_vertices < INT32_IDS else np.int64
+
+
+def _fan_numpy(v, f, valid, cos_t, smooth_vn, out, split, like=None) -> None:
     """Numpy stand-in of :func:`_fan_kernel`, bit for bit: the same face normals, smooth
     edges and fans (``scipy.sparse.csgraph`` components instead of union-find: the same
     partition), the fan sums accumulated corner by corner in the kernel's order
