@@ -290,7 +290,8 @@ def compute_normals(raw, *, normals: Literal["auto", "file", "area", "angle", "u
             vbad = ~finite_rows(vertex_normals)
         else:
             vbad = np.zeros(len(v), dtype=bool)
-            vbad[f[~np.isfinite(corner).all(axis=2)]] = True
+            # three column ANDs on the kernel threads (21M faces: 0.14 s against 1.0 s)
+            vbad[f[~finite_rows(corner.reshape(-1, 3)).reshape(len(f), 3)]] = True
         undefined = vbad & finite
         if undefined.any():             # only then the (F, 3) scatter of the used vertices
             used = np.zeros(len(v), dtype=bool)

@@ -473,3 +473,15 @@ def test_the_fan_kernel_with_int64_ids_equals_int32(monkeypatch):
         b, sb = fans.fan_corner_normals(None, None, 30.0, vn, prep=prep)
         monkeypatch.undo()
         assert a.tobytes() == b.tobytes() and sa.tobytes() == sb.tobytes()
+
+
+def test_crease_split_mesh_with_a_vertex_without_normal_warns():
+    """With corner normals (a box split at its edges), a vertex whose only face is degenerate
+    has NaN corners: counted and warned as with vertex normals."""
+    v, f = box()
+    v = np.vstack([v, v[0] + 0.5])
+    mesh = compute_normals(raw(v, np.vstack([f, [[len(v) - 1, len(v) - 1, 0]]])),
+                           crease_angle_deg=30.0)
+    assert mesh.vertex_normals is None and mesh.normals_source == "angle+crease"
+    assert np.isnan(mesh.corner_normals[len(f), :2]).all()
+    assert any(w.startswith("1 vertices have no defined normal") for w in mesh.warnings)
