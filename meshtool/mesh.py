@@ -151,15 +151,12 @@ class Mesh(MeshCounts):
         pipeline that only bakes (``bake_file``): the float64 normals (12 bytes a face) are
         not kept. The face areas computed at construction come along."""
         from .kernels.threads import cast
-        if self.vertex_normals is not None:
-            if self.vertex_normals.dtype == np.float32:
-                return self
-            out = self.replace(vertex_normals=cast(self.vertex_normals, np.float32),
-                               corner_normals=None)
-        else:
-            if self.corner_normals.dtype == np.float32:
-                return self
-            out = self.replace(corner_normals=cast(self.corner_normals, np.float32))
+        name = "vertex_normals" if self.vertex_normals is not None else "corner_normals"
+        normals = getattr(self, name)
+        if normals.dtype == np.float32:
+            return self
+        # corner normals gathered from vertex normals are not kept (None: gathered again)
+        out = self.replace(**{"corner_normals": None, name: cast(normals, np.float32)})
         area = self.__dict__.get("_face_areas")
         if area is not None:
             object.__setattr__(out, "_face_areas", area)

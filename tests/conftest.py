@@ -94,3 +94,38 @@ def stand_ins(cold: bool):
         yield
     finally:
         jit.COLD_FACES, jit.is_ready = before
+
+
+def cold_env(**kw) -> dict:
+    """This process's environment for a child meshtool run: no ``MESHTOOL_COLD_FACES`` (the
+    suite's 0), the repository on ``PYTHONPATH``, then ``kw``."""
+    env = {k: v for k, v in os.environ.items() if k != "MESHTOOL_COLD_FACES"}
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [env.get("PYTHONPATH")])])
+    env.update({k: str(v) for k, v in kw.items()})
+    return env
+
+
+#: Runs the CLI in this process, then prints how many meshtool kernels numba compiled (cache
+#: misses: a kernel loaded from the cache is no miss).
+_COUNTING = """
+import gc, sys
+from numba.core.dispatcher import Dispatcher
+from meshtool.cli import cli
+code = cli.main(sys.argv[1:], prog_name="meshtool", standalone_mode=False)
+misses = sorted(d.py_func.__qualname__ for d in gc.get_objects()
+                if isinstance(d, Dispatcher) and d.py_func.__module__.startswith("meshtool")
+                for _ in range(sum(d.stats.cache_misses.values())))
+print("MISSES", len(misses), *misses)
+"""
+
+
+def kernel_misses(argv, env) -> tuple[int, list]:
+    """``meshtool ARGV`` in a child process with ``env``: how many meshtool kernels it
+    compiled, and their names."""
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-c", _COUNTING, *map(str, argv)], env=env,
+                          cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    line = [x for x in proc.stdout.splitlines() if x.startswith("MISSES")][-1].split()
+    return int(line[1]), line[2:]

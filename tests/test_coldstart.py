@@ -180,11 +180,12 @@ def test_prestart_imports_numba_on_a_background_thread_once():
         from meshtool.kernels import prestart
         assert "numba" not in sys.modules
         first = prestart.prestart()
-        names = [prestart._thread.name] if prestart._thread is not None else []
         second = prestart.prestart()
+        started = prestart._thread
         prestart.wait()
-        print(first, second, "meshtool-prestart" in names, "numba" in sys.modules,
-              "meshtool.kernels.jit" in sys.modules)
+        # numba came from that thread: this one imported nothing since
+        print(first, second, started is not None and not started.is_alive(),
+              "numba" in sys.modules, "meshtool.kernels.jit" in sys.modules)
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300, check=True).stdout.split()

@@ -18,7 +18,7 @@ import trimesh
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from conftest import stand_ins
+from conftest import cold_env, kernel_misses, stand_ins
 from meshtool.kernels import jit
 from meshtool.mesh import Mesh
 from meshtool.render import raster, render_views, shade
@@ -399,41 +399,18 @@ def test_is_ready_on_the_render_kernels_compiles_nothing():
     assert out == ["False", "0", "0"]
 
 
-#: Runs the CLI in this process, then prints how many meshtool kernels numba compiled.
-_COUNTING = textwrap.dedent("""
-    import gc, sys
-    from numba.core.dispatcher import Dispatcher
-    from meshtool.cli import cli
-    code = cli.main(sys.argv[1:], prog_name="meshtool", standalone_mode=False)
-    misses = sorted(d.py_func.__qualname__ for d in gc.get_objects()
-                    if isinstance(d, Dispatcher) and d.py_func.__module__.startswith("meshtool")
-                    for _ in range(sum(d.stats.cache_misses.values())))
-    print("MISSES", len(misses), *misses)
-""")
-
-
-def _env(**kw):
-    env = {k: v for k, v in os.environ.items() if k != "MESHTOOL_COLD_FACES"}
-    env["PYTHONPATH"] = os.pathsep.join([REPO, *filter(None, [env.get("PYTHONPATH")])])
-    env.update({k: str(v) for k, v in kw.items()})
-    return env
-
-
 @pytest.mark.parametrize("method", ["adaptive", "exact", "none"])
 def test_a_cold_render_compiles_nothing_and_writes_the_compiled_renders_png(tmp_path, method):
     """Fresh numba cache, default COLD_FACES: ``meshtool render`` of the 20k-face mesh
     compiles no meshtool kernel, and its PNG is byte for byte a compiled render's."""
     pngs = {}
-    for mode, env in (("cold", _env(NUMBA_CACHE_DIR=tmp_path / "empty-cache")),
-                      ("compiled", _env(MESHTOOL_COLD_FACES=0))):
+    for mode, env in (("cold", cold_env(NUMBA_CACHE_DIR=tmp_path / "empty-cache")),
+                      ("compiled", cold_env(MESHTOOL_COLD_FACES=0))):
         out = tmp_path / f"{mode}.png"
-        proc = subprocess.run([sys.executable, "-c", _COUNTING, "render", DEFAULT_PLY, "-o",
-                               str(out), "--size", "96x64", "--method", method], env=env,
-                              cwd=REPO, capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stderr
-        line = [x for x in proc.stdout.splitlines() if x.startswith("MISSES")][-1].split()
+        n, names = kernel_misses(["render", DEFAULT_PLY, "-o", out, "--size", "96x64",
+                                  "--method", method], env)
         if mode == "cold":
-            assert line[1] == "0", line
+            assert n == 0, names
         pngs[mode] = out.read_bytes()
     assert pngs["cold"] == pngs["compiled"]
 

@@ -79,14 +79,7 @@ def test_pictures_load_when_the_window_comes_near(page, tmp_path):
     # opened at the last mesh: its pictures are loaded (data-src moved to src), while those of
     # the first are still waiting, thousands of pixels above
     _, html, doc = page
-    last, first = doc["meshes"][-1]["id"], doc["meshes"][0]["id"]
-    out = _chromium(tmp_path, "--virtual-time-budget=5000", "--window-size=1200,900",
-                    "--dump-dom", html.resolve().as_uri() + f"#{last}")
-    assert out.returncode == 0, out.stderr[-2000:]
-    sections = {m: re.search(rf'<h2 id="{m}">.*?(?=<h2 |$)', out.stdout, re.S).group(0)
-                for m in (first, last)}
-    assert "<img " in sections[last] and " data-src=" not in sections[last]
-    assert " data-src=" in sections[first]
+    _last_mesh_loaded_first_waiting(html, tmp_path, doc)
 
 
 def test_every_picture_decodes(page, tmp_path):
@@ -196,9 +189,15 @@ def test_the_mesh_a_link_opens_shows_its_pictures_at_once(page, tmp_path):
             " this.unobserve = function(){}; };</script>")
     quiet = _variant(html, tmp_path, lambda text: text.replace("<head>", "<head>" + stub, 1))
     assert stub in quiet.read_text()
+    _last_mesh_loaded_first_waiting(quiet, tmp_path, doc)
+
+
+def _last_mesh_loaded_first_waiting(html, tmp_path, doc) -> None:
+    """The page opened at its last mesh: that mesh's pictures are loaded (data-src moved to
+    src), those of the first, thousands of pixels above, still wait."""
     last, first = doc["meshes"][-1]["id"], doc["meshes"][0]["id"]
     out = _chromium(tmp_path, "--virtual-time-budget=5000", "--window-size=1200,900",
-                    "--dump-dom", quiet.resolve().as_uri() + f"#{last}")
+                    "--dump-dom", html.resolve().as_uri() + f"#{last}")
     assert out.returncode == 0, out.stderr[-2000:]
     sections = {m: re.search(rf'<h2 id="{m}">.*?(?=<h2 |$)', out.stdout, re.S).group(0)
                 for m in (first, last)}

@@ -10,7 +10,6 @@ import math
 import os
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 import pytest
@@ -18,7 +17,7 @@ import trimesh
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from conftest import stand_ins
+from conftest import cold_env, kernel_misses, stand_ins
 from meshtool.kernels import fans, geometry, jit
 from meshtool.kernels import normals as kn
 
@@ -255,42 +254,13 @@ def test_stand_in_only_while_cold_and_small(monkeypatch, module, stand_in, run):
     assert not calls, "compiled already: compiled"
 
 
-def _env(**kw):
-    env = {k: v for k, v in os.environ.items() if k != "MESHTOOL_COLD_FACES"}
-    env["PYTHONPATH"] = os.pathsep.join([REPO, *filter(None, [env.get("PYTHONPATH")])])
-    env.update({k: str(v) for k, v in kw.items()})
-    return env
-
-
 def test_cold_faces_from_the_environment():
     code = "from meshtool.kernels import jit; print(jit.COLD_FACES)"
     run = [sys.executable, "-c", code]
-    assert subprocess.run(run, env=_env(), capture_output=True, text=True,
+    assert subprocess.run(run, env=cold_env(), capture_output=True, text=True,
                           check=True).stdout.split() == ["400000"]
-    assert subprocess.run(run, env=_env(MESHTOOL_COLD_FACES=0), capture_output=True, text=True,
-                          check=True).stdout.split() == ["0"]
-
-
-#: Runs the CLI in this process, then prints how many meshtool kernels numba compiled (cache
-#: misses: a kernel loaded from the cache is no miss).
-_COUNTING = textwrap.dedent("""
-    import gc, sys
-    from numba.core.dispatcher import Dispatcher
-    from meshtool.cli import cli
-    code = cli.main(sys.argv[1:], prog_name="meshtool", standalone_mode=False)
-    misses = sorted(d.py_func.__qualname__ for d in gc.get_objects()
-                    if isinstance(d, Dispatcher) and d.py_func.__module__.startswith("meshtool")
-                    for _ in range(sum(d.stats.cache_misses.values())))
-    print("MISSES", len(misses), *misses)
-""")
-
-
-def _misses(argv, env):
-    proc = subprocess.run([sys.executable, "-c", _COUNTING, *argv], env=env, cwd=REPO,
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    line = [x for x in proc.stdout.splitlines() if x.startswith("MISSES")][-1].split()
-    return int(line[1]), line[2:]
+    assert subprocess.run(run, env=cold_env(MESHTOOL_COLD_FACES=0), capture_output=True,
+                          text=True, check=True).stdout.split() == ["0"]
 
 
 def test_a_cold_bake_compiles_nothing_and_writes_the_compiled_bakes_bytes(tmp_path):
@@ -303,11 +273,11 @@ def test_a_cold_bake_compiles_nothing_and_writes_the_compiled_bakes_bytes(tmp_pa
                                                       include_attributes=False)
     trimesh.creation.box().export(src / "box.ply", include_attributes=False)
     outs = {}
-    for mode, env in (("cold", _env(NUMBA_CACHE_DIR=tmp_path / "empty-cache")),
-                      ("compiled", _env(MESHTOOL_COLD_FACES=0))):
+    for mode, env in (("cold", cold_env(NUMBA_CACHE_DIR=tmp_path / "empty-cache")),
+                      ("compiled", cold_env(MESHTOOL_COLD_FACES=0))):
         out = tmp_path / mode
-        n, names = _misses(["bake", str(src / "sphere.ply"), str(src / "box.ply"), "-o",
-                            str(out), "-q"], env)
+        n, names = kernel_misses(["bake", src / "sphere.ply", src / "box.ply", "-o", out, "-q"],
+                                 env)
         if mode == "cold":
             assert n == 0, names
         outs[mode] = {p.name: p.read_bytes() for p in sorted(out.rglob("*.ply"))}
@@ -317,8 +287,8 @@ def test_a_cold_bake_compiles_nothing_and_writes_the_compiled_bakes_bytes(tmp_pa
 def test_a_warm_process_compiles_nothing():
     """After ``meshtool warmup`` a second warmup (every command on the same meshes, stand-ins
     off) loads every kernel from the cache and compiles none."""
-    env = _env(MESHTOOL_COLD_FACES=0)          # the suite's cache: the kernels it compiled
+    env = cold_env(MESHTOOL_COLD_FACES=0)      # the suite's cache: the kernels it compiled
     subprocess.run([sys.executable, "-m", "meshtool", "warmup", "-q"], env=env, cwd=REPO,
                    check=True, capture_output=True)
-    n, names = _misses(["warmup", "-q"], env)
+    n, names = kernel_misses(["warmup", "-q"], env)
     assert n == 0, names

@@ -21,15 +21,11 @@ def stored_normals(mesh: Mesh) -> tuple[np.ndarray | None, np.ndarray | None]:
     vertex_normals : (V, 3) float32 or None
     corner_normals : (F, 3, 3) float32 or None (only when ``vertex_normals`` is None)
     """
-    if mesh.vertex_normals is not None:          # new rows filled on the kernel threads
-        return _float32(mesh.vertex_normals), None
-    return None, _float32(mesh.corner_normals)
-
-
-def _float32(a) -> np.ndarray:
-    """``a`` itself where it is float32 already (a mesh that holds its stored normals:
-    :meth:`Mesh.with_stored_normals`), else a float32 copy."""
-    return a if a.dtype == np.float32 else cast(a, np.float32)
+    # new rows filled on the kernel threads; a mesh that holds its stored normals already
+    # (Mesh.with_stored_normals) gives them as they are
+    if mesh.vertex_normals is not None:
+        return cast(mesh.vertex_normals, np.float32, copy=False), None
+    return None, cast(mesh.corner_normals, np.float32, copy=False)
 
 
 def criteria_from_stored(faces, vertex_normals32=None, corner_normals32=None, *,

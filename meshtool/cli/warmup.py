@@ -6,8 +6,9 @@ cache spends most of its time compiling. ``warmup`` runs each command once on sm
 makes itself (an icosphere as PLY without normals, so that normals are computed and split at
 creases, as PLY with normals, and as GLB; a box, whose corners split), with the numpy
 stand-ins for uncached kernels turned off, so that every specialization those runs use is
-compiled and in the cache afterwards. ``scripts/setup.sh`` runs it after installing; the Dask worker plugin runs it on every worker
-that joins (a no-op in milliseconds where the cache is already filled).
+compiled and in the cache afterwards. ``scripts/setup.sh`` runs it after installing; the
+Dask worker plugin runs it on every worker that joins (a no-op in milliseconds where the cache
+is already filled).
 """
 
 from __future__ import annotations

@@ -110,8 +110,9 @@ def _check(asset: Asset, path: str) -> Asset:
     v, f = asset.vertices, asset.faces
     if v.dtype != np.float64 or not v.flags.c_contiguous:
         v = np.ascontiguousarray(v, dtype=np.float64)
-    if f.dtype != index_dtype(f) or not f.flags.c_contiguous:
-        f = np.ascontiguousarray(f, dtype=index_dtype(f))
+    idx = index_dtype(f)
+    if f.dtype != idx or not f.flags.c_contiguous:
+        f = np.ascontiguousarray(f, dtype=idx)
     n = asset.normals
     if n is not None and (n.dtype != np.float64 or not n.flags.c_contiguous):
         n = np.ascontiguousarray(n, dtype=np.float64)

@@ -272,7 +272,8 @@ class DirectWriter:
         self.capacity = max(self.ALIGN, capacity // self.ALIGN * self.ALIGN)
         self._bufs = [mmap.mmap(-1, self.capacity + self.ALIGN) for _ in range(2)]
         self._views = [memoryview(b) for b in self._bufs]
-        self._view = self._views[0]     # the buffer being filled
+        self._active = 0                # the buffer being filled
+        self._view = self._views[0]
         self._pending = 0               # staged bytes not yet written
         self.size = 0                   # bytes handed in
         self._pool = None               # the background writer (one thread, made lazily)
@@ -319,11 +320,12 @@ class DirectWriter:
         write before it is done) and stage the rest at the front of the other buffer."""
         n = self._pending // self.ALIGN * self.ALIGN
         self._wait()
-        full, other = self._view, self._views[1] if self._view is self._views[0] \
-            else self._views[0]
+        full = self._view
+        self._active = 1 - self._active
+        self._view = self._views[self._active]
         rest = self._pending - n
-        other[:rest] = full[n:self._pending]
-        self._view, self._pending = other, rest
+        self._view[:rest] = full[n:self._pending]
+        self._pending = rest
         if n:
             if self._pool is None:
                 from concurrent.futures import ThreadPoolExecutor

@@ -260,15 +260,21 @@ _ROWS_FIVE = 14         # 9 inputs, then the five diffuse criteria
 
 
 @njit(inline="always", **_JIT)
+def _face_at(buf, j):
+    """:func:`_face` of face ``j`` of the block: its nine inputs in rows 0..8 of ``buf``."""
+    return _face(buf[j], buf[BLOCK + j], buf[2 * BLOCK + j], buf[3 * BLOCK + j],
+                 buf[4 * BLOCK + j], buf[5 * BLOCK + j], buf[6 * BLOCK + j],
+                 buf[7 * BLOCK + j], buf[8 * BLOCK + j])
+
+
+@njit(inline="always", **_JIT)
 def _compute_block(buf, m):
     """The eight values of faces 0..m-1 of the block into rows 9..16 of ``buf``. One flat
     buffer with rows a compile-time BLOCK apart: LLVM proves the rows apart itself (separate
     output arrays need runtime alias checks, which failed and sent the loop down its scalar
     path: 10x slower)."""
     for j in range(m):
-        v = _face(buf[j], buf[BLOCK + j], buf[2 * BLOCK + j], buf[3 * BLOCK + j],
-                  buf[4 * BLOCK + j], buf[5 * BLOCK + j], buf[6 * BLOCK + j],
-                  buf[7 * BLOCK + j], buf[8 * BLOCK + j])
+        v = _face_at(buf, j)
         buf[9 * BLOCK + j] = v[0]
         buf[10 * BLOCK + j] = v[1]
         buf[11 * BLOCK + j] = v[2]
@@ -283,9 +289,7 @@ def _compute_block(buf, m):
 def _compute_block_eb(buf, m):
     """eta and the bound of faces 0..m-1 of the block into rows 9 and 10 of ``buf``."""
     for j in range(m):
-        v = _face(buf[j], buf[BLOCK + j], buf[2 * BLOCK + j], buf[3 * BLOCK + j],
-                  buf[4 * BLOCK + j], buf[5 * BLOCK + j], buf[6 * BLOCK + j],
-                  buf[7 * BLOCK + j], buf[8 * BLOCK + j])
+        v = _face_at(buf, j)
         buf[9 * BLOCK + j] = v[0]
         buf[10 * BLOCK + j] = v[4]
 
@@ -295,9 +299,7 @@ def _compute_block_five(buf, m):
     """The five diffuse criteria of faces 0..m-1 into rows 9..13 of ``buf`` (LLVM drops the
     excess and the method errors nobody stores)."""
     for j in range(m):
-        v = _face(buf[j], buf[BLOCK + j], buf[2 * BLOCK + j], buf[3 * BLOCK + j],
-                  buf[4 * BLOCK + j], buf[5 * BLOCK + j], buf[6 * BLOCK + j],
-                  buf[7 * BLOCK + j], buf[8 * BLOCK + j])
+        v = _face_at(buf, j)
         buf[9 * BLOCK + j] = v[0]
         buf[10 * BLOCK + j] = v[1]
         buf[11 * BLOCK + j] = v[2]

@@ -326,8 +326,8 @@ def _vertex_normal_kernel():
     Face normal: cross(b - a, c - a) made unit (libigl ``per_face_normals``). Weights: area =
     |cross| (libigl's double area), angle = the corner angle as atan2(|x cross y|, x . y) of
     the two edges at the corner (:func:`corner_angle`; libigl's ``internal_angles`` uses the
-    law of cosines, which loses digits on sliver triangles), uniform = 1. Only faces with ``valid`` count;
-    a vertex whose sum is zero or not finite gets NaN.
+    law of cosines, which loses digits on sliver triangles), uniform = 1. Only faces with
+    ``valid`` count; a vertex whose sum is zero or not finite gets NaN.
     """
     global _VN_KERNEL, _vn_angle
     if _VN_KERNEL is None:
@@ -481,14 +481,12 @@ PARALLEL_FACES = 1 << 18
 # its branches are on the ratio, not on special cases. A pure function of two floats, so the
 # compiled kernels (:func:`_corner_angle_compiled`) and the numpy stand-ins
 # (:func:`corner_angle_numpy`) give the same bits.
-_ATAN_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1,
-           -7.500855792314704667340e1, -1.228866684490136173410e2,
-           -6.485021904942025371773e1)
-_ATAN_Q = (2.485846490142306297962e1, 1.650270098316988542046e2,
-           4.328810604912902668951e2, 4.853903996359136964868e2,
-           1.945506571482613964425e2)
-_P0, _P1, _P2, _P3, _P4 = _ATAN_P
-_Q0, _Q1, _Q2, _Q3, _Q4 = _ATAN_Q
+_P0, _P1, _P2, _P3, _P4 = (-8.750608600031904122785e-1, -1.615753718733365076637e1,
+                            -7.500855792314704667340e1, -1.228866684490136173410e2,
+                            -6.485021904942025371773e1)
+_Q0, _Q1, _Q2, _Q3, _Q4 = (2.485846490142306297962e1, 1.650270098316988542046e2,
+                           4.328810604912902668951e2, 4.853903996359136964868e2,
+                           1.945506571482613964425e2)
 _MOREBITS = 6.123233995736765886130e-17      # pi/2 - float(pi/2)
 _T3P8 = 2.41421356237309504880               # tan(3 pi / 8)
 _PIO2 = 1.57079632679489661923

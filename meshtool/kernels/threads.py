@@ -38,9 +38,12 @@ def fill_rows(work, n: int) -> None:
     jit.run_ranges(work, n, threads)
 
 
-def cast(src, dtype) -> np.ndarray:
-    """``src.astype(dtype)`` (C order, a new array), its rows filled by :func:`fill_rows`."""
+def cast(src, dtype, *, copy: bool = True) -> np.ndarray:
+    """``src.astype(dtype)`` (C order, a new array), its rows filled by :func:`fill_rows`;
+    with ``copy=False``, ``src`` itself where it is a C-ordered array of that dtype."""
     src = np.asarray(src)
+    if not copy and src.dtype == dtype and src.flags.c_contiguous:
+        return src
     out = np.empty(src.shape, dtype=dtype)
     if src.ndim == 0:
         out[...] = src
